@@ -1,0 +1,36 @@
+"""o3d_building: watertight LoD-2 building models from incomplete point clouds.
+
+Free functions that take Open3D objects (or numpy arrays) and return Open3D objects.
+"""
+
+from . import samples, synthetic
+from .errors import (
+    BuildingError,
+    EmptyInputError,
+    MissingDependencyError,
+    ModelFileError,
+    NonFiniteInputError,
+    NotEnoughPlanesError,
+    PointCloudReadError,
+    ReconstructionFailed,
+)
+from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "read_point_cloud",
+    "write_point_cloud",
+    "read_mesh",
+    "write_mesh",
+    "samples",
+    "synthetic",
+    "BuildingError",
+    "EmptyInputError",
+    "NonFiniteInputError",
+    "PointCloudReadError",
+    "MissingDependencyError",
+    "NotEnoughPlanesError",
+    "ReconstructionFailed",
+    "ModelFileError",
+]

@@ -1,0 +1,78 @@
+"""Typed errors raised by o3d_building.
+
+Every public function turns bad input into one of these, with a message that says what was wrong
+and what the user can do, instead of letting a low-level exception from a dependency escape.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "BuildingError",
+    "EmptyInputError",
+    "NonFiniteInputError",
+    "PointCloudReadError",
+    "MeshWriteError",
+    "MissingDependencyError",
+    "NotEnoughPlanesError",
+    "ReconstructionFailed",
+    "ModelFileError",
+]
+
+
+class BuildingError(Exception):
+    """Base class of every error this library raises on purpose."""
+
+
+class EmptyInputError(BuildingError, ValueError):
+    """The input holds no points (or too few to work with)."""
+
+
+class NonFiniteInputError(BuildingError, ValueError):
+    """The input holds NaN or infinite coordinates."""
+
+
+class PointCloudReadError(BuildingError, OSError):
+    """A point-cloud file is missing, unreadable or not in the format its name says."""
+
+
+class MeshWriteError(BuildingError, OSError):
+    """A mesh could not be written (unknown extension, unwritable path)."""
+
+
+class MissingDependencyError(BuildingError, ImportError):
+    """An optional dependency is needed for this feature; the message names the extra."""
+
+
+class NotEnoughPlanesError(BuildingError, ValueError):
+    """Too few planes were found to enclose a volume."""
+
+
+class ReconstructionFailed(BuildingError, RuntimeError):
+    """The pipeline ran but could not produce a closed, manifold model."""
+
+
+class ModelFileError(BuildingError, OSError):
+    """A completion model file (ONNX + JSON card) is missing or does not match its card."""
+
+
+def require(module: str, extra: str, feature: str):
+    """Import an optional dependency or raise `MissingDependencyError` naming the extra.
+
+    Parameters
+    ----------
+    module : str
+        Importable module name, e.g. ``"laspy"``.
+    extra : str
+        The ``o3d_building`` extra that installs it, e.g. ``"las"``.
+    feature : str
+        What the caller wanted to do, for the message.
+    """
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise MissingDependencyError(
+            f"{feature} needs the optional package {module!r}: "
+            f"pip install 'o3d_building[{extra}]'"
+        ) from exc
