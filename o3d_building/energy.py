@@ -1,0 +1,147 @@
+"""Stage 4, energy: the per-face and per-edge costs of the face-selection problem.
+
+PolyFit's three terms (point fitting, coverage, complexity) and the paper's fourth, building
+geometry. The geometry term's form is our choice (the paper gives it in prose only): each face
+costs its area share times ``1 - max(|n_z|, sqrt(1 - n_z^2))``, zero for an exactly vertical or
+horizontal face and largest (0.29) at 45 degrees, so among faces that explain the points about
+equally well, walls and flat roofs win over slanted faces cutting corners.
+
+Coverage uses an occupancy raster in numpy: each plane's inliers are rasterised in the plane's
+own frame (cells of ``coverage_cell`` metres), small gaps closed, and a face's covered area is
+the area of occupied cells whose centre lies inside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .candidates import CandidateSet
+from .polygons import _plane_basis
+
+__all__ = ["EnergyConfig", "FaceEnergy", "compute_energy"]
+
+
+@dataclass(frozen=True)
+class EnergyConfig:
+    """Weights and tolerances of the energy.
+
+    Attributes
+    ----------
+    fitting, coverage, complexity : float
+        PolyFit's default weights (0.43, 0.27, 0.30).
+    geometry : float
+        Weight of the building-geometry term (0 gives PolyFit's energy).
+    distance : float or None
+        Point-to-face distance below which a point supports a face (metres); None takes the
+        plane detection distance.
+    coverage_cell : float or None
+        Raster cell for coverage (metres); None: 1.5 x point spacing.
+    """
+
+    fitting: float = 0.43
+    coverage: float = 0.27
+    complexity: float = 0.30
+    geometry: float = 0.10
+    distance: float | None = None
+    coverage_cell: float | None = None
+
+
+@dataclass
+class FaceEnergy:
+    """Per-face quantities, each (F,) float64 in candidate order.
+
+    Attributes
+    ----------
+    support : point-fitting support, sum of (1 - dist/eps) over supporting points.
+    covered : covered area (m^2).
+    area : face area (m^2).
+    geometry : building-geometry penalty in [0, 0.3].
+    n_points : number of points in planes (|P|).
+    box_area : surface area of the enlarged bounding box (m^2), PolyFit's normaliser.
+    """
+
+    support: np.ndarray
+    covered: np.ndarray
+    area: np.ndarray
+    geometry: np.ndarray
+    n_points: int
+    box_area: float
+
+
+def _inside_convex(uv_points: np.ndarray, corners_uv: np.ndarray) -> np.ndarray:
+    """(M,) bool: points inside a counter-clockwise convex polygon (K, 2), edges included."""
+    edges = np.roll(corners_uv, -1, axis=0) - corners_uv
+    rel = uv_points[:, None, :] - corners_uv[None, :, :]
+    cross = edges[None, :, 0] * rel[:, :, 1] - edges[None, :, 1] * rel[:, :, 0]
+    return np.all(cross >= -1e-9, axis=1)
+
+
+def compute_energy(
+    candidates: CandidateSet,
+    points: np.ndarray,
+    plane_inliers: list,
+    spacing: float,
+    distance: float,
+    config: EnergyConfig = EnergyConfig(),
+) -> FaceEnergy:
+    """Support, coverage, area and geometry penalty of every candidate face.
+
+    Parameters
+    ----------
+    candidates : CandidateSet
+    points : (N, 3) float64
+        The optimised cloud (local frame).
+    plane_inliers : list of (K_i,) int64
+        Inlier indices of each plane (empty for inferred planes).
+    spacing : float
+        Median point spacing (metres).
+    distance : float
+        Default support distance (metres).
+    """
+    from scipy.ndimage import binary_closing
+
+    eps = config.distance if config.distance is not None else distance
+    cell = config.coverage_cell if config.coverage_cell is not None else 1.5 * spacing
+    n_faces = len(candidates.faces)
+    support = np.zeros(n_faces)
+    covered = np.zeros(n_faces)
+    area = np.array([f.area for f in candidates.faces])
+    nz = np.abs(candidates.normals[[f.plane for f in candidates.faces]][:, 2]) if n_faces else np.zeros(0)
+    geometry = 1.0 - np.maximum(nz, np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0)))
+
+    by_plane: dict = {}
+    for index, face in enumerate(candidates.faces):
+        by_plane.setdefault(face.plane, []).append(index)
+    for plane, face_ids in by_plane.items():
+        inliers = plane_inliers[plane] if plane < len(plane_inliers) else np.zeros(0, dtype=np.int64)
+        if len(inliers) == 0:
+            continue
+        normal, offset = candidates.normals[plane], candidates.offsets[plane]
+        basis = _plane_basis(normal)
+        pts = points[inliers]
+        dist = np.abs(pts @ normal + offset)
+        weight = np.clip(1.0 - dist / eps, 0.0, None)
+        origin = pts.mean(axis=0)
+        uv = (pts - origin) @ basis.T
+        # Occupancy raster of the inliers in the plane's frame.
+        lo = uv.min(axis=0) - cell
+        shape = np.ceil((uv.max(axis=0) + cell - lo) / cell).astype(int) + 1
+        grid = np.zeros(shape, dtype=bool)
+        cells = np.floor((uv - lo) / cell).astype(int)
+        grid[cells[:, 0], cells[:, 1]] = True
+        grid = binary_closing(grid, iterations=1)
+        occupied = np.argwhere(grid)
+        centres = lo + (occupied + 0.5) * cell
+        for f in face_ids:
+            corners = (candidates.vertices[candidates.faces[f].corners] - origin) @ basis.T
+            inside = _inside_convex(uv, corners)
+            support[f] = weight[inside].sum()
+            covered[f] = min(_inside_convex(centres, corners).sum() * cell * cell, area[f])
+
+    lo, hi = candidates.box
+    ext = hi - lo
+    box_area = 2.0 * (ext[0] * ext[1] + ext[1] * ext[2] + ext[0] * ext[2])
+    n_points = int(sum(len(i) for i in plane_inliers))
+    return FaceEnergy(support, covered, area, geometry, max(n_points, 1), float(box_area))

@@ -1,0 +1,223 @@
+"""Stage 2, planes: iterative RANSAC, split into connected parts, merge, snap, refit.
+
+Input is the optimised, recentred cloud. Output is a list of `Plane` objects, each holding its
+inlier indices, in the same local frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import NotEnoughPlanesError
+
+__all__ = ["PlaneConfig", "Plane", "detect_planes", "fit_plane"]
+
+
+@dataclass(frozen=True)
+class PlaneConfig:
+    """Parameters of plane detection.
+
+    Attributes
+    ----------
+    distance : float
+        RANSAC inlier distance (metres).
+    min_support : int
+        Fewest points a plane (after splitting into connected parts) must keep.
+    min_support_fraction : float
+        ... or this share of the cloud, whichever is larger.
+    max_planes : int
+        Upper bound on RANSAC rounds.
+    ransac_iterations : int
+        Open3D ``num_iterations`` per round.
+    normal_agreement_deg : float
+        A RANSAC inlier is kept only if its estimated normal is within this of the plane's:
+        a point of a crossing face lies near the plane along a line, but its normal disagrees.
+    connect_factor : float
+        Two inliers are connected when closer than this times the point spacing.
+    merge_angle_deg : float
+        Planes closer than this in angle may merge (PolyFit: 10 degrees) ...
+    merge_distance : float or None
+        ... if one plane fitted to both keeps 95% of their points within this (metres;
+        None: 1.5 x ``distance``).
+    snap_angle_deg : float
+        Planes within this of vertical / horizontal are snapped to exactly vertical /
+        horizontal (below the smallest roof pitch we expect to keep, ~8 degrees).
+    """
+
+    distance: float = 0.08
+    min_support: int = 40
+    min_support_fraction: float = 0.004
+    max_planes: int = 40
+    ransac_iterations: int = 600
+    normal_agreement_deg: float = 30.0
+    connect_factor: float = 3.0
+    merge_angle_deg: float = 10.0
+    merge_distance: float | None = None
+    snap_angle_deg: float = 5.0
+
+
+@dataclass
+class Plane:
+    """A supporting plane ``normal . x + offset = 0`` in the local frame.
+
+    Attributes
+    ----------
+    normal : (3,) float64
+        Unit normal (upward for roofs, sign otherwise arbitrary).
+    offset : float
+        Metres.
+    inliers : (K,) int64
+        Indices into the optimised cloud.
+    kind : str
+        ``"detected"`` for planes found in the points; other stages add ``"wall"`` (inferred
+        from an outline) and ``"ground"``.
+    """
+
+    normal: np.ndarray
+    offset: float
+    inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    kind: str = "detected"
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance of (N, 3) points to the plane (metres)."""
+        return points @ self.normal + self.offset
+
+
+def fit_plane(points: np.ndarray, normal: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Least-squares plane through (N, 3) points; with ``normal`` given, only the offset is fit."""
+    centre = points.mean(axis=0)
+    if normal is None:
+        _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
+        normal = vt[-1]
+    normal = normal / np.linalg.norm(normal)
+    if normal[2] < 0 or (normal[2] == 0 and (normal[0] < 0 or (normal[0] == 0 and normal[1] < 0))):
+        normal = -normal
+    return normal, -float(normal @ centre)
+
+
+def _split_connected(points: np.ndarray, indices: np.ndarray, radius: float) -> list[np.ndarray]:
+    """Split indices into spatially connected groups (neighbours closer than ``radius``)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    if len(indices) < 2:
+        return [indices]
+    pairs = cKDTree(points[indices]).query_pairs(radius, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(indices),) * 2)
+    n, labels = connected_components(graph, directed=False)
+    return [indices[labels == k] for k in range(n)]
+
+
+def _snap(normal: np.ndarray, snap_deg: float) -> np.ndarray:
+    sin_snap = np.sin(np.radians(snap_deg))
+    if abs(normal[2]) < sin_snap:
+        horizontal = np.array([normal[0], normal[1], 0.0])
+        return horizontal / np.linalg.norm(horizontal)
+    if np.hypot(normal[0], normal[1]) < sin_snap:
+        return np.array([0.0, 0.0, 1.0])
+    return normal
+
+
+def detect_planes(
+    points: np.ndarray,
+    normals: np.ndarray,
+    spacing: float,
+    config: PlaneConfig = PlaneConfig(),
+    seed: int = 0,
+) -> list[Plane]:
+    """Find the supporting planes of a building scan.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Recentred positions (metres).
+    normals : (N, 3) float64
+        Unit normals, any sign.
+    spacing : float
+        Median point spacing (metres), for connectivity.
+    config : PlaneConfig
+    seed : int
+        Seeds Open3D's RANSAC (``o3d.utility.random.seed``) before every round.
+
+    Returns
+    -------
+    list[Plane]
+        Sorted by support, largest first; inliers are disjoint.
+
+    Raises
+    ------
+    NotEnoughPlanesError
+        When no plane reaches the minimum support.
+    """
+    import open3d as o3d
+
+    n_points = len(points)
+    min_support = max(config.min_support, int(config.min_support_fraction * n_points))
+    cos_agree = np.cos(np.radians(config.normal_agreement_deg))
+    remaining = np.arange(n_points)
+    found: list[Plane] = []
+    radius = config.connect_factor * spacing
+    for _ in range(config.max_planes):
+        if len(remaining) < min_support:
+            break
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[remaining]))
+        o3d.utility.random.seed(seed)
+        model, inlier_idx = cloud.segment_plane(config.distance, 3, config.ransac_iterations)
+        inliers = remaining[np.asarray(inlier_idx, dtype=np.int64)]
+        if len(inliers) < min_support:
+            break
+        normal = np.asarray(model[:3], dtype=np.float64)
+        normal /= np.linalg.norm(normal)
+        agree = np.abs(normals[inliers] @ normal) >= cos_agree
+        accepted = inliers[agree]
+        # Rejected points go back to the pool; accepted ones leave it, whether or not their
+        # connected part is large enough to keep.
+        remaining = np.setdiff1d(remaining, accepted, assume_unique=True)
+        if len(accepted) < min_support:
+            if agree.sum() == 0 or len(accepted) < 3:
+                break
+            continue
+        for part in _split_connected(points, accepted, radius):
+            if len(part) >= min_support:
+                n, d = fit_plane(points[part])
+                found.append(Plane(n, d, part))
+    if not found:
+        raise NotEnoughPlanesError(
+            f"no plane with at least {min_support} points was found in {n_points} points; "
+            "check units (metres) and PlaneConfig.distance"
+        )
+    planes = _merge(points, found, config)
+    for plane in planes:
+        snapped = _snap(plane.normal, config.snap_angle_deg)
+        plane.normal, plane.offset = fit_plane(points[plane.inliers], snapped if snapped is not plane.normal else None)
+    planes.sort(key=lambda p: -len(p.inliers))
+    return planes
+
+
+def _merge(points: np.ndarray, planes: list[Plane], config: PlaneConfig) -> list[Plane]:
+    """Greedily merge near-parallel planes that one plane fits (PolyFit's 10 degrees)."""
+    tolerance = config.merge_distance if config.merge_distance is not None else 1.5 * config.distance
+    cos_merge = np.cos(np.radians(config.merge_angle_deg))
+    planes = sorted(planes, key=lambda p: -len(p.inliers))
+    merged = True
+    while merged:
+        merged = False
+        for a in range(len(planes)):
+            for b in range(a + 1, len(planes)):
+                pa, pb = planes[a], planes[b]
+                if abs(pa.normal @ pb.normal) < cos_merge:
+                    continue
+                union = np.concatenate([pa.inliers, pb.inliers])
+                normal, offset = fit_plane(points[union])
+                residual = np.abs(points[union] @ normal + offset)
+                if np.quantile(residual, 0.95) <= tolerance:
+                    planes[a] = Plane(normal, offset, union)
+                    del planes[b]
+                    merged = True
+                    break
+            if merged:
+                break
+    return planes

@@ -1,0 +1,195 @@
+"""The reconstruction pipeline: a point cloud in, a closed LoD-2 mesh out.
+
+Runs the stages in order, in a recentred frame: optimise -> planes -> candidates -> energy ->
+select -> mesh, and returns the mesh in the input's coordinates.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .candidates import CandidateConfig, generate_candidates
+from .energy import EnergyConfig, compute_energy
+from .errors import EmptyInputError, NotEnoughPlanesError, ReconstructionFailed
+from .frame import Recentred, as_points
+from .mesh import assemble_mesh
+from .optimize import OptimizeConfig, optimize_cloud
+from .planes import PlaneConfig, detect_planes
+from .select import SelectConfig, SolverReport, select_faces
+
+__all__ = ["ReconstructionConfig", "ReconstructionResult", "reconstruct"]
+
+# A closed polyhedron needs at least four planes (a tetrahedron).
+_MIN_PLANES = 4
+
+
+@dataclass(frozen=True)
+class ReconstructionConfig:
+    """All parameters of `reconstruct`, one dataclass per stage.
+
+    Attributes
+    ----------
+    optimize, planes, candidates, energy, select : stage configs
+        See `OptimizeConfig`, `PlaneConfig`, `CandidateConfig`, `EnergyConfig`, `SelectConfig`.
+    seed : int
+        Seeds every random choice (RANSAC, spacing estimate).
+    """
+
+    optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
+    planes: PlaneConfig = field(default_factory=PlaneConfig)
+    candidates: CandidateConfig = field(default_factory=CandidateConfig)
+    energy: EnergyConfig = field(default_factory=EnergyConfig)
+    select: SelectConfig = field(default_factory=SelectConfig)
+    seed: int = 0
+
+
+@dataclass
+class ReconstructionResult:
+    """Everything `reconstruct(..., return_result=True)` reports.
+
+    Attributes
+    ----------
+    mesh : o3d.geometry.TriangleMesh
+        In the input's coordinates.
+    polygons : list[Polygon]
+        Planar faces after merging coplanar neighbours, labelled roof / wall / ground, in the
+        input's coordinates.
+    planes : list[Plane]
+        Supporting planes in the local frame (``offset_frame`` maps it back).
+    n_candidates : int
+    timings : dict[str, float]
+        Seconds per stage.
+    solver : SolverReport
+    watertight : bool
+        manifold3d says NoError and the volume is positive.
+    volume : float
+        m^3.
+    frame : Recentred
+    """
+
+    mesh: object
+    polygons: list
+    planes: list
+    n_candidates: int
+    timings: dict
+    solver: SolverReport
+    watertight: bool
+    volume: float
+    frame: Recentred
+    n_points: int = 0
+
+    def summary(self) -> str:
+        labels = [p.label for p in self.polygons]
+        return (
+            f"{len(self.polygons)} faces ({labels.count('roof')} roof, {labels.count('wall')} wall, "
+            f"{labels.count('ground')} ground), {len(self.planes)} planes, {self.n_candidates} candidates, "
+            f"volume {self.volume:.1f} m^3, {'watertight' if self.watertight else 'NOT watertight'}, "
+            f"solver {self.solver.status}, {sum(self.timings.values()):.2f} s"
+        )
+
+
+def _to_open3d_mesh(vertices: np.ndarray, triangles: np.ndarray):
+    import open3d as o3d
+
+    mesh = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles.astype(np.int32))
+    )
+    mesh.compute_triangle_normals()
+    return mesh
+
+
+def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result: bool = False):
+    """Reconstruct a closed LoD-2 model from a building point cloud.
+
+    Parameters
+    ----------
+    cloud : o3d.geometry.PointCloud, o3d.t.geometry.PointCloud or (N, 3) array
+        Building points in metres, any frame (projected coordinates are fine).
+    config : ReconstructionConfig, optional
+    return_result : bool
+        Return a `ReconstructionResult` (mesh, polygons, planes, timings, solver report,
+        watertightness) instead of the mesh alone.
+
+    Returns
+    -------
+    o3d.geometry.TriangleMesh or ReconstructionResult
+        The mesh is closed, manifold and outward-oriented. With ``return_result=True`` a model
+        that failed the check is returned with ``watertight=False``; without it, that raises.
+
+    Raises
+    ------
+    EmptyInputError, NonFiniteInputError
+        Bad input.
+    NotEnoughPlanesError
+        Fewer than four planes found (one wall, a line of points, ...).
+    ReconstructionFailed
+        No closed model could be selected, or (``return_result=False``) the model failed the
+        manifold check.
+    """
+    config = config or ReconstructionConfig()
+    timings = {}
+    start = time.perf_counter()
+    world = as_points(cloud, name="cloud")
+    if len(world) < 4 * config.planes.min_support // 4 + 3:
+        raise EmptyInputError(f"cloud has {len(world)} points; at least {config.planes.min_support + 3} are needed")
+    frame = Recentred.around(world)
+    local = frame.to_local(world)
+    extent = np.ptp(local, axis=0)
+    if np.sort(extent)[1] < config.planes.distance:
+        raise NotEnoughPlanesError(
+            f"the points span {extent.round(3).tolist()} m: they lie on a line, so no volume can be enclosed"
+        )
+    points, normals, spacing = optimize_cloud(local, config.optimize, seed=config.seed)
+    timings["optimize"] = time.perf_counter() - start
+
+    t = time.perf_counter()
+    planes = detect_planes(points, normals, spacing, config.planes, seed=config.seed)
+    timings["planes"] = time.perf_counter() - t
+    if len(planes) < _MIN_PLANES:
+        raise NotEnoughPlanesError(
+            f"found {len(planes)} plane(s) (need at least {_MIN_PLANES} for a closed model): the cloud may be "
+            "a single wall or roof; check units (metres) or PlaneConfig.distance"
+        )
+
+    t = time.perf_counter()
+    normals_p = np.array([p.normal for p in planes])
+    offsets_p = np.array([p.offset for p in planes])
+    support = [points[p.inliers] for p in planes]
+    box = np.stack([points.min(axis=0), points.max(axis=0)])
+    candidates = generate_candidates(normals_p, offsets_p, support, box, config.candidates)
+    timings["candidates"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    energy = compute_energy(candidates, points, [p.inliers for p in planes], spacing, config.planes.distance, config.energy)
+    timings["energy"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    selected, report = select_faces(candidates, energy, config.energy, config.select)
+    timings["select"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    model = assemble_mesh(candidates, selected)
+    timings["mesh"] = time.perf_counter() - t
+    if not model.watertight and not return_result:
+        raise ReconstructionFailed(
+            f"the selected faces do not form a closed manifold (manifold3d: {model.status}); "
+            "pass return_result=True to inspect them"
+        )
+    mesh = _to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
+    if not return_result:
+        return mesh
+    return ReconstructionResult(
+        mesh=mesh,
+        polygons=[p.translated(frame.offset) for p in model.polygons],
+        planes=planes,
+        n_candidates=len(candidates),
+        timings=timings,
+        solver=report,
+        watertight=model.watertight,
+        volume=model.volume,
+        frame=frame,
+        n_points=len(points),
+    )

@@ -1,0 +1,193 @@
+"""Stage 5, face selection: a binary labelling of candidate faces by a MILP (HiGHS via scipy).
+
+Variables: x_f (face kept, binary), y_e (segment used, binary: sum of its faces' x = 2 y_e, the
+"0 or 2 faces per edge" rule that makes the result closed and manifold) and s_e (segment is a
+sharp edge, continuous in [0, 1]: s_e >= x_f + x_g - 1 for every pair of non-coplanar faces at
+e; since s_e has a positive cost, the optimum sets it to the max of those, i.e. exactly the AND
+of the binaries, so it needs no integrality).
+
+HiGHS's time limit is checked between its own steps and can overrun; the solver therefore runs
+in a worker thread that the caller waits on for the configured wall-clock limit plus a grace
+period. The best incumbent HiGHS reports at its limit is used.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .candidates import CandidateSet
+from .energy import EnergyConfig, FaceEnergy
+from .errors import ReconstructionFailed
+
+__all__ = ["SelectConfig", "SolverReport", "select_faces", "build_problem"]
+
+
+@dataclass(frozen=True)
+class SelectConfig:
+    """Parameters of the MILP.
+
+    Attributes
+    ----------
+    time_limit : float
+        Wall-clock limit of the solve (seconds); HiGHS gets it as its own limit too.
+    grace : float
+        Extra seconds allowed for HiGHS to notice its limit before we stop waiting.
+    mip_gap : float
+        Relative optimality gap at which HiGHS may stop.
+    """
+
+    time_limit: float = 10.0
+    grace: float = 2.0
+    mip_gap: float = 1e-4
+
+
+@dataclass
+class SolverReport:
+    """What the solver said.
+
+    Attributes
+    ----------
+    status : str
+        ``"optimal"``, ``"time_limit"`` (best incumbent used), ``"infeasible"`` or ``"error"``.
+    objective : float
+    gap : float or None
+        Relative MIP gap at stop when HiGHS reports it.
+    seconds : float
+        Wall-clock time of the solve.
+    n_variables, n_constraints : int
+    """
+
+    status: str
+    objective: float
+    gap: float | None
+    seconds: float
+    n_variables: int
+    n_constraints: int
+
+
+def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyConfig):
+    """Objective, integrality, bounds and constraint matrix of the selection MILP.
+
+    Returns
+    -------
+    c : (n,) float64
+    integrality : (n,) int
+    lower, upper : (n,) float64
+    matrix : scipy.sparse.csr_matrix (m, n)
+    row_lower, row_upper : (m,) float64
+    n_faces : int
+    """
+    from scipy.sparse import coo_matrix
+
+    n_faces = len(candidates.faces)
+    plane_of = np.array([f.plane for f in candidates.faces])
+    seg_faces = candidates.segment_faces
+    multi = [e for e, fs in enumerate(seg_faces) if len(fs) >= 2]
+    lonely = {fs[0] for fs in seg_faces if len(fs) == 1}
+    n_multi = len(multi)
+    # One sharp indicator per segment that joins faces of different planes.
+    sharp_pairs = []
+    sharp_owner = []
+    for k, e in enumerate(multi):
+        fs = seg_faces[e]
+        pairs = [(a, b) for ai, a in enumerate(fs) for b in fs[ai + 1:] if plane_of[a] != plane_of[b]]
+        if pairs:
+            sharp_owner.append(k)
+            sharp_pairs.append(pairs)
+    n_sharp = len(sharp_owner)
+    n_vars = n_faces + n_multi + n_sharp
+
+    c = np.zeros(n_vars)
+    c[:n_faces] = (
+        -weights.fitting * energy.support / energy.n_points
+        + weights.coverage * (energy.area - energy.covered) / energy.box_area
+        + weights.geometry * energy.area * energy.geometry / energy.box_area
+    )
+    c[n_faces + n_multi:] = weights.complexity / max(n_multi, 1)
+
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    row = 0
+    for k, e in enumerate(multi):
+        for f in seg_faces[e]:
+            rows.append(row), cols.append(f), vals.append(1.0)
+        rows.append(row), cols.append(n_faces + k), vals.append(-2.0)
+        lo.append(0.0), hi.append(0.0)
+        row += 1
+    for s, pairs in enumerate(sharp_pairs):
+        var = n_faces + n_multi + s
+        for a, b in pairs:
+            rows += [row, row, row]
+            cols += [var, a, b]
+            vals += [1.0, -1.0, -1.0]
+            lo.append(-1.0), hi.append(np.inf)
+            row += 1
+    matrix = coo_matrix((vals, (rows, cols)), shape=(row, n_vars)).tocsr()
+    integrality = np.zeros(n_vars, dtype=int)
+    integrality[: n_faces + n_multi] = 1
+    lower = np.zeros(n_vars)
+    upper = np.ones(n_vars)
+    # A face with an edge no other face meets can never be in a closed model.
+    upper[list(lonely)] = 0.0
+    return c, integrality, lower, upper, matrix, np.array(lo), np.array(hi), n_faces
+
+
+def select_faces(
+    candidates: CandidateSet,
+    energy: FaceEnergy,
+    weights: EnergyConfig = EnergyConfig(),
+    config: SelectConfig = SelectConfig(),
+):
+    """Solve the selection MILP.
+
+    Returns
+    -------
+    selected : (F,) bool
+        Faces kept.
+    report : SolverReport
+
+    Raises
+    ------
+    ReconstructionFailed
+        When the solver finds no feasible non-empty selection within the limit.
+    """
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    c, integrality, lower, upper, matrix, row_lo, row_hi, n_faces = build_problem(candidates, energy, weights)
+    outcome: dict = {}
+
+    def solve():
+        try:
+            outcome["result"] = milp(
+                c,
+                integrality=integrality,
+                bounds=Bounds(lower, upper),
+                constraints=[LinearConstraint(matrix, row_lo, row_hi)] if matrix.shape[0] else [],
+                options={"time_limit": float(config.time_limit), "mip_rel_gap": config.mip_gap, "disp": False},
+            )
+        except Exception as exc:  # surfaced below as a typed error
+            outcome["error"] = exc
+
+    start = time.perf_counter()
+    worker = threading.Thread(target=solve, daemon=True)
+    worker.start()
+    worker.join(config.time_limit + config.grace)
+    seconds = time.perf_counter() - start
+    if worker.is_alive():
+        raise ReconstructionFailed(
+            f"the face-selection MILP ({len(c)} variables) did not return within "
+            f"{config.time_limit + config.grace:.1f} s; raise SelectConfig.time_limit or reduce candidates"
+        )
+    if "error" in outcome:
+        raise ReconstructionFailed(f"the MILP solver failed: {outcome['error']}") from outcome["error"]
+    result = outcome["result"]
+    status = {0: "optimal", 1: "time_limit", 2: "infeasible"}.get(result.status, "error")
+    if result.x is None:
+        raise ReconstructionFailed(f"the MILP found no feasible selection ({status}: {result.message})")
+    gap = getattr(result, "mip_gap", None)
+    report = SolverReport(status, float(result.fun), None if gap is None else float(gap), seconds, len(c), matrix.shape[0])
+    selected = np.asarray(result.x[:n_faces]) > 0.5
+    return selected, report
