@@ -14,6 +14,10 @@ from .errors import NotEnoughPlanesError
 
 __all__ = ["PlaneConfig", "Plane", "detect_planes", "fit_plane"]
 
+# RANSAC rounds whose plane lies on no face (too few normal-consistent inliers) tolerated
+# before detection stops.
+_MAX_FAILED_ROUNDS = 5
+
 
 @dataclass(frozen=True)
 class PlaneConfig:
@@ -31,6 +35,10 @@ class PlaneConfig:
         Upper bound on RANSAC rounds.
     ransac_iterations : int
         Open3D ``num_iterations`` per round.
+    ransac_sample : int
+        RANSAC hypothesises on a random sample of at most this many of the remaining points
+        (the largest plane dominates a sample as it does the whole); inliers are then taken
+        from all remaining points. Bounds each round's cost on dense clouds.
     normal_agreement_deg : float
         A RANSAC inlier is kept only if its estimated normal is within this of the plane's:
         a point of a crossing face lies near the plane along a line, but its normal disagrees.
@@ -51,6 +59,7 @@ class PlaneConfig:
     min_support_fraction: float = 0.004
     max_planes: int = 40
     ransac_iterations: int = 600
+    ransac_sample: int = 3000
     normal_agreement_deg: float = 30.0
     connect_factor: float = 3.0
     merge_angle_deg: float = 10.0
@@ -160,26 +169,36 @@ def detect_planes(
     remaining = np.arange(n_points)
     found: list[Plane] = []
     radius = config.connect_factor * spacing
-    for _ in range(config.max_planes):
+    rng = np.random.default_rng(seed)
+    failures = 0
+    for round_index in range(config.max_planes + _MAX_FAILED_ROUNDS):
+        if len(found) >= config.max_planes or failures > _MAX_FAILED_ROUNDS:
+            break
         if len(remaining) < min_support:
             break
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[remaining]))
-        o3d.utility.random.seed(seed)
-        model, inlier_idx = cloud.segment_plane(config.distance, 3, config.ransac_iterations)
-        inliers = remaining[np.asarray(inlier_idx, dtype=np.int64)]
+        sample = remaining
+        if len(remaining) > config.ransac_sample:
+            sample = np.sort(rng.choice(remaining, config.ransac_sample, replace=False))
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[sample]))
+        o3d.utility.random.seed(seed + round_index)
+        model, _ = cloud.segment_plane(config.distance, 3, config.ransac_iterations)
+        normal = np.asarray(model[:3], dtype=np.float64)
+        scale = np.linalg.norm(normal)
+        normal /= scale
+        inliers = remaining[np.abs(points[remaining] @ normal + model[3] / scale) <= config.distance]
         if len(inliers) < min_support:
             break
-        normal = np.asarray(model[:3], dtype=np.float64)
-        normal /= np.linalg.norm(normal)
         agree = np.abs(normals[inliers] @ normal) >= cos_agree
         accepted = inliers[agree]
+        if len(accepted) < min_support:
+            # The best plane left crosses faces (near edges) rather than lying on one: its
+            # points would win every later round too, so they leave the pool.
+            remaining = np.setdiff1d(remaining, inliers, assume_unique=True)
+            failures += 1
+            continue
         # Rejected points go back to the pool; accepted ones leave it, whether or not their
         # connected part is large enough to keep.
         remaining = np.setdiff1d(remaining, accepted, assume_unique=True)
-        if len(accepted) < min_support:
-            if agree.sum() == 0 or len(accepted) < 3:
-                break
-            continue
         for part in _split_connected(points, accepted, radius):
             if len(part) >= min_support:
                 n, d = fit_plane(points[part])

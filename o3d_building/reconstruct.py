@@ -19,6 +19,7 @@ from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
 from .planes import PlaneConfig, detect_planes
 from .select import SelectConfig, SolverReport, select_faces
+from .walls import WallConfig, WallReport, infer_walls
 
 __all__ = ["ReconstructionConfig", "ReconstructionResult", "reconstruct"]
 
@@ -32,14 +33,16 @@ class ReconstructionConfig:
 
     Attributes
     ----------
-    optimize, planes, candidates, energy, select : stage configs
-        See `OptimizeConfig`, `PlaneConfig`, `CandidateConfig`, `EnergyConfig`, `SelectConfig`.
+    optimize, planes, walls, candidates, energy, select : stage configs
+        See `OptimizeConfig`, `PlaneConfig`, `WallConfig`, `CandidateConfig`, `EnergyConfig`,
+        `SelectConfig`.
     seed : int
         Seeds every random choice (RANSAC, spacing estimate).
     """
 
     optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
     planes: PlaneConfig = field(default_factory=PlaneConfig)
+    walls: WallConfig = field(default_factory=WallConfig)
     candidates: CandidateConfig = field(default_factory=CandidateConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     select: SelectConfig = field(default_factory=SelectConfig)
@@ -68,6 +71,10 @@ class ReconstructionResult:
     volume : float
         m^3.
     frame : Recentred
+    walls : WallReport
+        What was inferred for a scan lacking walls or ground.
+    n_points : int
+        Points after optimisation (virtual points excluded).
     """
 
     mesh: object
@@ -79,13 +86,16 @@ class ReconstructionResult:
     watertight: bool
     volume: float
     frame: Recentred
+    walls: WallReport = field(default_factory=WallReport)
     n_points: int = 0
 
     def summary(self) -> str:
         labels = [p.label for p in self.polygons]
         return (
             f"{len(self.polygons)} faces ({labels.count('roof')} roof, {labels.count('wall')} wall, "
-            f"{labels.count('ground')} ground), {len(self.planes)} planes, {self.n_candidates} candidates, "
+            f"{labels.count('ground')} ground), {len(self.planes)} planes"
+            f"{f' ({self.walls.inferred_walls + self.walls.step_walls} walls inferred)' if self.walls.inferred_walls + self.walls.step_walls else ''}"
+            f", {self.n_candidates} candidates, "
             f"volume {self.volume:.1f} m^3, {'watertight' if self.watertight else 'NOT watertight'}, "
             f"solver {self.solver.status}, {sum(self.timings.values()):.2f} s"
         )
@@ -101,7 +111,7 @@ def _to_open3d_mesh(vertices: np.ndarray, triangles: np.ndarray):
     return mesh
 
 
-def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result: bool = False):
+def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result: bool = False, footprint=None):
     """Reconstruct a closed LoD-2 model from a building point cloud.
 
     Parameters
@@ -112,6 +122,9 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     return_result : bool
         Return a `ReconstructionResult` (mesh, polygons, planes, timings, solver report,
         watertightness) instead of the mesh alone.
+    footprint : optional
+        Building footprint ((K, 2) ring in the input's frame, shapely Polygon, GeoJSON, or a
+        path to a GeoJSON / OBJ ring); replaces the roof outline when walls are inferred.
 
     Returns
     -------
@@ -148,6 +161,11 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     t = time.perf_counter()
     planes = detect_planes(points, normals, spacing, config.planes, seed=config.seed)
     timings["planes"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    n_scanned = len(points)
+    points, planes, wall_report = infer_walls(points, planes, spacing, frame.offset, config.walls, footprint, config.seed, raw=local)
+    timings["walls"] = time.perf_counter() - t
     if len(planes) < _MIN_PLANES:
         raise NotEnoughPlanesError(
             f"found {len(planes)} plane(s) (need at least {_MIN_PLANES} for a closed model): the cloud may be "
@@ -191,5 +209,6 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         watertight=model.watertight,
         volume=model.volume,
         frame=frame,
-        n_points=len(points),
+        walls=wall_report,
+        n_points=n_scanned,
     )

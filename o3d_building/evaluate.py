@@ -1,0 +1,96 @@
+"""Evaluation of a model against a truth mesh or the input points (benchmarks, tests).
+
+Surface distances use Open3D's ``RaycastingScene`` (exact point-to-triangle distances) on
+area-uniform samples of each surface; topology measures use pymeshlab when the ``eval`` extra is
+installed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import require
+
+__all__ = ["SurfaceDistance", "surface_distance", "points_to_mesh", "sample_mesh", "topology"]
+
+
+@dataclass(frozen=True)
+class SurfaceDistance:
+    """Symmetric distances between two surfaces (metres).
+
+    Attributes
+    ----------
+    hausdorff : float
+        max over both directions of the largest sample-to-surface distance.
+    rms : float
+        root mean square of all sample-to-surface distances, both directions pooled.
+    mean_a_to_b, mean_b_to_a : float
+    """
+
+    hausdorff: float
+    rms: float
+    mean_a_to_b: float
+    mean_b_to_a: float
+
+
+def sample_mesh(vertices: np.ndarray, triangles: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """(n, 3) points drawn uniformly by area on a triangle mesh."""
+    rng = np.random.default_rng(seed)
+    v = vertices[triangles]
+    areas = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+    tri = rng.choice(len(triangles), size=n, p=areas / areas.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    flip = r1 + r2 > 1
+    r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
+    a, b, c = v[tri, 0], v[tri, 1], v[tri, 2]
+    return a + r1[:, None] * (b - a) + r2[:, None] * (c - a)
+
+
+def points_to_mesh(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(N,) unsigned distance of each point to the mesh surface (metres).
+
+    Coordinates are recentred on the mesh first: the raycasting scene is float32.
+    """
+    import open3d as o3d
+
+    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor((vertices - centre).astype(np.float32)), o3d.core.Tensor(np.asarray(triangles, dtype=np.uint32))
+    )
+    query = o3d.core.Tensor((np.asarray(points) - centre).astype(np.float32))
+    return scene.compute_distance(query).numpy().astype(np.float64)
+
+
+def surface_distance(mesh_a, mesh_b, n_samples: int = 20000, seed: int = 0) -> SurfaceDistance:
+    """Symmetric Hausdorff and RMS distance between two meshes ((V, 3), (T, 3)) tuples or Open3D meshes."""
+    va, ta = _arrays(mesh_a)
+    vb, tb = _arrays(mesh_b)
+    a_to_b = points_to_mesh(sample_mesh(va, ta, n_samples, seed), vb, tb)
+    b_to_a = points_to_mesh(sample_mesh(vb, tb, n_samples, seed + 1), va, ta)
+    both = np.concatenate([a_to_b, b_to_a])
+    return SurfaceDistance(float(both.max()), float(np.sqrt(np.mean(both**2))), float(a_to_b.mean()), float(b_to_a.mean()))
+
+
+def _arrays(mesh):
+    if isinstance(mesh, tuple):
+        return np.asarray(mesh[0], dtype=np.float64), np.asarray(mesh[1], dtype=np.int64)
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.triangles, dtype=np.int64)
+
+
+def topology(mesh) -> dict:
+    """pymeshlab's topological measures (needs ``pip install 'o3d_building[eval]'``).
+
+    Returns a dict with ``boundary_edges``, ``non_two_manifold_edges``,
+    ``non_two_manifold_vertices``, ``genus`` and ``connected_components_number``.
+    """
+    pymeshlab = require("pymeshlab", "eval", "topology measures")
+    vertices, triangles = _arrays(mesh)
+    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertices - centre, triangles.astype(np.int32)))
+    measures = meshset.get_topological_measures()
+    keys = ("boundary_edges", "non_two_manifold_edges", "non_two_manifold_vertices", "genus", "connected_components_number")
+    return {k: measures.get(k) for k in keys}

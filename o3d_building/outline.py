@@ -1,0 +1,259 @@
+"""The roof outline in plan: a concave hull of the points, simplified and regularised.
+
+Used when walls must be inferred (airborne scans). The hull comes from shapely (GEOS's concave
+hull, holes allowed for courtyards), is simplified by Douglas-Peucker, and its edges are snapped
+to the building's dominant direction and its perpendicular when they are within
+``snap_angle_deg`` of them. A user footprint (ring, GeoJSON or OBJ) replaces the hull.
+All coordinates are in the recentred local frame (metres).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import BuildingError
+
+__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "footprint_polygon"]
+
+
+@dataclass(frozen=True)
+class OutlineConfig:
+    """Parameters of the outline.
+
+    Attributes
+    ----------
+    hull_ratio : float
+        shapely ``concave_hull`` ratio (0: most concave, 1: convex hull).
+    simplify : float
+        Douglas-Peucker tolerance (metres).
+    snap_angle_deg : float
+        Edges within this of the dominant direction (or its perpendicular) are snapped to it.
+    merge_distance : float
+        Consecutive snapped edges of one direction closer than this (metres) become one.
+    min_edge : float
+        Edges shorter than this (metres) are dropped as jogs.
+    min_oblique_edge : float
+        Edges that did not snap and are shorter than this (metres) are dropped: a hull cuts
+        building corners with short diagonals.
+    closing : float
+        Radius (metres) of a morphological closing (mitred buffer out, then in) that removes
+        the hull's notches narrower than twice this.
+    min_hole_area : float
+        Holes (courtyards) smaller than this (square metres) are filled: gaps in the scan.
+    """
+
+    hull_ratio: float = 0.05
+    simplify: float = 0.4
+    snap_angle_deg: float = 15.0
+    merge_distance: float = 0.6
+    min_edge: float = 1.0
+    min_oblique_edge: float = 3.0
+    closing: float = 1.0
+    min_hole_area: float = 16.0
+
+
+@dataclass
+class Segment:
+    """A straight piece of outline in plan.
+
+    Attributes
+    ----------
+    start, end : (2,) float64
+        Endpoints (metres, local frame), the building to the left when walking start -> end
+        along the exterior.
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+
+    @property
+    def direction(self) -> np.ndarray:
+        d = self.end - self.start
+        return d / np.linalg.norm(d)
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.end - self.start))
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Outward normal in plan (the building is on the other side)."""
+        d = self.direction
+        return np.array([d[1], -d[0]])
+
+
+def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig()):
+    """Concave hull (shapely Polygon, holes allowed) of (N, 2) plan points, simplified."""
+    import shapely
+    import shapely.affinity
+    import shapely.geometry
+
+    hull = shapely.concave_hull(shapely.MultiPoint(xy), ratio=config.hull_ratio, allow_holes=True)
+    if hull.geom_type == "MultiPolygon":
+        hull = max(hull.geoms, key=lambda g: g.area)
+    if hull.geom_type != "Polygon" or hull.area <= 0:
+        raise BuildingError("the points' plan outline has no area: they may lie on a line")
+    if config.closing > 0:
+        closed = hull.buffer(config.closing, join_style="mitre").buffer(-config.closing, join_style="mitre")
+        if closed.geom_type == "MultiPolygon":
+            closed = max(closed.geoms, key=lambda g: g.area)
+        if closed.geom_type == "Polygon" and closed.area > 0:
+            hull = closed
+    holes = [ring for ring in hull.interiors if shapely.Polygon(ring).area >= config.min_hole_area]
+    hull = shapely.Polygon(hull.exterior, holes)
+    return shapely.simplify(hull, config.simplify, preserve_topology=True)
+
+
+def _dominant_angle(edges: np.ndarray) -> float:
+    d = edges[:, 1] - edges[:, 0]
+    length = np.linalg.norm(d, axis=1)
+    theta = np.arctan2(d[:, 1], d[:, 0])
+    # Angles modulo 90 degrees, averaged on the circle with length weights.
+    mean = np.angle(np.sum(length * np.exp(4j * theta)))
+    return float(mean / 4.0)
+
+
+def regularise(polygon, config: OutlineConfig = OutlineConfig()) -> list[Segment]:
+    """Straight, snapped outline segments of a polygon's exterior and holes.
+
+    Returns
+    -------
+    list[Segment]
+        Exterior counter-clockwise, holes clockwise, so the building is always on the left.
+    """
+    import shapely
+    import shapely.affinity
+    import shapely.geometry
+
+    polygon = shapely.geometry.polygon.orient(polygon, 1.0)
+    rings = [np.asarray(polygon.exterior.coords)[:-1]] + [np.asarray(r.coords)[:-1] for r in polygon.interiors]
+    all_edges = np.concatenate([np.stack([r, np.roll(r, -1, axis=0)], axis=1) for r in rings])
+    alpha = _dominant_angle(all_edges)
+    axes = np.array([[np.cos(alpha), np.sin(alpha)], [-np.sin(alpha), np.cos(alpha)]])
+    snap = np.radians(config.snap_angle_deg)
+    segments: list[Segment] = []
+    for ring in rings:
+        edges = np.stack([ring, np.roll(ring, -1, axis=0)], axis=1)
+        pieces = []
+        for a, b in edges:
+            d = b - a
+            length = np.linalg.norm(d)
+            if length < 1e-9:
+                continue
+            unit = d / length
+            # Snap to the nearest of +-axis0, +-axis1 when close enough.
+            dots = np.concatenate([axes @ unit, -(axes @ unit)])
+            best = int(np.argmax(dots))
+            target = (axes[best % 2] * (1 if best < 2 else -1))
+            if np.arccos(np.clip(dots[best], -1, 1)) <= snap:
+                mid = (a + b) / 2.0
+                half = 0.5 * float(d @ target)
+                a, b = mid - half * target, mid + half * target
+                unit = target
+            elif length < config.min_oblique_edge:
+                continue
+            pieces.append([a, b, unit])
+        merged = _merge_collinear(pieces, config.merge_distance)
+        merged = [p for p in merged if np.linalg.norm(p[1] - p[0]) >= config.min_edge]
+        segments += [Segment(a, b) for a, b in _close_corners(merged)]
+    return segments
+
+
+def _close_corners(pieces: list) -> list:
+    """Make consecutive pieces meet: at their lines' intersection, or by a connecting piece
+    where they are (near) parallel (a jog in the outline)."""
+    count = len(pieces)
+    if count < 2:
+        return [(p[0], p[1]) for p in pieces]
+    starts = [p[0].copy() for p in pieces]
+    ends = [p[1].copy() for p in pieces]
+    connectors = {}
+    for k in range(count):
+        n = (k + 1) % count
+        u, v = pieces[k][2], pieces[n][2]
+        cross = u[0] * v[1] - u[1] * v[0]
+        if abs(cross) > np.sin(np.radians(20.0)):
+            # Solve ends[k] + s u = starts[n] + t v for the corner.
+            rhs = starts[n] - ends[k]
+            s = (rhs[0] * v[1] - rhs[1] * v[0]) / cross
+            corner = ends[k] + s * u
+            ends[k], starts[n] = corner, corner.copy()
+        elif np.linalg.norm(starts[n] - ends[k]) > 1e-6:
+            connectors[k] = (ends[k], starts[n])
+    out = []
+    for k in range(count):
+        out.append((starts[k], ends[k]))
+        if k in connectors:
+            out.append(connectors[k])
+    return out
+
+
+def _merge_collinear(pieces: list, tolerance: float) -> list:
+    """Join consecutive pieces with the same direction whose lines are within ``tolerance``."""
+    if not pieces:
+        return []
+    merged = [pieces[0]]
+    for a, b, unit in pieces[1:]:
+        pa, pb, pu = merged[-1]
+        normal = np.array([-pu[1], pu[0]])
+        if pu @ unit > np.cos(np.radians(1.0)) and abs((a - pa) @ normal) <= tolerance and abs((b - pa) @ normal) <= tolerance:
+            merged[-1] = [pa, pa + ((b - pa) @ pu) * pu, pu]
+        else:
+            merged.append([a, b, unit])
+    # The ring closes: the last piece may continue the first.
+    if len(merged) > 1:
+        a, b, unit = merged[-1]
+        pa, pb, pu = merged[0]
+        normal = np.array([-pu[1], pu[0]])
+        if pu @ unit > np.cos(np.radians(1.0)) and abs((a - pa) @ normal) <= tolerance:
+            merged[0] = [pb - ((pb - a) @ pu) * pu, pb, pu]
+            merged.pop()
+    return merged
+
+
+def footprint_polygon(footprint, offset: np.ndarray):
+    """A user footprint as a shapely Polygon in the local frame.
+
+    Parameters
+    ----------
+    footprint : (K, 2) or (K, 3) array, shapely Polygon, GeoJSON dict / path, or OBJ path
+        Ring(s) in the input's frame (metres). An OBJ's vertices in order form the ring;
+        a GeoJSON Polygon / Feature / FeatureCollection takes its first polygon.
+    offset : (3,) float64
+        The local frame's origin (`frame.Recentred.offset`).
+    """
+    import shapely
+    import shapely.affinity
+    import shapely.geometry
+
+    if isinstance(footprint, (str, Path)):
+        path = Path(footprint)
+        if not path.is_file():
+            raise BuildingError(f"{path}: footprint file not found")
+        if path.suffix.lower() == ".obj":
+            ring = [list(map(float, line.split()[1:3])) for line in path.read_text().splitlines() if line.startswith("v ")]
+            footprint = np.array(ring)
+        else:
+            footprint = json.loads(path.read_text())
+    if isinstance(footprint, dict):
+        geometry = footprint
+        if geometry.get("type") == "FeatureCollection":
+            geometry = geometry["features"][0]
+        if geometry.get("type") == "Feature":
+            geometry = geometry["geometry"]
+        footprint = shapely.geometry.shape(geometry)
+        if footprint.geom_type == "MultiPolygon":
+            footprint = max(footprint.geoms, key=lambda g: g.area)
+    if not hasattr(footprint, "geom_type"):
+        ring = np.asarray(footprint, dtype=np.float64)
+        if ring.ndim != 2 or ring.shape[0] < 3 or ring.shape[1] < 2:
+            raise BuildingError(f"a footprint ring needs at least 3 points of x y, got shape {ring.shape}")
+        footprint = shapely.Polygon(ring[:, :2])
+    shifted = shapely.affinity.translate(footprint, xoff=-offset[0], yoff=-offset[1])
+    if not shifted.is_valid or shifted.area <= 0:
+        raise BuildingError("the footprint polygon is invalid or has no area")
+    return shifted

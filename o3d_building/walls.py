@@ -1,0 +1,363 @@
+"""Walls and ground for scans that lack them (airborne LiDAR sees roofs, hardly any walls).
+
+City3D's idea in our pipeline: vertical planes through the regularised roof outline and
+through height jumps inside the roof, and a ground plane. They have no points, so they enter
+the face selection with support of their own: *virtual points*, laid on a grid of the cloud's
+spacing over the part of each plane a wall must occupy (from the ground up to the roof edge
+above it; over the outline for the ground). With them, inferred planes are fitted, covered and
+counted exactly as scanned ones, and the energy needs no special case.
+
+Only what is missing is inferred: an outline segment that a detected vertical plane already
+covers along at least ``observed_share`` of its length is left to the points, and a ground
+plane is added only when no detected horizontal plane covers the bottom.
+All coordinates are in the recentred local frame (metres).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .outline import OutlineConfig, Segment, footprint_polygon, regularise, roof_outline
+from .planes import Plane
+
+__all__ = ["WallConfig", "WallReport", "infer_walls", "estimate_ground"]
+
+
+@dataclass(frozen=True)
+class WallConfig:
+    """Parameters of wall and ground inference.
+
+    Attributes
+    ----------
+    mode : str
+        ``"auto"`` (infer what is missing), ``"always"`` (all outline walls and ground get
+        virtual support) or ``"never"`` (full scans only; PolyFit's behaviour).
+    ground_z : float or None
+        Ground height in the input's frame (metres). None estimates it (`estimate_ground`).
+    default_wall_height : float
+        When the cloud holds no point near the ground (a roof-only scan), the ground is put
+        this far below the lowest roof point (metres; our choice: a storey).
+    ground_gap : float
+        Points this far (metres) below the lowest roof plane mean the ground was scanned.
+    observed_share : float
+        Share of a segment's length a detected wall must cover for the segment to count as seen.
+    step_min : float
+        Height jumps inside the roof larger than this (metres) get a step wall.
+    step_cell : float or None
+        Raster cell of the roof height grid (metres); None: 2 x point spacing, at least 0.4.
+    step_min_length : float
+        Shortest step wall (metres).
+    outline : OutlineConfig
+    """
+
+    mode: str = "auto"
+    ground_z: float | None = None
+    default_wall_height: float = 3.0
+    ground_gap: float = 2.0
+    observed_share: float = 0.5
+    step_min: float = 1.0
+    step_cell: float | None = None
+    step_min_length: float = 2.0
+    outline: OutlineConfig = field(default_factory=OutlineConfig)
+
+
+@dataclass
+class WallReport:
+    """What was inferred.
+
+    Attributes
+    ----------
+    lacks_walls : bool
+        The cloud's detected walls cover less than ``observed_share`` of the outline.
+    outline_segments : int
+    inferred_walls : int
+        Outline walls given virtual support.
+    step_walls : int
+        Walls inferred at height jumps inside the roof.
+    inferred_ground : bool
+    ground_z : float
+        Ground height used (local frame, metres).
+    n_virtual : int
+        Virtual points added.
+    """
+
+    lacks_walls: bool = False
+    outline_segments: int = 0
+    inferred_walls: int = 0
+    step_walls: int = 0
+    inferred_ground: bool = False
+    ground_z: float = 0.0
+    n_virtual: int = 0
+
+
+def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig, raw: np.ndarray | None = None) -> float:
+    """Ground height in the local frame (metres).
+
+    The lowest supported point of the raw cloud (one with two neighbours within 2 m: a
+    single stray return is no ground) is the ground when it lies ``ground_gap`` below the
+    lowest roof plane (ground or wall points were scanned); otherwise the scan is roof-only
+    and the ground is put ``default_wall_height`` below the lowest point. The raw cloud is
+    used because the outlier filter removes sparse wall points first.
+    """
+    from scipy.spatial import cKDTree
+
+    z_min = float(points[:, 2].min())
+    if raw is not None and len(raw) > 3:
+        low = raw[np.argsort(raw[:, 2])[: max(50, len(raw) // 20)]]
+        counts = np.array([len(n) for n in cKDTree(raw).query_ball_point(low, 2.0)])
+        supported = low[counts >= 3]
+        if len(supported):
+            z_min = min(z_min, float(supported[:, 2].min()))
+    roofs = [p for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
+    lowest_roof = min((float(np.median(points[p.inliers, 2])) for p in roofs), default=z_min)
+    if lowest_roof - z_min >= config.ground_gap:
+        return z_min
+    return z_min - config.default_wall_height
+
+
+def _grid_on_segment(segment: Segment, heights_fn, ground_z: float, step: float) -> np.ndarray:
+    """Virtual points on the vertical strip over a plan segment, from the ground to heights_fn(u)."""
+    n_u = max(int(np.ceil(segment.length / step)), 1)
+    u = (np.arange(n_u) + 0.5) * (segment.length / n_u)
+    top = heights_fn(u)
+    rows = []
+    for k in range(n_u):
+        if not np.isfinite(top[k]) or top[k] <= ground_z:
+            continue
+        z = np.arange(ground_z + step / 2, top[k], step)
+        xy = segment.start + u[k] * segment.direction
+        rows.append(np.column_stack([np.full(len(z), xy[0]), np.full(len(z), xy[1]), z]))
+    return np.concatenate(rows) if rows else np.zeros((0, 3))
+
+
+def _edge_heights(points: np.ndarray, segment: Segment, reach: float, bin_size: float):
+    """Function u -> roof height just inside a plan segment (max z of points within ``reach``)."""
+    rel = points[:, :2] - segment.start
+    along = rel @ segment.direction
+    across = rel @ segment.normal
+    near = (np.abs(across) <= reach) & (along >= -reach) & (along <= segment.length + reach)
+    if not near.any():
+        return lambda u: np.full(len(u), np.nan)
+    n_bins = max(int(np.ceil(segment.length / bin_size)), 1)
+    index = np.clip((along[near] / segment.length * n_bins).astype(int), 0, n_bins - 1)
+    top = np.full(n_bins, -np.inf)
+    np.maximum.at(top, index, points[near, 2])
+    known = np.isfinite(top)
+    centres = (np.arange(n_bins) + 0.5) * segment.length / n_bins
+    if known.sum() == 0:
+        return lambda u: np.full(len(u), np.nan)
+    filled = np.interp(centres, centres[known], top[known])
+    return lambda u: np.interp(u, centres, filled)
+
+
+def _coverage_along(points: np.ndarray, plane: Plane, segment: Segment, bin_size: float) -> float:
+    """Share of a segment's length where a vertical plane has inliers."""
+    if len(plane.inliers) == 0:
+        return 0.0
+    along = (points[plane.inliers, :2] - segment.start) @ segment.direction
+    n_bins = max(int(np.ceil(segment.length / bin_size)), 1)
+    inside = (along >= 0) & (along <= segment.length)
+    hit = np.zeros(n_bins, dtype=bool)
+    hit[np.clip((along[inside] / segment.length * n_bins).astype(int), 0, n_bins - 1)] = True
+    return float(hit.mean())
+
+
+def _step_segments(points: np.ndarray, cell: float, config: WallConfig, seed: int):
+    """Plan segments where the roof height jumps by more than ``step_min``, with low/high z."""
+    lo = points[:, :2].min(axis=0)
+    ij = np.floor((points[:, :2] - lo) / cell).astype(int)
+    shape = ij.max(axis=0) + 1
+    top = np.full(shape, -np.inf)
+    np.maximum.at(top, (ij[:, 0], ij[:, 1]), points[:, 2])
+    mids, lows, highs = [], [], []
+    for axis in (0, 1):
+        a = top[:-1, :] if axis == 0 else top[:, :-1]
+        b = top[1:, :] if axis == 0 else top[:, 1:]
+        both = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) > config.step_min)
+        idx = np.argwhere(both)
+        centre = lo + (idx + 0.5) * cell
+        centre[:, axis] += 0.5 * cell
+        mids.append(centre)
+        lows.append(np.minimum(a[both], b[both]))
+        highs.append(np.maximum(a[both], b[both]))
+    mids, lows, highs = np.concatenate(mids), np.concatenate(lows), np.concatenate(highs)
+    rng = np.random.default_rng(seed)
+    found = []
+    remaining = np.arange(len(mids))
+    min_cells = max(int(config.step_min_length / cell), 3)
+    for _ in range(12):
+        if len(remaining) < min_cells:
+            break
+        best = None
+        for _ in range(200):
+            i, j = rng.choice(remaining, 2, replace=False)
+            d = mids[j] - mids[i]
+            if np.linalg.norm(d) < cell:
+                continue
+            d = d / np.linalg.norm(d)
+            n = np.array([-d[1], d[0]])
+            inl = remaining[np.abs((mids[remaining] - mids[i]) @ n) <= 0.75 * cell]
+            if best is None or len(inl) > len(best[0]):
+                best = (inl, mids[i], d)
+        if best is None or len(best[0]) < min_cells:
+            break
+        inl, origin, d = best
+        # Refit the direction by PCA of the inliers, then take their extent.
+        centre = mids[inl].mean(axis=0)
+        _, _, vt = np.linalg.svd(mids[inl] - centre)
+        d = vt[0]
+        t = (mids[inl] - centre) @ d
+        if t.max() - t.min() >= config.step_min_length:
+            found.append((Segment(centre + t.min() * d, centre + t.max() * d), float(np.median(lows[inl])), float(np.median(highs[inl]))))
+        remaining = np.setdiff1d(remaining, inl)
+    return found
+
+
+def infer_walls(
+    points: np.ndarray,
+    planes: list[Plane],
+    spacing: float,
+    offset: np.ndarray,
+    config: WallConfig = WallConfig(),
+    footprint=None,
+    seed: int = 0,
+    raw: np.ndarray | None = None,
+):
+    """Add inferred walls and ground, with virtual support points, where the scan lacks them.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Optimised cloud, local frame.
+    planes : list[Plane]
+        Detected planes (inliers index ``points``).
+    spacing : float
+        Point spacing (metres); also the virtual grid step.
+    offset : (3,) float64
+        Local frame origin in the input frame (for ``ground_z`` and ``footprint``).
+    footprint : optional
+        A user footprint (see `outline.footprint_polygon`); replaces the roof outline.
+    raw : (R, 3) float64, optional
+        The recentred cloud before optimisation, for the ground estimate.
+
+    Returns
+    -------
+    points : (N + M, 3) float64
+        The cloud with M virtual points appended.
+    planes : list[Plane]
+        Detected planes (some with virtual inliers added) and inferred ones.
+    report : WallReport
+    """
+    report = WallReport()
+    if config.mode == "never":
+        return points, planes, report
+    ground_z = (config.ground_z - offset[2]) if config.ground_z is not None else estimate_ground(points, planes, config, raw)
+    report.ground_z = float(ground_z)
+    above = points[points[:, 2] > ground_z + 0.5 * config.ground_gap] if config.ground_z is None else points
+    if len(above) < 3:
+        above = points
+    polygon = footprint_polygon(footprint, offset) if footprint is not None else roof_outline(above[:, :2], config.outline)
+    segments = regularise(polygon, config.outline)
+    report.outline_segments = len(segments)
+    # Virtual points as dense as the roof's points in plan, so that inferred planes weigh in
+    # the energy like scanned ones would.
+    step = max(float(np.sqrt(polygon.area / max(len(above), 1))), spacing, 0.05)
+
+    vertical = [k for k, p in enumerate(planes) if abs(p.normal[2]) < 0.1]
+    virtual_parts: list[np.ndarray] = []
+    planes = [Plane(p.normal.copy(), p.offset, p.inliers.copy(), p.kind) for p in planes]
+    n_base = len(points)
+    covered_length = 0.0
+
+    def add(new_points: np.ndarray) -> np.ndarray:
+        start = n_base + sum(len(v) for v in virtual_parts)
+        virtual_parts.append(new_points)
+        return np.arange(start, start + len(new_points))
+
+    for segment in segments:
+        normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
+        match = None
+        for k in vertical:
+            plane = planes[k]
+            if abs(plane.normal @ normal3) < np.cos(np.radians(10.0)):
+                continue
+            mid = np.array([*(segment.start + segment.end) / 2.0, 0.0])
+            if abs(plane.normal[:2] @ mid[:2] + plane.offset) <= 1.0:
+                match = k
+                break
+        seen = _coverage_along(points, planes[match], segment, 1.0) if match is not None else 0.0
+        covered_length += seen * segment.length
+        if config.mode == "auto" and seen >= config.observed_share:
+            continue
+        heights = _edge_heights(above, segment, reach=max(1.0, 3 * spacing), bin_size=1.0)
+        strip = _grid_on_segment(segment, heights, ground_z, step)
+        if len(strip) == 0:
+            continue
+        if match is not None:
+            plane = planes[match]
+            strip = strip - np.outer(plane.distance(strip), plane.normal)
+            plane.inliers = np.concatenate([plane.inliers, add(strip)])
+        else:
+            offset_d = -float(normal3 @ np.array([*segment.start, 0.0]))
+            planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
+        report.inferred_walls += 1
+    perimeter = sum(s.length for s in segments)
+    report.lacks_walls = perimeter > 0 and covered_length < config.observed_share * perimeter
+
+    if report.lacks_walls or config.mode == "always":
+        cell = config.step_cell if config.step_cell is not None else max(2.0 * spacing, 0.4)
+        for segment, low, high in _step_segments(above, cell, config, seed):
+            normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
+            strip = _grid_on_segment(segment, lambda u, h=high: np.full(len(u), h), low, step)
+            if len(strip) == 0:
+                continue
+            offset_d = -float(normal3 @ np.array([*segment.start, 0.0]))
+            planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
+            report.step_walls += 1
+
+    # Scanned ground: a horizontal detected plane at the ground height.
+    bottom = [p for p in planes if p.kind == "detected" and abs(p.normal[2]) > 0.99 and abs(-p.offset / p.normal[2] - ground_z) < 0.5]
+    ground_seen = sum(len(p.inliers) for p in bottom) * spacing * spacing >= config.observed_share * polygon.area
+    if config.mode == "always" or not ground_seen:
+        import shapely
+
+        lo_xy, hi_xy = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
+        gx, gy = np.meshgrid(np.arange(lo_xy[0] + step / 2, hi_xy[0], step), np.arange(lo_xy[1] + step / 2, hi_xy[1], step))
+        gx, gy = gx.ravel(), gy.ravel()
+        inside = shapely.contains_xy(polygon, gx, gy)
+        floor = np.column_stack([gx[inside], gy[inside], np.full(int(inside.sum()), ground_z)])
+        if len(floor):
+            planes.append(Plane(np.array([0.0, 0.0, 1.0]), -float(ground_z), add(floor), kind="ground"))
+            report.inferred_ground = True
+
+    if virtual_parts:
+        points = np.concatenate([points] + virtual_parts)
+    report.n_virtual = len(points) - n_base
+    return points, _merge_coplanar_walls(points, planes), report
+
+
+def _merge_coplanar_walls(points: np.ndarray, planes: list[Plane], angle_deg: float = 5.0, distance: float = 0.5):
+    """One plane for vertical planes that are one wall: outline pieces on both sides of a
+    wing and the step wall above it are a single polygon in the model."""
+    cos_tol = np.cos(np.radians(angle_deg))
+    merged: list[Plane] = []
+    for plane in planes:
+        target = None
+        if abs(plane.normal[2]) < 1e-9 and plane.kind != "ground":
+            for other in merged:
+                if abs(other.normal[2]) < 1e-9 and other.kind != "ground" and abs(other.normal @ plane.normal) >= cos_tol:
+                    sign = 1.0 if other.normal @ plane.normal > 0 else -1.0
+                    if abs(other.offset - sign * plane.offset) <= distance:
+                        target = other
+                        break
+        if target is None:
+            merged.append(plane)
+            continue
+        target.inliers = np.concatenate([target.inliers, plane.inliers])
+        # Keep the (exactly vertical) normal, refit the offset on all support.
+        target.offset = -float(np.mean(points[target.inliers] @ target.normal))
+        if plane.kind == "detected":
+            target.kind = "detected"
+    return merged
