@@ -46,7 +46,7 @@ class OutlineConfig:
         Holes (courtyards) smaller than this (square metres) are filled: gaps in the scan.
     """
 
-    hull_ratio: float = 0.05
+    hull_ratio: float = 0.2
     simplify: float = 0.4
     snap_angle_deg: float = 15.0
     merge_distance: float = 0.6

@@ -55,8 +55,8 @@ class PlaneConfig:
     """
 
     distance: float = 0.08
-    min_support: int = 40
-    min_support_fraction: float = 0.004
+    min_support: int = 12
+    min_support_fraction: float = 0.005
     max_planes: int = 40
     ransac_iterations: int = 600
     ransac_sample: int = 3000

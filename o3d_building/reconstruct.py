@@ -7,7 +7,7 @@ select -> mesh, and returns the mesh in the input's coordinates.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -25,6 +25,10 @@ __all__ = ["ReconstructionConfig", "ReconstructionResult", "reconstruct"]
 
 # A closed polyhedron needs at least four planes (a tetrahedron).
 _MIN_PLANES = 4
+# Support margin in point spacings (see `candidates`), and the widening factors tried in turn
+# when no closed model is found (the last one cuts every plane by every other: PolyFit).
+_MARGIN_SPACINGS = 4.0
+_MARGIN_RETRIES = (1.0, 3.0, 1e6)
 
 
 @dataclass(frozen=True)
@@ -172,25 +176,37 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             "a single wall or roof; check units (metres) or PlaneConfig.distance"
         )
 
-    t = time.perf_counter()
     normals_p = np.array([p.normal for p in planes])
     offsets_p = np.array([p.offset for p in planes])
     support = [points[p.inliers] for p in planes]
     box = np.stack([points.min(axis=0), points.max(axis=0)])
-    candidates = generate_candidates(normals_p, offsets_p, support, box, config.candidates)
-    timings["candidates"] = time.perf_counter() - t
+    # Coverage rasters use the coarser of the scan's spacing and the virtual grid, so that a
+    # wall of virtual points is as covered as a scanned one.
+    coverage_spacing = max(spacing, wall_report.virtual_step)
+    # Inliers stop short of a face's true edge by about a normal-estimation neighbourhood,
+    # so the support margin grows with the spacing. When no closed model can be selected
+    # from the restricted arrangement, it is widened, at last to PolyFit's full one.
+    margin = max(config.candidates.margin, _MARGIN_SPACINGS * coverage_spacing)
+    for attempt, factor in enumerate(_MARGIN_RETRIES):
+        t = time.perf_counter()
+        candidate_config = replace(config.candidates, margin=margin * factor)
+        candidates = generate_candidates(normals_p, offsets_p, support, box, candidate_config)
+        timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t
 
-    t = time.perf_counter()
-    energy = compute_energy(candidates, points, [p.inliers for p in planes], spacing, config.planes.distance, config.energy)
-    timings["energy"] = time.perf_counter() - t
+        t = time.perf_counter()
+        energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, config.energy)
+        timings["energy"] = timings.get("energy", 0.0) + time.perf_counter() - t
 
-    t = time.perf_counter()
-    selected, report = select_faces(candidates, energy, config.energy, config.select)
-    timings["select"] = time.perf_counter() - t
+        t = time.perf_counter()
+        selected, report = select_faces(candidates, energy, config.energy, config.select)
+        timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
 
-    t = time.perf_counter()
-    model = assemble_mesh(candidates, selected)
-    timings["mesh"] = time.perf_counter() - t
+        t = time.perf_counter()
+        model = assemble_mesh(candidates, selected)
+        timings["mesh"] = timings.get("mesh", 0.0) + time.perf_counter() - t
+        if model.watertight:
+            break
+    report.attempts = attempt + 1
     if not model.watertight and not return_result:
         raise ReconstructionFailed(
             f"the selected faces do not form a closed manifold (manifold3d: {model.status}); "

@@ -59,6 +59,8 @@ class SolverReport:
     seconds : float
         Wall-clock time of the solve.
     n_variables, n_constraints : int
+    attempts : int
+        Candidate sets tried (the arrangement is widened when no closed model is found).
     """
 
     status: str
@@ -67,6 +69,7 @@ class SolverReport:
     seconds: float
     n_variables: int
     n_constraints: int
+    attempts: int = 1
 
 
 def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyConfig):

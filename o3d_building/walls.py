@@ -81,6 +81,8 @@ class WallReport:
         Ground height used (local frame, metres).
     n_virtual : int
         Virtual points added.
+    virtual_step : float
+        Grid step of the virtual points (metres): the roof's mean point spacing in plan.
     """
 
     lacks_walls: bool = False
@@ -90,6 +92,7 @@ class WallReport:
     inferred_ground: bool = False
     ground_z: float = 0.0
     n_virtual: int = 0
+    virtual_step: float = 0.0
 
 
 def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig, raw: np.ndarray | None = None) -> float:
@@ -133,7 +136,9 @@ def _grid_on_segment(segment: Segment, heights_fn, ground_z: float, step: float)
 
 
 def _edge_heights(points: np.ndarray, segment: Segment, reach: float, bin_size: float):
-    """Function u -> roof height just inside a plan segment (max z of points within ``reach``)."""
+    """Function u -> roof height at a plan segment: the lowest roof point within ``reach``
+    in each bin along it (the eave, not the slope above it; roof points only, so that
+    sparse wall points don't pull it down)."""
     rel = points[:, :2] - segment.start
     along = rel @ segment.direction
     across = rel @ segment.normal
@@ -142,8 +147,8 @@ def _edge_heights(points: np.ndarray, segment: Segment, reach: float, bin_size: 
         return lambda u: np.full(len(u), np.nan)
     n_bins = max(int(np.ceil(segment.length / bin_size)), 1)
     index = np.clip((along[near] / segment.length * n_bins).astype(int), 0, n_bins - 1)
-    top = np.full(n_bins, -np.inf)
-    np.maximum.at(top, index, points[near, 2])
+    top = np.full(n_bins, np.inf)
+    np.minimum.at(top, index, points[near, 2])
     known = np.isfinite(top)
     centres = (np.arange(n_bins) + 0.5) * segment.length / n_bins
     if known.sum() == 0:
@@ -164,24 +169,45 @@ def _coverage_along(points: np.ndarray, plane: Plane, segment: Segment, bin_size
     return float(hit.mean())
 
 
-def _step_segments(points: np.ndarray, cell: float, config: WallConfig, seed: int):
-    """Plan segments where the roof height jumps by more than ``step_min``, with low/high z."""
+def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], cell: float, config: WallConfig, seed: int):
+    """Plan segments where the roof height jumps by more than ``step_min``, with low/high z.
+
+    A jump counts only between raster cells whose highest points lie on two different
+    non-vertical planes whose heights at the cells' common edge differ by ``step_min``: a
+    steep roof makes large height differences between neighbouring cells of one plane.
+    """
+    keep = labels >= 0
+    points, labels = points[keep], labels[keep]
+    if len(points) < 3:
+        return []
     lo = points[:, :2].min(axis=0)
     ij = np.floor((points[:, :2] - lo) / cell).astype(int)
     shape = ij.max(axis=0) + 1
-    top = np.full(shape, -np.inf)
-    np.maximum.at(top, (ij[:, 0], ij[:, 1]), points[:, 2])
+    flat = np.ravel_multi_index((ij[:, 0], ij[:, 1]), shape)
+    order = np.lexsort((points[:, 2], flat))
+    last = np.r_[flat[order][1:] != flat[order][:-1], True]
+    label_grid = np.full(shape, -1)
+    label_grid.ravel()[flat[order][last]] = labels[order][last]
+    normals = np.array([p.normal for p in planes])
+    offsets = np.array([p.offset for p in planes])
     mids, lows, highs = [], [], []
     for axis in (0, 1):
-        a = top[:-1, :] if axis == 0 else top[:, :-1]
-        b = top[1:, :] if axis == 0 else top[:, 1:]
-        both = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) > config.step_min)
-        idx = np.argwhere(both)
+        a = label_grid[:-1, :] if axis == 0 else label_grid[:, :-1]
+        b = label_grid[1:, :] if axis == 0 else label_grid[:, 1:]
+        idx = np.argwhere((a >= 0) & (b >= 0) & (a != b))
+        if len(idx) == 0:
+            continue
+        la, lb = a[idx[:, 0], idx[:, 1]], b[idx[:, 0], idx[:, 1]]
         centre = lo + (idx + 0.5) * cell
         centre[:, axis] += 0.5 * cell
-        mids.append(centre)
-        lows.append(np.minimum(a[both], b[both]))
-        highs.append(np.maximum(a[both], b[both]))
+        za = -(np.einsum("ij,ij->i", normals[la, :2], centre) + offsets[la]) / normals[la, 2]
+        zb = -(np.einsum("ij,ij->i", normals[lb, :2], centre) + offsets[lb]) / normals[lb, 2]
+        jump = np.abs(za - zb) > config.step_min
+        mids.append(centre[jump])
+        lows.append(np.minimum(za, zb)[jump])
+        highs.append(np.maximum(za, zb)[jump])
+    if not mids:
+        return []
     mids, lows, highs = np.concatenate(mids), np.concatenate(lows), np.concatenate(highs)
     rng = np.random.default_rng(seed)
     found = []
@@ -266,6 +292,8 @@ def infer_walls(
     step = max(float(np.sqrt(polygon.area / max(len(above), 1))), spacing, 0.05)
 
     vertical = [k for k, p in enumerate(planes) if abs(p.normal[2]) < 0.1]
+    roof_ids = np.concatenate([p.inliers for p in planes if abs(p.normal[2]) >= 0.1] or [np.zeros(0, dtype=np.int64)])
+    roof_points = points[roof_ids] if len(roof_ids) else above
     virtual_parts: list[np.ndarray] = []
     planes = [Plane(p.normal.copy(), p.offset, p.inliers.copy(), p.kind) for p in planes]
     n_base = len(points)
@@ -291,7 +319,7 @@ def infer_walls(
         covered_length += seen * segment.length
         if config.mode == "auto" and seen >= config.observed_share:
             continue
-        heights = _edge_heights(above, segment, reach=max(1.0, 3 * spacing), bin_size=1.0)
+        heights = _edge_heights(roof_points, segment, reach=max(1.0, 3 * spacing), bin_size=1.0)
         strip = _grid_on_segment(segment, heights, ground_z, step)
         if len(strip) == 0:
             continue
@@ -308,7 +336,13 @@ def infer_walls(
 
     if report.lacks_walls or config.mode == "always":
         cell = config.step_cell if config.step_cell is not None else max(2.0 * spacing, 0.4)
-        for segment, low, high in _step_segments(above, cell, config, seed):
+        labels = np.full(n_base, -1)
+        for k, plane in enumerate(planes):
+            if plane.kind == "detected" and abs(plane.normal[2]) > 0.3:
+                real = plane.inliers[plane.inliers < n_base]
+                labels[real] = k
+        labels[points[:, 2] <= ground_z + 0.5 * config.ground_gap] = -1
+        for segment, low, high in _step_segments(points, labels, planes, cell, config, seed):
             normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
             strip = _grid_on_segment(segment, lambda u, h=high: np.full(len(u), h), low, step)
             if len(strip) == 0:
@@ -335,6 +369,7 @@ def infer_walls(
     if virtual_parts:
         points = np.concatenate([points] + virtual_parts)
     report.n_virtual = len(points) - n_base
+    report.virtual_step = step
     return points, _merge_coplanar_walls(points, planes), report
 
 
