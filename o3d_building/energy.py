@@ -38,6 +38,10 @@ class EnergyConfig:
         plane detection distance.
     coverage_cell : float or None
         Raster cell for coverage (metres); None: 1.5 x point spacing.
+    virtual_weight : float
+        Weight of a virtual point (an inferred wall's or ground's, see `walls`) in the
+        fitting term, against 1 for a scanned point: inferred support should close the model,
+        not outvote the roof points on how the roof is shaped.
     """
 
     fitting: float = 0.43
@@ -46,6 +50,7 @@ class EnergyConfig:
     geometry: float = 0.10
     distance: float | None = None
     coverage_cell: float | None = None
+    virtual_weight: float = 0.25
 
 
 @dataclass
@@ -58,7 +63,7 @@ class FaceEnergy:
     covered : covered area (m^2).
     area : face area (m^2).
     geometry : building-geometry penalty in [0, 0.3].
-    n_points : number of points in planes (|P|).
+    n_points : weighted number of points in planes (|P|).
     box_area : surface area of the enlarged bounding box (m^2), PolyFit's normaliser.
     """
 
@@ -66,7 +71,7 @@ class FaceEnergy:
     covered: np.ndarray
     area: np.ndarray
     geometry: np.ndarray
-    n_points: int
+    n_points: float
     box_area: float
 
 
@@ -85,6 +90,7 @@ def compute_energy(
     spacing: float,
     distance: float,
     config: EnergyConfig = EnergyConfig(),
+    n_scanned: int | None = None,
 ) -> FaceEnergy:
     """Support, coverage, area and geometry penalty of every candidate face.
 
@@ -99,6 +105,8 @@ def compute_energy(
         Median point spacing (metres).
     distance : float
         Default support distance (metres).
+    n_scanned : int, optional
+        Points ``points[n_scanned:]`` are virtual and weigh ``config.virtual_weight``.
     """
     from scipy.ndimage import binary_closing
 
@@ -111,6 +119,9 @@ def compute_energy(
     nz = np.abs(candidates.normals[[f.plane for f in candidates.faces]][:, 2]) if n_faces else np.zeros(0)
     geometry = 1.0 - np.maximum(nz, np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0)))
 
+    point_weight = np.ones(len(points))
+    if n_scanned is not None:
+        point_weight[n_scanned:] = config.virtual_weight
     by_plane: dict = {}
     for index, face in enumerate(candidates.faces):
         by_plane.setdefault(face.plane, []).append(index)
@@ -122,7 +133,7 @@ def compute_energy(
         basis = _plane_basis(normal)
         pts = points[inliers]
         dist = np.abs(pts @ normal + offset)
-        weight = np.clip(1.0 - dist / eps, 0.0, None)
+        weight = np.clip(1.0 - dist / eps, 0.0, None) * point_weight[inliers]
         origin = pts.mean(axis=0)
         uv = (pts - origin) @ basis.T
         # Occupancy raster of the inliers in the plane's frame.
@@ -143,5 +154,5 @@ def compute_energy(
     lo, hi = candidates.box
     ext = hi - lo
     box_area = 2.0 * (ext[0] * ext[1] + ext[1] * ext[2] + ext[0] * ext[2])
-    n_points = int(sum(len(i) for i in plane_inliers))
-    return FaceEnergy(support, covered, area, geometry, max(n_points, 1), float(box_area))
+    n_points = float(sum(point_weight[i].sum() for i in plane_inliers if len(i)))
+    return FaceEnergy(support, covered, area, geometry, max(n_points, 1.0), float(box_area))

@@ -29,6 +29,9 @@ _MIN_PLANES = 4
 # when no closed model is found (the last one cuts every plane by every other: PolyFit).
 _MARGIN_SPACINGS = 4.0
 _MARGIN_RETRIES = (1.0, 3.0, 1e6)
+# A closed model that explains less than this share of the (weighted) support is a sliver
+# between near-coincident planes, not the building: the arrangement is widened then too.
+_MIN_EXPLAINED = 0.5
 
 
 @dataclass(frozen=True)
@@ -194,7 +197,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
-        energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, config.energy)
+        energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, config.energy, n_scanned=n_scanned)
         timings["energy"] = timings.get("energy", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
@@ -204,7 +207,8 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         t = time.perf_counter()
         model = assemble_mesh(candidates, selected)
         timings["mesh"] = timings.get("mesh", 0.0) + time.perf_counter() - t
-        if model.watertight:
+        explained = float(energy.support[selected].sum() / energy.n_points)
+        if model.watertight and explained >= _MIN_EXPLAINED:
             break
     report.attempts = attempt + 1
     if not model.watertight and not return_result:
