@@ -15,10 +15,14 @@ from .errors import (
     ReconstructionFailed,
 )
 from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
+from .reconstruct import ReconstructionConfig, ReconstructionResult, reconstruct
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "reconstruct",
+    "ReconstructionConfig",
+    "ReconstructionResult",
     "read_point_cloud",
     "write_point_cloud",
     "read_mesh",

@@ -23,8 +23,40 @@ def _cmd_sample(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    args.name = args.sample
-    return _cmd_sample(args)
+    from . import samples
+    from .reconstruct import reconstruct
+
+    cloud = samples.load(args.sample)
+    truth = samples.truth(args.sample)
+    print(f"sample {args.sample!r}: {len(cloud.points)} points; truth: {truth.summary()}")
+    result = reconstruct(cloud, return_result=True)
+    error = (result.volume - truth.volume) / truth.volume
+    print(f"model: {result.summary()}; volume error {100 * error:+.2f}%")
+    if args.output:
+        from .io import write_mesh
+
+        print(f"wrote {write_mesh(result.mesh, args.output)}")
+    return 0 if result.watertight else 1
+
+
+def _cmd_reconstruct(args) -> int:
+    from .io import read_point_cloud, write_mesh
+    from .reconstruct import ReconstructionConfig, reconstruct
+    from .select import SelectConfig
+    from .walls import WallConfig
+
+    cloud = read_point_cloud(args.input, classes=args.classes)
+    config = ReconstructionConfig(
+        walls=WallConfig(mode=args.walls, ground_z=args.ground_z),
+        select=SelectConfig(time_limit=args.time_limit),
+    )
+    result = reconstruct(cloud, config, return_result=True, footprint=args.footprint)
+    if not result.watertight:
+        print(f"o3d-building: error: {args.input}: no closed model ({result.summary()})", file=sys.stderr)
+        return 1
+    write_mesh(result.mesh, args.output)
+    print(f"{args.input}: {len(cloud.points)} points -> {args.output}: {result.summary()}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,7 +70,18 @@ def build_parser() -> argparse.ArgumentParser:
     sample.set_defaults(func=_cmd_sample)
     demo = sub.add_parser("demo", help="run the main job on a bundled sample building")
     demo.add_argument("sample", nargs="?", default="gable", help="sample name (default: gable)")
+    demo.add_argument("-o", "--output", help="also write the model (.obj or .ply)")
     demo.set_defaults(func=_cmd_demo)
+    rec = sub.add_parser("reconstruct", help="reconstruct a closed LoD-2 model from a point cloud file")
+    rec.add_argument("input", help="point cloud (.ply .pcd .xyz .pts .txt .las .laz)")
+    rec.add_argument("-o", "--output", required=True, help="model file (.obj or .ply)")
+    rec.add_argument("--walls", choices=["auto", "always", "never"], default="auto",
+                     help="infer walls and ground for scans lacking them (default: auto)")
+    rec.add_argument("--ground-z", type=float, default=None, help="ground height in the input frame (metres)")
+    rec.add_argument("--footprint", default=None, help="footprint ring (GeoJSON or OBJ) replacing the roof outline")
+    rec.add_argument("--classes", type=int, nargs="*", default=None, help="LAS classes to keep (e.g. 6)")
+    rec.add_argument("--time-limit", type=float, default=10.0, help="MILP wall-clock limit (seconds)")
+    rec.set_defaults(func=_cmd_reconstruct)
     return parser
 
 

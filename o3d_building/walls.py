@@ -24,6 +24,8 @@ from .planes import Plane
 
 __all__ = ["WallConfig", "WallReport", "infer_walls", "estimate_ground"]
 
+_HULL_SAMPLE = 3000
+
 
 @dataclass(frozen=True)
 class WallConfig:
@@ -113,8 +115,13 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
         supported = low[counts >= 3]
         if len(supported):
             z_min = min(z_min, float(supported[:, 2].min()))
-    roofs = [p for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
-    lowest_roof = min((float(np.median(points[p.inliers, 2])) for p in roofs), default=z_min)
+    heights = [(float(np.median(points[p.inliers, 2])), p) for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
+    for height, plane in heights:
+        if abs(plane.normal[2]) > 0.99 and abs(height - z_min) <= 0.5:
+            others = [h for h, q in heights if q is not plane]
+            if others and min(others) - height >= config.ground_gap:
+                return float(-plane.offset / plane.normal[2])  # a scanned ground plane
+    lowest_roof = min((h for h, _ in heights if h > z_min + 0.5), default=z_min)
     if lowest_roof - z_min >= config.ground_gap:
         return z_min
     return z_min - config.default_wall_height
@@ -284,7 +291,14 @@ def infer_walls(
     above = points[points[:, 2] > ground_z + 0.5 * config.ground_gap] if config.ground_z is None else points
     if len(above) < 3:
         above = points
-    polygon = footprint_polygon(footprint, offset) if footprint is not None else roof_outline(above[:, :2], config.outline)
+    if footprint is not None:
+        polygon = footprint_polygon(footprint, offset)
+    else:
+        # The hull's cost grows with the point count; a sample of a few thousand keeps its shape.
+        plan = above[:, :2]
+        if len(plan) > _HULL_SAMPLE:
+            plan = plan[np.random.default_rng(seed).choice(len(plan), _HULL_SAMPLE, replace=False)]
+        polygon = roof_outline(plan, config.outline)
     segments = regularise(polygon, config.outline)
     report.outline_segments = len(segments)
     # Virtual points as dense as the roof's points in plan, so that inferred planes weigh in
@@ -353,7 +367,12 @@ def infer_walls(
 
     # Scanned ground: a horizontal detected plane at the ground height.
     bottom = [p for p in planes if p.kind == "detected" and abs(p.normal[2]) > 0.99 and abs(-p.offset / p.normal[2] - ground_z) < 0.5]
-    ground_seen = sum(len(p.inliers) for p in bottom) * spacing * spacing >= config.observed_share * polygon.area
+    ground_seen = False
+    if bottom:
+        import shapely
+
+        seen_xy = points[np.concatenate([p.inliers for p in bottom]), :2]
+        ground_seen = shapely.MultiPoint(seen_xy).convex_hull.area >= config.observed_share * polygon.area
     if config.mode == "always" or not ground_seen:
         import shapely
 

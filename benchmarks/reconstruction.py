@@ -1,0 +1,199 @@
+"""Reconstruction benchmark: synthetic (complete and airborne scans) and real airborne sets.
+
+Writes benchmarks/results/reconstruction.csv (one row a building and energy) and
+benchmarks/results/reconstruction.md (summary). Rows are computed with the paper's energy
+(with the building-geometry term) and with PolyFit's (geometry weight 0), side by side.
+
+    python benchmarks/reconstruction.py            # everything (~5 minutes on 2 cores)
+    python benchmarks/reconstruction.py --quick    # 2 seeds a kind, a few real files
+
+Times are wall-clock seconds per stage after one warm-up run (Open3D's first call pays for
+its own initialisation). Distances: symmetric Hausdorff / RMS between model and truth surfaces
+(area samples, exact point-to-triangle distances); for real data, RMS from the input's roof
+points (more than 1.5 m above the model's ground) to the model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import o3d_building as ob  # noqa: E402
+from o3d_building import synthetic  # noqa: E402
+from o3d_building.energy import EnergyConfig  # noqa: E402
+from o3d_building.evaluate import points_to_mesh, surface_distance  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data"
+RESULTS = ROOT / "benchmarks" / "results"
+ENERGIES = {"paper": EnergyConfig(), "polyfit": EnergyConfig(geometry=0.0)}
+STAGES = ("optimize", "planes", "walls", "candidates", "energy", "select", "mesh")
+
+
+def _row(set_name, name, kind, energy, result, n_input, truth=None, real_points=None, wireframe=None, error=""):
+    row = {"set": set_name, "building": name, "kind": kind, "energy": energy, "input_points": n_input, "error": error}
+    if result is None:
+        row.update({"watertight": False})
+        return row
+    vertices = np.asarray(result.mesh.vertices)
+    triangles = np.asarray(result.mesh.triangles)
+    row.update({
+        "points": result.n_points,
+        "planes": len(result.planes),
+        "inferred_walls": result.walls.inferred_walls + result.walls.step_walls,
+        "candidates": result.n_candidates,
+        "polygons": len(result.polygons),
+        "truth_polygons": truth.n_polygons if truth is not None else "",
+        **{f"t_{s}": round(result.timings.get(s, 0.0), 4) for s in STAGES},
+        "t_total": round(sum(result.timings.values()), 4),
+        "solver": result.solver.status,
+        "attempts": result.solver.attempts,
+        "watertight": result.watertight,
+    })
+    if truth is not None and result.watertight:
+        lo, hi = truth.vertices.min(axis=0), truth.vertices.max(axis=0)
+        diagonal = float(np.linalg.norm(hi - lo))
+        distance = surface_distance((vertices, triangles), (truth.vertices, truth.triangles), n_samples=10000)
+        row.update({
+            "volume_error": round((result.volume - truth.volume) / truth.volume, 5),
+            "hausdorff": round(distance.hausdorff, 4),
+            "rms": round(distance.rms, 4),
+            "hausdorff_over_diagonal": round(distance.hausdorff / diagonal, 5),
+        })
+    if real_points is not None and result.watertight:
+        roof = real_points[real_points[:, 2] > vertices[:, 2].min() + 1.5]
+        if len(roof):
+            row["rms_roof_points"] = round(float(np.sqrt(np.mean(points_to_mesh(roof, vertices, triangles) ** 2))), 4)
+    if wireframe is not None and result.watertight:
+        from scipy.spatial import cKDTree
+
+        gap, _ = cKDTree(vertices).query(wireframe)
+        row["corner_share_0.5m"] = round(float(np.mean(gap <= 0.5)), 4)
+    return row
+
+
+def _run(cloud, energy):
+    config = ob.ReconstructionConfig(energy=ENERGIES[energy])
+    try:
+        return ob.reconstruct(cloud, config, return_result=True), ""
+    except ob.BuildingError as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+
+
+def synthetic_rows(seeds, scan):
+    rows = []
+    for kind in synthetic.KINDS:
+        for seed in seeds:
+            truth = synthetic.make_building(kind, seed=seed)
+            if scan == "complete":
+                cloud = synthetic.sample_surface(truth, 20000, seed=seed, noise=0.02)
+            else:
+                cloud = synthetic.scan_airborne(truth, 8000, seed=seed, noise=0.03, wall_density=0.02)
+            for energy in ENERGIES:
+                result, error = _run(cloud.points, energy)
+                rows.append(_row(f"synthetic_{scan}", f"{kind}-{seed}", kind, energy, result, len(cloud), truth=truth, error=error))
+    return rows
+
+
+def real_rows(limit):
+    rows = []
+    sets = [
+        ("city3d", sorted((DATA / "city3d").glob("*.ply"))),
+        ("building3d", sorted((DATA / "building3d" / "xyz").glob("*.xyz"))),
+    ]
+    for set_name, files in sets:
+        if not files:
+            rows.append({"set": set_name, "building": "-", "error": f"{DATA / set_name} absent"})
+            continue
+        for path in files[:limit]:
+            cloud = ob.read_point_cloud(path)
+            points = np.asarray(cloud.points)
+            wireframe = None
+            if set_name == "building3d":
+                frame_file = DATA / "building3d" / "wireframe" / f"{path.stem}.obj"
+                if frame_file.exists():
+                    wireframe = np.asarray(ob.read_mesh(frame_file).vertices)
+            for energy in ENERGIES:
+                result, error = _run(points, energy)
+                rows.append(_row(set_name, path.stem, "real", energy, result, len(points), real_points=points, wireframe=wireframe, error=error))
+    return rows
+
+
+def _median(values):
+    values = [v for v in values if v != "" and v is not None]
+    return statistics.median(values) if values else float("nan")
+
+
+def summary(rows) -> str:
+    lines = [
+        "| set | energy | buildings | watertight | polygons = truth | median t (s) | max t (s) | mean Hausdorff / diag | median abs volume error | median roof RMS (m) | corners within 0.5 m |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    keys = sorted({(r["set"], r.get("energy", "")) for r in rows})
+    for set_name, energy in keys:
+        group = [r for r in rows if r["set"] == set_name and r.get("energy", "") == energy]
+        n = len(group)
+        tight = sum(1 for r in group if r.get("watertight") is True)
+        with_truth = [r for r in group if r.get("truth_polygons") not in ("", None)]
+        match = sum(1 for r in with_truth if r.get("polygons") == r["truth_polygons"])
+        times = [r["t_total"] for r in group if "t_total" in r]
+        haus = [r["hausdorff_over_diagonal"] for r in group if "hausdorff_over_diagonal" in r]
+        vol = [abs(r["volume_error"]) for r in group if "volume_error" in r]
+        rms = [r["rms_roof_points"] for r in group if "rms_roof_points" in r]
+        corners = [r["corner_share_0.5m"] for r in group if "corner_share_0.5m" in r]
+        lines.append(
+            f"| {set_name} | {energy} | {n} | {tight}/{n} ({100 * tight / max(n, 1):.0f}%) | "
+            + (f"{match}/{len(with_truth)} ({100 * match / max(len(with_truth), 1):.0f}%)" if with_truth else "-")
+            + f" | {_median(times):.3f} | {max(times) if times else float('nan'):.3f} | "
+            + (f"{100 * np.mean(haus):.2f}%" if haus else "-") + " | "
+            + (f"{100 * _median(vol):.2f}%" if vol else "-") + " | "
+            + (f"{_median(rms):.3f}" if rms else "-") + " | "
+            + (f"{100 * np.mean(corners):.0f}%" if corners else "-") + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--seeds", type=int, default=10, help="seeds a kind (10 kinds)")
+    args = parser.parse_args(argv)
+    seeds = range(2) if args.quick else range(args.seeds)
+    limit = 3 if args.quick else 10**6
+    warm = synthetic.sample_surface(synthetic.make_building("gable", seed=99), 5000, seed=0)
+    ob.reconstruct(warm.points)
+    start = time.perf_counter()
+    rows = synthetic_rows(seeds, "complete") + synthetic_rows(seeds, "airborne") + real_rows(limit)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    fields = []
+    for row in rows:
+        fields += [k for k in row if k not in fields]
+    suffix = "_quick" if args.quick else ""
+    with open(RESULTS / f"reconstruction{suffix}.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    table = summary(rows)
+    header = (
+        "# Reconstruction benchmark\n\n"
+        f"`python benchmarks/reconstruction.py{' --quick' if args.quick else ''}` on this machine "
+        f"({time.strftime('%Y-%m-%d')}, {time.perf_counter() - start:.0f} s in all). Synthetic: "
+        f"{len(seeds)} seeds x {len(synthetic.KINDS)} kinds; complete = 20000 uniform points, 2 cm noise; "
+        "airborne = 8000 points, roofs dense, walls at 2% density, 3 cm noise, no ground. "
+        "Energy 'paper' has the building-geometry term, 'polyfit' has it off.\n\n"
+    )
+    (RESULTS / f"reconstruction{suffix}.md").write_text(header + table)
+    print(header + table)
+
+
+if __name__ == "__main__":
+    main()
