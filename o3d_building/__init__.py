@@ -15,7 +15,13 @@ from .errors import (
     ReconstructionFailed,
 )
 from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
+from .candidates import CandidateConfig
+from .energy import EnergyConfig
+from .optimize import OptimizeConfig
+from .planes import PlaneConfig
 from .reconstruct import ReconstructionConfig, ReconstructionResult, reconstruct
+from .select import SelectConfig
+from .walls import WallConfig
 
 __version__ = "0.1.0"
 
@@ -23,6 +29,12 @@ __all__ = [
     "reconstruct",
     "ReconstructionConfig",
     "ReconstructionResult",
+    "OptimizeConfig",
+    "PlaneConfig",
+    "WallConfig",
+    "CandidateConfig",
+    "EnergyConfig",
+    "SelectConfig",
     "read_point_cloud",
     "write_point_cloud",
     "read_mesh",

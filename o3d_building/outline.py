@@ -39,6 +39,9 @@ class OutlineConfig:
     min_oblique_edge : float
         Edges that did not snap and are shorter than this (metres) are dropped: a hull cuts
         building corners with short diagonals.
+    max_chamfer : float
+        Unsnapped edges shorter than this (metres) between two perpendicular snapped edges
+        are taken for the hull cutting a corner, and dropped.
     closing : float
         Radius (metres) of a morphological closing (mitred buffer out, then in) that removes
         the hull's notches narrower than twice this.
@@ -52,6 +55,7 @@ class OutlineConfig:
     merge_distance: float = 0.6
     min_edge: float = 1.0
     min_oblique_edge: float = 3.0
+    max_chamfer: float = 8.0
     closing: float = 1.0
     min_hole_area: float = 16.0
 
@@ -149,14 +153,25 @@ def regularise(polygon, config: OutlineConfig = OutlineConfig()) -> list[Segment
             dots = np.concatenate([axes @ unit, -(axes @ unit)])
             best = int(np.argmax(dots))
             target = (axes[best % 2] * (1 if best < 2 else -1))
-            if np.arccos(np.clip(dots[best], -1, 1)) <= snap:
+            snapped = np.arccos(np.clip(dots[best], -1, 1)) <= snap
+            if snapped:
                 mid = (a + b) / 2.0
                 half = 0.5 * float(d @ target)
                 a, b = mid - half * target, mid + half * target
                 unit = target
             elif length < config.min_oblique_edge:
                 continue
-            pieces.append([a, b, unit])
+            pieces.append([a, b, unit, snapped, length])
+        # A hull cuts corners, convex and concave, with a diagonal: an unsnapped edge between
+        # two perpendicular snapped ones, shorter than `max_chamfer`, is such a cut.
+        count = len(pieces)
+        chamfer = [
+            not pieces[k][3] and pieces[k][4] < config.max_chamfer
+            and pieces[k - 1][3] and pieces[(k + 1) % count][3]
+            and abs(pieces[k - 1][2] @ pieces[(k + 1) % count][2]) < 1e-6
+            for k in range(count)
+        ]
+        pieces = [p[:3] for p, cut in zip(pieces, chamfer) if not cut]
         merged = _merge_collinear(pieces, config.merge_distance)
         merged = [p for p in merged if np.linalg.norm(p[1] - p[0]) >= config.min_edge]
         segments += [Segment(a, b) for a, b in _close_corners(merged)]

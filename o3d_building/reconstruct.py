@@ -169,6 +169,11 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     planes = detect_planes(points, normals, spacing, config.planes, seed=config.seed)
     timings["planes"] = time.perf_counter() - t
 
+    if all(abs(p.normal[2]) < 0.1 for p in planes) and len(planes) < _MIN_PLANES:
+        raise NotEnoughPlanesError(
+            f"found only {len(planes)} vertical plane(s) and no roof: the cloud may be a single wall; "
+            "a closed model needs a roof (or at least four planes)"
+        )
     t = time.perf_counter()
     n_scanned = len(points)
     points, planes, wall_report = infer_walls(points, planes, spacing, frame.offset, config.walls, footprint, config.seed, raw=local)

@@ -306,7 +306,10 @@ def infer_walls(
     step = max(float(np.sqrt(polygon.area / max(len(above), 1))), spacing, 0.05)
 
     vertical = [k for k, p in enumerate(planes) if abs(p.normal[2]) < 0.1]
-    roof_ids = np.concatenate([p.inliers for p in planes if abs(p.normal[2]) >= 0.1] or [np.zeros(0, dtype=np.int64)])
+    roof_ids = np.concatenate(
+        [p.inliers for p in planes if abs(p.normal[2]) >= 0.1 and np.median(points[p.inliers, 2]) > ground_z + 0.5]
+        or [np.zeros(0, dtype=np.int64)]
+    )
     roof_points = points[roof_ids] if len(roof_ids) else above
     virtual_parts: list[np.ndarray] = []
     planes = [Plane(p.normal.copy(), p.offset, p.inliers.copy(), p.kind) for p in planes]

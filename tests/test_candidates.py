@@ -1,0 +1,33 @@
+import numpy as np
+
+from .test_select import _cube_candidates
+
+
+def test_box_arrangement_shares_vertices_and_every_segment_has_faces():
+    candidates = _cube_candidates()
+    assert len(candidates.faces) >= 6
+    # Adjacent faces meet exactly: each of the box's 8 corners is one welded vertex.
+    corners = np.array([[x, y, z] for x in (0, 4) for y in (0, 3) for z in (0, 2)], float)
+    for corner in corners:
+        assert (np.linalg.norm(candidates.vertices - corner, axis=1) < 1e-12).sum() == 1
+    assert all(len(fs) >= 1 for fs in candidates.segment_faces)
+    # Faces are convex and counter-clockwise about their plane normal.
+    for face in candidates.faces:
+        p = candidates.vertices[face.corners]
+        n = candidates.normals[face.plane]
+        cross = np.cross(np.roll(p, -1, 0) - p, np.roll(p, -2, 0) - np.roll(p, -1, 0)) @ n
+        assert np.all(cross > -1e-9)
+
+
+def test_support_limits_the_cuts():
+    from o3d_building.candidates import CandidateConfig, generate_candidates
+
+    # Two walls far apart in x, and a roof over only the first: the roof is not cut by the
+    # far wall when its support stops before it.
+    normals = np.array([[0, 0, 1.0], [1, 0, 0], [1, 0, 0]])
+    offsets = np.array([-5.0, 0.0, -50.0])
+    support = [np.array([[0, 0, 5], [10, 10, 5.0]]), np.array([[0, 0, 0], [0, 10, 5.0]]), np.array([[50, 0, 0], [50, 10, 5.0]])]
+    box = np.array([[0, 0, 0], [50, 10, 5.0]])
+    limited = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=1.0))
+    full = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=100.0))
+    assert len(limited.faces) < len(full.faces)

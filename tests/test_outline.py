@@ -1,0 +1,30 @@
+import numpy as np
+
+from o3d_building.outline import OutlineConfig, footprint_polygon, regularise, roof_outline
+
+
+def _l_shape_points(rng, angle_deg):
+    pts = rng.uniform([0, 0], [30, 10], size=(3000, 2))
+    wing = rng.uniform([0, 10], [10, 25], size=(1500, 2))
+    xy = np.concatenate([pts, wing])
+    a = np.radians(angle_deg)
+    return xy @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+
+
+def test_l_outline_regularises_to_six_perpendicular_segments():
+    xy = _l_shape_points(np.random.default_rng(0), 27.0)
+    segments = regularise(roof_outline(xy), OutlineConfig())
+    assert len(segments) == 6
+    directions = np.array([s.direction for s in segments])
+    # All segments are parallel or perpendicular to one another.
+    dots = np.abs(directions @ directions.T)
+    assert np.all((dots < 1e-9) | (dots > 1 - 1e-9))
+    assert sum(s.length for s in segments) == np.float64(sum(s.length for s in segments))
+    assert abs(sum(s.length for s in segments) - 110.0) < 3.0
+
+
+def test_footprint_ring_is_moved_to_the_local_frame():
+    ring = np.array([[500000.0, 6500000.0], [500010, 6500000], [500010, 6500005], [500000, 6500005]])
+    polygon = footprint_polygon(ring, np.array([500005.0, 6500002.5, 0.0]))
+    assert abs(polygon.area - 50.0) < 1e-6
+    assert np.allclose(polygon.centroid.coords[0], (0.0, 0.0))

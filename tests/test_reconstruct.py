@@ -1,0 +1,107 @@
+import time
+
+import numpy as np
+import pytest
+
+import o3d_building as ob
+from o3d_building import synthetic
+from o3d_building.errors import EmptyInputError, NonFiniteInputError, NotEnoughPlanesError
+from o3d_building.polygons import manifold_check
+
+
+@pytest.mark.parametrize("kind", ["flat", "shed", "gable", "hip", "pyramid", "L", "multi"])
+def test_each_roof_type_reconstructs_to_truth_faces_and_volume(kind):
+    truth = synthetic.make_building(kind, seed=1)
+    scan = synthetic.sample_surface(truth, 15000, seed=1, noise=0.02)
+    result = ob.reconstruct(scan.points, return_result=True)
+    assert result.watertight
+    assert len(result.polygons) == truth.n_polygons
+    assert result.volume == pytest.approx(truth.volume, rel=0.02)
+    labels = sorted(p.label for p in result.polygons)
+    assert labels == sorted(p.label for p in truth.polygons)
+
+
+def test_open3d_in_open3d_out_in_projected_coordinates():
+    import open3d as o3d
+
+    offset = (538000.0, 6584000.0, 30.0)
+    truth = synthetic.make_building("gable", seed=2, offset=offset)
+    scan = synthetic.sample_surface(truth, 12000, seed=2, noise=0.02)
+    mesh = ob.reconstruct(scan.to_open3d())
+    assert isinstance(mesh, o3d.geometry.TriangleMesh)
+    vertices = np.asarray(mesh.vertices)
+    # Output in the input's frame: the truth's corners are matched within centimetres.
+    assert np.abs(vertices.min(axis=0) - truth.vertices.min(axis=0)).max() < 0.1
+    assert mesh.is_watertight() and mesh.is_edge_manifold() and mesh.is_vertex_manifold()
+    status, volume = manifold_check(vertices, np.asarray(mesh.triangles))
+    assert status == "NoError" and volume == pytest.approx(truth.volume, rel=0.02)
+
+
+def test_tensor_cloud_is_accepted_and_result_reports_stages():
+    import open3d as o3d
+
+    truth = synthetic.make_building("flat", seed=3)
+    scan = synthetic.sample_surface(truth, 8000, seed=3, noise=0.01)
+    result = ob.reconstruct(o3d.t.geometry.PointCloud(o3d.core.Tensor(scan.points)), return_result=True)
+    assert set(result.timings) >= {"optimize", "planes", "candidates", "energy", "select", "mesh"}
+    assert result.solver.status == "optimal"
+    assert result.n_candidates >= len(result.polygons)
+    assert "watertight" in result.summary()
+
+
+def test_polyfit_energy_without_geometry_term_also_closes():
+    truth = synthetic.make_building("hip", seed=1)
+    scan = synthetic.sample_surface(truth, 15000, seed=1, noise=0.02)
+    polyfit = ob.reconstruct(scan.points, ob.ReconstructionConfig(energy=ob.EnergyConfig(geometry=0.0)), return_result=True)
+    assert polyfit.watertight and len(polyfit.polygons) == truth.n_polygons
+
+
+def test_seeded_runs_are_identical():
+    truth = synthetic.make_building("T", seed=5)
+    scan = synthetic.sample_surface(truth, 12000, seed=5, noise=0.02)
+    a = ob.reconstruct(scan.points)
+    b = ob.reconstruct(scan.points)
+    np.testing.assert_array_equal(np.asarray(a.vertices), np.asarray(b.vertices))
+
+
+def _timed_raise(error, points):
+    start = time.perf_counter()
+    with pytest.raises(error):
+        ob.reconstruct(points)
+    assert time.perf_counter() - start < 5.0
+
+
+def test_one_plane_raises_quickly():
+    rng = np.random.default_rng(0)
+    wall = np.column_stack([rng.uniform(0, 10, 3000), np.zeros(3000), rng.uniform(0, 5, 3000)])
+    _timed_raise(NotEnoughPlanesError, wall + rng.normal(0, 0.005, wall.shape))
+
+
+def test_collinear_points_raise_quickly():
+    t = np.linspace(0, 10, 500)
+    _timed_raise(NotEnoughPlanesError, np.column_stack([t, 2 * t, 0.5 * t]))
+
+
+def test_three_planes_raise_quickly():
+    rng = np.random.default_rng(1)
+    u, v = rng.uniform(0, 5, (2, 1500))
+    corner = np.concatenate([
+        np.column_stack([u, v, np.zeros_like(u)]),
+        np.column_stack([u, np.zeros_like(u), v]),
+        np.column_stack([np.zeros_like(u), u, v]),
+    ])
+    config = ob.ReconstructionConfig(walls=ob.WallConfig(mode="never"))
+    start = time.perf_counter()
+    with pytest.raises(NotEnoughPlanesError, match="need at least 4"):
+        ob.reconstruct(corner, config)
+    assert time.perf_counter() - start < 5.0
+
+
+@pytest.mark.parametrize("bad, error", [
+    (np.zeros((0, 3)), EmptyInputError),
+    (np.ones((5, 3)), EmptyInputError),
+    (np.array([[0, 0, 0], [1, np.inf, 0], [0, 1, 0]] * 20, dtype=float), NonFiniteInputError),
+])
+def test_bad_input_is_a_typed_error(bad, error):
+    with pytest.raises(error):
+        ob.reconstruct(bad)

@@ -1,0 +1,66 @@
+import time
+
+import numpy as np
+
+from o3d_building.candidates import CandidateConfig, generate_candidates
+from o3d_building.energy import EnergyConfig, FaceEnergy
+from o3d_building.select import SelectConfig, build_problem, select_faces
+
+
+def _cube_candidates():
+    normals = np.array([[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1.0]])
+    offsets = np.array([0.0, -4.0, 0.0, -3.0, 0.0, -2.0])
+    corners = np.array([[x, y, z] for x in (0, 4) for y in (0, 3) for z in (0, 2)], dtype=float)
+    support = [corners[np.isclose(corners @ n + d, 0)] for n, d in zip(normals, offsets)]
+    box = np.stack([corners.min(axis=0), corners.max(axis=0)])
+    return generate_candidates(normals, offsets, support, box, CandidateConfig(margin=0.5))
+
+
+def test_box_is_selected_when_its_faces_are_supported():
+    candidates = _cube_candidates()
+    n = len(candidates.faces)
+    lo, hi = np.array([0, 0, 0.0]), np.array([4, 3, 2.0])
+    centres = np.array([candidates.vertices[f.corners].mean(axis=0) for f in candidates.faces])
+    inside = np.all((centres >= lo - 1e-9) & (centres <= hi + 1e-9), axis=1)
+    area = np.array([f.area for f in candidates.faces])
+    energy = FaceEnergy(
+        support=np.where(inside, 100.0, 0.0), covered=np.where(inside, area, 0.0), area=area,
+        geometry=np.zeros(n), n_points=600, box_area=100.0,
+    )
+    selected, report = select_faces(candidates, energy)
+    assert report.status == "optimal"
+    assert selected.sum() == 6 and np.array_equal(selected, inside)
+
+
+def test_every_segment_constraint_is_zero_or_two():
+    candidates = _cube_candidates()
+    n = len(candidates.faces)
+    energy = FaceEnergy(np.ones(n), np.zeros(n), np.ones(n), np.zeros(n), n, 10.0)
+    c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, EnergyConfig())
+    assert n_faces == n and integrality[:n].all()
+    multi = [fs for fs in candidates.segment_faces if len(fs) >= 2]
+    # One equality row per shared segment, with a -2 on its y variable.
+    rows = matrix[: len(multi)].toarray()
+    assert np.all(rows[:, n_faces: n_faces + len(multi)].sum(axis=1) == -2)
+
+
+def test_time_limit_is_honoured_on_a_large_problem():
+    rng = np.random.default_rng(0)
+    n_planes = 28
+    normals = rng.normal(size=(n_planes, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.uniform(-3, 3, n_planes)
+    box = np.array([[-5, -5, -5], [5, 5, 5.0]])
+    support = [np.array([[-5, -5, -5], [5, 5, 5.0]])] * n_planes
+    candidates = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=100.0))
+    n = len(candidates.faces)
+    assert n > 2000
+    energy = FaceEnergy(rng.uniform(0, 50, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 10 * n, 50.0)
+    limit = 1.0
+    start = time.perf_counter()
+    try:
+        selected, report = select_faces(candidates, energy, config=SelectConfig(time_limit=limit, grace=1.0))
+        assert report.status in ("time_limit", "optimal")
+    except Exception as exc:  # no incumbent in time is a typed failure, also within the limit
+        assert type(exc).__name__ == "ReconstructionFailed"
+    assert time.perf_counter() - start < limit + 1.0 + 0.5

@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+import o3d_building as ob
+from o3d_building import synthetic
+from o3d_building.walls import WallConfig
+
+from .conftest import shared_folder
+
+
+@pytest.mark.parametrize("kind, seed", [("gable", 0), ("hip", 1), ("L", 1)])
+def test_airborne_scan_reconstructs_closed_with_truth_faces(kind, seed):
+    truth = synthetic.make_building(kind, seed=seed)
+    scan = synthetic.scan_airborne(truth, 8000, seed=seed)
+    result = ob.reconstruct(scan.points, return_result=True)
+    assert result.walls.lacks_walls and result.walls.inferred_ground
+    assert result.watertight
+    assert len(result.polygons) == truth.n_polygons
+    assert result.volume == pytest.approx(truth.volume, rel=0.06)
+
+
+def test_complete_scan_infers_nothing():
+    truth = synthetic.make_building("gable", seed=1)
+    result = ob.reconstruct(synthetic.sample_surface(truth, 15000, seed=1, noise=0.02).points, return_result=True)
+    assert not result.walls.lacks_walls
+    assert result.walls.inferred_walls == result.walls.step_walls == 0 and not result.walls.inferred_ground
+
+
+def test_one_occluded_wall_is_inferred():
+    truth = synthetic.make_building("flat", seed=2)
+    scan = synthetic.sample_surface(truth, 15000, seed=2, noise=0.02)
+    kept, _ = synthetic.crop_occlusion(scan, truth, "wall", seed=0)
+    result = ob.reconstruct(kept.points, return_result=True)
+    assert result.walls.inferred_walls == 1
+    assert result.watertight and len(result.polygons) == truth.n_polygons
+
+
+def test_given_ground_height_and_footprint_are_used():
+    offset = (538000.0, 6584000.0, 20.0)
+    truth = synthetic.make_building("hip", seed=3, offset=offset)
+    scan = synthetic.scan_airborne(truth, 8000, seed=3, wall_density=0.0)
+    ground = [p for p in truth.polygons if p.label == "ground"][0]
+    config = ob.ReconstructionConfig(walls=WallConfig(ground_z=20.0))
+    result = ob.reconstruct(scan.points, config, return_result=True, footprint=ground.outer[:, :2])
+    assert result.watertight
+    assert np.asarray(result.mesh.vertices)[:, 2].min() == pytest.approx(20.0, abs=1e-6)
+    assert result.volume == pytest.approx(truth.volume, rel=0.03)
+
+
+def test_never_mode_is_polyfit_and_fails_typed_on_roof_only_scans():
+    truth = synthetic.make_building("gable", seed=0)
+    scan = synthetic.scan_airborne(truth, 6000, seed=0, wall_density=0.0)
+    config = ob.ReconstructionConfig(walls=WallConfig(mode="never"))
+    with pytest.raises(ob.BuildingError):
+        ob.reconstruct(scan.points, config)
+
+
+def test_real_city3d_building_reconstructs_closed():
+    folder = shared_folder("city3d")
+    points = np.asarray(ob.read_point_cloud(folder / "24.ply").points)
+    result = ob.reconstruct(points, return_result=True)
+    assert result.watertight and result.walls.lacks_walls
+    assert len(result.polygons) >= 6
+
+
+def test_real_building3d_roof_reconstructs_closed_in_projected_coordinates():
+    folder = shared_folder("building3d")
+    points = np.asarray(ob.read_point_cloud(folder / "xyz" / "10004.xyz").points)
+    mesh = ob.reconstruct(points)
+    vertices = np.asarray(mesh.vertices)
+    assert mesh.is_watertight()
+    assert vertices[:, 0].min() > 5e5 and vertices[:, 1].min() > 6e6
+    assert np.abs(vertices[:, :2].max(axis=0) - points[:, :2].max(axis=0)).max() < 3.0
