@@ -19,7 +19,7 @@ from .candidates import CandidateConfig
 from .energy import EnergyConfig
 from .optimize import OptimizeConfig
 from .planes import PlaneConfig
-from .reconstruct import ReconstructionConfig, ReconstructionResult, reconstruct
+from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
 from .select import SelectConfig
 from .walls import WallConfig
 

@@ -24,7 +24,7 @@ def _cmd_sample(args) -> int:
 
 def _cmd_demo(args) -> int:
     from . import samples
-    from .reconstruct import reconstruct
+    from .pipeline import reconstruct
 
     cloud = samples.load(args.sample)
     truth = samples.truth(args.sample)
@@ -41,7 +41,7 @@ def _cmd_demo(args) -> int:
 
 def _cmd_reconstruct(args) -> int:
     from .io import read_point_cloud, write_mesh
-    from .reconstruct import ReconstructionConfig, reconstruct
+    from .pipeline import ReconstructionConfig, reconstruct
     from .select import SelectConfig
     from .walls import WallConfig
 

@@ -100,10 +100,12 @@ class WallReport:
 def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig, raw: np.ndarray | None = None) -> float:
     """Ground height in the local frame (metres).
 
-    The lowest supported point of the raw cloud (one with two neighbours within 2 m: a
-    single stray return is no ground) is the ground when it lies ``ground_gap`` below the
-    lowest roof plane (ground or wall points were scanned); otherwise the scan is roof-only
-    and the ground is put ``default_wall_height`` below the lowest point. The raw cloud is
+    A horizontal plane at the bottom that spans 70% of the footprint is the ground (a
+    complete scan). Otherwise the lowest supported point of the raw cloud (one with two
+    neighbours within 2 m: a single stray return is no ground) is the ground when it lies
+    ``ground_gap`` below the lowest roof plane (ground or wall points were scanned) and is no
+    low roof plane itself; else the scan is roof-only and the ground is put
+    ``default_wall_height`` below the lowest point. The raw cloud is
     used because the outlier filter removes sparse wall points first.
     """
     from scipy.spatial import cKDTree
@@ -115,12 +117,17 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
         supported = low[counts >= 3]
         if len(supported):
             z_min = min(z_min, float(supported[:, 2].min()))
+    import shapely
+
     heights = [(float(np.median(points[p.inliers, 2])), p) for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
+    footprint = shapely.MultiPoint(points[:, :2]).convex_hull.area
     for height, plane in heights:
         if abs(plane.normal[2]) > 0.99 and abs(height - z_min) <= 0.5:
-            others = [h for h, q in heights if q is not plane]
-            if others and min(others) - height >= config.ground_gap:
-                return float(-plane.offset / plane.normal[2])  # a scanned ground plane
+            # A horizontal plane at the bottom is the ground when it spans the building's
+            # footprint; a smaller one is a low roof part of a roof-only scan.
+            if shapely.MultiPoint(points[plane.inliers, :2]).convex_hull.area >= 0.7 * footprint:
+                return float(-plane.offset / plane.normal[2])
+            return z_min - config.default_wall_height
     lowest_roof = min((h for h, _ in heights if h > z_min + 0.5), default=z_min)
     if lowest_roof - z_min >= config.ground_gap:
         return z_min

@@ -1,0 +1,223 @@
+"""Completion benchmark: the paper's table on the held-out synthetic test set, real roofs,
+robustness to missing share and noise, and inference speed.
+
+    python benchmarks/completion.py --config cpu
+
+Needs the four trained runs ``training/runs/<config>_<variant>/best.pt`` (training/train.py)
+and, for the speed row, ``models/<config>.onnx`` (training/export.py). Writes
+``benchmarks/results/completion_<config>.md`` and ``.json``.
+
+Conventions (PF-Net, the paper): clouds in the unit sphere; on the missing region only,
+Gt->Pre and Pre->Gt are mean squared nearest-neighbour distances x 1000 and CD is their sum.
+On the whole shape (input + prediction against the complete truth): CD-L1 = mean of the two
+directions' mean Euclidean NN distance x 1000 (Building-PCC), F-score at 1% of the radius.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from scipy.spatial import cKDTree  # noqa: E402
+
+from o3d_building.complete import farthest_point_sample, network_inputs, normalise  # noqa: E402
+from o3d_building.io import read_point_cloud  # noqa: E402
+
+VARIANTS = ("ours", "no_attention", "no_geometric_loss", "pfnet_like")
+RESULTS = ROOT / "benchmarks" / "results"
+DATA = ROOT.parent / "shared" / "data"
+
+
+def _nn(a, b):
+    return cKDTree(b).query(a)[0]
+
+
+def region_metrics(pred, truth):
+    gt_pre = float(np.mean(_nn(truth, pred) ** 2) * 1000)
+    pre_gt = float(np.mean(_nn(pred, truth) ** 2) * 1000)
+    return gt_pre, pre_gt
+
+
+def shape_metrics(shape, complete, threshold=0.01):
+    d_sg, d_gs = _nn(shape, complete), _nn(complete, shape)
+    cd_l1 = float((d_sg.mean() + d_gs.mean()) / 2 * 1000)
+    precision, recall = float(np.mean(d_sg < threshold)), float(np.mean(d_gs < threshold))
+    fscore = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+    return cd_l1, fscore
+
+
+def predict(generator, samples):
+    import torch
+
+    with torch.no_grad():
+        _, fine = generator(torch.from_numpy(samples["high"]), torch.from_numpy(samples["low"]), torch.from_numpy(samples["lowest"]))
+    return fine.numpy()
+
+
+def table_rows(generators, test):
+    table = {}
+    for variant, generator in generators.items():
+        fine = predict(generator, test)
+        rows = []
+        for k in range(len(fine)):
+            gp, pg = region_metrics(fine[k], test["fine"][k])
+            shape = np.concatenate([test["high"][k, :, :3], fine[k]])
+            cd_l1, fs = shape_metrics(shape, test["complete"][k])
+            rows.append((gp, pg, gp + pg, cd_l1, fs))
+        mean = np.mean(rows, axis=0)
+        table[variant] = dict(zip(("gt_pre", "pre_gt", "cd", "cd_l1", "fscore"), map(float, mean)))
+    none = [shape_metrics(test["high"][k, :, :3], test["complete"][k]) for k in range(len(test["high"]))]
+    table["no_prediction"] = {"cd_l1": float(np.mean([n[0] for n in none])), "fscore": float(np.mean([n[1] for n in none]))}
+    return table
+
+
+def real_rows(generators, config, limit=60):
+    """Real roofs with the viewpoint crop: the cropped points are the truth."""
+    from o3d_building.synthetic import Scan, crop_viewpoint
+
+    files = sorted((DATA / "roofn3d").rglob("*.pts")) + sorted((DATA / "building3d" / "xyz").glob("*.xyz"))
+    if not files:
+        return {"note": f"{DATA} absent"}
+    out = {}
+    per_set = {"roofn3d": [], "building3d": []}
+    for index, path in enumerate(files[:limit]):
+        points = np.asarray(read_point_cloud(path).points)
+        if len(points) < config.n_high:
+            points = points[farthest_point_sample(points, config.n_high, seed=index)]
+        points, _, _ = normalise(points)
+        scan = Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+        kept, removed = crop_viewpoint(scan, 0.25, seed=index)
+        high, low = network_inputs(kept.points, config.n_high, config.n_low, seed=index)
+        lowest = low[farthest_point_sample(low[:, :3], max(config.n_low // 2, 8), seed=index)]
+        sample = {"high": high[None], "low": low[None], "lowest": lowest[None]}
+        per_set["roofn3d" if "roofn3d" in str(path) else "building3d"].append((sample, removed.points))
+    for set_name, items in per_set.items():
+        if not items:
+            continue
+        out[set_name] = {}
+        for variant in ("ours", "pfnet_like"):
+            cds = []
+            for sample, truth in items:
+                fine = predict(generators[variant], sample)[0]
+                gp, pg = region_metrics(fine, truth)
+                cds.append(gp + pg)
+            out[set_name][variant] = {"cd": float(np.mean(cds)), "n": len(cds)}
+    return out
+
+
+def robustness_rows(generators, config, n=100):
+    from training.data import make_sample
+
+    seeds = range(config.test_seed, config.test_seed + n)
+    out = {"missing": {}, "noise": {}}
+    for fraction in (0.10, 0.25, 0.40, 0.50):
+        samples = [make_sample(config, s, fraction=fraction, mode="viewpoint") for s in seeds]
+        out["missing"][f"{int(fraction * 100)}%"] = _cd_by_variant(generators, samples)
+    for noise in (0.0, 0.005, 0.01, 0.02):
+        samples = [make_sample(config, s, fraction=0.25, noise=noise, mode="viewpoint") for s in seeds]
+        out["noise"][f"{noise * 100:g}%"] = _cd_by_variant(generators, samples)
+    return out
+
+
+def _cd_by_variant(generators, samples):
+    stacked = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
+    result = {}
+    for variant in ("ours", "pfnet_like"):
+        fine = predict(generators[variant], stacked)
+        result[variant] = float(np.mean([sum(region_metrics(fine[k], stacked["fine"][k])) for k in range(len(fine))]))
+    return result
+
+
+def speed_rows(generator, config, onnx_path: Path, runs=100):
+    import onnxruntime as ort
+    import torch
+
+    from training.data import make_sample
+
+    sample = make_sample(config, config.test_seed)
+    high, low = sample["high"][None], sample["low"][None]
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 2
+    session = ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
+    ort_times, torch_times = [], []
+    th, tl = torch.from_numpy(high), torch.from_numpy(low)
+    for _ in range(10):
+        session.run(["fine"], {"high": high, "low": low})
+    for _ in range(runs):
+        t = time.perf_counter()
+        session.run(["fine"], {"high": high, "low": low})
+        ort_times.append(time.perf_counter() - t)
+        with torch.no_grad():
+            t = time.perf_counter()
+            generator(th, tl)
+            torch_times.append(time.perf_counter() - t)
+    return {"onnxruntime_ms_median": 1000 * statistics.median(ort_times), "torch_ms_median": 1000 * statistics.median(torch_times),
+            "runs": runs, "batch": 1, "onnx_mb": onnx_path.stat().st_size / 1e6}
+
+
+def main(argv=None) -> None:
+    import torch
+
+    from training.config import get_config
+    from training.data import load_split
+    from training.train import RUNS, load_generator
+
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--config", default="cpu")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(2)
+    config = get_config(args.config)
+    generators = {v: load_generator(RUNS / f"{args.config}_{v}" / "best.pt") for v in VARIANTS}
+    test = load_split(config, "test")
+    result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test)}
+    result["real"] = real_rows(generators, config)
+    result["robustness"] = robustness_rows(generators, config)
+    onnx_path = ROOT / "models" / f"{args.config}.onnx"
+    if onnx_path.exists():
+        result["speed"] = speed_rows(generators["ours"], config, onnx_path)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / f"completion_{args.config}.json").write_text(json.dumps(result, indent=2) + "\n")
+    (RESULTS / f"completion_{args.config}.md").write_text(render(result))
+    print(render(result))
+
+
+def render(result) -> str:
+    t = result["table"]
+    lines = [f"# Completion benchmark ({result['config']} config)\n",
+             f"`python benchmarks/completion.py --config {result['config']}`; {result['n_test']} held-out synthetic test buildings "
+             "(seeds never seen in training), unit sphere, PF-Net convention (x1000).\n",
+             "| model | Gt->Pre | Pre->Gt | CD | CD-L1 (whole) | F-score@1% |", "|---|---|---|---|---|---|"]
+    for variant in VARIANTS:
+        m = t[variant]
+        lines.append(f"| {variant} | {m['gt_pre']:.3f} | {m['pre_gt']:.3f} | {m['cd']:.3f} | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
+    m = t["no_prediction"]
+    lines.append(f"| no prediction (input only) | - | - | - | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
+    lines.append(f"\nours / pfnet_like CD ratio: {t['ours']['cd'] / t['pfnet_like']['cd']:.3f}\n")
+    lines.append("## Real roofs (25% viewpoint crop; the cropped points are the truth), CD x1000\n")
+    lines.append("| set | n | ours | pfnet_like |\n|---|---|---|---|")
+    for set_name, rows in result.get("real", {}).items():
+        if isinstance(rows, dict) and "ours" in rows:
+            lines.append(f"| {set_name} | {rows['ours']['n']} | {rows['ours']['cd']:.3f} | {rows['pfnet_like']['cd']:.3f} |")
+    lines.append("\n## Robustness (100 test buildings, viewpoint crop), CD x1000\n")
+    lines.append("| condition | ours | pfnet_like |\n|---|---|---|")
+    for group, rows in result.get("robustness", {}).items():
+        for level, values in rows.items():
+            lines.append(f"| {group} {level} | {values['ours']:.3f} | {values['pfnet_like']:.3f} |")
+    if "speed" in result:
+        s = result["speed"]
+        lines.append(f"\n## Speed (batch 1, median of {s['runs']} runs, 2 threads)\n")
+        lines.append(f"onnxruntime {s['onnxruntime_ms_median']:.2f} ms, torch {s['torch_ms_median']:.2f} ms; ONNX file {s['onnx_mb']:.2f} MB\n")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()

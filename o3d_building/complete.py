@@ -1,0 +1,162 @@
+"""Completion: predict a building's missing points with the exported GAN generator (ONNX).
+
+The network's inputs are built here, in numpy and Open3D, by the same functions training uses
+(`training/` imports them), so training and inference see identical inputs: the cloud is
+normalised to the unit sphere, two resolutions are taken by farthest point sampling, and each
+point's curvature ``l0 / (l0 + l1 + l2)`` comes from its k-neighbour covariance (Open3D) and
+numpy's ``eigvalsh``, min-max normalised per cloud. The model file is checked against the
+sha256 in its JSON card. onnxruntime runs it; torch is never imported.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelFileError
+from .frame import as_points
+
+__all__ = ["curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "default_model_path"]
+
+
+def default_model_path() -> Path:
+    """The bundled generator: ``o3d_building/models/cpu.onnx`` (installed package) or the
+    repository's ``models/cpu.onnx``."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "models" / "cpu.onnx", here.parent / "models" / "cpu.onnx"):
+        if candidate.exists():
+            return candidate
+    return here / "models" / "cpu.onnx"
+
+
+def curvature(points: np.ndarray, k: int = 16) -> np.ndarray:
+    """(N,) surface variation ``l0 / (l0 + l1 + l2)`` of each point's k-neighbour covariance."""
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    cloud.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(min(k, len(points))))
+    eig = np.linalg.eigvalsh(np.asarray(cloud.covariances))
+    total = eig.sum(axis=1)
+    return np.where(total > 0, eig[:, 0] / np.where(total > 0, total, 1.0), 0.0)
+
+
+def farthest_point_sample(points: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """Indices of ``n`` points chosen by farthest point sampling (with repeats if N < n)."""
+    count = len(points)
+    rng = np.random.default_rng(seed)
+    if count <= n:
+        extra = rng.choice(count, n - count, replace=True) if n > count else np.zeros(0, dtype=np.int64)
+        return np.concatenate([np.arange(count), extra]).astype(np.int64)
+    chosen = np.empty(n, dtype=np.int64)
+    chosen[0] = rng.integers(count)
+    nearest = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for i in range(1, n):
+        chosen[i] = int(np.argmax(nearest))
+        nearest = np.minimum(nearest, np.linalg.norm(points - points[chosen[i]], axis=1))
+    return chosen
+
+
+def normalise(points: np.ndarray):
+    """Centre on the bounding box and scale into the unit sphere; returns (points, centre, scale)."""
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    scale = float(np.linalg.norm(points - centre, axis=1).max()) or 1.0
+    return (points - centre) / scale, centre, scale
+
+
+def network_inputs(points: np.ndarray, n_high: int, n_low: int, k: int = 16, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The generator's two inputs for one normalised cloud.
+
+    Returns
+    -------
+    high : (n_high, 4) float32
+        x y z and min-max normalised curvature.
+    low : (n_low, 4) float32
+        A farthest-point subset of ``high``.
+    """
+    high_idx = farthest_point_sample(points, n_high, seed)
+    high = points[high_idx]
+    curv = curvature(high, k)
+    span = curv.max() - curv.min()
+    curv = (curv - curv.min()) / span if span > 0 else np.zeros_like(curv)
+    features = np.column_stack([high, curv]).astype(np.float32)
+    low_idx = farthest_point_sample(high, n_low, seed)
+    return features, features[low_idx]
+
+
+@dataclass
+class CompletionModel:
+    """An exported generator and its card.
+
+    Attributes
+    ----------
+    path : Path
+        The ``.onnx`` file; the card is the ``.json`` beside it.
+    card : dict
+        Config, data seeds, metrics, sha256.
+    """
+
+    path: Path
+    card: dict
+    _session: object = None
+
+    @classmethod
+    def load(cls, path=None) -> "CompletionModel":
+        """Load and verify a model (default: the bundled `cpu` model)."""
+        import onnxruntime as ort
+
+        path = Path(path) if path is not None else default_model_path()
+        card_path = path.with_suffix(".json")
+        if not path.is_file() or not card_path.is_file():
+            raise ModelFileError(f"{path}: completion model or its card {card_path.name} is missing")
+        card = json.loads(card_path.read_text())
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if card.get("sha256") != digest:
+            raise ModelFileError(f"{path}: sha256 {digest[:12]}... does not match its card ({str(card.get('sha256'))[:12]}...)")
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = 2
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        return cls(path, card, session)
+
+    @property
+    def n_high(self) -> int:
+        return int(self.card["config"]["n_high"])
+
+    @property
+    def n_low(self) -> int:
+        return int(self.card["config"]["n_low"])
+
+    def predict_normalised(self, high: np.ndarray, low: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Run the generator on batched inputs (B, n, 4); returns (coarse, fine) (B, M, 3)."""
+        coarse, fine = self._session.run(["coarse", "fine"], {"high": high.astype(np.float32), "low": low.astype(np.float32)})
+        return coarse, fine
+
+
+def complete(cloud, model: CompletionModel | str | Path | None = None, seed: int = 0):
+    """Add the predicted missing points to an incomplete building cloud.
+
+    Parameters
+    ----------
+    cloud : o3d.geometry.PointCloud or (N, 3) array
+        Metres, any frame.
+    model : CompletionModel or path, optional
+        Default: the bundled `cpu` generator.
+
+    Returns
+    -------
+    o3d.geometry.PointCloud
+        The input points followed by the predicted missing region, in the input's frame.
+    """
+    import open3d as o3d
+
+    points = as_points(cloud)
+    if not isinstance(model, CompletionModel):
+        model = CompletionModel.load(model)
+    normalised, centre, scale = normalise(points)
+    high, low = network_inputs(normalised, model.n_high, model.n_low, seed=seed)
+    _, fine = model.predict_normalised(high[None], low[None])
+    predicted = fine[0].astype(np.float64) * scale + centre
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate([points, predicted])))

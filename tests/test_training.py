@@ -1,0 +1,87 @@
+"""Training code (torch): the tiny config trains, exports, and matches onnxruntime."""
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="the train extra (torch) is not installed")
+pytest.importorskip("onnx", reason="the train extra (onnx) is not installed")
+
+from training.config import get_config  # noqa: E402
+from training.data import load_split, make_sample  # noqa: E402
+from training.export import export_onnx, onnx_max_difference  # noqa: E402
+from training.model import Generator  # noqa: E402
+from training.train import train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return get_config("tiny")
+
+
+def test_sample_shapes_and_unit_sphere(tiny):
+    sample = make_sample(tiny, 3)
+    assert sample["high"].shape == (tiny.n_high, 4) and sample["low"].shape == (tiny.n_low, 4)
+    assert sample["fine"].shape == (tiny.n_fine, 3) and sample["coarse"].shape == (tiny.n_coarse, 3)
+    assert np.linalg.norm(sample["complete"], axis=1).max() <= 1.0 + 1e-6
+    curvature = sample["high"][:, 3]
+    assert curvature.min() == 0.0 and curvature.max() == 1.0
+
+
+def test_splits_use_disjoint_seeds(tiny):
+    from training.data import split_seeds
+
+    train, val, test = (set(split_seeds(tiny, s)) for s in ("train", "val", "test"))
+    assert not (train & val) and not (train & test) and not (val & test)
+
+
+def test_tiny_training_lowers_the_loss(tiny, tmp_path):
+    config = get_config("tiny", epochs=6, minutes=2.0)
+    summary = train(config, tmp_path / "run", quiet=True)
+    rows = (tmp_path / "run" / "log.csv").read_text().splitlines()[1:]
+    rec = [float(r.split(",")[1]) for r in rows]
+    assert summary["epochs"] == 6
+    assert min(rec[-2:]) < rec[0]
+    assert (tmp_path / "run" / "best.pt").exists() and (tmp_path / "run" / "curves.png").stat().st_size > 1000
+
+
+def test_attention_is_a_distribution_and_deterministic_in_eval(tiny):
+    torch.manual_seed(0)
+    generator = Generator(tiny).eval()
+    x = torch.rand(3, 50, 4)
+    weights = generator.attention_weights(x)
+    assert torch.all(weights >= 0)
+    assert torch.allclose(weights.sum(dim=1), torch.ones(3), atol=1e-6)
+    assert torch.equal(generator.attention_weights(x), weights)
+    generator.train()
+    assert not torch.equal(generator.attention_weights(x), generator.attention_weights(x))  # Gumbel noise
+
+
+def test_onnx_matches_torch_at_two_batch_sizes_and_point_counts(tiny, tmp_path):
+    import onnxruntime as ort
+
+    torch.manual_seed(1)
+    generator = Generator(tiny).eval()
+    path = tmp_path / "tiny.onnx"
+    export_onnx(generator, path, torch.rand(2, tiny.n_high, 4), torch.rand(2, tiny.n_low, 4))
+    rng = np.random.default_rng(0)
+    for batch in (1, 5):
+        for n_high, n_low in ((tiny.n_high, tiny.n_low), (200, 90)):
+            high = rng.random((batch, n_high, 4), dtype=np.float32)
+            low = rng.random((batch, n_low, 4), dtype=np.float32)
+            assert onnx_max_difference(path, generator, high, low) <= 1e-4
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    high = rng.random((1, tiny.n_high, 4), dtype=np.float32)
+    low = rng.random((1, tiny.n_low, 4), dtype=np.float32)
+    first = session.run(["fine"], {"high": high, "low": low})[0]
+    again = session.run(["fine"], {"high": high, "low": low})[0]
+    np.testing.assert_array_equal(first, again)  # no Gumbel noise in the graph
+    import onnx
+
+    ops = {node.op_type for node in onnx.load(str(path)).graph.node}
+    assert not ops & {"RandomUniform", "RandomUniformLike", "RandomNormal", "RandomNormalLike", "Multinomial"}
+
+
+def test_cached_split_is_reused(tiny):
+    first = load_split(tiny, "val")
+    again = load_split(tiny, "val")
+    np.testing.assert_array_equal(first["high"], again["high"])

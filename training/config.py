@@ -1,0 +1,71 @@
+"""Training configurations: ``tiny`` (CI smoke test), ``cpu`` (2 cores), ``paper`` (accelerator).
+
+Widths and point counts follow PF-Net / the paper at ``paper`` size; ``cpu`` narrows every
+layer and the point counts so that a useful model trains on two cores.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    name: str
+    n_points: int  # points sampled on each complete building surface
+    n_high: int  # input resolution 1 (farthest point sampling)
+    n_low: int  # input resolution 2
+    n_coarse: int  # coarse centres of the missing region
+    n_fine: int  # detail points of the missing region
+    widths: tuple = (64, 128, 256, 512, 1024)  # CMLP widths; the last four are pooled
+    fusion_width: int = 1024  # fused feature V
+    detail_width: int = 1024  # fully connected width before the detail layer
+    attention_width: int = 64
+    tau: float = 1.0  # Gumbel-softmax / softmax temperature
+    fusion: str = "mlp"  # "mlp" (ours) or "conv1x1" (PF-Net)
+    resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
+    attention: bool = True
+    w_fine: float = 1.0
+    w_coarse_max: float = 0.1  # coarse CD weight, ramped up from 0.01 (PF-Net)
+    w_adv: float = 0.05  # against 0.95 for reconstruction (PF-Net)
+    w_geo: float = 0.5  # point-to-plane term of the truth's local planes (our choice)
+    crop_fraction: tuple = (0.2, 0.3)  # missing share, drawn per sample
+    occlusion_share: float = 0.3  # share of samples cropped by occlusion instead of viewpoint
+    n_train: int = 2000
+    n_val: int = 200
+    n_test: int = 200
+    batch: int = 32
+    epochs: int = 60
+    lr: float = 1e-3
+    minutes: float = 30.0  # wall-clock budget; training stops at whichever comes first
+    seed: int = 0
+    train_seed: int = 0  # building seeds: train [0, n_train), val and test disjoint above
+    val_seed: int = 1_000_000
+    test_seed: int = 2_000_000
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+CONFIGS = {
+    "tiny": TrainConfig("tiny", n_points=512, n_high=128, n_low=64, n_coarse=16, n_fine=64,
+                        widths=(8, 16, 32, 64, 128), fusion_width=64, detail_width=64, attention_width=16,
+                        n_train=32, n_val=8, n_test=8, batch=8, epochs=3, minutes=1.0),
+    "cpu": TrainConfig("cpu", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
+                       widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
+                       n_train=2000, n_val=200, n_test=200, batch=32, epochs=200, minutes=30.0),
+    "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
+                         n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
+}
+
+#: Ablation rows of the evaluation table: config overrides.
+VARIANTS = {
+    "ours": {},
+    "no_attention": {"attention": False},
+    "no_geometric_loss": {"w_geo": 0.0},
+    "pfnet_like": {"attention": False, "w_geo": 0.0, "fusion": "conv1x1", "resolutions": 3},
+}
+
+
+def get_config(name: str, variant: str = "ours", **overrides) -> TrainConfig:
+    return replace(CONFIGS[name], **{**VARIANTS[variant], **overrides})

@@ -1,0 +1,80 @@
+"""Training data: synthetic buildings, cropped, with the runtime's own input functions.
+
+Each sample: a complete building cloud (every kind, random size and rotation) normalised to the
+unit sphere; an incomplete input made by PF-Net's viewpoint crop or by the occlusion crop (a
+wall or a roof face), missing share drawn around 25%; the network inputs from
+`o3d_building.complete.network_inputs`; the missing region (fine and coarse truth by farthest
+point sampling) with the truth's normals for the geometric term. Splits use disjoint building
+seeds, and a generated split is cached as ``.npz``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from o3d_building import synthetic
+from o3d_building.complete import farthest_point_sample, network_inputs, normalise
+
+from .config import TrainConfig
+
+CACHE = Path(__file__).resolve().parent / "cache"
+
+
+def make_sample(config: TrainConfig, building_seed: int, fraction: float | None = None, noise: float = 0.0, mode: str | None = None):
+    """One training sample as a dict of float32 arrays."""
+    rng = np.random.default_rng(building_seed)
+    kind = synthetic.KINDS[building_seed % len(synthetic.KINDS)]
+    building = synthetic.make_building(kind, seed=building_seed)
+    scan = synthetic.sample_surface(building, config.n_points, seed=building_seed, include_ground=False)
+    points, centre, scale = normalise(scan.points)
+    scan = synthetic.Scan(points, scan.normals, scan.polygon_ids)
+    fraction = fraction if fraction is not None else float(rng.uniform(*config.crop_fraction))
+    mode = mode or ("occlusion" if rng.random() < config.occlusion_share else "viewpoint")
+    kept = removed = None
+    if mode == "occlusion":
+        target = "wall" if rng.random() < 0.6 else "roof"
+        kept, removed = synthetic.crop_occlusion(scan, building, target, seed=building_seed)
+        if not 0.08 <= len(removed) / len(scan) <= 0.45:
+            kept = None
+    if kept is None:
+        kept, removed = synthetic.crop_viewpoint(scan, fraction, seed=building_seed)
+    partial = kept.points
+    if noise > 0:
+        partial = partial + rng.normal(0.0, noise, partial.shape)
+    high, low = network_inputs(partial, config.n_high, config.n_low, seed=building_seed)
+    lowest = low[farthest_point_sample(low[:, :3], max(config.n_low // 2, 8), seed=building_seed)]
+    fine_idx = farthest_point_sample(removed.points, config.n_fine, seed=building_seed)
+    fine = removed.points[fine_idx]
+    coarse = fine[farthest_point_sample(fine, config.n_coarse, seed=building_seed)]
+    return {
+        "high": high, "low": low, "lowest": lowest.astype(np.float32),
+        "fine": fine.astype(np.float32), "coarse": coarse.astype(np.float32),
+        "fine_normals": removed.normals[fine_idx].astype(np.float32),
+        "complete": points[farthest_point_sample(points, config.n_high, seed=building_seed)].astype(np.float32),
+    }
+
+
+def split_seeds(config: TrainConfig, split: str) -> range:
+    start, count = {
+        "train": (config.train_seed, config.n_train),
+        "val": (config.val_seed, config.n_val),
+        "test": (config.test_seed, config.n_test),
+    }[split]
+    return range(start, start + count)
+
+
+def load_split(config: TrainConfig, split: str, cache: bool = True) -> dict:
+    """All samples of a split stacked (N, ...), from the cache when it matches the config."""
+    key = f"{config.name}_{split}_{config.n_points}_{config.n_high}_{config.n_low}_{config.n_coarse}_{config.n_fine}_{len(split_seeds(config, split))}"
+    path = CACHE / f"{key}.npz"
+    if cache and path.exists():
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    samples = [make_sample(config, s) for s in split_seeds(config, split)]
+    stacked = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
+    if cache:
+        CACHE.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, **stacked)
+    return stacked

@@ -1,0 +1,120 @@
+"""Export a trained generator to ONNX with its model card: ``python training/export.py --config cpu``.
+
+Writes ``models/<name>.onnx`` (opset 17, dynamic batch and point counts; the graph is the
+eval-mode generator: softmax(logit / tau) attention, ``amax`` pooling, no sampling or
+eigen-decomposition inside) and ``models/<name>.json`` (config, data seeds, parameter count,
+file size, training time, sha256, and the test metrics of every trained variant). Before
+writing the card, onnxruntime is checked against torch on the test set (max abs difference).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from training.data import load_split, split_seeds  # noqa: E402
+from training.train import RUNS, load_generator  # noqa: E402
+
+MODELS = ROOT / "models"
+
+
+class _Exported(torch.nn.Module):
+    """Two-input wrapper (high, low) for the two-resolution generator."""
+
+    def __init__(self, generator):
+        super().__init__()
+        self.generator = generator
+
+    def forward(self, high, low):
+        return self.generator(high, low)
+
+
+def export_onnx(generator, path: Path, example_high: torch.Tensor, example_low: torch.Tensor) -> None:
+    generator.eval()
+    if generator.config.resolutions != 2:
+        raise ValueError("only two-resolution generators are exported (the runtime feeds two inputs)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.onnx.export(
+        _Exported(generator), (example_high, example_low), str(path),
+        input_names=["high", "low"], output_names=["coarse", "fine"],
+        dynamic_axes={"high": {0: "batch", 1: "n_high"}, "low": {0: "batch", 1: "n_low"},
+                      "coarse": {0: "batch"}, "fine": {0: "batch"}},
+        opset_version=17, dynamo=False,
+    )
+
+
+def onnx_max_difference(path: Path, generator, high: np.ndarray, low: np.ndarray, batch: int = 16) -> float:
+    """Largest |onnxruntime - torch| over the given inputs, both outputs."""
+    import onnxruntime as ort
+
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    worst = 0.0
+    with torch.no_grad():
+        for start in range(0, len(high), batch):
+            h, lo = high[start:start + batch], low[start:start + batch]
+            ref = generator(torch.from_numpy(h), torch.from_numpy(lo))
+            out = session.run(["coarse", "fine"], {"high": h, "low": lo})
+            worst = max(worst, *(float(np.abs(o - r.numpy()).max()) for o, r in zip(out, ref)))
+    return worst
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--config", default="cpu")
+    parser.add_argument("--name", default=None, help="model file name (default: the config name)")
+    args = parser.parse_args(argv)
+    name = args.name or args.config
+    run = RUNS / f"{args.config}_ours"
+    generator = load_generator(run / "best.pt")
+    config = generator.config
+    test = load_split(config, "test")
+    path = MODELS / f"{name}.onnx"
+    export_onnx(generator, path, torch.from_numpy(test["high"][:2]), torch.from_numpy(test["low"][:2]))
+    difference = onnx_max_difference(path, generator, test["high"], test["low"])
+    if difference > 1e-4:
+        raise SystemExit(f"onnxruntime differs from torch by {difference:.2e} (> 1e-4)")
+    metrics_file = ROOT / "benchmarks" / "results" / f"completion_{args.config}.json"
+    metrics = json.loads(metrics_file.read_text()) if metrics_file.exists() else {}
+    logs = {v: _log_summary(RUNS / f"{args.config}_{v}") for v in ("ours", "no_attention", "no_geometric_loss", "pfnet_like")}
+    card = {
+        "name": name,
+        "config": config.to_dict(),
+        "data_seeds": {split: [split_seeds(config, split).start, split_seeds(config, split).stop] for split in ("train", "val", "test")},
+        "parameters": int(sum(p.numel() for p in generator.parameters())),
+        "file_bytes": path.stat().st_size,
+        "training": logs,
+        "onnx_max_abs_difference": difference,
+        "opset": 17,
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        "test_metrics": metrics.get("table", {}),
+        "exported": time.strftime("%Y-%m-%d"),
+        "choices": "geometric term: squared distance to the nearest truth point's plane; attention weights scaled by N "
+                   "before max-pooling; PF-Net coarse-weight ramp 0.01 -> w_coarse_max over the first 30% of epochs",
+    }
+    path.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+    print(f"wrote {path} ({card['file_bytes'] / 1e6:.2f} MB, {card['parameters']} parameters, max |ort - torch| {difference:.1e})")
+
+
+def _log_summary(run: Path) -> dict:
+    log = run / "log.csv"
+    if not log.exists():
+        return {}
+    import csv
+
+    rows = list(csv.DictReader(open(log)))
+    return {"epochs": len(rows), "train_seconds": float(rows[-1]["seconds"]), "best_val_cd": min(float(r["val_cd"]) for r in rows)}
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,110 @@
+"""The completion GAN: geometric attention, two-resolution CMLP encoder, two-level generator,
+discriminator (torch only).
+
+Attention: min-max curvature + position (4 numbers a point) -> shared MLP -> one logit a point
+-> Gumbel-softmax at temperature tau in training, softmax(logit / tau) otherwise (and in ONNX).
+CMLP (PF-Net): shared per-point MLP; the last four layers' outputs are weighted by the attention
+(scaled by N so that uniform attention is weight 1) and max-pooled with ``amax`` over points.
+Two resolutions' vectors are concatenated and fused by an MLP (ours) or, PF-Net-like, three
+resolutions stacked and fused by a 1x1 convolution.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .config import TrainConfig
+
+
+def _shared_mlp(widths, in_ch):
+    layers, prev = nn.ModuleList(), in_ch
+    for w in widths:
+        layers.append(nn.Sequential(nn.Conv1d(prev, w, 1), nn.BatchNorm1d(w), nn.ReLU()))
+        prev = w
+    return layers
+
+
+class GeometricAttention(nn.Module):
+    def __init__(self, width: int, tau: float):
+        super().__init__()
+        self.tau = tau
+        self.mlp = nn.Sequential(nn.Conv1d(4, width, 1), nn.ReLU(), nn.Conv1d(width, width, 1), nn.ReLU(), nn.Conv1d(width, 1, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (B, N, 4) -> weights (B, N) summing to 1 over the points."""
+        logits = self.mlp(x.transpose(1, 2)).squeeze(1)
+        if self.training:
+            return F.gumbel_softmax(logits, tau=self.tau, dim=-1)
+        return torch.softmax(logits / self.tau, dim=-1)
+
+
+class CMLP(nn.Module):
+    def __init__(self, widths):
+        super().__init__()
+        self.layers = _shared_mlp(widths, 3)
+        self.out_dim = sum(widths[1:])
+
+    def forward(self, xyz: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+        """xyz (B, N, 3), weights (B, N) or None -> (B, sum of the last four widths)."""
+        h = xyz.transpose(1, 2)
+        pooled = []
+        for index, layer in enumerate(self.layers):
+            h = layer(h)
+            if index >= 1:
+                weighted = h if weights is None else h * (weights.unsqueeze(1) * h.shape[-1])
+                pooled.append(torch.amax(weighted, dim=-1))
+        return torch.cat(pooled, dim=1)
+
+
+class Generator(nn.Module):
+    def __init__(self, config: TrainConfig):
+        super().__init__()
+        self.config = config
+        self.attention = GeometricAttention(config.attention_width, config.tau) if config.attention else None
+        self.encoders = nn.ModuleList([CMLP(config.widths) for _ in range(config.resolutions)])
+        latent = self.encoders[0].out_dim
+        if config.fusion == "mlp":
+            self.fuse = nn.Sequential(nn.Linear(latent * config.resolutions, config.fusion_width), nn.ReLU())
+        else:
+            self.fuse_conv = nn.Conv1d(config.resolutions, 1, 1)
+            self.fuse = nn.Sequential(nn.Linear(latent, config.fusion_width), nn.ReLU())
+        self.coarse = nn.Sequential(nn.Linear(config.fusion_width, config.detail_width), nn.ReLU(),
+                                    nn.Linear(config.detail_width, config.n_coarse * 3))
+        per_centre = config.n_fine // config.n_coarse
+        self.detail = nn.Sequential(nn.Linear(config.fusion_width, config.detail_width), nn.ReLU(),
+                                    nn.Linear(config.detail_width, config.n_coarse * per_centre * 3))
+        self.per_centre = per_centre
+
+    def attention_weights(self, x: torch.Tensor) -> torch.Tensor | None:
+        return None if self.attention is None else self.attention(x)
+
+    def forward(self, high: torch.Tensor, low: torch.Tensor, lowest: torch.Tensor | None = None):
+        """(B, N1, 4), (B, N2, 4)[, (B, N3, 4)] -> coarse (B, n_coarse, 3), fine (B, n_fine, 3)."""
+        inputs = [high, low] + ([lowest] if self.config.resolutions == 3 else [])
+        vectors = [enc(x[..., :3], self.attention_weights(x)) for enc, x in zip(self.encoders, inputs)]
+        if self.config.fusion == "mlp":
+            v = self.fuse(torch.cat(vectors, dim=1))
+        else:
+            v = self.fuse(self.fuse_conv(torch.stack(vectors, dim=1)).squeeze(1))
+        batch = high.shape[0]
+        coarse = self.coarse(v).view(batch, self.config.n_coarse, 3)
+        offsets = 0.1 * torch.tanh(self.detail(v)).view(batch, self.config.n_coarse, self.per_centre, 3)
+        fine = (coarse.unsqueeze(2) + offsets).reshape(batch, self.config.n_coarse * self.per_centre, 3)
+        return coarse, fine
+
+
+class Discriminator(nn.Module):
+    """PointNet-style judge of a missing region (B, M, 3) -> logit (B,)."""
+
+    def __init__(self, widths=(64, 128, 256)):
+        super().__init__()
+        self.layers = _shared_mlp(widths, 3)
+        self.head = nn.Sequential(nn.Linear(widths[-1], 64), nn.ReLU(), nn.Linear(64, 1))
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        h = points.transpose(1, 2)
+        for layer in self.layers:
+            h = layer(h)
+        return self.head(torch.amax(h, dim=-1)).squeeze(-1)

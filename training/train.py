@@ -1,0 +1,162 @@
+"""Train the completion GAN: ``python training/train.py --config cpu [--variant ours]``.
+
+Writes to ``training/runs/<config>_<variant>/``: ``log.csv`` (one row an epoch: losses, val
+CD), ``best.pt`` (best checkpoint by val CD, with its config), ``curves.png``. Seeded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from training.config import TrainConfig, get_config  # noqa: E402
+from training.data import load_split  # noqa: E402
+from training.losses import adversarial, chamfer_distance, plane_distance  # noqa: E402
+from training.model import Discriminator, Generator  # noqa: E402
+
+RUNS = ROOT / "training" / "runs"
+
+
+def _batch(data: dict, index) -> dict:
+    return {k: torch.from_numpy(v[index]) for k, v in data.items()}
+
+
+def _forward(generator, batch):
+    return generator(batch["high"], batch["low"], batch["lowest"])
+
+
+def validate(generator, data: dict, batch_size: int = 64) -> float:
+    """Mean Chamfer distance (squared, PF-Net convention) of the fine level on a split."""
+    generator.eval()
+    total, count = 0.0, 0
+    with torch.no_grad():
+        for start in range(0, len(data["high"]), batch_size):
+            batch = _batch(data, slice(start, start + batch_size))
+            _, fine = _forward(generator, batch)
+            n = len(batch["high"])
+            total += float(chamfer_distance(fine, batch["fine"])) * n
+            count += n
+    return total / max(count, 1)
+
+
+def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
+    """Train one model; returns a summary (best val CD, epochs, seconds, paths)."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    start = time.perf_counter()
+    train_data, val_data = load_split(config, "train"), load_split(config, "val")
+    data_seconds = time.perf_counter() - start
+    generator, discriminator = Generator(config), Discriminator()
+    opt_g = torch.optim.Adam(generator.parameters(), lr=config.lr, betas=(0.9, 0.999))
+    opt_d = torch.optim.Adam(discriminator.parameters(), lr=config.lr * 0.5, betas=(0.9, 0.999))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows, best = [], float("inf")
+    n_train = len(train_data["high"])
+    batches = max(n_train // config.batch, 1)
+    train_start = time.perf_counter()
+    for epoch in range(config.epochs):
+        if time.perf_counter() - train_start > config.minutes * 60:
+            break
+        generator.train()
+        discriminator.train()
+        # PF-Net ramps the coarse level's weight up during training.
+        w_coarse = 0.01 + (config.w_coarse_max - 0.01) * min(1.0, epoch / max(config.epochs * 0.3, 1))
+        order = rng.permutation(n_train)
+        sums = {"rec": 0.0, "adv_g": 0.0, "adv_d": 0.0, "geo": 0.0}
+        for b in range(batches):
+            batch = _batch(train_data, order[b * config.batch:(b + 1) * config.batch])
+            coarse, fine = _forward(generator, batch)
+            opt_d.zero_grad()
+            d_loss = adversarial(discriminator(batch["fine"]), True) + adversarial(discriminator(fine.detach()), False)
+            d_loss.backward()
+            opt_d.step()
+            opt_g.zero_grad()
+            geo = plane_distance(fine, batch["fine"], batch["fine_normals"])
+            rec = config.w_fine * chamfer_distance(fine, batch["fine"]) + w_coarse * chamfer_distance(coarse, batch["coarse"]) + config.w_geo * geo
+            adv_g = adversarial(discriminator(fine), True)
+            loss = (1.0 - config.w_adv) * rec + config.w_adv * adv_g
+            loss.backward()
+            opt_g.step()
+            for key, value in (("rec", rec), ("adv_g", adv_g), ("adv_d", d_loss), ("geo", geo)):
+                sums[key] += value.item() / batches
+        val_cd = validate(generator, val_data)
+        row = {"epoch": epoch, **{k: round(v, 6) for k, v in sums.items()}, "val_cd": round(val_cd, 6),
+               "seconds": round(time.perf_counter() - train_start, 1)}
+        rows.append(row)
+        if val_cd < best:
+            best = val_cd
+            torch.save({"state_dict": generator.state_dict(), "config": config.to_dict(), "epoch": epoch}, out_dir / "best.pt")
+        if not quiet:
+            done = int(20 * (epoch + 1) / config.epochs)
+            print(f"\r[{'#' * done}{'.' * (20 - done)}] epoch {epoch + 1}/{config.epochs} rec {sums['rec']:.5f} "
+                  f"val CD {val_cd:.5f} best {best:.5f} {row['seconds']:.0f}s", end="", flush=True)
+    if not quiet:
+        print()
+    with open(out_dir / "log.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    _plot(rows, out_dir / "curves.png", config)
+    return {"best_val_cd": best, "epochs": len(rows), "train_seconds": time.perf_counter() - train_start,
+            "data_seconds": data_seconds, "checkpoint": str(out_dir / "best.pt")}
+
+
+def _plot(rows, path: Path, config: TrainConfig) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [r["epoch"] for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+    ax[0].plot(epochs, [r["rec"] for r in rows], label="reconstruction")
+    ax[0].plot(epochs, [r["geo"] for r in rows], label="geometric")
+    ax[0].plot(epochs, [r["val_cd"] for r in rows], label="val CD")
+    ax[0].set_yscale("log")
+    ax[0].set_xlabel("epoch")
+    ax[0].legend()
+    ax[1].plot(epochs, [r["adv_g"] for r in rows], label="G adversarial")
+    ax[1].plot(epochs, [r["adv_d"] for r in rows], label="D")
+    ax[1].set_xlabel("epoch")
+    ax[1].legend()
+    fig.suptitle(f"{config.name} completion training")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def load_generator(checkpoint: Path) -> Generator:
+    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    config = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in state["config"].items()})
+    generator = Generator(config)
+    generator.load_state_dict(state["state_dict"])
+    generator.eval()
+    return generator
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--config", default="cpu", choices=["tiny", "cpu", "paper"])
+    parser.add_argument("--variant", default="ours", choices=["ours", "no_attention", "no_geometric_loss", "pfnet_like"])
+    parser.add_argument("--minutes", type=float, default=None, help="wall-clock budget (overrides the config)")
+    parser.add_argument("--epochs", type=int, default=None)
+    args = parser.parse_args(argv)
+    overrides = {k: v for k, v in (("minutes", args.minutes), ("epochs", args.epochs)) if v is not None}
+    config = get_config(args.config, args.variant, **overrides)
+    torch.set_num_threads(2)
+    summary = train(config, RUNS / f"{args.config}_{args.variant}")
+    print(summary)
+
+
+if __name__ == "__main__":
+    main()
