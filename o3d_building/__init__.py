@@ -16,6 +16,7 @@ from .errors import (
 )
 from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
 from .candidates import CandidateConfig
+from .complete import CompletionModel, complete
 from .energy import EnergyConfig
 from .optimize import OptimizeConfig
 from .planes import PlaneConfig
@@ -27,6 +28,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "reconstruct",
+    "complete",
+    "CompletionModel",
     "ReconstructionConfig",
     "ReconstructionResult",
     "OptimizeConfig",

@@ -3,16 +3,16 @@ import json
 import numpy as np
 import pytest
 
-from o3d_building import complete as C
+from o3d_building.complete import CompletionModel, complete, curvature, default_model_path, farthest_point_sample, network_inputs, normalise
 from o3d_building.errors import ModelFileError
 
 
 def test_curvature_is_zero_on_a_plane_and_high_at_a_corner():
     rng = np.random.default_rng(0)
     plane = np.column_stack([rng.uniform(0, 1, 500), rng.uniform(0, 1, 500), np.zeros(500)])
-    assert C.curvature(plane).max() < 1e-10
+    assert curvature(plane).max() < 1e-10
     corner = np.concatenate([plane, np.column_stack([np.zeros(500), rng.uniform(0, 1, 500), rng.uniform(0, 1, 500)])])
-    curv = C.curvature(corner)
+    curv = curvature(corner)
     near_edge = np.abs(corner[:, 0]) < 0.05
     assert curv[near_edge & (corner[:, 2] < 0.05)].mean() > 10 * curv[~near_edge].mean()
 
@@ -20,17 +20,17 @@ def test_curvature_is_zero_on_a_plane_and_high_at_a_corner():
 def test_farthest_point_sample_spreads_and_pads():
     rng = np.random.default_rng(1)
     cluster = np.concatenate([rng.normal(0, 0.01, (990, 3)), rng.normal(5, 0.01, (10, 3))])
-    idx = C.farthest_point_sample(cluster, 2, seed=0)
+    idx = farthest_point_sample(cluster, 2, seed=0)
     assert np.linalg.norm(cluster[idx[0]] - cluster[idx[1]]) > 4.0
-    padded = C.farthest_point_sample(cluster[:5], 8, seed=0)
+    padded = farthest_point_sample(cluster[:5], 8, seed=0)
     assert len(padded) == 8 and set(range(5)) <= set(padded.tolist())
 
 
 def test_network_inputs_are_normalised_features():
     rng = np.random.default_rng(2)
-    points, centre, scale = C.normalise(rng.uniform(0, 10, (3000, 3)) + [5e5, 6.5e6, 0])
+    points, centre, scale = normalise(rng.uniform(0, 10, (3000, 3)) + [5e5, 6.5e6, 0])
     assert np.linalg.norm(points, axis=1).max() == pytest.approx(1.0)
-    high, low = C.network_inputs(points, 256, 64)
+    high, low = network_inputs(points, 256, 64)
     assert high.shape == (256, 4) and low.shape == (64, 4) and high.dtype == np.float32
     assert high[:, 3].min() == 0.0 and high[:, 3].max() == 1.0
 
@@ -40,22 +40,22 @@ def test_a_model_whose_hash_does_not_match_its_card_is_refused(tmp_path):
     model.write_bytes(b"not a model")
     model.with_suffix(".json").write_text(json.dumps({"sha256": "0" * 64, "config": {}}))
     with pytest.raises(ModelFileError, match="sha256"):
-        C.CompletionModel.load(model)
+        CompletionModel.load(model)
     with pytest.raises(ModelFileError, match="missing"):
-        C.CompletionModel.load(tmp_path / "absent.onnx")
+        CompletionModel.load(tmp_path / "absent.onnx")
 
 
 def test_bundled_model_completes_a_cropped_building():
-    path = C.default_model_path()
+    path = default_model_path()
     if not path.exists():
         pytest.skip(f"no bundled model at {path} (train and export one: training/train.py, training/export.py)")
     from o3d_building import synthetic
 
-    model = C.CompletionModel.load(path)
+    model = CompletionModel.load(path)
     building = synthetic.make_building("gable", seed=2_000_123)
     scan = synthetic.sample_surface(building, 4000, seed=0, include_ground=False)
     kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=0)
-    completed = np.asarray(C.complete(kept.points, model).points)
+    completed = np.asarray(complete(kept.points, model).points)
     added = completed[len(kept):]
     assert len(added) == model.card["config"]["n_fine"]
     # The predicted points lie nearer the missing region than the kept points do on average.

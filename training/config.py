@@ -21,7 +21,11 @@ class TrainConfig:
     fusion_width: int = 1024  # fused feature V
     detail_width: int = 1024  # fully connected width before the detail layer
     attention_width: int = 64
-    tau: float = 1.0  # Gumbel-softmax / softmax temperature
+    # Gumbel-softmax / softmax temperature. Our choice: 5, not 1. At tau = 1 the Gumbel noise over
+    # hundreds of points makes the weights nearly one-hot at random points, the pooled features
+    # noise, and training stalls (tiny config, 60 epochs: reconstruction loss 0.18 at tau 1 against
+    # 0.08 at tau 5, without the adversarial term).
+    tau: float = 5.0
     fusion: str = "mlp"  # "mlp" (ours) or "conv1x1" (PF-Net)
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
     attention: bool = True

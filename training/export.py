@@ -46,7 +46,7 @@ def export_onnx(generator, path: Path, example_high: torch.Tensor, example_low: 
         raise ValueError("only two-resolution generators are exported (the runtime feeds two inputs)")
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(
-        _Exported(generator), (example_high, example_low), str(path),
+        _Exported(generator).eval(), (example_high, example_low), str(path),
         input_names=["high", "low"], output_names=["coarse", "fine"],
         dynamic_axes={"high": {0: "batch", 1: "n_high"}, "low": {0: "batch", 1: "n_low"},
                       "coarse": {0: "batch"}, "fine": {0: "batch"}},

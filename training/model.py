@@ -53,7 +53,8 @@ class CMLP(nn.Module):
         for index, layer in enumerate(self.layers):
             h = layer(h)
             if index >= 1:
-                weighted = h if weights is None else h * (weights.unsqueeze(1) * h.shape[-1])
+                # w / mean(w) = N w, written so that the exported graph takes any point count.
+                weighted = h if weights is None else h * (weights / weights.mean(dim=-1, keepdim=True)).unsqueeze(1)
                 pooled.append(torch.amax(weighted, dim=-1))
         return torch.cat(pooled, dim=1)
 
