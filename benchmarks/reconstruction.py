@@ -72,7 +72,12 @@ def _row(set_name, name, kind, energy, result, n_input, truth=None, real_points=
     if real_points is not None and result.watertight:
         roof = real_points[real_points[:, 2] > vertices[:, 2].min() + 1.5]
         if len(roof):
-            row["rms_roof_points"] = round(float(np.sqrt(np.mean(points_to_mesh(roof, vertices, triangles) ** 2))), 4)
+            gap = np.sort(points_to_mesh(roof, vertices, triangles))
+            row["rms_roof_points"] = round(float(np.sqrt(np.mean(gap**2))), 4)
+            # Stray returns (trees, antennas) a few metres off the roof dominate an RMS; the
+            # trimmed figure leaves out the 5% farthest points.
+            row["rms_roof_points_trim95"] = round(float(np.sqrt(np.mean(gap[: max(1, int(0.95 * len(gap)))] ** 2))), 4)
+            row["median_roof_distance"] = round(float(np.median(gap)), 4)
     if wireframe is not None and result.watertight:
         from scipy.spatial import cKDTree
 
@@ -135,8 +140,8 @@ def _median(values):
 
 def summary(rows) -> str:
     lines = [
-        "| set | energy | buildings | watertight | polygons = truth | median t (s) | max t (s) | mean Hausdorff / diag | median abs volume error | median roof RMS (m) | corners within 0.5 m |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| set | energy | buildings | watertight | polygons = truth | median t (s) | max t (s) | mean Hausdorff / diag | median abs volume error | median roof RMS (m) | median roof RMS, 95% nearest (m) | corners within 0.5 m |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     keys = sorted({(r["set"], r.get("energy", "")) for r in rows})
     for set_name, energy in keys:
@@ -149,6 +154,7 @@ def summary(rows) -> str:
         haus = [r["hausdorff_over_diagonal"] for r in group if "hausdorff_over_diagonal" in r]
         vol = [abs(r["volume_error"]) for r in group if "volume_error" in r]
         rms = [r["rms_roof_points"] for r in group if "rms_roof_points" in r]
+        trimmed = [r["rms_roof_points_trim95"] for r in group if "rms_roof_points_trim95" in r]
         corners = [r["corner_share_0.5m"] for r in group if "corner_share_0.5m" in r]
         lines.append(
             f"| {set_name} | {energy} | {n} | {tight}/{n} ({100 * tight / max(n, 1):.0f}%) | "
@@ -157,6 +163,7 @@ def summary(rows) -> str:
             + (f"{100 * np.mean(haus):.2f}%" if haus else "-") + " | "
             + (f"{100 * _median(vol):.2f}%" if vol else "-") + " | "
             + (f"{_median(rms):.3f}" if rms else "-") + " | "
+            + (f"{_median(trimmed):.3f}" if trimmed else "-") + " | "
             + (f"{100 * np.mean(corners):.0f}%" if corners else "-") + " |"
         )
     return "\n".join(lines) + "\n"

@@ -28,7 +28,7 @@ _MIN_PLANES = 4
 # Support margin in point spacings (see `candidates`), and the widening factors tried in turn
 # when no closed model is found (the last one cuts every plane by every other: PolyFit).
 _MARGIN_SPACINGS = 4.0
-_MARGIN_RETRIES = (1.0, 3.0, 1e6)
+_MARGIN_RETRIES = (1.0, 2.0, 4.0, 1e6)
 # A closed model that explains less than this share of the (weighted) support is a sliver
 # between near-coincident planes, not the building: the arrangement is widened then too.
 _MIN_EXPLAINED = 0.5
