@@ -49,6 +49,7 @@ def _cmd_reconstruct(args) -> int:
     config = ReconstructionConfig(
         walls=WallConfig(mode=args.walls, ground_z=args.ground_z),
         select=SelectConfig(time_limit=args.time_limit),
+        complete=args.complete,
     )
     result = reconstruct(cloud, config, return_result=True, footprint=args.footprint)
     if not result.watertight:
@@ -81,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--footprint", default=None, help="footprint ring (GeoJSON or OBJ) replacing the roof outline")
     rec.add_argument("--classes", type=int, nargs="*", default=None, help="LAS classes to keep (e.g. 6)")
     rec.add_argument("--time-limit", type=float, default=10.0, help="MILP wall-clock limit (seconds)")
+    rec.add_argument("--complete", action="store_true", help="add points predicted by the completion network first")
     rec.set_defaults(func=_cmd_reconstruct)
     return parser
 

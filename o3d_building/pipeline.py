@@ -45,6 +45,12 @@ class ReconstructionConfig:
         `SelectConfig`.
     seed : int
         Seeds every random choice (RANSAC, spacing estimate).
+    complete : bool
+        Run the completion network first and join its predicted points to the input
+        (METHOD.md part 2, step 1). Off by default: the bundled generator is small and
+        synthetic-trained (see models/cpu.json), and airborne scans are handled by `walls`.
+    completion_model : str or None
+        Path of the generator's ``.onnx`` (None: the bundled one).
     """
 
     optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
@@ -54,6 +60,8 @@ class ReconstructionConfig:
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     select: SelectConfig = field(default_factory=SelectConfig)
     seed: int = 0
+    complete: bool = False
+    completion_model: str | None = None
 
 
 @dataclass
@@ -153,7 +161,14 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     timings = {}
     start = time.perf_counter()
     world = as_points(cloud, name="cloud")
-    if len(world) < 4 * config.planes.min_support // 4 + 3:
+    if config.complete:
+        from .complete import complete as complete_cloud
+
+        t = time.perf_counter()
+        world = np.asarray(complete_cloud(world, config.completion_model, seed=config.seed).points)
+        timings["complete"] = time.perf_counter() - t
+        start = time.perf_counter()
+    if len(world) < config.planes.min_support + 3:
         raise EmptyInputError(f"cloud has {len(world)} points; at least {config.planes.min_support + 3} are needed")
     frame = Recentred.around(world)
     local = frame.to_local(world)
