@@ -51,6 +51,9 @@ class WallConfig:
         Raster cell of the roof height grid (metres); None: 2 x point spacing, at least 0.4.
     step_min_length : float
         Shortest step wall (metres).
+    match_angle_deg, match_distance : float
+        A detected vertical plane is the wall of an outline segment when within this angle
+        (degrees) and this distance of the segment's midpoint (metres).
     outline : OutlineConfig
     """
 
@@ -62,6 +65,8 @@ class WallConfig:
     step_min: float = 1.0
     step_cell: float | None = None
     step_min_length: float = 2.0
+    match_angle_deg: float = 10.0
+    match_distance: float = 1.0
     outline: OutlineConfig = field(default_factory=OutlineConfig)
 
 
@@ -290,6 +295,8 @@ def infer_walls(
         Detected planes (some with virtual inliers added) and inferred ones.
     report : WallReport
     """
+    import shapely
+
     report = WallReport()
     if config.mode == "never":
         return points, planes, report
@@ -333,10 +340,10 @@ def infer_walls(
         match = None
         for k in vertical:
             plane = planes[k]
-            if abs(plane.normal @ normal3) < np.cos(np.radians(10.0)):
+            if abs(plane.normal @ normal3) < np.cos(np.radians(config.match_angle_deg)):
                 continue
-            mid = np.array([*(segment.start + segment.end) / 2.0, 0.0])
-            if abs(plane.normal[:2] @ mid[:2] + plane.offset) <= 1.0:
+            mid = (segment.start + segment.end) / 2.0
+            if abs(plane.normal[:2] @ mid + plane.offset) <= config.match_distance:
                 match = k
                 break
         seen = _coverage_along(points, planes[match], segment, 1.0) if match is not None else 0.0
@@ -379,13 +386,9 @@ def infer_walls(
     bottom = [p for p in planes if p.kind == "detected" and abs(p.normal[2]) > 0.99 and abs(-p.offset / p.normal[2] - ground_z) < 0.5]
     ground_seen = False
     if bottom:
-        import shapely
-
         seen_xy = points[np.concatenate([p.inliers for p in bottom]), :2]
         ground_seen = shapely.MultiPoint(seen_xy).convex_hull.area >= config.observed_share * polygon.area
     if config.mode == "always" or not ground_seen:
-        import shapely
-
         lo_xy, hi_xy = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
         gx, gy = np.meshgrid(np.arange(lo_xy[0] + step / 2, hi_xy[0], step), np.arange(lo_xy[1] + step / 2, hi_xy[1], step))
         gx, gy = gx.ravel(), gy.ravel()
