@@ -172,10 +172,14 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         raise EmptyInputError(f"cloud has {len(world)} points; at least {config.planes.min_support + 3} are needed")
     frame = Recentred.around(world)
     local = frame.to_local(world)
-    extent = np.ptp(local, axis=0)
-    if np.sort(extent)[1] < config.planes.distance:
+    # Spread along the principal axes: a second axis thinner than the plane tolerance means the
+    # points lie on a line (in any direction), and nothing can be enclosed.
+    sample = local if len(local) <= 5000 else local[np.random.default_rng(config.seed).choice(len(local), 5000, replace=False)]
+    spread = np.linalg.svd(sample - sample.mean(axis=0), compute_uv=False) / np.sqrt(len(sample))
+    if spread[1] < config.planes.distance:
         raise NotEnoughPlanesError(
-            f"the points span {extent.round(3).tolist()} m: they lie on a line, so no volume can be enclosed"
+            f"the points spread {spread.round(3).tolist()} m along their principal axes: they lie on a line, "
+            "so no volume can be enclosed"
         )
     points, normals, spacing = optimize_cloud(local, config.optimize, seed=config.seed)
     timings["optimize"] = time.perf_counter() - start

@@ -184,6 +184,9 @@ def detect_planes(
         model, _ = cloud.segment_plane(config.distance, 3, config.ransac_iterations)
         normal = np.asarray(model[:3], dtype=np.float64)
         scale = np.linalg.norm(normal)
+        if not scale > 0:  # degenerate sample (collinear points): no plane here
+            failures += 1
+            continue
         normal /= scale
         inliers = remaining[np.abs(points[remaining] @ normal + model[3] / scale) <= config.distance]
         if len(inliers) < min_support:
