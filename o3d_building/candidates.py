@@ -43,7 +43,7 @@ class CandidateConfig:
 
     box_padding: float = 0.05
     margin: float = 1.0
-    weld_tolerance: float = 1e-6
+    weld_tolerance: float = 0.02
 
 
 @dataclass

@@ -130,8 +130,12 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
         if abs(plane.normal[2]) > 0.99 and abs(height - z_min) <= 0.5:
             # A horizontal plane at the bottom is the ground when it spans the building's
             # footprint; a smaller one is a low roof part of a roof-only scan.
-            if shapely.MultiPoint(points[plane.inliers, :2]).convex_hull.area >= 0.7 * footprint:
-                return float(-plane.offset / plane.normal[2])
+            bottom = float(-plane.offset / plane.normal[2])
+            above = np.mean(points[:, 2] > bottom + config.ground_gap)
+            # Ground carries the building (points stand above it) and spans its footprint; a
+            # bottom plane failing either is a roof of a roof-only scan.
+            if above >= 0.05 and shapely.MultiPoint(points[plane.inliers, :2]).convex_hull.area >= 0.7 * footprint:
+                return bottom
             return z_min - config.default_wall_height
     lowest_roof = min((h for h, _ in heights if h > z_min + 0.5), default=z_min)
     if lowest_roof - z_min >= config.ground_gap:
