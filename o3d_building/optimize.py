@@ -35,7 +35,7 @@ class OptimizeConfig:
     outlier_neighbours: int = 16
     outlier_std_ratio: float = 3.0
     voxel_size: float | None = None
-    max_points: int = 12000
+    max_points: int = 8000
     normal_neighbours: int = 16
 
 

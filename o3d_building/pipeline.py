@@ -31,7 +31,7 @@ _MARGIN_SPACINGS = 4.0
 _MARGIN_RETRIES = (1.0, 2.0, 4.0, 1e6)
 # A closed model that explains less than this share of the (weighted) support is a sliver
 # between near-coincident planes, not the building: the arrangement is widened then too.
-_MIN_EXPLAINED = 0.5
+_MIN_EXPLAINED = 0.45
 
 
 @dataclass(frozen=True)
@@ -214,6 +214,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     # so the support margin grows with the spacing. When no closed model can be selected
     # from the restricted arrangement, it is widened, at last to PolyFit's full one.
     margin = max(config.candidates.margin, _MARGIN_SPACINGS * coverage_spacing)
+    best = None  # (explained share, model, selection, report, candidates) of the best closed model
     for attempt, factor in enumerate(_MARGIN_RETRIES):
         t = time.perf_counter()
         candidate_config = replace(config.candidates, margin=margin * factor)
@@ -234,6 +235,15 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         explained = float(energy.support[selected].sum() / energy.n_points)
         if model.watertight and explained >= _MIN_EXPLAINED:
             break
+        # A wider arrangement that explains no more than the last one will not do better.
+        if model.watertight and best is not None and explained <= best[0] + 1e-3:
+            model, selected, report, candidates = best[1:]
+            break
+        if model.watertight and (best is None or explained > best[0]):
+            best = (explained, model, selected, report, candidates)
+    else:
+        if best is not None and (not model.watertight or explained < best[0]):
+            model, selected, report, candidates = best[1:]
     report.attempts = attempt + 1
     if not model.watertight and not return_result:
         raise ReconstructionFailed(

@@ -58,8 +58,8 @@ class PlaneConfig:
     min_support: int = 12
     min_support_fraction: float = 0.005
     max_planes: int = 40
-    ransac_iterations: int = 600
-    ransac_sample: int = 3000
+    ransac_iterations: int = 300
+    ransac_sample: int = 2000
     normal_agreement_deg: float = 30.0
     connect_factor: float = 3.0
     merge_angle_deg: float = 10.0
