@@ -24,7 +24,6 @@ import numpy as np
 from .polygons import _plane_basis
 
 __all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates"]
-_PRUNE = True
 
 
 @dataclass(frozen=True)
@@ -350,7 +349,7 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
             continue
         uv = (welded[ring_w] - centres[plane]) @ bases[plane].T
         rect = rects[plane]
-        if _PRUNE and (uv[:, 0].max() < rect[0, 0] or uv[:, 0].min() > rect[0, 1]
+        if (uv[:, 0].max() < rect[0, 0] or uv[:, 0].min() > rect[0, 1]
                 or uv[:, 1].max() < rect[1, 0] or uv[:, 1].min() > rect[1, 1]):
             n_pruned += 1
             continue

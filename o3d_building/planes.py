@@ -120,14 +120,15 @@ def _split_connected(points: np.ndarray, indices: np.ndarray, radius: float) -> 
     return [indices[labels == k] for k in range(n)]
 
 
-def _snap(normal: np.ndarray, snap_deg: float) -> np.ndarray:
+def _snap(normal: np.ndarray, snap_deg: float) -> np.ndarray | None:
+    """The exactly vertical / horizontal normal a near one snaps to, or None."""
     sin_snap = np.sin(np.radians(snap_deg))
     if abs(normal[2]) < sin_snap:
         horizontal = np.array([normal[0], normal[1], 0.0])
         return horizontal / np.linalg.norm(horizontal)
     if np.hypot(normal[0], normal[1]) < sin_snap:
         return np.array([0.0, 0.0, 1.0])
-    return normal
+    return None
 
 
 def detect_planes(
@@ -213,8 +214,9 @@ def detect_planes(
         )
     planes = _merge(points, found, config)
     for plane in planes:
+        # Snapped planes keep the snapped normal and refit only the offset; others refit fully.
         snapped = _snap(plane.normal, config.snap_angle_deg)
-        plane.normal, plane.offset = fit_plane(points[plane.inliers], snapped if snapped is not plane.normal else None)
+        plane.normal, plane.offset = fit_plane(points[plane.inliers], snapped)
     planes.sort(key=lambda p: -len(p.inliers))
     return planes
 
