@@ -10,3 +10,28 @@ def test_sample_summary(capsys):
 def test_sample_listing(capsys):
     assert main(["sample"]) == 0
     assert "airborne_gable" in capsys.readouterr().out
+
+
+def test_demo_reconstructs_the_bundled_sample(capsys, tmp_path):
+    assert main(["demo", "gable", "-o", str(tmp_path / "gable.obj")]) == 0
+    out = capsys.readouterr().out
+    assert "watertight" in out and "NOT" not in out
+    assert (tmp_path / "gable.obj").stat().st_size > 0
+
+
+def test_reconstruct_command_writes_the_model_and_one_summary_line(capsys, tmp_path):
+    from o3d_building import samples
+    from o3d_building.io import read_mesh
+
+    out_path = tmp_path / "model.ply"
+    assert main(["reconstruct", str(samples.path("hip")), "-o", str(out_path)]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.strip()]
+    assert len(lines) == 1 and "9 faces" in lines[0]
+    assert read_mesh(out_path).is_watertight()
+
+
+def test_reconstruct_command_reports_bad_input_without_a_traceback(capsys, tmp_path):
+    bad = tmp_path / "bad.xyz"
+    bad.write_text("1 2\n")
+    assert main(["reconstruct", str(bad), "-o", str(tmp_path / "m.obj")]) == 2
+    assert "error" in capsys.readouterr().err
