@@ -284,6 +284,25 @@ def generate_candidates(
         centres.append(centre)
         rects.append(rect)
 
+    # Every pair's intersection line once: direction n_i x n_j (for i < j), the point of the
+    # line nearest the origin, and the interval of it inside both support rectangles.
+    directions = np.cross(normals[:, None, :], normals[None, :, :])
+    lengths = np.linalg.norm(directions, axis=2)
+    lines = {}
+    for i in range(n_planes):
+        for j in range(i + 1, n_planes):
+            if lengths[i, j] < 1e-6:
+                continue
+            u = directions[i, j] / lengths[i, j]
+            # With U = n_i x n_j, x = (c_i (n_j x U) + c_j (U x n_i)) / |U|^2 solves n.x = c for
+            # both planes (c = -d); in terms of the unit u = U / |U| that is a division by |U|.
+            point = (-offsets[i] * np.cross(normals[j], u) - offsets[j] * np.cross(u, normals[i])) / lengths[i, j]
+            a = _interval(point, u, centres[i], bases[i], rects[i])
+            b = _interval(point, u, centres[j], bases[j], rects[j])
+            if a is None or b is None or max(a[0], b[0]) > min(a[1], b[1]):
+                continue
+            lines[(i, j)] = (point, u, (max(a[0], b[0]), min(a[1], b[1])))
+
     faces_raw = []
     for i in range(n_planes):
         clipped = _clip_to_box(i, n_planes, verts, bases[i], lo, hi)
@@ -291,21 +310,10 @@ def generate_candidates(
             continue
         cells = [clipped]
         for j in range(n_planes):
-            if j == i:
+            line = lines.get((min(i, j), max(i, j)))
+            if line is None:
                 continue
-            direction = np.cross(normals[i], normals[j])
-            norm = np.linalg.norm(direction)
-            if norm < 1e-6:
-                continue
-            direction /= norm
-            # A point on the line: least-norm solution of the two plane equations.
-            matrix = np.stack([normals[i], normals[j]])
-            line_point = np.linalg.lstsq(matrix, -np.array([offsets[i], offsets[j]]), rcond=None)[0]
-            a = _interval(line_point, direction, centres[i], bases[i], rects[i])
-            b = _interval(line_point, direction, centres[j], bases[j], rects[j])
-            if a is None or b is None or max(a[0], b[0]) > min(a[1], b[1]):
-                continue
-            allowed = (max(a[0], b[0]), min(a[1], b[1]))
+            line_point, direction, allowed = line
             next_cells = []
             for ring, planes in cells:
                 split = _split(i, j, ring, planes, verts, allowed, line_point, direction)

@@ -147,9 +147,12 @@ def compute_energy(
         centres = lo + (occupied + 0.5) * cell
         for f in face_ids:
             corners = (candidates.vertices[candidates.faces[f].corners] - origin) @ basis.T
-            inside = _inside_convex(uv, corners)
-            support[f] = weight[inside].sum()
-            covered[f] = min(_inside_convex(centres, corners).sum() * cell * cell, area[f])
+            lo_c, hi_c = corners.min(axis=0) - 1e-9, corners.max(axis=0) + 1e-9
+            # The face's bounding box first: most points of a plane lie outside any one face.
+            near = np.flatnonzero(np.all((uv >= lo_c) & (uv <= hi_c), axis=1))
+            support[f] = weight[near[_inside_convex(uv[near], corners)]].sum()
+            near_cells = centres[np.all((centres >= lo_c) & (centres <= hi_c), axis=1)]
+            covered[f] = min(_inside_convex(near_cells, corners).sum() * cell * cell, area[f])
 
     lo, hi = candidates.box
     ext = hi - lo

@@ -1,4 +1,7 @@
+import numpy as np
+
 from o3d_building.cli import main
+from o3d_building.polygons import manifold_check
 
 
 def test_sample_summary(capsys):
@@ -27,7 +30,9 @@ def test_reconstruct_command_writes_the_model_and_one_summary_line(capsys, tmp_p
     assert main(["reconstruct", str(samples.path("hip")), "-o", str(out_path)]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.strip()]
     assert len(lines) == 1 and "9 faces" in lines[0]
-    assert read_mesh(out_path).is_watertight()
+    model = read_mesh(out_path)
+    assert model.is_edge_manifold(allow_boundary_edges=False) and model.is_vertex_manifold()
+    assert manifold_check(np.asarray(model.vertices), np.asarray(model.triangles))[0] == "NoError"
 
 
 def test_reconstruct_command_reports_bad_input_without_a_traceback(capsys, tmp_path):

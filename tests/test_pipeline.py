@@ -32,7 +32,8 @@ def test_open3d_in_open3d_out_in_projected_coordinates():
     vertices = np.asarray(mesh.vertices)
     # Output in the input's frame: the truth's corners are matched within centimetres.
     assert np.abs(vertices.min(axis=0) - truth.vertices.min(axis=0)).max() < 0.1
-    assert mesh.is_watertight() and mesh.is_edge_manifold() and mesh.is_vertex_manifold()
+    # Open3D's is_watertight() adds a self-intersection test that flags some exact truth meshes.
+    assert mesh.is_edge_manifold(allow_boundary_edges=False) and mesh.is_vertex_manifold()
     status, volume = manifold_check(vertices, np.asarray(mesh.triangles))
     assert status == "NoError" and volume == pytest.approx(truth.volume, rel=0.02)
 

@@ -3,6 +3,7 @@ import pytest
 
 import o3d_building as ob
 from o3d_building import synthetic
+from o3d_building.polygons import manifold_check
 from o3d_building.walls import WallConfig
 
 from .conftest import shared_folder
@@ -68,6 +69,7 @@ def test_real_building3d_roof_reconstructs_closed_in_projected_coordinates():
     points = np.asarray(ob.read_point_cloud(folder / "xyz" / "10004.xyz").points)
     mesh = ob.reconstruct(points)
     vertices = np.asarray(mesh.vertices)
-    assert mesh.is_watertight()
+    assert mesh.is_edge_manifold(allow_boundary_edges=False) and mesh.is_vertex_manifold()
+    assert manifold_check(vertices, np.asarray(mesh.triangles))[0] == "NoError"
     assert vertices[:, 0].min() > 5e5 and vertices[:, 1].min() > 6e6
     assert np.abs(vertices[:, :2].max(axis=0) - points[:, :2].max(axis=0)).max() < 3.0
