@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .polygons import _plane_basis
+from .polygons import _plane_basis, neighbour_components
 
 __all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates"]
 
@@ -328,15 +328,9 @@ def generate_candidates(
 
 
 def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config):
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     points = np.array(verts.points)
     # Weld coincident vertices (four or more planes through one point).
-    pairs = cKDTree(points).query_pairs(config.weld_tolerance, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
-    _, weld = connected_components(graph, directed=False)
+    weld = neighbour_components(points, config.weld_tolerance)
     n_welded = int(weld.max()) + 1
     welded = np.zeros((n_welded, 3))
     welded[weld] = points

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelFileError
-from .frame import as_points
+from .frame import Recentred, as_points
 
 __all__ = ["curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "default_model_path"]
 
@@ -62,7 +62,7 @@ def farthest_point_sample(points: np.ndarray, n: int, seed: int = 0) -> np.ndarr
 
 def normalise(points: np.ndarray):
     """Centre on the bounding box and scale into the unit sphere; returns (points, centre, scale)."""
-    centre = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    centre = Recentred.around(points).offset
     scale = float(np.linalg.norm(points - centre, axis=1).max()) or 1.0
     return (points - centre) / scale, centre, scale
 

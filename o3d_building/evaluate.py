@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import require
+from .frame import Recentred
+from .polygons import sample_triangles
 
 __all__ = ["SurfaceDistance", "surface_distance", "points_to_mesh", "sample_mesh", "topology"]
 
@@ -37,15 +39,7 @@ class SurfaceDistance:
 
 def sample_mesh(vertices: np.ndarray, triangles: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     """(n, 3) points drawn uniformly by area on a triangle mesh."""
-    rng = np.random.default_rng(seed)
-    v = vertices[triangles]
-    areas = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
-    tri = rng.choice(len(triangles), size=n, p=areas / areas.sum())
-    r1, r2 = rng.random(n), rng.random(n)
-    flip = r1 + r2 > 1
-    r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
-    a, b, c = v[tri, 0], v[tri, 1], v[tri, 2]
-    return a + r1[:, None] * (b - a) + r2[:, None] * (c - a)
+    return sample_triangles(vertices, triangles, n, np.random.default_rng(seed))[0]
 
 
 def points_to_mesh(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -55,7 +49,7 @@ def points_to_mesh(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarr
     """
     import open3d as o3d
 
-    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
+    centre = Recentred.around(vertices).offset
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor((vertices - centre).astype(np.float32)), o3d.core.Tensor(np.asarray(triangles, dtype=np.uint32))
@@ -88,7 +82,7 @@ def topology(mesh) -> dict:
     """
     pymeshlab = require("pymeshlab", "eval", "topology measures")
     vertices, triangles = _arrays(mesh)
-    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
+    centre = Recentred.around(vertices).offset
     meshset = pymeshlab.MeshSet()
     meshset.add_mesh(pymeshlab.Mesh(vertices - centre, triangles.astype(np.int32)))
     measures = meshset.get_topological_measures()

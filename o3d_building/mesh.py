@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .candidates import CandidateSet
-from .polygons import Polygon, _chain_loops, label_for_normal, manifold_check, triangulate_polygon
+from .polygons import Polygon, _chain_loops, label_for_normal, manifold_check, signed_ring_area, triangulate_polygon
 
 __all__ = ["ModelMesh", "assemble_mesh"]
 
@@ -144,7 +144,7 @@ def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
         rings = [vertices[loop] for loop in loops if len(loop) >= 3]
         if not rings:
             continue
-        signed = [float(np.cross(q - q[0], np.roll(q, -1, axis=0) - q[0]).sum(axis=0) @ normal) for q in rings]
+        signed = [signed_ring_area(q, normal) for q in rings]
         order = np.argsort(signed)[::-1]
         loops = [loops[i] for i in order if len(loops[i]) >= 3]
         _, tris = triangulate_polygon(vertices[loops[0]], [vertices[l] for l in loops[1:]], normal)

@@ -18,6 +18,7 @@ from .frame import Recentred, as_points
 from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
 from .planes import PlaneConfig, detect_planes
+from .polygons import to_open3d_mesh
 from .select import SelectConfig, SolverReport, select_faces
 from .walls import WallConfig, WallReport, infer_walls
 
@@ -114,16 +115,6 @@ class ReconstructionResult:
             f"volume {self.volume:.1f} m^3, {'watertight' if self.watertight else 'NOT watertight'}, "
             f"solver {self.solver.status}, {sum(self.timings.values()):.2f} s"
         )
-
-
-def _to_open3d_mesh(vertices: np.ndarray, triangles: np.ndarray):
-    import open3d as o3d
-
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles.astype(np.int32))
-    )
-    mesh.compute_triangle_normals()
-    return mesh
 
 
 def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result: bool = False, footprint=None):
@@ -250,7 +241,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             f"the selected faces do not form a closed manifold (manifold3d: {model.status}); "
             "pass return_result=True to inspect them"
         )
-    mesh = _to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
+    mesh = to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
     if not return_result:
         return mesh
     return ReconstructionResult(

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import NotEnoughPlanesError
+from .polygons import neighbour_components
 
 __all__ = ["PlaneConfig", "Plane", "detect_planes", "fit_plane"]
 
@@ -108,16 +109,10 @@ def fit_plane(points: np.ndarray, normal: np.ndarray | None = None) -> tuple[np.
 
 def _split_connected(points: np.ndarray, indices: np.ndarray, radius: float) -> list[np.ndarray]:
     """Split indices into spatially connected groups (neighbours closer than ``radius``)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     if len(indices) < 2:
         return [indices]
-    pairs = cKDTree(points[indices]).query_pairs(radius, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(indices),) * 2)
-    n, labels = connected_components(graph, directed=False)
-    return [indices[labels == k] for k in range(n)]
+    labels = neighbour_components(points[indices], radius)
+    return [indices[labels == k] for k in range(int(labels.max()) + 1)]
 
 
 def _snap(normal: np.ndarray, snap_deg: float) -> np.ndarray | None:

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .frame import Recentred
+
 __all__ = [
     "Polygon",
     "planar_regions",
@@ -19,6 +21,10 @@ __all__ = [
     "polygons_to_mesh",
     "manifold_check",
     "label_for_normal",
+    "signed_ring_area",
+    "sample_triangles",
+    "neighbour_components",
+    "to_open3d_mesh",
 ]
 
 # A face whose normal is within this of horizontal is a wall; within it of vertical (pointing
@@ -64,10 +70,66 @@ class Polygon:
         return Polygon(self.outer + shift, [h + shift for h in self.holes], self.normal.copy(), self.label)
 
 
-def _ring_area(ring: np.ndarray, normal: np.ndarray) -> float:
+def signed_ring_area(ring: np.ndarray, normal: np.ndarray) -> float:
+    """Area of a planar (K, 3) ring, positive when counter-clockwise about ``normal``."""
     # Newell's formula: half the projection of the summed cross products on the normal.
     rolled = np.roll(ring, -1, axis=0)
-    return 0.5 * abs(float(np.cross(ring - ring[0], rolled - ring[0]).sum(axis=0) @ normal))
+    return 0.5 * float(np.cross(ring - ring[0], rolled - ring[0]).sum(axis=0) @ normal)
+
+
+def _ring_area(ring: np.ndarray, normal: np.ndarray) -> float:
+    return abs(signed_ring_area(ring, normal))
+
+
+def sample_triangles(vertices: np.ndarray, triangles: np.ndarray, n: int, rng, weights: np.ndarray | None = None):
+    """Draw points on a triangle mesh, uniformly by area (times optional per-triangle weights).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    triangles : (T, 3) int
+    n : int
+    rng : numpy.random.Generator
+    weights : (T,) float, optional
+        Relative density per triangle.
+
+    Returns
+    -------
+    points : (n, 3) float64
+    triangle : (n,) int64
+        Triangle each point lies on.
+    """
+    v = vertices[triangles]
+    areas = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+    mass = areas if weights is None else areas * weights
+    tri = rng.choice(len(triangles), size=n, p=mass / mass.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    flip = r1 + r2 > 1.0
+    r1[flip], r2[flip] = 1.0 - r1[flip], 1.0 - r2[flip]
+    a, b, c = v[tri, 0], v[tri, 1], v[tri, 2]
+    return a + r1[:, None] * (b - a) + r2[:, None] * (c - a), tri
+
+
+def neighbour_components(points: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) label of each point's component, neighbours being closer than ``radius`` (metres)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
+    return connected_components(graph, directed=False)[1]
+
+
+def to_open3d_mesh(vertices: np.ndarray, triangles: np.ndarray):
+    """An ``o3d.geometry.TriangleMesh`` (float64 vertices) with triangle normals."""
+    import open3d as o3d
+
+    mesh = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(np.asarray(triangles).astype(np.int32))
+    )
+    mesh.compute_triangle_normals()
+    return mesh
 
 
 def label_for_normal(normals: np.ndarray, is_bottom: np.ndarray | None = None) -> np.ndarray:
@@ -244,7 +306,7 @@ def region_polygons(
         normal /= np.linalg.norm(normal)
         loops = _chain_loops(half[boundary & in_region[owner]])
         rings = [_drop_collinear(vertices[loop]) for loop in loops]
-        signed = [float(np.cross(r - r[0], np.roll(r, -1, axis=0) - r[0]).sum(axis=0) @ normal) for r in rings]
+        signed = [signed_ring_area(r, normal) for r in rings]
         outer_index = int(np.argmax(signed))
         outer = rings[outer_index]
         holes = [r for i, r in enumerate(rings) if i != outer_index]
@@ -342,7 +404,7 @@ def manifold_check(vertices: np.ndarray, triangles: np.ndarray) -> tuple[str, fl
     vertices = np.asarray(vertices, dtype=np.float64)
     if len(vertices) == 0 or len(triangles) == 0:
         return "Empty", 0.0
-    local = vertices - (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
+    local = Recentred.around(vertices).to_local(vertices)
     mesh = manifold3d.Mesh64(
         vert_properties=np.ascontiguousarray(local),
         tri_verts=np.ascontiguousarray(np.asarray(triangles, dtype=np.uint64)),

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .polygons import Polygon, manifold_check, planar_regions, region_polygons
+from .polygons import Polygon, manifold_check, planar_regions, region_polygons, sample_triangles, to_open3d_mesh
 
 __all__ = [
     "KINDS",
@@ -188,13 +188,7 @@ class SyntheticBuilding:
 
     def to_open3d(self):
         """The truth as an ``o3d.geometry.TriangleMesh`` (output frame)."""
-        import open3d as o3d
-
-        mesh = o3d.geometry.TriangleMesh(
-            o3d.utility.Vector3dVector(self.vertices), o3d.utility.Vector3iVector(self.triangles.astype(np.int32))
-        )
-        mesh.compute_triangle_normals()
-        return mesh
+        return to_open3d_mesh(self.vertices, self.triangles)
 
     def summary(self) -> str:
         labels = [p.label for p in self.polygons]
@@ -393,20 +387,13 @@ class Scan:
 
 def _sample(building: SyntheticBuilding, n_points: int, density: dict, rng, noise: float, outliers: float) -> Scan:
     """Area-weighted sampling with a relative density per face label."""
-    v = building.vertices[building.triangles]
-    areas = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
     labels = np.array([p.label for p in building.polygons])[building.triangle_polygon]
-    weight = areas * np.vectorize(lambda lab: density.get(lab, 0.0), otypes=[float])(labels)
-    if weight.sum() <= 0:
+    density_of = np.vectorize(lambda lab: density.get(lab, 0.0), otypes=[float])(labels)
+    if not (density_of > 0).any():
         raise ValueError("the requested densities leave no surface to sample")
     n_outliers = int(round(n_points * outliers))
     n_surface = n_points - n_outliers
-    tri = rng.choice(len(weight), size=n_surface, p=weight / weight.sum())
-    r1, r2 = rng.random(n_surface), rng.random(n_surface)
-    flip = r1 + r2 > 1.0
-    r1[flip], r2[flip] = 1.0 - r1[flip], 1.0 - r2[flip]
-    a, b, c = v[tri, 0], v[tri, 1], v[tri, 2]
-    points = a + r1[:, None] * (b - a) + r2[:, None] * (c - a)
+    points, tri = sample_triangles(building.vertices, building.triangles, n_surface, rng, weights=density_of)
     poly = building.triangle_polygon[tri]
     normals = np.array([p.normal for p in building.polygons])[poly]
     if noise > 0:
