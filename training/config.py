@@ -32,7 +32,16 @@ class TrainConfig:
     w_fine: float = 1.0
     w_coarse_max: float = 0.1  # coarse CD weight, ramped up from 0.01 (PF-Net)
     w_adv: float = 0.05  # against 0.95 for reconstruction (PF-Net)
-    w_geo: float = 0.5  # point-to-plane term of the truth's local planes (our choice)
+    w_geo: float = 0.5  # geometric term: plane precision + crease coverage (losses.geometric)
+    # GAN stabilisation (our choice): the adversarial term starts after this share of the
+    # epochs (the generator first learns the shape from the Chamfer loss), the discriminator
+    # learns at a fraction of the generator's rate, and real labels are smoothed to 0.9.
+    # Without them the discriminator wins within five epochs and its term (0.05 x ~8) outweighs
+    # the reconstruction (0.95 x ~0.25): the PF-Net-like row's val CD stalled at 0.23.
+    adv_start: float = 0.2
+    d_lr_ratio: float = 0.2
+    label_smooth: float = 0.1
+    lr_final: float = 0.05  # cosine decay of the learning rate to this fraction by the last epoch
     crop_fraction: tuple = (0.2, 0.3)  # missing share, drawn per sample
     occlusion_share: float = 0.3  # share of samples cropped by occlusion instead of viewpoint
     n_train: int = 2000
@@ -57,7 +66,7 @@ CONFIGS = {
                         n_train=32, n_val=8, n_test=8, batch=8, epochs=3, minutes=1.0),
     "cpu": TrainConfig("cpu", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
                        widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
-                       n_train=2000, n_val=200, n_test=200, batch=32, epochs=200, minutes=30.0),
+                       n_train=2000, n_val=200, n_test=200, batch=32, epochs=60, minutes=45.0),
     "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
                          n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
 }

@@ -21,7 +21,7 @@ import torch  # noqa: E402
 
 from training.config import TrainConfig, get_config  # noqa: E402
 from training.data import load_split  # noqa: E402
-from training.losses import adversarial, chamfer_distance, plane_distance  # noqa: E402
+from training.losses import adversarial, chamfer_distance, geometric  # noqa: E402
 from training.model import Discriminator, Generator  # noqa: E402
 
 RUNS = ROOT / "training" / "runs"
@@ -58,7 +58,9 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
     data_seconds = time.perf_counter() - start
     generator, discriminator = Generator(config), Discriminator()
     opt_g = torch.optim.Adam(generator.parameters(), lr=config.lr, betas=(0.9, 0.999))
-    opt_d = torch.optim.Adam(discriminator.parameters(), lr=config.lr * 0.5, betas=(0.9, 0.999))
+    opt_d = torch.optim.Adam(discriminator.parameters(), lr=config.lr * config.d_lr_ratio, betas=(0.9, 0.999))
+    schedules = [torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(config.epochs, 1), eta_min=opt.param_groups[0]["lr"] * config.lr_final)
+                 for opt in (opt_g, opt_d)]
     out_dir.mkdir(parents=True, exist_ok=True)
     rows, best = [], float("inf")
     n_train = len(train_data["high"])
@@ -71,24 +73,28 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
         discriminator.train()
         # PF-Net ramps the coarse level's weight up during training.
         w_coarse = 0.01 + (config.w_coarse_max - 0.01) * min(1.0, epoch / max(config.epochs * 0.3, 1))
+        adversarial_on = epoch >= config.adv_start * config.epochs
         order = rng.permutation(n_train)
         sums = {"rec": 0.0, "adv_g": 0.0, "adv_d": 0.0, "geo": 0.0}
         for b in range(batches):
             batch = _batch(train_data, order[b * config.batch:(b + 1) * config.batch])
             coarse, fine = _forward(generator, batch)
             opt_d.zero_grad()
-            d_loss = adversarial(discriminator(batch["fine"]), True) + adversarial(discriminator(fine.detach()), False)
-            d_loss.backward()
-            opt_d.step()
+            d_loss = adversarial(discriminator(batch["fine"]), True, config.label_smooth) + adversarial(discriminator(fine.detach()), False)
+            if adversarial_on:
+                d_loss.backward()
+                opt_d.step()
             opt_g.zero_grad()
-            geo = plane_distance(fine, batch["fine"], batch["fine_normals"])
+            geo = geometric(fine, batch["fine"], batch["fine_normals"])
             rec = config.w_fine * chamfer_distance(fine, batch["fine"]) + w_coarse * chamfer_distance(coarse, batch["coarse"]) + config.w_geo * geo
             adv_g = adversarial(discriminator(fine), True)
-            loss = (1.0 - config.w_adv) * rec + config.w_adv * adv_g
+            loss = (1.0 - config.w_adv) * rec + (config.w_adv * adv_g if adversarial_on else 0.0)
             loss.backward()
             opt_g.step()
             for key, value in (("rec", rec), ("adv_g", adv_g), ("adv_d", d_loss), ("geo", geo)):
                 sums[key] += value.item() / batches
+        for schedule in schedules:
+            schedule.step()
         val_cd = validate(generator, val_data)
         row = {"epoch": epoch, **{k: round(v, 6) for k, v in sums.items()}, "val_cd": round(val_cd, 6),
                "seconds": round(time.perf_counter() - train_start, 1)}
