@@ -33,6 +33,10 @@ _MARGIN_RETRIES = (1.0, 2.0, 4.0, 1e6)
 # A closed model that explains less than this share of the (weighted) support is a sliver
 # between near-coincident planes, not the building: the arrangement is widened then too.
 _MIN_EXPLAINED = 0.45
+# Seconds the solver may spend on a restricted arrangement before the next, wider one is
+# tried: a restricted one that is hard to solve seldom holds the building (City3D #58 spent
+# 3.6 s proving a sliver optimal that explained 14% of the points).
+_EARLY_ATTEMPT_SECONDS = 1.0
 
 
 @dataclass(frozen=True)
@@ -217,7 +221,17 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         timings["energy"] = timings.get("energy", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
-        selected, report = select_faces(candidates, energy, config.energy, config.select)
+        select_config = config.select
+        if attempt < len(_MARGIN_RETRIES) - 1:
+            select_config = replace(select_config, time_limit=min(select_config.time_limit, _EARLY_ATTEMPT_SECONDS))
+        try:
+            selected, report = select_faces(candidates, energy, config.energy, select_config)
+        except ReconstructionFailed:
+            # A restricted arrangement the solver cannot settle in time: widen it.
+            if attempt == len(_MARGIN_RETRIES) - 1:
+                raise
+            timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
+            continue
         timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()

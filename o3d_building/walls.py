@@ -195,11 +195,14 @@ def _coverage_along(points: np.ndarray, plane: Plane, segment: Segment, bin_size
 def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], cell: float, config: WallConfig, seed: int):
     """Plan segments where the roof height jumps by more than ``step_min``, with low/high z.
 
-    A jump counts only between raster cells whose highest points lie on two different
-    non-vertical planes whose heights at the cells' common edge differ by ``step_min``: a
-    steep roof makes large height differences between neighbouring cells of one plane.
+    ``labels``: each point's roof plane, -1 for a roof point on no plane, below -1 to leave
+    the point out. A jump counts only between raster cells whose highest points lie on two
+    different non-vertical planes whose heights at the cells' common edge differ by
+    ``step_min`` (a steep roof makes large height differences between neighbouring cells of
+    one plane), or between a plane's cell and a cell of unassigned points whose top lies
+    ``step_min`` off that plane.
     """
-    keep = labels >= 0
+    keep = labels >= -1
     points, labels = points[keep], labels[keep]
     if len(points) < 3:
         return []
@@ -209,22 +212,35 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
     flat = np.ravel_multi_index((ij[:, 0], ij[:, 1]), shape)
     order = np.lexsort((points[:, 2], flat))
     last = np.r_[flat[order][1:] != flat[order][:-1], True]
-    label_grid = np.full(shape, -1)
+    # -2: empty cell; -1: the cell's highest point is on no plane; else that point's plane.
+    label_grid = np.full(shape, -2)
     label_grid.ravel()[flat[order][last]] = labels[order][last]
+    top_grid = np.full(shape, np.nan)
+    top_grid.ravel()[flat[order][last]] = points[order][last][:, 2]
     normals = np.array([p.normal for p in planes])
     offsets = np.array([p.offset for p in planes])
+
+    def plane_height(label, xy):
+        return -(np.einsum("ij,ij->i", normals[label, :2], xy) + offsets[label]) / normals[label, 2]
+
     mids, lows, highs = [], [], []
     for axis in (0, 1):
         a = label_grid[:-1, :] if axis == 0 else label_grid[:, :-1]
         b = label_grid[1:, :] if axis == 0 else label_grid[:, 1:]
-        idx = np.argwhere((a >= 0) & (b >= 0) & (a != b))
+        top_a = top_grid[:-1, :] if axis == 0 else top_grid[:, :-1]
+        top_b = top_grid[1:, :] if axis == 0 else top_grid[:, 1:]
+        # Two planes meet, or a plane meets points that no plane took (a roof part too small
+        # or too rough for RANSAC: without this its step wall is missing and the part cannot
+        # be closed).
+        pair = (a >= -1) & (b >= -1) & (a != b) & ((a >= 0) | (b >= 0))
+        idx = np.argwhere(pair)
         if len(idx) == 0:
             continue
         la, lb = a[idx[:, 0], idx[:, 1]], b[idx[:, 0], idx[:, 1]]
         centre = lo + (idx + 0.5) * cell
         centre[:, axis] += 0.5 * cell
-        za = -(np.einsum("ij,ij->i", normals[la, :2], centre) + offsets[la]) / normals[la, 2]
-        zb = -(np.einsum("ij,ij->i", normals[lb, :2], centre) + offsets[lb]) / normals[lb, 2]
+        za = np.where(la >= 0, plane_height(np.maximum(la, 0), centre), top_a[idx[:, 0], idx[:, 1]])
+        zb = np.where(lb >= 0, plane_height(np.maximum(lb, 0), centre), top_b[idx[:, 0], idx[:, 1]])
         jump = np.abs(za - zb) > config.step_min
         mids.append(centre[jump])
         lows.append(np.minimum(za, zb)[jump])
@@ -371,12 +387,16 @@ def infer_walls(
 
     if report.lacks_walls or config.mode == "always":
         cell = config.step_cell if config.step_cell is not None else max(2.0 * spacing, 0.4)
+        # Roof points carry their plane's index, roof points on no plane -1; wall and ground
+        # points (-3) take no part.
         labels = np.full(n_base, -1)
         for k, plane in enumerate(planes):
+            real = plane.inliers[plane.inliers < n_base]
             if plane.kind == "detected" and abs(plane.normal[2]) > 0.3:
-                real = plane.inliers[plane.inliers < n_base]
                 labels[real] = k
-        labels[points[:, 2] <= ground_z + 0.5 * config.ground_gap] = -1
+            elif abs(plane.normal[2]) <= 0.3:
+                labels[real] = -3
+        labels[points[:, 2] <= ground_z + 0.5 * config.ground_gap] = -3
         for segment, low, high in _step_segments(points, labels, planes, cell, config, seed):
             normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
             strip = _grid_on_segment(segment, lambda u, h=high: np.full(len(u), h), low, step)

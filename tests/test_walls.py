@@ -73,3 +73,24 @@ def test_real_building3d_roof_reconstructs_closed_in_projected_coordinates():
     assert manifold_check(vertices, np.asarray(mesh.triangles))[0] == "NoError"
     assert vertices[:, 0].min() > 5e5 and vertices[:, 1].min() > 6e6
     assert np.abs(vertices[:, :2].max(axis=0) - points[:, :2].max(axis=0)).max() < 3.0
+
+
+def test_step_wall_found_where_the_higher_part_is_on_no_plane():
+    # A low flat roof (plane 0, z = 3 m) beside a higher part (z = 6 m) that RANSAC left
+    # unassigned (-1): the jump between them is a step wall along x = 5.
+    from o3d_building.planes import Plane
+    from o3d_building.walls import _step_segments
+
+    gx, gy = np.meshgrid(np.arange(0.0, 10.0, 0.3), np.arange(0.0, 6.0, 0.3))
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    z = np.where(xy[:, 0] < 5.0, 3.0, 6.0)
+    points = np.column_stack([xy, z])
+    labels = np.where(xy[:, 0] < 5.0, 0, -1)
+    planes = [Plane(np.array([0.0, 0.0, 1.0]), -3.0, np.flatnonzero(labels == 0))]
+    found = _step_segments(points, labels, planes, 0.6, WallConfig(), seed=0)
+    assert len(found) == 1
+    segment, low, high = found[0]
+    assert abs(segment.direction[0]) < 0.05  # runs along y
+    assert abs(segment.start[0] - 5.0) < 0.61 and abs(segment.end[0] - 5.0) < 0.61
+    assert segment.length > 4.0
+    assert abs(low - 3.0) < 1e-6 and abs(high - 6.0) < 1e-6
