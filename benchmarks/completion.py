@@ -9,8 +9,9 @@ and, for the speed row, ``models/<config>.onnx`` (training/export.py). Writes
 
 Conventions (PF-Net, the paper): clouds in the unit sphere; on the missing region only,
 Gt->Pre and Pre->Gt are mean squared nearest-neighbour distances x 1000 and CD is their sum.
-On the whole shape (input + prediction against the complete truth): CD-L1 = mean of the two
-directions' mean Euclidean NN distance x 1000 (Building-PCC), F-score at 1% of the radius.
+On the whole shape (every input point + the prediction, against a dense 16384-point sample of
+the complete surface): CD-L1 = mean of the two directions' mean Euclidean NN distance x 1000
+(Building-PCC), F-score at 1% of the radius.
 """
 
 from __future__ import annotations
@@ -63,19 +64,22 @@ def predict(generator, samples):
     return fine.numpy()
 
 
-def table_rows(generators, test):
+def table_rows(generators, test, config):
+    from training.data import make_sample
+
+    dense = [make_sample(config, seed, dense=True) for seed in range(config.test_seed, config.test_seed + len(test["high"]))]
     table = {}
     for variant, generator in generators.items():
         fine = predict(generator, test)
         rows = []
         for k in range(len(fine)):
             gp, pg = region_metrics(fine[k], test["fine"][k])
-            shape = np.concatenate([test["high"][k, :, :3], fine[k]])
-            cd_l1, fs = shape_metrics(shape, test["complete"][k])
+            shape = np.concatenate([dense[k]["partial_dense"], fine[k]])
+            cd_l1, fs = shape_metrics(shape, dense[k]["complete_dense"])
             rows.append((gp, pg, gp + pg, cd_l1, fs))
         mean = np.mean(rows, axis=0)
         table[variant] = dict(zip(("gt_pre", "pre_gt", "cd", "cd_l1", "fscore"), map(float, mean)))
-    none = [shape_metrics(test["high"][k, :, :3], test["complete"][k]) for k in range(len(test["high"]))]
+    none = [shape_metrics(d["partial_dense"], d["complete_dense"]) for d in dense]
     table["no_prediction"] = {"cd_l1": float(np.mean([n[0] for n in none])), "fscore": float(np.mean([n[1] for n in none]))}
     return table
 
@@ -178,7 +182,7 @@ def main(argv=None) -> None:
     config = get_config(args.config)
     generators = {v: load_generator(RUNS / f"{args.config}_{v}" / "best.pt") for v in VARIANTS}
     test = load_split(config, "test")
-    result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test)}
+    result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test, config)}
     result["real"] = real_rows(generators, config)
     result["robustness"] = robustness_rows(generators, config)
     onnx_path = ROOT / "models" / f"{args.config}.onnx"

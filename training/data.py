@@ -22,13 +22,22 @@ from .config import TrainConfig
 CACHE = Path(__file__).resolve().parent / "cache"
 
 
-def make_sample(config: TrainConfig, building_seed: int, fraction: float | None = None, noise: float = 0.0, mode: str | None = None):
-    """One training sample as a dict of float32 arrays."""
+def make_sample(config: TrainConfig, building_seed: int, fraction: float | None = None, noise: float = 0.0, mode: str | None = None,
+                dense: bool = False):
+    """One training sample as a dict of float32 arrays.
+
+    ``dense=True`` adds ``"partial_dense"`` (every kept input point, (K, 3), K varies) and
+    ``"complete_dense"`` (a fresh 16384-point sample of the whole surface), both in the
+    sample's unit-sphere frame, for whole-shape metrics; such samples don't stack.
+    """
     rng = np.random.default_rng(building_seed)
     kind = synthetic.KINDS[building_seed % len(synthetic.KINDS)]
     building = synthetic.make_building(kind, seed=building_seed)
     scan = synthetic.sample_surface(building, config.n_points, seed=building_seed, include_ground=False)
     points, centre, scale = normalise(scan.points)
+    dense_truth = None
+    if dense:
+        dense_truth = (synthetic.sample_surface(building, 16384, seed=building_seed + 1, include_ground=False).points - centre) / scale
     scan = synthetic.Scan(points, scan.normals, scan.polygon_ids)
     fraction = fraction if fraction is not None else float(rng.uniform(*config.crop_fraction))
     mode = mode or ("occlusion" if rng.random() < config.occlusion_share else "viewpoint")
@@ -48,7 +57,9 @@ def make_sample(config: TrainConfig, building_seed: int, fraction: float | None 
     fine_idx = farthest_point_sample(removed.points, config.n_fine, seed=building_seed)
     fine = removed.points[fine_idx]
     coarse = fine[farthest_point_sample(fine, config.n_coarse, seed=building_seed)]
+    extra = {"partial_dense": partial.astype(np.float32), "complete_dense": dense_truth.astype(np.float32)} if dense else {}
     return {
+        **extra,
         "high": high, "low": low, "lowest": lowest.astype(np.float32),
         "fine": fine.astype(np.float32), "coarse": coarse.astype(np.float32),
         "fine_normals": removed.normals[fine_idx].astype(np.float32),

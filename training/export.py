@@ -99,8 +99,11 @@ def main(argv=None) -> None:
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "test_metrics": metrics.get("table", {}),
         "exported": time.strftime("%Y-%m-%d"),
-        "choices": "geometric term: squared distance to the nearest truth point's plane; attention weights scaled by N "
-                   "before max-pooling; PF-Net coarse-weight ramp 0.01 -> w_coarse_max over the first 30% of epochs",
+        "choices": "geometric term: squared distance to the nearest truth point's plane plus the truth->prediction "
+                   "Chamfer direction weighted to the truth's crease points; attention weights scaled by N before "
+                   "max-pooling; attention temperature 5; PF-Net coarse-weight ramp 0.01 -> w_coarse_max over the first "
+                   "30% of epochs; adversarial term from 20% of the epochs, discriminator at 0.2 x the generator's "
+                   "learning rate with real labels 0.9; cosine learning-rate decay to 5%",
     }
     path.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
     print(f"wrote {path} ({card['file_bytes'] / 1e6:.2f} MB, {card['parameters']} parameters, max |ort - torch| {difference:.1e})")
