@@ -10,7 +10,9 @@ benchmarks/results/reconstruction.md (summary). Rows are computed with the paper
 Times are wall-clock seconds per stage after one warm-up run (Open3D's first call pays for
 its own initialisation). Distances: symmetric Hausdorff / RMS between model and truth surfaces
 (area samples, exact point-to-triangle distances); for real data, RMS from the input's roof
-points (more than 1.5 m above the model's ground) to the model.
+points (more than 1.5 m above the model's ground) to the model; also over the 95% nearest of
+them, and over those with a planar, non-vertical neighbourhood (`evaluate.planar_roof_points`:
+no trees, antennas or wall points; chosen from the points alone, not from the model).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
 from o3d_building.energy import EnergyConfig  # noqa: E402
-from o3d_building.evaluate import points_to_mesh, surface_distance  # noqa: E402
+from o3d_building.evaluate import planar_roof_points, points_to_mesh, surface_distance  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 RESULTS = ROOT / "benchmarks" / "results"
@@ -70,7 +72,13 @@ def _row(set_name, name, kind, energy, result, n_input, truth=None, real_points=
             "hausdorff_over_diagonal": round(distance.hausdorff / diagonal, 5),
         })
     if real_points is not None and result.watertight:
-        roof = real_points[real_points[:, 2] > vertices[:, 2].min() + 1.5]
+        above = real_points[:, 2] > vertices[:, 2].min() + 1.5
+        roof = real_points[above]
+        planar = planar_roof_points(real_points)[above]
+        if planar.any():
+            gap_planar = points_to_mesh(roof[planar], vertices, triangles)
+            row["rms_planar_roof_points"] = round(float(np.sqrt(np.mean(gap_planar**2))), 4)
+            row["planar_share"] = round(float(planar.mean()), 4)
         if len(roof):
             gap = np.sort(points_to_mesh(roof, vertices, triangles))
             row["rms_roof_points"] = round(float(np.sqrt(np.mean(gap**2))), 4)
@@ -140,8 +148,8 @@ def _median(values):
 
 def summary(rows) -> str:
     lines = [
-        "| set | energy | buildings | watertight | polygons = truth | median t (s) | max t (s) | mean Hausdorff / diag | median abs volume error | median roof RMS (m) | median roof RMS, 95% nearest (m) | corners within 0.5 m |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| set | energy | buildings | watertight | polygons = truth | median t (s) | max t (s) | mean Hausdorff / diag | median abs volume error | median roof RMS (m) | median roof RMS, 95% nearest (m) | median roof RMS, planar points (m) | corners within 0.5 m |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     keys = sorted({(r["set"], r.get("energy", "")) for r in rows})
     for set_name, energy in keys:
@@ -155,6 +163,7 @@ def summary(rows) -> str:
         vol = [abs(r["volume_error"]) for r in group if "volume_error" in r]
         rms = [r["rms_roof_points"] for r in group if "rms_roof_points" in r]
         trimmed = [r["rms_roof_points_trim95"] for r in group if "rms_roof_points_trim95" in r]
+        planar = [r["rms_planar_roof_points"] for r in group if "rms_planar_roof_points" in r]
         corners = [r["corner_share_0.5m"] for r in group if "corner_share_0.5m" in r]
         lines.append(
             f"| {set_name} | {energy} | {n} | {tight}/{n} ({100 * tight / max(n, 1):.0f}%) | "
@@ -164,6 +173,7 @@ def summary(rows) -> str:
             + (f"{100 * _median(vol):.2f}%" if vol else "-") + " | "
             + (f"{_median(rms):.3f}" if rms else "-") + " | "
             + (f"{_median(trimmed):.3f}" if trimmed else "-") + " | "
+            + (f"{_median(planar):.3f}" if planar else "-") + " | "
             + (f"{100 * np.mean(corners):.0f}%" if corners else "-") + " |"
         )
     return "\n".join(lines) + "\n"

@@ -15,7 +15,7 @@ from .errors import require
 from .frame import Recentred
 from .polygons import sample_triangles
 
-__all__ = ["SurfaceDistance", "surface_distance", "points_to_mesh", "sample_mesh", "topology"]
+__all__ = ["SurfaceDistance", "surface_distance", "points_to_mesh", "sample_mesh", "planar_roof_points", "topology"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,28 @@ def points_to_mesh(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarr
     )
     query = o3d.core.Tensor((np.asarray(points) - centre).astype(np.float32))
     return scene.compute_distance(query).numpy().astype(np.float64)
+
+
+def planar_roof_points(points: np.ndarray, k: int = 10, max_variation: float = 0.05, min_normal_z: float = 0.3) -> np.ndarray:
+    """(N,) bool: points on a locally planar, non-vertical surface (roof-like), from the points alone.
+
+    A point's k-neighbour covariance gives its surface variation ``l0 / (l0 + l1 + l2)`` and
+    its normal (the smallest eigenvector). Vegetation, antennas and stray returns have no
+    planar neighbourhood (variation well above 0.05); wall points have a near-horizontal normal.
+    The test uses no model, so it can select the points a model is judged on without
+    favouring the model.
+    """
+    import open3d as o3d
+
+    local = np.asarray(points, dtype=np.float64)
+    local = local - Recentred.around(local).offset
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(local))
+    cloud.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(min(k, len(local))))
+    eigenvalues, eigenvectors = np.linalg.eigh(np.asarray(cloud.covariances))
+    total = eigenvalues.sum(axis=1)
+    variation = np.where(total > 0, eigenvalues[:, 0] / np.where(total > 0, total, 1.0), 1.0)
+    normal_z = np.abs(eigenvectors[:, 2, 0])
+    return (variation < max_variation) & (normal_z >= min_normal_z)
 
 
 def surface_distance(mesh_a, mesh_b, n_samples: int = 20000, seed: int = 0) -> SurfaceDistance:
