@@ -28,8 +28,11 @@ __all__ = ["ReconstructionConfig", "ReconstructionResult", "reconstruct"]
 _MIN_PLANES = 4
 # Support margin in point spacings (see `candidates`), and the widening factors tried in turn
 # when no closed model is found (the last one cuts every plane by every other: PolyFit).
-_MARGIN_SPACINGS = 4.0
-_MARGIN_RETRIES = (1.0, 2.0, 4.0, 1e6)
+# Eight spacings: with four, 18 of 43 Building3D roofs needed a wider retry; starting at eight
+# gave the same models and RMS on City3D and Building3D and the same synthetic face counts,
+# in 0.155 s median instead of 0.188 s (Building3D, measured side by side).
+_MARGIN_SPACINGS = 8.0
+_MARGIN_RETRIES = (1.0, 2.0, 1e6)
 # A closed model that explains less than this share of the (weighted) support is a sliver
 # between near-coincident planes, not the building: the arrangement is widened then too.
 _MIN_EXPLAINED = 0.45
