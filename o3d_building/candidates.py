@@ -288,15 +288,17 @@ def generate_candidates(
     # line nearest the origin, and the interval of it inside both support rectangles.
     directions = np.cross(normals[:, None, :], normals[None, :, :])
     lengths = np.linalg.norm(directions, axis=2)
+    units = directions / np.where(lengths > 1e-6, lengths, 1.0)[..., None]
+    # With U = n_i x n_j, x = (c_i (n_j x U) + c_j (U x n_i)) / |U|^2 solves n.x = c for both
+    # planes (c = -d); in terms of the unit u = U / |U| that is a division by |U|.
+    line_points = (-offsets[:, None, None] * np.cross(normals[None, :, :], units)
+                   - offsets[None, :, None] * np.cross(units, normals[:, None, :])) / np.where(lengths > 1e-6, lengths, 1.0)[..., None]
     lines = {}
     for i in range(n_planes):
         for j in range(i + 1, n_planes):
             if lengths[i, j] < 1e-6:
                 continue
-            u = directions[i, j] / lengths[i, j]
-            # With U = n_i x n_j, x = (c_i (n_j x U) + c_j (U x n_i)) / |U|^2 solves n.x = c for
-            # both planes (c = -d); in terms of the unit u = U / |U| that is a division by |U|.
-            point = (-offsets[i] * np.cross(normals[j], u) - offsets[j] * np.cross(u, normals[i])) / lengths[i, j]
+            u, point = units[i, j], line_points[i, j]
             a = _interval(point, u, centres[i], bases[i], rects[i])
             b = _interval(point, u, centres[j], bases[j], rects[j])
             if a is None or b is None or max(a[0], b[0]) > min(a[1], b[1]):
@@ -355,7 +357,9 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
                 or uv[:, 1].max() < rect[1, 0] or uv[:, 1].min() > rect[1, 1]):
             n_pruned += 1
             continue
-        area = 0.5 * abs(float(np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1])))
+        x, y = uv[:, 0], uv[:, 1]
+        x_next, y_next = np.concatenate([x[1:], x[:1]]), np.concatenate([y[1:], y[:1]])
+        area = 0.5 * abs(float(x @ y_next - x_next @ y))
         if area < 1e-8:
             continue
         faces.append(Face(plane=plane, ring=np.array(ring_w), corners=np.array(ring_w), area=area))
@@ -378,10 +382,10 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
                 on_line.setdefault((members[x], members[y]), []).append(v)
     new_rings = [[[] for _ in range(len(face.ring))] for face in faces]
     segment_faces: dict = {}
+    line_directions = np.cross(all_normals[:, None, :], all_normals[None, :, :])
     for key, entries in by_line.items():
         p, q = key
-        direction = np.cross(all_normals[p], all_normals[q])
-        direction /= np.linalg.norm(direction)
+        direction = line_directions[p, q] / np.linalg.norm(line_directions[p, q])
         cand = np.array(on_line.get(key, []), dtype=np.int64)
         t_cand = welded[cand] @ direction
         for f, k in entries:

@@ -77,7 +77,7 @@ class FaceEnergy:
 
 def _inside_convex(uv_points: np.ndarray, corners_uv: np.ndarray) -> np.ndarray:
     """(M,) bool: points inside a counter-clockwise convex polygon (K, 2), edges included."""
-    edges = np.roll(corners_uv, -1, axis=0) - corners_uv
+    edges = np.concatenate([corners_uv[1:], corners_uv[:1]]) - corners_uv
     rel = uv_points[:, None, :] - corners_uv[None, :, :]
     cross = edges[None, :, 0] * rel[:, :, 1] - edges[None, :, 1] * rel[:, :, 0]
     return np.all(cross >= -1e-9, axis=1)

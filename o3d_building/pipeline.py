@@ -40,6 +40,9 @@ _MIN_EXPLAINED = 0.45
 # tried: a restricted one that is hard to solve seldom holds the building (City3D #58 spent
 # 3.6 s proving a sliver optimal that explained 14% of the points).
 _EARLY_ATTEMPT_SECONDS = 1.0
+# Seconds a wider arrangement may take once a closed model is in hand: it can only improve on
+# that model (Building3D #1: the full arrangement took 4.5 s to gain 2 cm of RMS).
+_IMPROVE_SECONDS = 2.0
 
 
 @dataclass(frozen=True)
@@ -227,12 +230,19 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         select_config = config.select
         if attempt < len(_MARGIN_RETRIES) - 1:
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _EARLY_ATTEMPT_SECONDS))
+        elif best is not None:
+            select_config = replace(select_config, time_limit=min(select_config.time_limit, _IMPROVE_SECONDS))
         try:
             selected, report = select_faces(candidates, energy, config.energy, select_config)
         except ReconstructionFailed:
-            # A restricted arrangement the solver cannot settle in time: widen it.
-            if attempt == len(_MARGIN_RETRIES) - 1:
+            # A restricted arrangement the solver cannot settle in time: widen it (or, at the
+            # last one, keep the closed model already found).
+            if attempt == len(_MARGIN_RETRIES) - 1 and best is None:
                 raise
+            if attempt == len(_MARGIN_RETRIES) - 1:
+                model, selected, report, candidates = best[1:]
+                timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
+                break
             timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
             continue
         timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t

@@ -53,6 +53,13 @@ class PlaneConfig:
     snap_angle_deg : float
         Planes within this of vertical / horizontal are snapped to exactly vertical /
         horizontal (below the smallest roof pitch we expect to keep, ~8 degrees).
+    ransac_engine : str
+        ``"numpy"`` (default): hypotheses drawn from the seed and scored in one vectorised
+        step, so a seed gives the same planes on every run. ``"open3d"``: Open3D's
+        multithreaded ``segment_plane``, whose result varies from run to run even with
+        ``o3d.utility.random.seed`` set (its threads draw samples in a varying order; measured
+        here: four runs on one Building3D roof gave three different plane sets, and see
+        isl-org/Open3D#7270).
     """
 
     distance: float = 0.08
@@ -66,6 +73,7 @@ class PlaneConfig:
     merge_angle_deg: float = 10.0
     merge_distance: float | None = None
     snap_angle_deg: float = 5.0
+    ransac_engine: str = "numpy"
 
 
 @dataclass
@@ -175,9 +183,12 @@ def detect_planes(
         sample = remaining
         if len(remaining) > config.ransac_sample:
             sample = np.sort(rng.choice(remaining, config.ransac_sample, replace=False))
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[sample]))
-        o3d.utility.random.seed(seed + round_index)
-        model, _ = cloud.segment_plane(config.distance, 3, config.ransac_iterations)
+        if config.ransac_engine == "open3d":
+            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[sample]))
+            o3d.utility.random.seed(seed + round_index)
+            model, _ = cloud.segment_plane(config.distance, 3, config.ransac_iterations)
+        else:
+            model = ransac_plane(points[sample], config.distance, config.ransac_iterations, rng)
         normal = np.asarray(model[:3], dtype=np.float64)
         scale = np.linalg.norm(normal)
         if not scale > 0:  # degenerate sample (collinear points): no plane here
@@ -214,6 +225,74 @@ def detect_planes(
         plane.normal, plane.offset = fit_plane(points[plane.inliers], snapped)
     planes.sort(key=lambda p: -len(p.inliers))
     return planes
+
+
+def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.random.Generator,
+                 confidence: float = 0.9999, batch: int = 64) -> np.ndarray:
+    """Best plane of up to ``iterations`` random three-point hypotheses, refitted to its inliers.
+
+    Hypotheses are drawn and scored ``batch`` at a time in one vectorised step; drawing stops
+    once, at the best inlier share w found so far, ``confidence`` of finding a better sample
+    is reached (the usual 1 - (1 - w^3)^k test), so that a dominant plane costs few batches.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Local frame, metres.
+    distance : float
+        Inlier distance (metres).
+    iterations : int
+    rng : numpy Generator
+        The only source of randomness: one seed, one result.
+
+    Returns
+    -------
+    (4,) float64
+        ``a, b, c, d`` of ``a x + b y + c z + d = 0`` with a unit normal; all zeros when every
+        hypothesis was degenerate (collinear or repeated points).
+    """
+    n = len(points)
+    if n < 3:
+        return np.zeros(4)
+    # float32 halves the (N, batch) residual traffic; points are recentred, so metres fit.
+    centre = points.mean(axis=0)
+    local = (points - centre).astype(np.float32)
+    best_count, best_residual, best_plane = 0, np.inf, None
+    drawn = 0
+    while drawn < iterations:
+        size = min(batch, iterations - drawn)
+        drawn += size
+        triples = rng.integers(0, n, size=(size, 3))
+        p0, p1, p2 = local[triples[:, 0]], local[triples[:, 1]], local[triples[:, 2]]
+        normals = np.cross(p1 - p0, p2 - p0)
+        lengths = np.linalg.norm(normals, axis=1)
+        valid = lengths > 1e-9
+        if valid.any():
+            normals = normals[valid] / lengths[valid, None]
+            offsets = -np.einsum("ij,ij->i", normals, p0[valid])
+            residual = np.abs(local @ normals.T + offsets)  # (N, H)
+            inside = residual <= distance
+            counts = inside.sum(axis=0)
+            top = int(counts.max())
+            # Most inliers first; among equals, the smallest mean inlier residual (Open3D's rule).
+            for h in np.flatnonzero(counts == top):
+                mean_residual = float(residual[inside[:, h], h].mean()) if top else np.inf
+                if top > best_count or (top == best_count and mean_residual < best_residual):
+                    best_count, best_residual = top, mean_residual
+                    best_plane = (normals[h].astype(np.float64), float(offsets[h]))
+        share = best_count / n
+        if share > 0:
+            needed = np.log(1.0 - confidence) / np.log(max(1.0 - share**3, 1e-12))
+            if drawn >= needed:
+                break
+    if best_plane is None:
+        return np.zeros(4)
+    normal, offset = best_plane
+    members = np.abs((points - centre) @ normal + offset) <= distance
+    if members.sum() >= 3:
+        normal, d = fit_plane(points[members])
+        return np.r_[normal, d]
+    return np.r_[normal, offset - normal @ centre]
 
 
 def _merge(points: np.ndarray, planes: list[Plane], config: PlaneConfig) -> list[Plane]:

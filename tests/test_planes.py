@@ -1,8 +1,12 @@
 import numpy as np
+import pytest
 
 from o3d_building import synthetic
+from o3d_building.io import read_point_cloud
 from o3d_building.optimize import OptimizeConfig, optimize_cloud
 from o3d_building.planes import PlaneConfig, detect_planes
+
+from .conftest import shared_folder
 
 
 def _planes_of(kind, seed, n=15000, noise=0.02):
@@ -37,3 +41,39 @@ def test_detection_is_seeded():
     _, a = _planes_of("hip", 1)
     _, b = _planes_of("hip", 1)
     assert [len(p.inliers) for p in a] == [len(p.inliers) for p in b]
+
+
+@pytest.mark.parametrize("source", ["synthetic", "building3d"])
+def test_one_seed_gives_the_same_planes_on_every_run(source):
+    # On Building3D roof 1, Open3D's multithreaded segment_plane (ransac_engine="open3d")
+    # gave three different plane sets in four runs.
+    if source == "synthetic":
+        truth = synthetic.make_building("multi", seed=3)
+        raw = synthetic.sample_surface(truth, 15000, seed=3, noise=0.03).points
+    else:
+        raw = np.asarray(read_point_cloud(shared_folder("building3d") / "xyz" / "1.xyz").points)
+    local = raw - raw.mean(axis=0)
+    points, normals, spacing = optimize_cloud(local, OptimizeConfig())
+    runs = [detect_planes(points, normals, spacing, PlaneConfig(), seed=7) for _ in range(3)]
+    for other in runs[1:]:
+        assert len(other) == len(runs[0])
+        for a, b in zip(runs[0], other):
+            assert np.array_equal(a.normal, b.normal) and a.offset == b.offset
+            assert np.array_equal(a.inliers, b.inliers)
+
+
+def test_ransac_plane_finds_the_dominant_plane_among_outliers():
+    from o3d_building.planes import ransac_plane
+
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-5, 5, (600, 2))
+    plane = np.column_stack([xy, 0.2 * xy[:, 0] - 0.1 * xy[:, 1] + 3.0 + rng.normal(0, 0.01, 600)])
+    clutter = rng.uniform(-5, 5, (400, 3))
+    model = ransac_plane(np.concatenate([plane, clutter]), 0.05, 300, np.random.default_rng(1))
+    expected = np.array([-0.2, 0.1, 1.0]) / np.linalg.norm([-0.2, 0.1, 1.0])
+    assert abs(abs(model[:3] @ expected) - 1.0) < 1e-3
+    distances = np.abs(plane @ model[:3] + model[3])
+    assert np.median(distances) < 0.02
+    # Degenerate input: every hypothesis collinear.
+    line = np.column_stack([np.arange(10.0), np.zeros(10), np.zeros(10)])
+    assert not np.any(ransac_plane(line, 0.05, 50, np.random.default_rng(0)))
