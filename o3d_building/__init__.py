@@ -18,6 +18,7 @@ from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
 from .candidates import CandidateConfig
 from .complete import CompletionModel, complete
 from .energy import EnergyConfig
+from .export import to_cityjson, write_cityjson
 from .optimize import OptimizeConfig
 from .planes import PlaneConfig
 from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
@@ -42,6 +43,8 @@ __all__ = [
     "write_point_cloud",
     "read_mesh",
     "write_mesh",
+    "to_cityjson",
+    "write_cityjson",
     "samples",
     "synthetic",
     "BuildingError",

@@ -55,7 +55,12 @@ def _cmd_reconstruct(args) -> int:
     if not result.watertight:
         print(f"o3d-building: error: {args.input}: no closed model ({result.summary()})", file=sys.stderr)
         return 1
-    write_mesh(result.mesh, args.output)
+    if str(args.output).lower().endswith(".json"):
+        from .export import write_cityjson
+
+        write_cityjson(result, args.output, epsg=args.epsg)
+    else:
+        write_mesh(result.mesh, args.output)
     print(f"{args.input}: {len(cloud.points)} points -> {args.output}: {result.summary()}")
     return 0
 
@@ -75,7 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_cmd_demo)
     rec = sub.add_parser("reconstruct", help="reconstruct a closed LoD-2 model from a point cloud file")
     rec.add_argument("input", help="point cloud (.ply .pcd .xyz .pts .txt .las .laz)")
-    rec.add_argument("-o", "--output", required=True, help="model file (.obj or .ply)")
+    rec.add_argument("-o", "--output", required=True, help="model file (.obj, .ply, or .json for CityJSON 2.0)")
+    rec.add_argument("--epsg", type=int, default=None, help="EPSG code of the input's frame, recorded in CityJSON output")
     rec.add_argument("--walls", choices=["auto", "always", "never"], default="auto",
                      help="infer walls and ground for scans lacking them (default: auto)")
     rec.add_argument("--ground-z", type=float, default=None, help="ground height in the input frame (metres)")

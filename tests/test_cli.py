@@ -40,3 +40,17 @@ def test_reconstruct_command_reports_bad_input_without_a_traceback(capsys, tmp_p
     bad.write_text("1 2\n")
     assert main(["reconstruct", str(bad), "-o", str(tmp_path / "m.obj")]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_reconstruct_command_writes_cityjson(capsys, tmp_path):
+    import json
+
+    from o3d_building import samples
+
+    out_path = tmp_path / "hip.city.json"
+    assert main(["reconstruct", str(samples.path("hip")), "-o", str(out_path), "--epsg", "7415"]) == 0
+    document = json.loads(out_path.read_text())
+    assert document["type"] == "CityJSON" and document["version"] == "2.0"
+    (building,) = document["CityObjects"].values()
+    assert len(building["geometry"][0]["boundaries"][0]) == 9
+    assert document["metadata"]["referenceSystem"].endswith("/7415")

@@ -1,0 +1,79 @@
+import json
+from collections import Counter
+
+import numpy as np
+import pytest
+
+import o3d_building as ob
+from o3d_building.export import to_cityjson, write_cityjson
+
+from .conftest import SHARED_DATA
+
+SCHEMA = SHARED_DATA.parent / "schemas" / "cityjson-2.0" / "cityjson.min.schema.json"
+
+
+@pytest.fixture(scope="module")
+def gable_result():
+    return ob.reconstruct(ob.samples.load("gable"), return_result=True)
+
+
+def _decoded(document):
+    scale = np.array(document["transform"]["scale"])
+    translate = np.array(document["transform"]["translate"])
+    return np.array(document["vertices"], dtype=np.float64) * scale + translate
+
+
+def _solid_volume(document):
+    vertices = _decoded(document)
+    (building,) = document["CityObjects"].values()
+    shell = building["geometry"][0]["boundaries"][0]
+    volume = 0.0
+    for surface in shell:
+        area_vector = np.zeros(3)
+        for ring in surface:
+            p = vertices[ring]
+            area_vector += 0.5 * np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)
+        volume += vertices[surface[0][0]] @ area_vector / 3.0
+    return volume
+
+
+def test_gable_exports_a_closed_outward_solid_with_semantics(gable_result):
+    document = to_cityjson(gable_result, epsg=7415)
+    (building,) = document["CityObjects"].values()
+    geometry = building["geometry"][0]
+    shell = geometry["boundaries"][0]
+    assert geometry["type"] == "Solid" and len(shell) == len(gable_result.polygons)
+    surfaces = [geometry["semantics"]["surfaces"][v]["type"] for v in geometry["semantics"]["values"][0]]
+    assert Counter(surfaces) == Counter({"roof": "RoofSurface", "wall": "WallSurface", "ground": "GroundSurface"}[p.label]
+                                        for p in gable_result.polygons)
+    # Closed and consistently oriented: every directed edge is matched by its reverse.
+    edges = Counter((r[k], r[(k + 1) % len(r)]) for surface in shell for r in surface for k in range(len(r)))
+    assert all(edges[(b, a)] == count for (a, b), count in edges.items())
+    # Outward: the signed volume of the rings is the model's volume.
+    assert _solid_volume(document) == pytest.approx(gable_result.volume, rel=1e-3)
+
+
+def test_document_validates_against_the_cityjson_schema(gable_result):
+    jsonschema = pytest.importorskip("jsonschema", reason="the test extra (jsonschema) is not installed")
+    if not SCHEMA.exists():
+        pytest.skip(f"CityJSON schema {SCHEMA} is absent (it lives beside the project, not in it)")
+    schema = json.loads(SCHEMA.read_text())
+    jsonschema.Draft7Validator(schema).validate(to_cityjson(gable_result, epsg=7415))
+
+
+def test_projected_coordinates_survive_to_the_millimetre(gable_result, tmp_path):
+    shift = np.array([541234.567, 6589012.345, 12.0])
+    cloud = np.asarray(ob.samples.load("gable").points) + shift
+    result = ob.reconstruct(cloud, return_result=True)
+    path = write_cityjson(result, tmp_path / "gable.city.json", epsg=3301)
+    document = json.loads(path.read_text())
+    decoded = _decoded(document)
+    corners = np.concatenate([p.outer for p in result.polygons])
+    gap = np.abs(decoded[:, None, :] - corners[None, :, :]).max(axis=2).min(axis=0)
+    assert gap.max() <= 0.0005 + 1e-9
+    assert document["metadata"]["referenceSystem"].endswith("/3301")
+
+
+def test_empty_model_is_a_clear_error():
+    with pytest.raises(ValueError, match="no polygons"):
+        to_cityjson([])
