@@ -19,6 +19,7 @@ from .candidates import CandidateConfig
 from .complete import CompletionModel, complete
 from .energy import EnergyConfig
 from .export import to_cityjson, write_cityjson
+from .batch import BatchItem, reconstruct_files
 from .optimize import OptimizeConfig
 from .planes import PlaneConfig
 from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
@@ -45,6 +46,8 @@ __all__ = [
     "write_mesh",
     "to_cityjson",
     "write_cityjson",
+    "reconstruct_files",
+    "BatchItem",
     "samples",
     "synthetic",
     "BuildingError",

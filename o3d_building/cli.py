@@ -65,6 +65,24 @@ def _cmd_reconstruct(args) -> int:
     return 0
 
 
+def _cmd_batch(args) -> int:
+    from pathlib import Path
+
+    from .batch import reconstruct_files
+    from .io import POINT_FORMATS
+
+    paths = []
+    for item in args.inputs:
+        item = Path(item)
+        paths += sorted(p for p in item.iterdir() if p.suffix.lower() in POINT_FORMATS) if item.is_dir() else [item]
+    items = reconstruct_files(paths, args.output_dir, fmt=args.format, workers=args.workers, engine=args.engine, epsg=args.epsg)
+    for item in items:
+        print(f"{item.source}: {'ok' if item.ok else 'FAILED'} {item.seconds:.2f} s: {item.message}")
+    failed = sum(not item.ok for item in items)
+    print(f"{len(items) - failed}/{len(items)} buildings reconstructed into {args.output_dir}")
+    return 0 if failed == 0 else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="o3d-building",
@@ -90,6 +108,14 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--time-limit", type=float, default=10.0, help="MILP wall-clock limit (seconds)")
     rec.add_argument("--complete", action="store_true", help="add points predicted by the completion network first")
     rec.set_defaults(func=_cmd_reconstruct)
+    batch = sub.add_parser("batch", help="reconstruct many files (or folders of them), one model each")
+    batch.add_argument("inputs", nargs="+", help="point cloud files or folders")
+    batch.add_argument("-o", "--output-dir", required=True, help="folder for the models")
+    batch.add_argument("--format", choices=[".obj", ".ply", ".city.json"], default=".obj")
+    batch.add_argument("--workers", type=int, default=1, help="parallel processes")
+    batch.add_argument("--engine", choices=["process", "dask"], default="process")
+    batch.add_argument("--epsg", type=int, default=None, help="EPSG code recorded in CityJSON output")
+    batch.set_defaults(func=_cmd_batch)
     return parser
 
 
