@@ -21,11 +21,14 @@ class TrainConfig:
     fusion_width: int = 1024  # fused feature V
     detail_width: int = 1024  # fully connected width before the detail layer
     attention_width: int = 64
-    # Gumbel-softmax / softmax temperature. Our choice: 5, not 1. At tau = 1 the Gumbel noise over
+    # Gumbel-softmax / softmax temperature. Our choice: 20. At tau = 1 the Gumbel noise over
     # hundreds of points makes the weights nearly one-hot at random points, the pooled features
     # noise, and training stalls (tiny config, 60 epochs: reconstruction loss 0.18 at tau 1 against
-    # 0.08 at tau 5, without the adversarial term).
-    tau: float = 5.0
+    # 0.08 at tau 5, without the adversarial term). At tau = 5 the noise still scaled single
+    # points' features by up to 9.5x in training (0.3-2.2x without it), and the 60-epoch cpu run
+    # ended at val CD 0.0355, worse than the same run without attention (0.0279); a pilot at
+    # tau = 20 reached 0.0382 by epoch 18 against 0.0454 at tau 5 (validation split).
+    tau: float = 20.0
     fusion: str = "mlp"  # "mlp" (ours) or "conv1x1" (PF-Net)
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
     attention: bool = True
