@@ -253,10 +253,6 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         explained = float(energy.support[selected].sum() / energy.n_points)
         if model.watertight and explained >= _MIN_EXPLAINED:
             break
-        # A wider arrangement that explains no more than the last one will not do better.
-        if model.watertight and best is not None and explained <= best[0] + 1e-3:
-            model, selected, report, candidates = best[1:]
-            break
         if model.watertight and (best is None or explained > best[0]):
             best = (explained, model, selected, report, candidates)
     else:

@@ -239,8 +239,9 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
         la, lb = a[idx[:, 0], idx[:, 1]], b[idx[:, 0], idx[:, 1]]
         centre = lo + (idx + 0.5) * cell
         centre[:, axis] += 0.5 * cell
-        za = np.where(la >= 0, plane_height(np.maximum(la, 0), centre), top_a[idx[:, 0], idx[:, 1]])
-        zb = np.where(lb >= 0, plane_height(np.maximum(lb, 0), centre), top_b[idx[:, 0], idx[:, 1]])
+        za, zb = top_a[idx[:, 0], idx[:, 1]], top_b[idx[:, 0], idx[:, 1]]
+        za[la >= 0] = plane_height(la[la >= 0], centre[la >= 0])
+        zb[lb >= 0] = plane_height(lb[lb >= 0], centre[lb >= 0])
         jump = np.abs(za - zb) > config.step_min
         mids.append(centre[jump])
         lows.append(np.minimum(za, zb)[jump])

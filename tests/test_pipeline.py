@@ -106,3 +106,13 @@ def test_three_planes_raise_quickly():
 def test_bad_input_is_a_typed_error(bad, error):
     with pytest.raises(error):
         ob.reconstruct(bad)
+
+
+def test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_full_one():
+    # T-shaped building, seed 1, 20000 points: the restricted arrangements close only a sliver
+    # (21% of the support); the search used to stop there (7 faces, volume -79%).
+    truth = synthetic.make_building("T", seed=1)
+    scan = synthetic.sample_surface(truth, 20000, seed=1, noise=0.02)
+    result = ob.reconstruct(scan.points, return_result=True)
+    assert result.watertight and len(result.polygons) == truth.n_polygons
+    assert abs(result.volume - truth.volume) / truth.volume < 0.01
