@@ -56,6 +56,8 @@ def run(set_name: str, config) -> dict:
             continue
         times.append(time.perf_counter() - start)
         tight += result.watertight
+        if not result.watertight:
+            continue
         vertices, triangles = np.asarray(result.mesh.vertices), np.asarray(result.mesh.triangles)
         above = points[:, 2] > vertices[:, 2].min() + 1.5
         gap = points_to_mesh(points[above], vertices, triangles)
