@@ -232,20 +232,22 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _EARLY_ATTEMPT_SECONDS))
         elif best is not None:
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _IMPROVE_SECONDS))
+        last = attempt == len(_MARGIN_RETRIES) - 1
         try:
             selected, report = select_faces(candidates, energy, config.energy, select_config)
         except ReconstructionFailed:
-            # A restricted arrangement the solver cannot settle in time: widen it (or, at the
-            # last one, keep the closed model already found).
-            if attempt == len(_MARGIN_RETRIES) - 1 and best is None:
+            # An arrangement the solver cannot settle in time: widen it, or after the last
+            # one keep the closed model already found.
+            if last and best is None:
                 raise
-            if attempt == len(_MARGIN_RETRIES) - 1:
-                model, selected, report, candidates = best[1:]
-                timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
-                break
+            selected = None
+        finally:
             timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
+        if selected is None:
+            if last:
+                model, selected, report, candidates = best[1:]
+                break
             continue
-        timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
         model = assemble_mesh(candidates, selected)

@@ -167,6 +167,8 @@ def detect_planes(
     """
     import open3d as o3d
 
+    if config.ransac_engine not in ("numpy", "open3d"):
+        raise ValueError(f"PlaneConfig.ransac_engine must be 'numpy' or 'open3d', not {config.ransac_engine!r}")
     n_points = len(points)
     min_support = max(config.min_support, int(config.min_support_fraction * n_points))
     cos_agree = np.cos(np.radians(config.normal_agreement_deg))
