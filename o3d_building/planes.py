@@ -58,7 +58,7 @@ class PlaneConfig:
         step, so a seed gives the same planes on every run. ``"open3d"``: Open3D's
         multithreaded ``segment_plane``, whose result varies from run to run even with
         ``o3d.utility.random.seed`` set (its threads draw samples in a varying order; measured
-        here: four runs on one Building3D roof gave three different plane sets, and see
+        here: four runs on one Building3D roof gave four different plane sets, and see
         isl-org/Open3D#7270).
     """
 

@@ -46,7 +46,7 @@ def test_detection_is_seeded():
 @pytest.mark.parametrize("source", ["synthetic", "building3d"])
 def test_one_seed_gives_the_same_planes_on_every_run(source):
     # On Building3D roof 1, Open3D's multithreaded segment_plane (ransac_engine="open3d")
-    # gave three different plane sets in four runs.
+    # gave four different plane sets in four runs.
     if source == "synthetic":
         truth = synthetic.make_building("multi", seed=3)
         raw = synthetic.sample_surface(truth, 15000, seed=3, noise=0.03).points

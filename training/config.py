@@ -29,6 +29,7 @@ class TrainConfig:
     # ended at val CD 0.0355, worse than the same run without attention (0.0279); a pilot at
     # tau = 20 reached 0.0382 by epoch 18 against 0.0454 at tau 5 (validation split).
     tau: float = 20.0
+    attention_gate: bool = False  # scale by 1 + g (N w - 1), g learnt from 0 (model.CMLP)
     fusion: str = "mlp"  # "mlp" (ours) or "conv1x1" (PF-Net)
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
     attention: bool = True

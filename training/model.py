@@ -41,10 +41,14 @@ class GeometricAttention(nn.Module):
 
 
 class CMLP(nn.Module):
-    def __init__(self, widths):
+    def __init__(self, widths, gate: bool = False):
         super().__init__()
         self.layers = _shared_mlp(widths, 3)
         self.out_dim = sum(widths[1:])
+        # Gated attention (config.attention_gate): a pooled layer's points are scaled by
+        # 1 + g (N w - 1), with one learnt g a layer starting at 0, so that training starts
+        # from the unweighted CMLP and takes as much of the attention as helps.
+        self.gates = nn.Parameter(torch.zeros(len(widths) - 1)) if gate else None
 
     def forward(self, xyz: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
         """xyz (B, N, 3), weights (B, N) or None -> (B, sum of the last four widths)."""
@@ -54,7 +58,10 @@ class CMLP(nn.Module):
             h = layer(h)
             if index >= 1:
                 # w / mean(w) = N w, written so that the exported graph takes any point count.
-                weighted = h if weights is None else h * (weights / weights.mean(dim=-1, keepdim=True)).unsqueeze(1)
+                scale = None if weights is None else weights / weights.mean(dim=-1, keepdim=True)
+                if scale is not None and self.gates is not None:
+                    scale = 1.0 + self.gates[index - 1] * (scale - 1.0)
+                weighted = h if scale is None else h * scale.unsqueeze(1)
                 pooled.append(torch.amax(weighted, dim=-1))
         return torch.cat(pooled, dim=1)
 
@@ -64,7 +71,8 @@ class Generator(nn.Module):
         super().__init__()
         self.config = config
         self.attention = GeometricAttention(config.attention_width, config.tau) if config.attention else None
-        self.encoders = nn.ModuleList([CMLP(config.widths) for _ in range(config.resolutions)])
+        self.encoders = nn.ModuleList([CMLP(config.widths, config.attention and config.attention_gate)
+                                       for _ in range(config.resolutions)])
         latent = self.encoders[0].out_dim
         if config.fusion == "mlp":
             self.fuse = nn.Sequential(nn.Linear(latent * config.resolutions, config.fusion_width), nn.ReLU())
