@@ -85,3 +85,18 @@ def test_cached_split_is_reused(tiny):
     first = load_split(tiny, "val")
     again = load_split(tiny, "val")
     np.testing.assert_array_equal(first["high"], again["high"])
+
+
+def test_gated_attention_starts_as_the_unweighted_encoder(tiny):
+    torch.manual_seed(2)
+    generator = Generator(tiny).eval()
+    assert tiny.attention_gate
+    high, low = torch.rand(2, tiny.n_high, 4), torch.rand(2, tiny.n_low, 4)
+    before = generator(high, low)[1]
+    with torch.no_grad():
+        for p in generator.attention.parameters():
+            p.add_(torch.randn_like(p))
+    assert torch.allclose(generator(high, low)[1], before, atol=1e-6)  # gates at 0: attention has no effect yet
+    with torch.no_grad():
+        generator.encoders[0].gates.fill_(1.0)
+    assert not torch.allclose(generator(high, low)[1], before, atol=1e-6)
