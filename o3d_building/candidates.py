@@ -288,11 +288,12 @@ def generate_candidates(
     # line nearest the origin, and the interval of it inside both support rectangles.
     directions = np.cross(normals[:, None, :], normals[None, :, :])
     lengths = np.linalg.norm(directions, axis=2)
-    units = directions / np.where(lengths > 1e-6, lengths, 1.0)[..., None]
+    safe_lengths = np.where(lengths > 1e-6, lengths, 1.0)[..., None]  # parallel pairs are skipped below
+    units = directions / safe_lengths
     # With U = n_i x n_j, x = (c_i (n_j x U) + c_j (U x n_i)) / |U|^2 solves n.x = c for both
     # planes (c = -d); in terms of the unit u = U / |U| that is a division by |U|.
     line_points = (-offsets[:, None, None] * np.cross(normals[None, :, :], units)
-                   - offsets[None, :, None] * np.cross(units, normals[:, None, :])) / np.where(lengths > 1e-6, lengths, 1.0)[..., None]
+                   - offsets[None, :, None] * np.cross(units, normals[:, None, :])) / safe_lengths
     lines = {}
     for i in range(n_planes):
         for j in range(i + 1, n_planes):

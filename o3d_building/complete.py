@@ -20,7 +20,7 @@ import numpy as np
 from .errors import ModelFileError
 from .frame import Recentred, as_points
 
-__all__ = ["curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "default_model_path"]
+__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "default_model_path"]
 
 
 def default_model_path() -> Path:
@@ -33,13 +33,18 @@ def default_model_path() -> Path:
     return here / "models" / "cpu.onnx"
 
 
-def curvature(points: np.ndarray, k: int = 16) -> np.ndarray:
-    """(N,) surface variation ``l0 / (l0 + l1 + l2)`` of each point's k-neighbour covariance."""
+def local_covariances(points: np.ndarray, k: int = 16) -> np.ndarray:
+    """(N, 3, 3) covariance of each point's k nearest neighbours (Open3D), in the points' frame."""
     import open3d as o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
     cloud.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(min(k, len(points))))
-    eig = np.linalg.eigvalsh(np.asarray(cloud.covariances))
+    return np.asarray(cloud.covariances)
+
+
+def curvature(points: np.ndarray, k: int = 16) -> np.ndarray:
+    """(N,) surface variation ``l0 / (l0 + l1 + l2)`` of each point's k-neighbour covariance."""
+    eig = np.linalg.eigvalsh(local_covariances(points, k))
     total = eig.sum(axis=1)
     return np.where(total > 0, eig[:, 0] / np.where(total > 0, total, 1.0), 0.0)
 

@@ -67,13 +67,10 @@ def planar_roof_points(points: np.ndarray, k: int = 10, max_variation: float = 0
     The test uses no model, so it can select the points a model is judged on without
     favouring the model.
     """
-    import open3d as o3d
+    from .complete import local_covariances
 
     local = np.asarray(points, dtype=np.float64)
-    local = local - Recentred.around(local).offset
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(local))
-    cloud.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(min(k, len(local))))
-    eigenvalues, eigenvectors = np.linalg.eigh(np.asarray(cloud.covariances))
+    eigenvalues, eigenvectors = np.linalg.eigh(local_covariances(local - Recentred.around(local).offset, k))
     total = eigenvalues.sum(axis=1)
     variation = np.where(total > 0, eigenvalues[:, 0] / np.where(total > 0, total, 1.0), 1.0)
     normal_z = np.abs(eigenvectors[:, 2, 0])
