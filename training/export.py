@@ -99,11 +99,15 @@ def main(argv=None) -> None:
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "test_metrics": metrics.get("table", {}),
         "exported": time.strftime("%Y-%m-%d"),
+        # The choices are written from the config, so the card cannot drift from the model.
         "choices": "geometric term: squared distance to the nearest truth point's plane plus the truth->prediction "
-                   "Chamfer direction weighted to the truth's crease points; attention weights scaled by N before "
-                   "max-pooling; attention temperature 5; PF-Net coarse-weight ramp 0.01 -> w_coarse_max over the first "
-                   "30% of epochs; adversarial term from 20% of the epochs, discriminator at 0.2 x the generator's "
-                   "learning rate with real labels 0.9; cosine learning-rate decay to 5%",
+                   "Chamfer direction weighted to the truth's crease points; "
+                   + ("gated attention: pooled features scaled by 1 + g (N w - 1), g learnt from 0; "
+                      if config.attention_gate else "attention weights scaled by N before max-pooling; ")
+                   + f"attention temperature {config.tau:g}; PF-Net coarse-weight ramp 0.01 -> {config.w_coarse_max:g} "
+                   f"over the first 30% of epochs; adversarial term from {config.adv_start:.0%} of the epochs, "
+                   f"discriminator at {config.d_lr_ratio:g} x the generator's learning rate with real labels "
+                   f"{1 - config.label_smooth:g}; cosine learning-rate decay to {config.lr_final:.0%}",
     }
     path.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
     print(f"wrote {path} ({card['file_bytes'] / 1e6:.2f} MB, {card['parameters']} parameters, max |ort - torch| {difference:.1e})")
