@@ -26,12 +26,12 @@ class TrainConfig:
     # noise, and training stalls (tiny config, 60 epochs: reconstruction loss 0.18 at tau 1 against
     # 0.08 at tau 5, without the adversarial term). At tau = 5 the noise still scaled single
     # points' features by up to 9.5x in training (0.3-2.2x without it), and the 60-epoch cpu run
-    # ended at val CD 0.0355, worse than the same run without attention (0.0279); a pilot at
+    # ended at val CD 0.0355, worse than the same run without attention (0.0277); a pilot at
     # tau = 20 reached 0.0382 by epoch 18 against 0.0454 at tau 5 (validation split).
     tau: float = 20.0
     # Our choice: gated attention, a layer's points scaled by 1 + g (N w - 1) with g learnt from
     # 0 (model.CMLP). Ungated (scaled by N w) the 60-epoch cpu run reached val CD 0.0305, worse
-    # than no attention (0.0277); gated it reached 0.0275 by epoch 47.
+    # than no attention (0.0277); gated it ended at 0.0272.
     attention_gate: bool = True
     fusion: str = "mlp"  # "mlp" (ours) or "conv1x1" (PF-Net)
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
