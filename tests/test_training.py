@@ -87,6 +87,14 @@ def test_cached_split_is_reused(tiny):
     np.testing.assert_array_equal(first["high"], again["high"])
 
 
+def test_split_generated_in_processes_equals_serial(tiny):
+    serial = load_split(tiny, "val", cache=False, workers=1)
+    parallel = load_split(tiny, "val", cache=False, workers=2)
+    assert serial.keys() == parallel.keys()
+    for key in serial:
+        np.testing.assert_array_equal(serial[key], parallel[key])
+
+
 def test_gated_attention_starts_as_the_unweighted_encoder(tiny):
     torch.manual_seed(2)
     generator = Generator(tiny).eval()

@@ -10,6 +10,9 @@ seeds, and a generated split is cached as ``.npz``.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -76,14 +79,24 @@ def split_seeds(config: TrainConfig, split: str) -> range:
     return range(start, start + count)
 
 
-def load_split(config: TrainConfig, split: str, cache: bool = True) -> dict:
-    """All samples of a split stacked (N, ...), from the cache when it matches the config."""
+def load_split(config: TrainConfig, split: str, cache: bool = True, workers: int | None = None) -> dict:
+    """All samples of a split stacked (N, ...), from the cache when it matches the config.
+
+    A split not cached yet is generated in ``workers`` processes (default: every core); each
+    sample depends only on its building seed, so the arrays are the same for any count.
+    """
     key = f"{config.name}_{split}_{config.n_points}_{config.n_high}_{config.n_low}_{config.n_coarse}_{config.n_fine}_{len(split_seeds(config, split))}"
     path = CACHE / f"{key}.npz"
     if cache and path.exists():
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
-    samples = [make_sample(config, s) for s in split_seeds(config, split)]
+    seeds = split_seeds(config, split)
+    workers = workers or os.cpu_count() or 1
+    if workers > 1 and len(seeds) > workers:
+        with ProcessPoolExecutor(workers) as pool:
+            samples = list(pool.map(partial(make_sample, config), seeds, chunksize=max(1, len(seeds) // (4 * workers))))
+    else:
+        samples = [make_sample(config, s) for s in seeds]
     stacked = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
     if cache:
         CACHE.mkdir(parents=True, exist_ok=True)
