@@ -5,9 +5,11 @@
     python benchmarks/ablate_real.py --set building3d --override '{"walls": {"step_min": 0.6}}'
 
 An override is JSON: a stage name of `ReconstructionConfig` (optimize, planes, walls,
-candidates, energy, select) mapped to that stage's fields. Each run appends one row to
+candidates, energy, select) mapped to that stage's fields (nested: ``{"walls": {"outline": {...}}}``). Each run appends one row to
 ``benchmarks/results/ablate_real.csv`` (commit, set, override, watertight, median / max time,
-median roof RMS over all points above the model's ground + 1.5 m, and over the planar ones).
+median roof RMS over all points above the model's ground + 1.5 m, and over the planar ones,
+also on each half of the files by sorted position: "calibration" (0, 2, 4, ...) to choose
+parameters on, "held_out" (1, 3, 5, ...) to check them on).
 """
 
 from __future__ import annotations
@@ -34,10 +36,14 @@ DATA = ROOT.parent / "shared" / "data"
 SETS = {"city3d": ("city3d", "*.ply"), "building3d": ("building3d/xyz", "*.xyz")}
 
 
+def _replaced(config, override: dict):
+    """``config`` with fields replaced; a dict value replaces fields of a nested config."""
+    return replace(config, **{name: _replaced(getattr(config, name), value) if isinstance(value, dict) else value
+                              for name, value in override.items()})
+
+
 def configured(override: dict) -> ob.ReconstructionConfig:
-    config = ob.ReconstructionConfig()
-    for stage, fields in override.items():
-        config = replace(config, **{stage: replace(getattr(config, stage), **fields)})
+    config = _replaced(ob.ReconstructionConfig(), override)
     return config
 
 
@@ -47,7 +53,9 @@ def run(set_name: str, config) -> dict:
     if not files:
         raise SystemExit(f"{DATA / folder} is absent")
     times, rms, rms_planar, tight = [], [], [], 0
+    rms_planar_by_file = []
     for path in files:
+        rms_planar_by_file.append(None)
         points = np.asarray(ob.read_point_cloud(path).points)
         start = time.perf_counter()
         try:
@@ -65,9 +73,15 @@ def run(set_name: str, config) -> dict:
         planar = planar_roof_points(points)[above]
         if planar.any():
             rms_planar.append(float(np.sqrt(np.mean(gap[planar] ** 2))))
-    return {"buildings": len(files), "watertight": tight, "median_s": round(statistics.median(times), 3),
-            "max_s": round(max(times), 2), "median_rms": round(statistics.median(rms), 4),
-            "median_rms_planar": round(statistics.median(rms_planar), 4)}
+            rms_planar_by_file[-1] = rms_planar[-1]
+    summary = {"buildings": len(files), "watertight": tight, "median_s": round(statistics.median(times), 3),
+               "max_s": round(max(times), 2), "median_rms": round(statistics.median(rms), 4),
+               "median_rms_planar": round(statistics.median(rms_planar), 4)}
+    # Halves by sorted position: parameters are chosen on the first and checked on the second.
+    for half, name in ((0, "calibration"), (1, "held_out")):
+        picked = [v for k, v in enumerate(rms_planar_by_file) if k % 2 == half and v is not None]
+        summary[f"median_rms_planar_{name}"] = round(statistics.median(picked), 4) if picked else ""
+    return summary
 
 
 def main(argv=None) -> None:
@@ -80,17 +94,16 @@ def main(argv=None) -> None:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     out = ROOT / "benchmarks" / "results" / "ablate_real.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
-    new = not out.exists()
-    with open(out, "a", newline="") as handle:
-        writer = None
-        for set_name in args.set:
-            row = {"commit": commit, "set": set_name, "override": json.dumps(override, sort_keys=True), **run(set_name, config)}
-            print(row)
-            if writer is None:
-                writer = csv.DictWriter(handle, fieldnames=list(row))
-                if new:
-                    writer.writeheader()
-            writer.writerow(row)
+    rows = list(csv.DictReader(open(out))) if out.exists() else []
+    for set_name in args.set:
+        row = {"commit": commit, "set": set_name, "override": json.dumps(override, sort_keys=True), **run(set_name, config)}
+        print(row)
+        rows.append(row)
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with open(out, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 if __name__ == "__main__":

@@ -95,7 +95,10 @@ def _row(set_name, name, kind, energy, result, n_input, truth=None, real_points=
 
 
 def _run(cloud, energy):
+    # PolyFit's energy throughout: its weights on roof-only scans too, and no geometry term.
     config = ob.ReconstructionConfig(energy=ENERGIES[energy])
+    if energy == "polyfit":
+        config = replace(config, roof_only_weights=None)
     try:
         return ob.reconstruct(cloud, config, return_result=True), ""
     except ob.BuildingError as exc:

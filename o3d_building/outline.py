@@ -47,6 +47,10 @@ class OutlineConfig:
         the hull's notches narrower than twice this.
     min_hole_area : float
         Holes (courtyards) smaller than this (square metres) are filled: gaps in the scan.
+    edge_margin : float
+        The hull is grown by this many point spacings (in plan) before regularising: it runs
+        through the outermost samples, and a roof's edge lies beyond them (on average half a
+        spacing for an even sampling). Not applied to a user footprint.
     """
 
     hull_ratio: float = 0.2
@@ -58,6 +62,7 @@ class OutlineConfig:
     max_chamfer: float = 8.0
     closing: float = 1.0
     min_hole_area: float = 16.0
+    edge_margin: float = 0.5
 
 
 @dataclass

@@ -45,6 +45,22 @@ _EARLY_ATTEMPT_SECONDS = 1.0
 _IMPROVE_SECONDS = 2.0
 
 
+# A closed model may leave out detected roof planes holding up to this share of the scanned
+# points before a wider arrangement is tried (`ReconstructionConfig.widen_on_dropped_roof`).
+# At 0 every dropped chimney-sized plane sent 16 of 43 Building3D roofs to the full arrangement;
+# at 0.05, 12, with the same median RMS on the first half of City3D (0.155 m).
+_DROPPED_OK = 0.05
+
+
+def _dropped_roof_support(candidates, selected: np.ndarray, planes, n_scanned: int) -> float:
+    """Share of the scanned points that are inliers of detected roof planes (not vertical) of
+    which the selection keeps no face."""
+    kept = {candidates.faces[f].plane for f in np.flatnonzero(selected)}
+    dropped = sum(int(np.sum(p.inliers < n_scanned)) for k, p in enumerate(planes)
+                  if p.kind == "detected" and abs(p.normal[2]) >= 0.1 and k not in kept)
+    return dropped / max(n_scanned, 1)
+
+
 @dataclass(frozen=True)
 class ReconstructionConfig:
     """All parameters of `reconstruct`, one dataclass per stage.
@@ -62,6 +78,21 @@ class ReconstructionConfig:
         synthetic-trained (see models/cpu.json), and airborne scans are handled by `walls`.
     completion_model : str or None
         Path of the generator's ``.onnx`` (None: the bundled one).
+    roof_only_weights : (3,) tuple of float or None
+        Fitting, coverage and complexity weights that replace ``energy``'s when the scan lacks
+        walls and they are inferred (`WallReport.lacks_walls`); None keeps ``energy``'s.
+        Inferred walls carry even virtual support, so their fitting and coverage say little
+        about the shape, while closing a roof part adds sharp wall edges: with PolyFit's
+        weights, leaving a higher or lower roof part out was often cheaper than closing it.
+        Chosen on the first half of City3D (median planar-point RMS 0.155 m for
+        (0.7, 0.15, 0.15) and (0.75, 0.2, 0.05), 0.167 m for PolyFit's; the first has the
+        larger complexity weight and matched more synthetic airborne face counts), see
+        ``benchmarks/ablate_real.py``.
+    widen_on_dropped_roof : bool
+        A closed model that keeps no face of detected roof planes holding more than 5% of the
+        points is not accepted at once: the arrangement is widened (such a part may only be
+        closable with cuts the restricted arrangement lacks) and, of the closed models found,
+        the one that explains most support is kept.
     """
 
     optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
@@ -69,6 +100,8 @@ class ReconstructionConfig:
     walls: WallConfig = field(default_factory=WallConfig)
     candidates: CandidateConfig = field(default_factory=CandidateConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
+    roof_only_weights: tuple | None = (0.7, 0.15, 0.15)
+    widen_on_dropped_roof: bool = True
     select: SelectConfig = field(default_factory=SelectConfig)
     seed: int = 0
     complete: bool = False
@@ -215,6 +248,10 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     # so the support margin grows with the spacing. When no closed model can be selected
     # from the restricted arrangement, it is widened, at last to PolyFit's full one.
     margin = max(config.candidates.margin, _MARGIN_SPACINGS * coverage_spacing)
+    weights = config.energy
+    if wall_report.lacks_walls and config.roof_only_weights is not None:
+        fitting, coverage, complexity = config.roof_only_weights
+        weights = replace(weights, fitting=fitting, coverage=coverage, complexity=complexity)
     best = None  # (explained share, model, selection, report, candidates) of the best closed model
     for attempt, factor in enumerate(_MARGIN_RETRIES):
         t = time.perf_counter()
@@ -223,7 +260,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
-        energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, config.energy, n_scanned=n_scanned)
+        energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, weights, n_scanned=n_scanned)
         timings["energy"] = timings.get("energy", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
@@ -234,7 +271,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _IMPROVE_SECONDS))
         last = attempt == len(_MARGIN_RETRIES) - 1
         try:
-            selected, report = select_faces(candidates, energy, config.energy, select_config)
+            selected, report = select_faces(candidates, energy, weights, select_config)
         except ReconstructionFailed:
             # An arrangement the solver cannot settle in time: widen it, or after the last
             # one keep the closed model already found.
@@ -253,7 +290,8 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         model = assemble_mesh(candidates, selected)
         timings["mesh"] = timings.get("mesh", 0.0) + time.perf_counter() - t
         explained = float(energy.support[selected].sum() / energy.n_points)
-        if model.watertight and explained >= _MIN_EXPLAINED:
+        dropped = _dropped_roof_support(candidates, selected, planes, n_scanned) if config.widen_on_dropped_roof else 0.0
+        if model.watertight and explained >= _MIN_EXPLAINED and dropped <= _DROPPED_OK:
             break
         if model.watertight and (best is None or explained > best[0]):
             best = (explained, model, selected, report, candidates)

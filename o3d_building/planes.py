@@ -29,7 +29,10 @@ class PlaneConfig:
     distance : float
         RANSAC inlier distance (metres).
     min_support : int
-        Fewest points a plane (after splitting into connected parts) must keep.
+        Fewest points a plane (after splitting into connected parts) must keep. 8: sparse
+        airborne roofs (City3D's hold a few points a square metre) have annexes and dormer
+        faces of 8-12 points; with 12 the median planar-point RMS on the first half of City3D
+        was 0.181 m, with 8 0.155 m (``benchmarks/ablate_real.py``).
     min_support_fraction : float
         ... or this share of the cloud, whichever is larger.
     max_planes : int
@@ -63,7 +66,7 @@ class PlaneConfig:
     """
 
     distance: float = 0.08
-    min_support: int = 12
+    min_support: int = 8
     min_support_fraction: float = 0.005
     max_planes: int = 40
     ransac_iterations: int = 300

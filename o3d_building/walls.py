@@ -334,6 +334,9 @@ def infer_walls(
         if len(plan) > _HULL_SAMPLE:
             plan = plan[np.random.default_rng(seed).choice(len(plan), _HULL_SAMPLE, replace=False)]
         polygon = roof_outline(plan, config.outline)
+        if config.outline.edge_margin > 0:
+            spacing_plan = max(float(np.sqrt(polygon.area / max(len(above), 1))), spacing)
+            polygon = polygon.buffer(config.outline.edge_margin * spacing_plan, join_style="mitre")
     segments = regularise(polygon, config.outline)
     report.outline_segments = len(segments)
     # Virtual points as dense as the roof's points in plan, so that inferred planes weigh in

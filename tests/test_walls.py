@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -94,3 +96,58 @@ def test_step_wall_found_where_the_higher_part_is_on_no_plane():
     assert abs(segment.start[0] - 5.0) < 0.61 and abs(segment.end[0] - 5.0) < 0.61
     assert segment.length > 4.0
     assert abs(low - 3.0) < 1e-6 and abs(high - 6.0) < 1e-6
+
+
+def test_outline_reaches_the_roof_edge_beyond_the_outermost_points():
+    # A flat 10 m x 6 m roof sampled at 0.5 m cell centres: the outermost points lie 0.25 m
+    # inside the edge. The hull runs through them; grown by half a spacing it is the edge.
+    gx, gy = np.meshgrid(np.arange(0.25, 10.0, 0.5), np.arange(0.25, 6.0, 0.5))
+    roof = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 5.0)])
+    rng = np.random.default_rng(0)
+    roof[:, 2] += rng.normal(0.0, 0.01, len(roof))
+    extents = {}
+    for margin in (0.0, 0.5):
+        config = ob.ReconstructionConfig(walls=WallConfig(outline=replace(WallConfig().outline, edge_margin=margin)))
+        result = ob.reconstruct(roof, config, return_result=True)
+        assert result.watertight and result.walls.lacks_walls
+        vertices = np.asarray(result.mesh.vertices)
+        extents[margin] = np.ptp(vertices[:, :2], axis=0)
+    np.testing.assert_allclose(extents[0.5], [10.0, 6.0], atol=0.1)
+    assert np.all(extents[0.0] < extents[0.5] - 0.3)
+
+
+def test_higher_roof_part_kept_by_widening_the_arrangement():
+    # City3D #76: a flat part at the eaves' height that the restricted arrangement cannot close;
+    # accepted as is, the model leaves it out and its points lie 0.3 m off.
+    from o3d_building.evaluate import planar_roof_points, points_to_mesh
+
+    points = np.asarray(ob.read_point_cloud(shared_folder("city3d") / "76.ply").points)
+    rms = {}
+    for widen in (True, False):
+        result = ob.reconstruct(points, replace(ob.ReconstructionConfig(), widen_on_dropped_roof=widen), return_result=True)
+        assert result.watertight
+        vertices = np.asarray(result.mesh.vertices)
+        above = points[:, 2] > vertices[:, 2].min() + 1.5
+        roof = points[above][planar_roof_points(points)[above]]
+        rms[widen] = float(np.sqrt(np.mean(points_to_mesh(roof, vertices, np.asarray(result.mesh.triangles)) ** 2)))
+    assert rms[True] < 0.15 < 0.25 < rms[False]
+
+
+def test_roof_only_weights_apply_only_where_walls_are_inferred(monkeypatch):
+    from o3d_building import pipeline
+
+    seen = []
+    real_select = pipeline.select_faces
+
+    def spy(candidates, energy, weights, config):
+        seen.append((weights.fitting, weights.coverage, weights.complexity))
+        return real_select(candidates, energy, weights, config)
+
+    monkeypatch.setattr(pipeline, "select_faces", spy)
+    truth = synthetic.make_building("gable", seed=0)
+    config = replace(ob.ReconstructionConfig(), roof_only_weights=(0.6, 0.3, 0.1))
+    ob.reconstruct(synthetic.sample_surface(truth, 8000, seed=0, noise=0.01).points, config)
+    assert seen and set(seen) == {(0.43, 0.27, 0.30)}
+    seen.clear()
+    ob.reconstruct(synthetic.scan_airborne(truth, 8000, seed=0, noise=0.03, wall_density=0.02).points, config)
+    assert seen and set(seen) == {(0.6, 0.3, 0.1)}
