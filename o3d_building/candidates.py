@@ -163,18 +163,19 @@ def _clip_to_box(i: int, n_planes: int, verts: _Vertices, basis: np.ndarray, lo,
     return ring, edge_planes
 
 
-def _split(i, j, ring, edge_planes, verts: _Vertices, allowed, line_point, line_dir):
+def _split(i, j, ring, edge_planes, positions, verts: _Vertices, allowed, line_point, line_dir):
     """Split a convex cell of plane i by plane j where the chord meets the allowed interval.
 
-    Returns the two (ring, edge planes) halves, or None when the line misses the cell's
-    interior or crosses it outside ``allowed`` (a parameter interval along the line).
+    ``positions`` (K, 3) are the ring's vertices. Returns the two (ring, edge planes,
+    positions) halves, or None when the line misses the cell's interior or crosses it outside
+    ``allowed`` (a parameter interval along the line).
     """
-    positions = np.array([verts.points[v] for v in ring])
     d = positions @ verts.normals[j] + verts.offsets[j]
     tol = 1e-9
-    side = np.where(d > tol, 1, np.where(d < -tol, -1, 0))
-    if not ((side > 0).any() and (side < 0).any()):
+    # Most cells lie wholly on one side of most planes: decide that before anything else.
+    if d.max() <= tol or d.min() >= -tol:
         return None
+    side = np.where(d > tol, 1, np.where(d < -tol, -1, 0))
     pos_ring, neg_ring, chord = [], [], []
     count = len(ring)
     for k in range(count):
@@ -197,8 +198,8 @@ def _split(i, j, ring, edge_planes, verts: _Vertices, allowed, line_point, line_
     if len(pos_ring) < 3 or len(neg_ring) < 3:
         return None
     return (
-        (pos_ring, _edge_planes(pos_ring, verts, i, j, edge_planes, ring)),
-        (neg_ring, _edge_planes(neg_ring, verts, i, j, edge_planes, ring)),
+        (pos_ring, _edge_planes(pos_ring, verts, i, j, edge_planes, ring), np.array([verts.points[v] for v in pos_ring])),
+        (neg_ring, _edge_planes(neg_ring, verts, i, j, edge_planes, ring), np.array([verts.points[v] for v in neg_ring])),
     )
 
 
@@ -311,21 +312,21 @@ def generate_candidates(
         clipped = _clip_to_box(i, n_planes, verts, bases[i], lo, hi)
         if clipped is None:
             continue
-        cells = [clipped]
+        cells = [(*clipped, np.array([verts.points[v] for v in clipped[0]]))]
         for j in range(n_planes):
             line = lines.get((min(i, j), max(i, j)))
             if line is None:
                 continue
             line_point, direction, allowed = line
             next_cells = []
-            for ring, planes in cells:
-                split = _split(i, j, ring, planes, verts, allowed, line_point, direction)
+            for cell in cells:
+                split = _split(i, j, *cell, verts, allowed, line_point, direction)
                 if split is None:
-                    next_cells.append((ring, planes))
+                    next_cells.append(cell)
                 else:
                     next_cells.extend(split)
             cells = next_cells
-        faces_raw.extend((i, ring, planes) for ring, planes in cells)
+        faces_raw.extend((i, ring, planes) for ring, planes, _ in cells)
 
     return _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config)
 

@@ -101,7 +101,7 @@ def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig()):
     import shapely.affinity
     import shapely.geometry
 
-    hull = shapely.concave_hull(shapely.MultiPoint(xy), ratio=config.hull_ratio, allow_holes=True)
+    hull = shapely.concave_hull(shapely.multipoints(xy), ratio=config.hull_ratio, allow_holes=True)
     if hull.geom_type == "MultiPolygon":
         hull = max(hull.geoms, key=lambda g: g.area)
     if hull.geom_type != "Polygon" or hull.area <= 0:

@@ -102,6 +102,18 @@ class WallReport:
     virtual_step: float = 0.0
 
 
+def _hull_area(xy: np.ndarray) -> float:
+    """Area (square metres) of the convex hull of (N, 2) plan points; 0 when degenerate."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(xy) < 3:
+        return 0.0
+    try:
+        return float(ConvexHull(xy).volume)  # a 2-D hull's "volume" is its area
+    except QhullError:
+        return 0.0
+
+
 def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig, raw: np.ndarray | None = None) -> float:
     """Ground height in the local frame (metres).
 
@@ -118,14 +130,12 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
     z_min = float(points[:, 2].min())
     if raw is not None and len(raw) > 3:
         low = raw[np.argsort(raw[:, 2])[: max(50, len(raw) // 20)]]
-        counts = np.array([len(n) for n in cKDTree(raw).query_ball_point(low, 2.0)])
+        counts = cKDTree(raw).query_ball_point(low, 2.0, return_length=True)
         supported = low[counts >= 3]
         if len(supported):
             z_min = min(z_min, float(supported[:, 2].min()))
-    import shapely
-
     heights = [(float(np.median(points[p.inliers, 2])), p) for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
-    footprint = shapely.MultiPoint(points[:, :2]).convex_hull.area
+    footprint = _hull_area(points[:, :2])
     for height, plane in heights:
         if abs(plane.normal[2]) > 0.99 and abs(height - z_min) <= 0.5:
             # A horizontal plane at the bottom is the ground when it spans the building's
@@ -134,7 +144,7 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
             above = np.mean(points[:, 2] > bottom + config.ground_gap)
             # Ground carries the building (points stand above it) and spans its footprint; a
             # bottom plane failing either is a roof of a roof-only scan.
-            if above >= 0.05 and shapely.MultiPoint(points[plane.inliers, :2]).convex_hull.area >= 0.7 * footprint:
+            if above >= 0.05 and _hull_area(points[plane.inliers, :2]) >= 0.7 * footprint:
                 return bottom
             return z_min - config.default_wall_height
     lowest_roof = min((h for h, _ in heights if h > z_min + 0.5), default=z_min)
@@ -415,7 +425,7 @@ def infer_walls(
     ground_seen = False
     if bottom:
         seen_xy = points[np.concatenate([p.inliers for p in bottom]), :2]
-        ground_seen = shapely.MultiPoint(seen_xy).convex_hull.area >= config.observed_share * polygon.area
+        ground_seen = _hull_area(seen_xy) >= config.observed_share * polygon.area
     if config.mode == "always" or not ground_seen:
         lo_xy, hi_xy = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
         gx, gy = np.meshgrid(np.arange(lo_xy[0] + step / 2, hi_xy[0], step), np.arange(lo_xy[1] + step / 2, hi_xy[1], step))
