@@ -376,12 +376,14 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
             key = (min(face.plane, other), max(face.plane, other))
             by_line.setdefault(key, []).append((f, k))
     # Vertices on each line: a welded vertex lies on every pair of the planes it was made from.
-    on_line: dict = {}
+    on_line: dict = {key: [] for key in by_line}
     for v, planes_of_v in enumerate(plane_sets):
-        members = sorted(planes_of_v)
+        members = sorted(int(p) for p in planes_of_v)
         for x in range(len(members)):
             for y in range(x + 1, len(members)):
-                on_line.setdefault((members[x], members[y]), []).append(v)
+                found = on_line.get((members[x], members[y]))
+                if found is not None:
+                    found.append(v)
     new_rings = [[[] for _ in range(len(face.ring))] for face in faces]
     segment_faces: dict = {}
     line_directions = np.cross(all_normals[:, None, :], all_normals[None, :, :])
@@ -390,17 +392,21 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
         direction = line_directions[p, q] / np.linalg.norm(line_directions[p, q])
         cand = np.array(on_line.get(key, []), dtype=np.int64)
         t_cand = welded[cand] @ direction
-        for f, k in entries:
-            ring = faces[f].ring
-            a, b = ring[k], ring[(k + 1) % len(ring)]
-            ta, tb = welded[a] @ direction, welded[b] @ direction
-            low, high = min(ta, tb), max(ta, tb)
-            inside = (t_cand > low + 1e-9) & (t_cand < high - 1e-9)
-            between = cand[inside]
-            order = np.argsort(t_cand[inside])
-            if tb < ta:
-                order = order[::-1]
-            chain = [a] + between[order].tolist() + [b]
+        by_t = np.argsort(t_cand, kind="stable")
+        t_sorted, cand_sorted = t_cand[by_t], cand[by_t].tolist()
+        # Every edge of this line at once: its end parameters, then the vertices strictly
+        # between them as a slice of the line's sorted vertices.
+        starts = np.array([faces[f].ring[k] for f, k in entries])
+        ends = np.array([faces[f].ring[(k + 1) % len(faces[f].ring)] for f, k in entries])
+        t_start, t_end = welded[starts] @ direction, welded[ends] @ direction
+        first = np.searchsorted(t_sorted, np.minimum(t_start, t_end) + 1e-9, side="right")
+        stop = np.searchsorted(t_sorted, np.maximum(t_start, t_end) - 1e-9, side="left")
+        backwards = t_end < t_start
+        for (f, k), a, b, lo_i, hi_i, back in zip(entries, starts.tolist(), ends.tolist(), first.tolist(), stop.tolist(), backwards.tolist()):
+            between = cand_sorted[lo_i:hi_i] if hi_i > lo_i else []
+            if back:
+                between = between[::-1]
+            chain = [a] + between + [b]
             new_rings[f][k] = chain[:-1]
             for s in range(len(chain) - 1):
                 seg = (min(chain[s], chain[s + 1]), max(chain[s], chain[s + 1]))
