@@ -92,6 +92,9 @@ def main(argv=None) -> None:
     override = json.loads(args.override)
     config = configured(override)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    # Rows measured on uncommitted library code say so.
+    if subprocess.run(["git", "status", "--porcelain", "--", "o3d_building"], cwd=ROOT, capture_output=True, text=True).stdout.strip():
+        commit += "+dirty"
     out = ROOT / "benchmarks" / "results" / "ablate_real.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = list(csv.DictReader(open(out))) if out.exists() else []
