@@ -145,13 +145,21 @@ def compute_energy(
         grid = binary_closing(grid, iterations=1)
         occupied = np.argwhere(grid)
         centres = lo + (occupied + 0.5) * cell
+        # Points and cells sorted along u once, so that each face's bounding box is first cut
+        # to a slice: most points of a plane lie outside any one face.
+        by_u = np.argsort(uv[:, 0], kind="stable")
+        u_sorted = uv[by_u, 0]
+        cells_by_u = np.argsort(centres[:, 0], kind="stable")
+        cell_u_sorted = centres[cells_by_u, 0]
         for f in face_ids:
             corners = (candidates.vertices[candidates.faces[f].corners] - origin) @ basis.T
             lo_c, hi_c = corners.min(axis=0) - 1e-9, corners.max(axis=0) + 1e-9
-            # The face's bounding box first: most points of a plane lie outside any one face.
-            near = np.flatnonzero(np.all((uv >= lo_c) & (uv <= hi_c), axis=1))
+            span = by_u[np.searchsorted(u_sorted, lo_c[0], "left"):np.searchsorted(u_sorted, hi_c[0], "right")]
+            # In index order, so that the support sums in the same order as over all points.
+            near = np.sort(span[(uv[span, 1] >= lo_c[1]) & (uv[span, 1] <= hi_c[1])])
             support[f] = weight[near[_inside_convex(uv[near], corners)]].sum()
-            near_cells = centres[np.all((centres >= lo_c) & (centres <= hi_c), axis=1)]
+            cell_span = cells_by_u[np.searchsorted(cell_u_sorted, lo_c[0], "left"):np.searchsorted(cell_u_sorted, hi_c[0], "right")]
+            near_cells = centres[cell_span[(centres[cell_span, 1] >= lo_c[1]) & (centres[cell_span, 1] <= hi_c[1])]]
             covered[f] = min(_inside_convex(near_cells, corners).sum() * cell * cell, area[f])
 
     lo, hi = candidates.box
