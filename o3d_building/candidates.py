@@ -133,23 +133,25 @@ def _box_planes(lo: np.ndarray, hi: np.ndarray):
     return np.array(normals), np.array(offsets)
 
 
+# Pairs of box planes (indices after the supporting planes) that meet in a box edge.
+_BOX_EDGE_PAIRS = np.array([(a, b) for a in range(6) for b in range(a + 1, 6) if a // 2 != b // 2])
+
+
 def _clip_to_box(i: int, n_planes: int, verts: _Vertices, basis: np.ndarray, lo, hi):
     """Plane i inside the box: a convex ring of vertex ids and the plane of each edge."""
-    box_ids = list(range(n_planes, n_planes + 6))
     pts, ids = [], []
-    # Each box edge is the meeting of two box planes of different axes.
-    for a in range(6):
-        for b in range(a + 1, 6):
-            if a // 2 == b // 2:
-                continue
-            pa, pb = box_ids[a], box_ids[b]
-            matrix = verts.normals[[i, pa, pb]]
-            if abs(np.linalg.det(matrix)) < 1e-12:
-                continue
-            point = np.linalg.solve(matrix, -verts.offsets[[i, pa, pb]])
-            if np.all(point >= lo - 1e-9) and np.all(point <= hi + 1e-9):
-                ids.append(verts.get(i, pa, pb))
-                pts.append(point)
+    # Each box edge is the meeting of two box planes of different axes: the twelve of them
+    # tested at once, then the vertices inside the box made (once each) by `verts`.
+    pairs = _BOX_EDGE_PAIRS + n_planes
+    triplets = np.column_stack([np.full(len(pairs), i), pairs])
+    matrices = verts.normals[triplets]
+    solvable = np.abs(np.linalg.det(matrices)) >= 1e-12
+    points = np.full((len(pairs), 3), np.nan)
+    points[solvable] = np.linalg.solve(matrices[solvable], -verts.offsets[triplets[solvable]][..., None])[..., 0]
+    inside = solvable & np.all(points >= lo - 1e-9, axis=1) & np.all(points <= hi + 1e-9, axis=1)
+    for (pa, pb), point in zip(pairs[inside].tolist(), points[inside]):
+        ids.append(verts.get(i, pa, pb))
+        pts.append(point)
     if len(ids) < 3:
         return None
     ids = np.array(ids)
