@@ -67,13 +67,15 @@ class TrainConfig:
         return asdict(self)
 
 
+# cpu: 6000 training buildings seen 20 times, the same number of steps as 2000 seen 60 times.
+# With 2000, every row overfitted: train Chamfer about 0.0155 against val 0.0274 at the end.
 CONFIGS = {
     "tiny": TrainConfig("tiny", n_points=512, n_high=128, n_low=64, n_coarse=16, n_fine=64,
                         widths=(8, 16, 32, 64, 128), fusion_width=64, detail_width=64, attention_width=16,
                         n_train=32, n_val=8, n_test=8, batch=8, epochs=3, minutes=1.0),
     "cpu": TrainConfig("cpu", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
                        widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
-                       n_train=2000, n_val=200, n_test=200, batch=32, epochs=60, minutes=45.0),
+                       n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=45.0),
     "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
                          n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
 }
