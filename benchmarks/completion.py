@@ -79,6 +79,10 @@ def table_rows(generators, test, config):
             rows.append((gp, pg, gp + pg, cd_l1, fs))
         mean = np.mean(rows, axis=0)
         table[variant] = dict(zip(("gt_pre", "pre_gt", "cd", "cd_l1", "fscore"), map(float, mean)))
+        # Per-building CDs are heavy-tailed (a few crops the model misplaces dominate the
+        # mean): the median and the paired comparison below are the robust companions.
+        table[variant]["cd_median"] = float(np.median([r[2] for r in rows]))
+        table[variant]["cd_each"] = [float(r[2]) for r in rows]
     none = [shape_metrics(d["partial_dense"], d["complete_dense"]) for d in dense]
     table["no_prediction"] = {"cd_l1": float(np.mean([n[0] for n in none])), "fscore": float(np.mean([n[1] for n in none]))}
     return table
@@ -180,7 +184,10 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     torch.set_num_threads(2)
     config = get_config(args.config)
-    generators = {v: load_generator(RUNS / f"{args.config}_{v}" / "best.pt") for v in VARIANTS}
+    present = [v for v in VARIANTS if (RUNS / f"{args.config}_{v}" / "best.pt").exists()]
+    if "ours" not in present or "pfnet_like" not in present:
+        raise SystemExit(f"needs training/runs/{args.config}_ours and _pfnet_like (training/train.py); found {present}")
+    generators = {v: load_generator(RUNS / f"{args.config}_{v}" / "best.pt") for v in present}
     test = load_split(config, "test")
     result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test, config)}
     result["real"] = real_rows(generators, config)
@@ -198,14 +205,21 @@ def render(result) -> str:
     t = result["table"]
     lines = [f"# Completion benchmark ({result['config']} config)\n",
              f"`python benchmarks/completion.py --config {result['config']}`; {result['n_test']} held-out synthetic test buildings "
-             "(seeds never seen in training), unit sphere, PF-Net convention (x1000).\n",
-             "| model | Gt->Pre | Pre->Gt | CD | CD-L1 (whole) | F-score@1% |", "|---|---|---|---|---|---|"]
-    for variant in VARIANTS:
+             "(seeds never seen in training), unit sphere, PF-Net convention (x1000); CD is the mean over the buildings, "
+             "CD median its median.\n",
+             "| model | Gt->Pre | Pre->Gt | CD | CD median | CD-L1 (whole) | F-score@1% |", "|---|---|---|---|---|---|---|"]
+    for variant in [v for v in VARIANTS if v in t]:
         m = t[variant]
-        lines.append(f"| {variant} | {m['gt_pre']:.3f} | {m['pre_gt']:.3f} | {m['cd']:.3f} | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
+        lines.append(f"| {variant} | {m['gt_pre']:.3f} | {m['pre_gt']:.3f} | {m['cd']:.3f} | {m.get('cd_median', float('nan')):.3f} | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
     m = t["no_prediction"]
-    lines.append(f"| no prediction (input only) | - | - | - | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
-    lines.append(f"\nours / pfnet_like CD ratio: {t['ours']['cd'] / t['pfnet_like']['cd']:.3f}\n")
+    lines.append(f"| no prediction (input only) | - | - | - | - | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
+    lines.append(f"\nours / pfnet_like CD ratio: {t['ours']['cd'] / t['pfnet_like']['cd']:.3f} (mean), "
+                 f"{t['ours']['cd_median'] / t['pfnet_like']['cd_median']:.3f} (median)\n")
+    ours_each = np.array(t["ours"]["cd_each"])
+    for variant in [v for v in VARIANTS if v in t and v != "ours"]:
+        other = np.array(t[variant]["cd_each"])
+        lines.append(f"- ours has the lower CD than {variant} on {np.mean(ours_each < other):.0%} of the test buildings")
+    lines.append("")
     lines.append("## Real roofs (25% viewpoint crop; the cropped points are the truth), CD x1000\n")
     lines.append("| set | n | ours | pfnet_like |\n|---|---|---|---|")
     for set_name, rows in result.get("real", {}).items():

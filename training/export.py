@@ -97,7 +97,7 @@ def main(argv=None) -> None:
         "onnx_max_abs_difference": difference,
         "opset": 17,
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-        "test_metrics": metrics.get("table", {}),
+        "test_metrics": {row: {k: v for k, v in values.items() if k != "cd_each"} for row, values in metrics.get("table", {}).items()},
         "exported": time.strftime("%Y-%m-%d"),
         # The choices are written from the config, so the card cannot drift from the model.
         "choices": "geometric term: squared distance to the nearest truth point's plane plus the truth->prediction "
