@@ -47,8 +47,9 @@ _IMPROVE_SECONDS = 2.0
 
 # A closed model may leave out detected roof planes holding up to this share of the scanned
 # points before a wider arrangement is tried (`ReconstructionConfig.widen_on_dropped_roof`).
-# At 0 every dropped chimney-sized plane sent 16 of 43 Building3D roofs to the full arrangement;
-# at 0.05, 12, with the same median RMS on the first half of City3D (0.155 m).
+# With no allowance every dropped chimney-sized plane counts: 21 of 43 Building3D roofs went on
+# to the full arrangement; at 0.02, 16; at 0.05, 12, with the same median RMS on the first half
+# of City3D (0.155 m); at 0.1 that RMS rose to 0.167 m.
 _DROPPED_OK = 0.05
 
 
