@@ -108,6 +108,11 @@ class ReconstructionConfig:
     complete: bool = False
     completion_model: str | None = None
 
+    def __post_init__(self):
+        weights = self.roof_only_weights
+        if weights is not None and (len(weights) != 3 or not all(np.isfinite(w) and w >= 0 for w in weights)):
+            raise ValueError(f"roof_only_weights must be None or three non-negative numbers (fitting, coverage, complexity), not {weights!r}")
+
 
 @dataclass
 class ReconstructionResult:

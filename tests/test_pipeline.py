@@ -116,3 +116,9 @@ def test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_ful
     result = ob.reconstruct(scan.points, return_result=True)
     assert result.watertight and len(result.polygons) == truth.n_polygons
     assert abs(result.volume - truth.volume) / truth.volume < 0.01
+
+
+@pytest.mark.parametrize("weights", [(0.5, 0.5), (0.7, -0.1, 0.4), (0.7, float("nan"), 0.3)])
+def test_bad_roof_only_weights_are_refused(weights):
+    with pytest.raises(ValueError, match="roof_only_weights"):
+        ob.ReconstructionConfig(roof_only_weights=weights)
