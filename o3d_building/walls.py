@@ -114,6 +114,11 @@ def _hull_area(xy: np.ndarray) -> float:
         return 0.0
 
 
+def _plan_spacing(polygon, n_points: int, spacing: float) -> float:
+    """Spacing (metres) of ``n_points`` spread evenly over a plan polygon, at least ``spacing``."""
+    return max(float(np.sqrt(polygon.area / max(n_points, 1))), spacing)
+
+
 def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig, raw: np.ndarray | None = None) -> float:
     """Ground height in the local frame (metres).
 
@@ -345,13 +350,12 @@ def infer_walls(
             plan = plan[np.random.default_rng(seed).choice(len(plan), _HULL_SAMPLE, replace=False)]
         polygon = roof_outline(plan, config.outline)
         if config.outline.edge_margin > 0:
-            spacing_plan = max(float(np.sqrt(polygon.area / max(len(above), 1))), spacing)
-            polygon = polygon.buffer(config.outline.edge_margin * spacing_plan, join_style="mitre")
+            polygon = polygon.buffer(config.outline.edge_margin * _plan_spacing(polygon, len(above), spacing), join_style="mitre")
     segments = regularise(polygon, config.outline)
     report.outline_segments = len(segments)
     # Virtual points as dense as the roof's points in plan, so that inferred planes weigh in
     # the energy like scanned ones would.
-    step = max(float(np.sqrt(polygon.area / max(len(above), 1))), spacing, 0.05)
+    step = max(_plan_spacing(polygon, len(above), spacing), 0.05)
 
     vertical = [k for k, p in enumerate(planes) if abs(p.normal[2]) < 0.1]
     roof_ids = np.concatenate(
