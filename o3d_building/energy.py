@@ -83,6 +83,13 @@ def _inside_convex(uv_points: np.ndarray, corners_uv: np.ndarray) -> np.ndarray:
     return np.all(cross >= -1e-9, axis=1)
 
 
+def _in_box(uv: np.ndarray, by_u: np.ndarray, u_sorted: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Indices of the (M, 2) points ``uv`` inside the box [lo, hi] (edges included), found from
+    ``by_u`` (their order along u) and ``u_sorted`` (u in that order); not sorted."""
+    span = by_u[np.searchsorted(u_sorted, lo[0], "left"):np.searchsorted(u_sorted, hi[0], "right")]
+    return span[(uv[span, 1] >= lo[1]) & (uv[span, 1] <= hi[1])]
+
+
 def compute_energy(
     candidates: CandidateSet,
     points: np.ndarray,
@@ -154,12 +161,10 @@ def compute_energy(
         for f in face_ids:
             corners = (candidates.vertices[candidates.faces[f].corners] - origin) @ basis.T
             lo_c, hi_c = corners.min(axis=0) - 1e-9, corners.max(axis=0) + 1e-9
-            span = by_u[np.searchsorted(u_sorted, lo_c[0], "left"):np.searchsorted(u_sorted, hi_c[0], "right")]
             # In index order, so that the support sums in the same order as over all points.
-            near = np.sort(span[(uv[span, 1] >= lo_c[1]) & (uv[span, 1] <= hi_c[1])])
+            near = np.sort(_in_box(uv, by_u, u_sorted, lo_c, hi_c))
             support[f] = weight[near[_inside_convex(uv[near], corners)]].sum()
-            cell_span = cells_by_u[np.searchsorted(cell_u_sorted, lo_c[0], "left"):np.searchsorted(cell_u_sorted, hi_c[0], "right")]
-            near_cells = centres[cell_span[(centres[cell_span, 1] >= lo_c[1]) & (centres[cell_span, 1] <= hi_c[1])]]
+            near_cells = centres[_in_box(centres, cells_by_u, cell_u_sorted, lo_c, hi_c)]
             covered[f] = min(_inside_convex(near_cells, corners).sum() * cell * cell, area[f])
 
     lo, hi = candidates.box
