@@ -22,12 +22,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import o3d_building as ob  # noqa: E402
+from ablate_real import DATA, SETS  # noqa: E402  (the scripts sit side by side)
 from o3d_building.evaluate import planar_roof_points, points_to_mesh  # noqa: E402
 from o3d_building.optimize import optimize_cloud  # noqa: E402
 from o3d_building.planes import detect_planes  # noqa: E402
-
-DATA = ROOT.parent / "shared" / "data"
-SETS = {"city3d": ("city3d", "*.ply"), "building3d": ("building3d/xyz", "*.xyz")}
 PARTS = ("on no plane", "plane left out", "plane in the model")
 
 
