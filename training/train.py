@@ -157,12 +157,13 @@ def main(argv=None) -> None:
     parser.add_argument("--minutes", type=float, default=None, help="wall-clock budget (overrides the config)")
     parser.add_argument("--epochs", type=int, default=None)
     parser.add_argument("--tau", type=float, default=None, help="attention temperature (overrides the config)")
-    parser.add_argument("--attention-gate", action="store_true", help="gated attention (see model.CMLP)")
+    parser.add_argument("--attention-gate", action=argparse.BooleanOptionalAction, default=None,
+                        help="gated attention (see model.CMLP; the config's default is gated)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
     overrides = {k: v for k, v in (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau)) if v is not None}
-    if args.attention_gate:
-        overrides["attention_gate"] = True
+    if args.attention_gate is not None:
+        overrides["attention_gate"] = args.attention_gate
     config = get_config(args.config, args.variant, **overrides)
     torch.set_num_threads(2)
     summary = train(config, RUNS / (args.run or f"{args.config}_{args.variant}"))
