@@ -106,8 +106,13 @@ class _Vertices:
 
     def __init__(self, normals: np.ndarray, offsets: np.ndarray):
         self.normals, self.offsets = normals, offsets
+        # Plain floats for the per-cell arithmetic of `_split` (numpy's per-call overhead
+        # exceeds the work on rings of a few vertices).
+        self.normal_floats = normals.tolist()
+        self.offset_floats = offsets.tolist()
         self.key_to_id: dict = {}
         self.points: list = []
+        self.coords: list = []
         self.planes: list = []
 
     def get(self, a: int, b: int, c: int) -> int:
@@ -119,6 +124,7 @@ class _Vertices:
         point = np.linalg.solve(matrix, -self.offsets[list(key)])
         self.key_to_id[key] = len(self.points)
         self.points.append(point)
+        self.coords.append(tuple(point.tolist()))
         self.planes.append(set(key))
         return self.key_to_id[key]
 
@@ -168,62 +174,63 @@ def _clip_to_box(i: int, n_planes: int, verts: _Vertices, basis: np.ndarray, lo,
 def _split(i, j, ring, edge_planes, positions, verts: _Vertices, allowed, line_point, line_dir):
     """Split a convex cell of plane i by plane j where the chord meets the allowed interval.
 
-    ``positions`` (K, 3) are the ring's vertices. Returns the two (ring, edge planes,
-    positions) halves, or None when the line misses the cell's interior or crosses it outside
-    ``allowed`` (a parameter interval along the line).
+    ``positions`` are the ring's vertices as (x, y, z) tuples. Returns the two (ring, edge
+    planes, positions) halves, or None when the line misses the cell's interior or crosses it
+    outside ``allowed`` (a parameter interval along the line, whose point and direction are
+    float triples).
     """
-    d = positions @ verts.normals[j] + verts.offsets[j]
+    nx, ny, nz = verts.normal_floats[j]
+    offset = verts.offset_floats[j]
+    d = [nx * x + ny * y + nz * z + offset for x, y, z in positions]
     tol = 1e-9
     # Most cells lie wholly on one side of most planes: decide that before anything else.
-    if d.max() <= tol or d.min() >= -tol:
+    if max(d) <= tol or min(d) >= -tol:
         return None
-    side = np.where(d > tol, 1, np.where(d < -tol, -1, 0))
+    side = [1 if v > tol else (-1 if v < -tol else 0) for v in d]
+    # Each half's vertices with where they came from: ("v", k) the ring's k-th vertex,
+    # ("c", k) the crossing on the ring's k-th edge.
     pos_ring, neg_ring, chord = [], [], []
     count = len(ring)
     for k in range(count):
         v = ring[k]
         s, s_next = side[k], side[(k + 1) % count]
         if s >= 0:
-            pos_ring.append(v)
+            pos_ring.append((v, k))
         if s <= 0:
-            neg_ring.append(v)
+            neg_ring.append((v, k))
         if s == 0:
             chord.append(v)
         if s * s_next < 0:
             cross = verts.get(i, edge_planes[k], j)
             chord.append(cross)
-            pos_ring.append(cross)
-            neg_ring.append(cross)
-    t = np.array([(verts.points[c] - line_point) @ line_dir for c in chord])
-    if len(chord) < 2 or t.max() < allowed[0] or t.min() > allowed[1]:
+            pos_ring.append((cross, -1))
+            neg_ring.append((cross, -1))
+    if len(chord) < 2:
+        return None
+    px, py, pz = line_point
+    dx, dy, dz = line_dir
+    t = [(x - px) * dx + (y - py) * dy + (z - pz) * dz for x, y, z in (verts.coords[c] for c in chord)]
+    if max(t) < allowed[0] or min(t) > allowed[1]:
         return None
     if len(pos_ring) < 3 or len(neg_ring) < 3:
         return None
-    return (
-        (pos_ring, _edge_planes(pos_ring, verts, i, j, edge_planes, ring), np.array([verts.points[v] for v in pos_ring])),
-        (neg_ring, _edge_planes(neg_ring, verts, i, j, edge_planes, ring), np.array([verts.points[v] for v in neg_ring])),
-    )
+    return _half(pos_ring, i, j, edge_planes, count, verts), _half(neg_ring, i, j, edge_planes, count, verts)
 
 
-def _edge_planes(ring, verts: _Vertices, i, j, old_planes, old_ring):
-    """Plane of each edge of a ring: the old edge's plane, or j for the new chord edge."""
-    old_edges = {}
-    for k in range(len(old_ring)):
-        old_edges[(old_ring[k], old_ring[(k + 1) % len(old_ring)])] = old_planes[k]
+def _half(entries, i, j, old_planes, old_count, verts: _Vertices):
+    """(ring, edge planes, positions) of one half of a split cell. An edge between the old
+    ring's k-th and next vertex keeps its plane; a new edge takes the plane its two vertices
+    share (j for the chord)."""
+    ring = [v for v, _ in entries]
     planes = []
-    for k in range(len(ring)):
-        a, b = ring[k], ring[(k + 1) % len(ring)]
-        if (a, b) in old_edges:
-            planes.append(old_edges[(a, b)])
+    for k in range(len(entries)):
+        (a, origin_a), (b, origin_b) = entries[k], entries[(k + 1) % len(entries)]
+        if origin_a >= 0 and origin_b == (origin_a + 1) % old_count:
+            planes.append(old_planes[origin_a])
             continue
         shared = (verts.planes[a] & verts.planes[b]) - {i}
-        if j in shared:
-            planes.append(j)
-        elif shared:
-            planes.append(min(shared))
-        else:
-            planes.append(j)
-    return planes
+        planes.append(j if j in shared or not shared else min(shared))
+    return ring, planes, [verts.coords[v] for v in ring]
 
 
 def _interval(point, direction, centre, basis, rect):
@@ -307,14 +314,14 @@ def generate_candidates(
             b = _interval(point, u, centres[j], bases[j], rects[j])
             if a is None or b is None or max(a[0], b[0]) > min(a[1], b[1]):
                 continue
-            lines[(i, j)] = (point, u, (max(a[0], b[0]), min(a[1], b[1])))
+            lines[(i, j)] = (point.tolist(), u.tolist(), (max(a[0], b[0]), min(a[1], b[1])))
 
     faces_raw = []
     for i in range(n_planes):
         clipped = _clip_to_box(i, n_planes, verts, bases[i], lo, hi)
         if clipped is None:
             continue
-        cells = [(*clipped, np.array([verts.points[v] for v in clipped[0]]))]
+        cells = [(*clipped, [verts.coords[v] for v in clipped[0]])]
         for j in range(n_planes):
             line = lines.get((min(i, j), max(i, j)))
             if line is None:
@@ -334,90 +341,149 @@ def generate_candidates(
 
 
 def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config):
-    points = np.array(verts.points)
+    points = np.array(verts.coords)
     # Weld coincident vertices (four or more planes through one point).
     weld = neighbour_components(points, config.weld_tolerance)
     n_welded = int(weld.max()) + 1
     welded = np.zeros((n_welded, 3))
     welded[weld] = points
     plane_sets = [set() for _ in range(n_welded)]
-    for old, new in enumerate(weld):
+    for old, new in enumerate(weld.tolist()):
         plane_sets[new] |= verts.planes[old]
+
+    # Every ring of every raw cell in one flat array (cell after cell), with the plane of the
+    # edge that starts at each entry; the per-cell steps below are segment reductions on it.
+    n_raw = len(faces_raw)
+    lengths = np.array([len(ring) for _, ring, _ in faces_raw], dtype=np.int64)
+    owner = np.repeat(np.arange(n_raw), lengths)
+    ring_flat = weld[np.concatenate([ring for _, ring, _ in faces_raw])]
+    edge_flat = np.concatenate([planes for _, _, planes in faces_raw]).astype(np.int64)
+    cell_plane = np.array([plane for plane, _, _ in faces_raw], dtype=np.int64)
+    starts = np.cumsum(lengths) - lengths
+    index = np.arange(len(ring_flat))
+    following = np.where(index + 1 < starts[owner] + lengths[owner], index + 1, starts[owner])
+    # Welding can make an edge's two ends one vertex: that edge goes.
+    keep = ring_flat != ring_flat[following]
+    lengths = np.bincount(owner[keep], minlength=n_raw)
+    keep &= lengths[owner] >= 3
+    ring_flat, edge_flat, owner = ring_flat[keep], edge_flat[keep], owner[keep]
+    cells = np.flatnonzero(lengths >= 3)
+    lengths = lengths[cells]
+    starts = np.cumsum(lengths) - lengths
+    index = np.arange(len(ring_flat))
+    following = np.where(index + 1 < np.repeat(starts + lengths, lengths), index + 1, np.repeat(starts, lengths))
 
     # Prune cells that lie wholly outside their plane's enlarged support rectangle: a true face
     # lies where its points are, so such a cell can never be part of the model.
-    faces, face_edges = [], []
-    n_pruned = 0
-    for plane, ring, planes in faces_raw:
-        ring_w = [weld[v] for v in ring]
-        keep = [k for k in range(len(ring_w)) if ring_w[k] != ring_w[(k + 1) % len(ring_w)]]
-        ring_w = [ring_w[k] for k in keep]
-        planes = [planes[k] for k in keep]
-        if len(ring_w) < 3:
-            continue
-        uv = (welded[ring_w] - centres[plane]) @ bases[plane].T
-        rect = rects[plane]
-        if (uv[:, 0].max() < rect[0, 0] or uv[:, 0].min() > rect[0, 1]
-                or uv[:, 1].max() < rect[1, 0] or uv[:, 1].min() > rect[1, 1]):
-            n_pruned += 1
-            continue
-        x, y = uv[:, 0], uv[:, 1]
-        x_next, y_next = np.concatenate([x[1:], x[:1]]), np.concatenate([y[1:], y[:1]])
-        area = 0.5 * abs(float(x @ y_next - x_next @ y))
-        if area < 1e-8:
-            continue
-        faces.append(Face(plane=plane, ring=np.array(ring_w), corners=np.array(ring_w), area=area))
-        face_edges.append(planes)
+    plane_of_entry = cell_plane[owner]
+    rel = welded[ring_flat] - np.asarray(centres)[plane_of_entry]
+    basis = np.asarray(bases)[plane_of_entry]
+    x = np.einsum("ij,ij->i", rel, basis[:, 0])
+    y = np.einsum("ij,ij->i", rel, basis[:, 1])
+    rect = np.asarray(rects)[cell_plane[cells]]
+    outside = ((np.maximum.reduceat(x, starts) < rect[:, 0, 0]) | (np.minimum.reduceat(x, starts) > rect[:, 0, 1])
+               | (np.maximum.reduceat(y, starts) < rect[:, 1, 0]) | (np.minimum.reduceat(y, starts) > rect[:, 1, 1]))
+    area = 0.5 * np.abs(np.add.reduceat(x * y[following], starts) - np.add.reduceat(x[following] * y, starts))
+    n_pruned = int(outside.sum())
+    accepted = ~outside & (area >= 1e-8)
+    entry_ok = np.repeat(accepted, lengths)
+    ring_flat, edge_flat, following = ring_flat[entry_ok], edge_flat[entry_ok], following[entry_ok]
+    # Positions of the kept entries after the filter: a kept cell keeps all its entries.
+    renumber = np.cumsum(entry_ok) - 1
+    following = renumber[following]
+    face_plane = cell_plane[cells[accepted]]
+    lengths, area = lengths[accepted], area[accepted]
+    n_faces = len(face_plane)
+    face_of_entry = np.repeat(np.arange(n_faces), lengths)
 
     # Atomic segments: on each line (plane pair), cut every edge at every vertex on that line.
-    by_line: dict = {}
-    for f, (face, planes) in enumerate(zip(faces, face_edges)):
-        ring = face.ring
-        for k in range(len(ring)):
-            other = planes[k]
-            key = (min(face.plane, other), max(face.plane, other))
-            by_line.setdefault(key, []).append((f, k))
+    # Lines are taken in the order of their first edge, edges in ring order, so that segments
+    # come out in a fixed order.
+    n_all = len(all_normals)
+    line_a = np.minimum(face_plane[face_of_entry], edge_flat)
+    line_b = np.maximum(face_plane[face_of_entry], edge_flat)
+    line_key = line_a * n_all + line_b
+    keys, first_entry, line_of_entry = np.unique(line_key, return_index=True, return_inverse=True)
+    rank = np.empty(len(keys), dtype=np.int64)
+    rank[np.argsort(first_entry, kind="stable")] = np.arange(len(keys))
+    line_of_entry = rank[line_of_entry.reshape(-1)]
+    keys = keys[np.argsort(first_entry, kind="stable")]
     # Vertices on each line: a welded vertex lies on every pair of the planes it was made from.
-    on_line: dict = {key: [] for key in by_line}
+    line_index = {int(k): n for n, k in enumerate(keys.tolist())}
+    on_line = [[] for _ in range(len(keys))]
     for v, planes_of_v in enumerate(plane_sets):
         members = sorted(int(p) for p in planes_of_v)
-        for x in range(len(members)):
-            for y in range(x + 1, len(members)):
-                found = on_line.get((members[x], members[y]))
+        for p in range(len(members)):
+            for q in range(p + 1, len(members)):
+                found = line_index.get(members[p] * n_all + members[q])
                 if found is not None:
-                    found.append(v)
-    new_rings = [[[] for _ in range(len(face.ring))] for face in faces]
-    segment_faces: dict = {}
+                    on_line[found].append(v)
     line_directions = np.cross(all_normals[:, None, :], all_normals[None, :, :])
-    for key, entries in by_line.items():
-        p, q = key
+    edge_order = np.argsort(line_of_entry, kind="stable")
+    edge_start, edge_end = ring_flat[edge_order], ring_flat[following[edge_order]]
+    edge_line = line_of_entry[edge_order]
+    line_first = np.searchsorted(edge_line, np.arange(len(keys)), "left")
+    line_stop = np.searchsorted(edge_line, np.arange(len(keys)), "right")
+    between_first = np.zeros(len(edge_order), dtype=np.int64)
+    between_count = np.zeros(len(edge_order), dtype=np.int64)
+    backwards = np.zeros(len(edge_order), dtype=bool)
+    sorted_vertices, offset = [], 0
+    for n, key in enumerate(keys.tolist()):
+        p, q = divmod(key, n_all)
         direction = line_directions[p, q] / np.linalg.norm(line_directions[p, q])
-        cand = np.array(on_line.get(key, []), dtype=np.int64)
+        cand = np.array(on_line[n], dtype=np.int64)
         t_cand = welded[cand] @ direction
         by_t = np.argsort(t_cand, kind="stable")
-        t_sorted, cand_sorted = t_cand[by_t], cand[by_t].tolist()
-        # Every edge of this line at once: its end parameters, then the vertices strictly
-        # between them as a slice of the line's sorted vertices.
-        starts = np.array([faces[f].ring[k] for f, k in entries])
-        ends = np.array([faces[f].ring[(k + 1) % len(faces[f].ring)] for f, k in entries])
-        t_start, t_end = welded[starts] @ direction, welded[ends] @ direction
+        t_sorted = t_cand[by_t]
+        sorted_vertices.append(cand[by_t])
+        span = slice(line_first[n], line_stop[n])
+        t_start, t_end = welded[edge_start[span]] @ direction, welded[edge_end[span]] @ direction
         first = np.searchsorted(t_sorted, np.minimum(t_start, t_end) + 1e-9, side="right")
         stop = np.searchsorted(t_sorted, np.maximum(t_start, t_end) - 1e-9, side="left")
-        backwards = t_end < t_start
-        for (f, k), a, b, lo_i, hi_i, back in zip(entries, starts.tolist(), ends.tolist(), first.tolist(), stop.tolist(), backwards.tolist()):
-            between = cand_sorted[lo_i:hi_i] if hi_i > lo_i else []
-            if back:
-                between = between[::-1]
-            chain = [a] + between + [b]
-            new_rings[f][k] = chain[:-1]
-            for s in range(len(chain) - 1):
-                seg = (min(chain[s], chain[s + 1]), max(chain[s], chain[s + 1]))
-                segment_faces.setdefault(seg, []).append(f)
-    for f, face in enumerate(faces):
-        face.ring = np.array([v for part in new_rings[f] for v in part], dtype=np.int64)
-    segments = np.array(list(segment_faces.keys()), dtype=np.int64).reshape(-1, 2)
-    seg_faces = [sorted(set(v)) for v in segment_faces.values()]
-    lengths = np.linalg.norm(welded[segments[:, 0]] - welded[segments[:, 1]], axis=1) if len(segments) else np.zeros(0)
+        between_first[span] = first + offset
+        between_count[span] = np.maximum(stop - first, 0)
+        backwards[span] = t_end < t_start
+        offset += len(cand)
+    on_lines = np.concatenate(sorted_vertices) if sorted_vertices else np.zeros(0, dtype=np.int64)
+    # Each edge's chain: its start, the vertices strictly between its ends (in its direction),
+    # its end.
+    chain_length = between_count + 2
+    chain_edge = np.repeat(np.arange(len(edge_order)), chain_length)
+    step = np.arange(len(chain_edge)) - np.repeat(np.cumsum(chain_length) - chain_length, chain_length)
+    inner = np.clip(step - 1, 0, None)
+    along = np.where(backwards[chain_edge], between_first[chain_edge] + between_count[chain_edge] - 1 - inner,
+                     between_first[chain_edge] + inner)
+    chain = np.where(step == 0, edge_start[chain_edge],
+                     np.where(step == chain_length[chain_edge] - 1, edge_end[chain_edge],
+                              on_lines[np.clip(along, 0, max(len(on_lines) - 1, 0))] if len(on_lines) else 0))
+    # Segments: consecutive chain entries of one edge, numbered in order of first appearance.
+    last = step == chain_length[chain_edge] - 1
+    seg_a, seg_b = chain[:-1][~last[:-1]], chain[1:][~last[:-1]]
+    seg_face = face_of_entry[edge_order][chain_edge[:-1][~last[:-1]]]
+    seg_key = np.minimum(seg_a, seg_b) * n_welded + np.maximum(seg_a, seg_b)
+    unique_keys, seg_first, seg_id = np.unique(seg_key, return_index=True, return_inverse=True)
+    order = np.argsort(seg_first, kind="stable")
+    renumber_seg = np.empty(len(order), dtype=np.int64)
+    renumber_seg[order] = np.arange(len(order))
+    seg_id = renumber_seg[seg_id.reshape(-1)]
+    unique_keys = unique_keys[order]
+    segments = np.column_stack([unique_keys // n_welded, unique_keys % n_welded]).astype(np.int64).reshape(-1, 2)
+    pairs = np.unique(seg_id * max(n_faces, 1) + seg_face)
+    pair_seg, pair_face = pairs // max(n_faces, 1), pairs % max(n_faces, 1)
+    bounds = np.searchsorted(pair_seg, np.arange(len(segments) + 1))
+    face_list = pair_face.tolist()
+    seg_faces = [face_list[bounds[k]:bounds[k + 1]] for k in range(len(segments))]
+    # New rings: each face's edges in ring order, each contributing its chain but the end.
+    ring_entries = ~last
+    ring_edge = edge_order[chain_edge[ring_entries]]
+    new_ring = chain[ring_entries][np.argsort(ring_edge, kind="stable")]
+    new_length = np.bincount(face_of_entry[ring_edge], minlength=n_faces)
+    ring_bounds = np.concatenate([[0], np.cumsum(new_length)])
+    corner_bounds = np.concatenate([[0], np.cumsum(lengths)])
+    faces = [Face(plane=int(face_plane[f]), ring=new_ring[ring_bounds[f]:ring_bounds[f + 1]],
+                  corners=ring_flat[corner_bounds[f]:corner_bounds[f + 1]], area=float(area[f]))
+             for f in range(n_faces)]
+    seg_lengths = np.linalg.norm(welded[segments[:, 0]] - welded[segments[:, 1]], axis=1) if len(segments) else np.zeros(0)
     return CandidateSet(
         vertices=welded,
         faces=faces,
@@ -427,5 +493,5 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
         offsets=all_offsets[:n_planes],
         box=np.stack([lo, hi]),
         n_pruned=n_pruned,
-        segment_length=lengths,
+        segment_length=seg_lengths,
     )

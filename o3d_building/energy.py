@@ -75,19 +75,43 @@ class FaceEnergy:
     box_area: float
 
 
-def _inside_convex(uv_points: np.ndarray, corners_uv: np.ndarray) -> np.ndarray:
-    """(M,) bool: points inside a counter-clockwise convex polygon (K, 2), edges included."""
-    edges = np.concatenate([corners_uv[1:], corners_uv[:1]]) - corners_uv
-    rel = uv_points[:, None, :] - corners_uv[None, :, :]
-    cross = edges[None, :, 0] * rel[:, :, 1] - edges[None, :, 1] * rel[:, :, 0]
-    return np.all(cross >= -1e-9, axis=1)
+def _sum_inside(uv: np.ndarray, values, corners: np.ndarray) -> np.ndarray:
+    """Per polygon, the sum of ``values`` over the points inside it (edges included).
 
+    Parameters
+    ----------
+    uv : (M, 2) float64
+        Points in the plane's frame.
+    values : (M,) float64 or None
+        None counts the points.
+    corners : (F, K, 2) float64
+        F counter-clockwise convex polygons, each padded to K corners by repeating its first
+        corner (a padded edge has length 0 and excludes nothing).
 
-def _in_box(uv: np.ndarray, by_u: np.ndarray, u_sorted: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Indices of the (M, 2) points ``uv`` inside the box [lo, hi] (edges included), found from
-    ``by_u`` (their order along u) and ``u_sorted`` (u in that order); not sorted."""
-    span = by_u[np.searchsorted(u_sorted, lo[0], "left"):np.searchsorted(u_sorted, hi[0], "right")]
-    return span[(uv[span, 1] >= lo[1]) & (uv[span, 1] <= hi[1])]
+    Returns
+    -------
+    (F,) float64
+    """
+    n_faces = len(corners)
+    by_u = np.argsort(uv[:, 0], kind="stable")
+    u_sorted = uv[by_u, 0]
+    lo, hi = corners.min(axis=1) - 1e-9, corners.max(axis=1) + 1e-9
+    # Each polygon's bounding box first, as a slice of the points sorted along u (most points
+    # of a plane lie outside any one polygon), all polygons' slices in one flat array.
+    first = np.searchsorted(u_sorted, lo[:, 0], "left")
+    counts = np.maximum(np.searchsorted(u_sorted, hi[:, 0], "right") - first, 0)
+    polygon = np.repeat(np.arange(n_faces), counts)
+    ends = np.cumsum(counts)
+    point = by_u[np.repeat(first - ends + counts, counts) + np.arange(ends[-1] if n_faces else 0)]
+    v = uv[point, 1]
+    in_box = (v >= lo[polygon, 1]) & (v <= hi[polygon, 1])
+    point, polygon = point[in_box], polygon[in_box]
+    edges = np.roll(corners, -1, axis=1) - corners
+    rel = uv[point][:, None, :] - corners[polygon]
+    cross = edges[polygon, :, 0] * rel[..., 1] - edges[polygon, :, 1] * rel[..., 0]
+    inside = np.all(cross >= -1e-9, axis=1)
+    weights = None if values is None else values[point[inside]]
+    return np.bincount(polygon[inside], weights=weights, minlength=n_faces).astype(np.float64)
 
 
 def compute_energy(
@@ -152,20 +176,13 @@ def compute_energy(
         grid = binary_closing(grid, iterations=1)
         occupied = np.argwhere(grid)
         centres = lo + (occupied + 0.5) * cell
-        # Points and cells sorted along u once, so that each face's bounding box is first cut
-        # to a slice: most points of a plane lie outside any one face.
-        by_u = np.argsort(uv[:, 0], kind="stable")
-        u_sorted = uv[by_u, 0]
-        cells_by_u = np.argsort(centres[:, 0], kind="stable")
-        cell_u_sorted = centres[cells_by_u, 0]
-        for f in face_ids:
-            corners = (candidates.vertices[candidates.faces[f].corners] - origin) @ basis.T
-            lo_c, hi_c = corners.min(axis=0) - 1e-9, corners.max(axis=0) + 1e-9
-            # In index order, so that the support sums in the same order as over all points.
-            near = np.sort(_in_box(uv, by_u, u_sorted, lo_c, hi_c))
-            support[f] = weight[near[_inside_convex(uv[near], corners)]].sum()
-            near_cells = centres[_in_box(centres, cells_by_u, cell_u_sorted, lo_c, hi_c)]
-            covered[f] = min(_inside_convex(near_cells, corners).sum() * cell * cell, area[f])
+        corner_lists = [candidates.faces[f].corners for f in face_ids]
+        width = max(len(c) for c in corner_lists)
+        padded = np.array([np.concatenate([c, np.repeat(c[:1], width - len(c))]) for c in corner_lists])
+        corners = (candidates.vertices[padded] - origin) @ basis.T
+        face_ids = np.asarray(face_ids)
+        support[face_ids] = _sum_inside(uv, weight, corners)
+        covered[face_ids] = np.minimum(_sum_inside(centres, None, corners) * cell * cell, area[face_ids])
 
     lo, hi = candidates.box
     ext = hi - lo

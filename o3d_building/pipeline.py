@@ -62,6 +62,14 @@ def _dropped_roof_support(candidates, selected: np.ndarray, planes, n_scanned: i
     return dropped / max(n_scanned, 1)
 
 
+def _explains_more(explained: float, report, best) -> bool:
+    """Whether a closed model beats the best so far: it explains more support, or as much (to
+    rounding: wider arrangements often keep the same faces) at a lower energy."""
+    if abs(explained - best[0]) > 1e-9:
+        return explained > best[0]
+    return report.objective < best[3].objective
+
+
 @dataclass(frozen=True)
 class ReconstructionConfig:
     """All parameters of `reconstruct`, one dataclass per stage.
@@ -299,7 +307,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         dropped = _dropped_roof_support(candidates, selected, planes, n_scanned) if config.widen_on_dropped_roof else 0.0
         if model.watertight and explained >= _MIN_EXPLAINED and dropped <= _DROPPED_OK:
             break
-        if model.watertight and (best is None or explained > best[0]):
+        if model.watertight and (best is None or _explains_more(explained, report, best)):
             best = (explained, model, selected, report, candidates)
     else:
         if best is not None and (not model.watertight or explained < best[0]):

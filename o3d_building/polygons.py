@@ -318,11 +318,13 @@ def region_polygons(
 
 def _plane_basis(normal: np.ndarray) -> np.ndarray:
     """(2, 3) orthonormal in-plane axes u, v with u x v = normal."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(helper, normal)
+    # The cross products written out: np.cross costs 15 us on one pair of 3-vectors, and this
+    # runs for every plane in every stage (the same arithmetic, so the same bits).
+    nx, ny, nz = (float(c) for c in normal)
+    u = np.array([0.0, -nz, ny]) if abs(nx) < 0.9 else np.array([nz, 0.0, -nx])
     u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
-    return np.stack([u, v])
+    ux, uy, uz = u.tolist()
+    return np.array([[ux, uy, uz], [ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux]])
 
 
 def triangulate_polygon(outer: np.ndarray, holes, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

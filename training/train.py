@@ -159,9 +159,12 @@ def main(argv=None) -> None:
     parser.add_argument("--tau", type=float, default=None, help="attention temperature (overrides the config)")
     parser.add_argument("--attention-gate", action=argparse.BooleanOptionalAction, default=None,
                         help="gated attention (see model.CMLP; the config's default is gated)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed of the weights' initialisation and the batch order (the data split is fixed)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
-    overrides = {k: v for k, v in (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau)) if v is not None}
+    overrides = {k: v for k, v in (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau),
+                                                   ("seed", args.seed)) if v is not None}
     if args.attention_gate is not None:
         overrides["attention_gate"] = args.attention_gate
     config = get_config(args.config, args.variant, **overrides)
