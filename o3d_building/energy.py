@@ -81,11 +81,11 @@ def _sum_inside(uv: np.ndarray, values, corners: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     uv : (M, 2) float64
-        Points in the plane's frame.
+        Points in the plane's frame, sorted along u.
     values : (M,) float64 or None
-        None counts the points.
+        In the same order; None counts the points.
     corners : (F, K, 2) float64
-        F counter-clockwise convex polygons, each padded to K corners by repeating its first
+        F counter-clockwise convex polygons, each padded to K corners by repeating its last
         corner (a padded edge has length 0 and excludes nothing).
 
     Returns
@@ -93,16 +93,14 @@ def _sum_inside(uv: np.ndarray, values, corners: np.ndarray) -> np.ndarray:
     (F,) float64
     """
     n_faces = len(corners)
-    by_u = np.argsort(uv[:, 0], kind="stable")
-    u_sorted = uv[by_u, 0]
     lo, hi = corners.min(axis=1) - 1e-9, corners.max(axis=1) + 1e-9
-    # Each polygon's bounding box first, as a slice of the points sorted along u (most points
-    # of a plane lie outside any one polygon), all polygons' slices in one flat array.
-    first = np.searchsorted(u_sorted, lo[:, 0], "left")
-    counts = np.maximum(np.searchsorted(u_sorted, hi[:, 0], "right") - first, 0)
+    # Each polygon's bounding box first, as a slice of the points along u (most points of a
+    # plane lie outside any one polygon), all polygons' slices in one flat array.
+    first = np.searchsorted(uv[:, 0], lo[:, 0], "left")
+    counts = np.maximum(np.searchsorted(uv[:, 0], hi[:, 0], "right") - first, 0)
     polygon = np.repeat(np.arange(n_faces), counts)
     ends = np.cumsum(counts)
-    point = by_u[np.repeat(first - ends + counts, counts) + np.arange(ends[-1] if n_faces else 0)]
+    point = np.repeat(first - ends + counts, counts) + np.arange(ends[-1] if n_faces else 0)
     v = uv[point, 1]
     in_box = (v >= lo[polygon, 1]) & (v <= hi[polygon, 1])
     point, polygon = point[in_box], polygon[in_box]
@@ -114,6 +112,32 @@ def _sum_inside(uv: np.ndarray, values, corners: np.ndarray) -> np.ndarray:
     return np.bincount(polygon[inside], weights=weights, minlength=n_faces).astype(np.float64)
 
 
+def _plane_samples(points, inliers, normal, offset, eps, cell, point_weight):
+    """A plane's inliers and occupied raster cells in its own frame, each sorted along u.
+
+    Returns (origin (3,), basis (2, 3), uv (M, 2), support weight (M,), cell centres (C, 2)).
+    """
+    from scipy.ndimage import binary_closing
+
+    basis = _plane_basis(normal)
+    pts = points[inliers]
+    dist = np.abs(pts @ normal + offset)
+    weight = np.clip(1.0 - dist / eps, 0.0, None) * point_weight[inliers]
+    origin = pts.mean(axis=0)
+    uv = (pts - origin) @ basis.T
+    # Occupancy raster of the inliers in the plane's frame.
+    lo = uv.min(axis=0) - cell
+    shape = np.ceil((uv.max(axis=0) + cell - lo) / cell).astype(int) + 1
+    grid = np.zeros(shape, dtype=bool)
+    cells = np.floor((uv - lo) / cell).astype(int)
+    grid[cells[:, 0], cells[:, 1]] = True
+    grid = binary_closing(grid, iterations=1)
+    centres = lo + (np.argwhere(grid) + 0.5) * cell
+    by_u = np.argsort(uv[:, 0], kind="stable")
+    cells_by_u = np.argsort(centres[:, 0], kind="stable")
+    return origin, basis, uv[by_u], weight[by_u], centres[cells_by_u]
+
+
 def compute_energy(
     candidates: CandidateSet,
     points: np.ndarray,
@@ -122,6 +146,7 @@ def compute_energy(
     distance: float,
     config: EnergyConfig = EnergyConfig(),
     n_scanned: int | None = None,
+    cache: dict | None = None,
 ) -> FaceEnergy:
     """Support, coverage, area and geometry penalty of every candidate face.
 
@@ -138,9 +163,11 @@ def compute_energy(
         Default support distance (metres).
     n_scanned : int, optional
         Points ``points[n_scanned:]`` are virtual and weigh ``config.virtual_weight``.
+    cache : dict, optional
+        Each plane's samples in its own frame (inliers, weights, coverage raster), kept between
+        calls: pass the same dict to every call on the same points, planes, spacing and config
+        (the arrangements one reconstruction tries), and a new one otherwise.
     """
-    from scipy.ndimage import binary_closing
-
     eps = config.distance if config.distance is not None else distance
     cell = config.coverage_cell if config.coverage_cell is not None else 1.5 * spacing
     n_faces = len(candidates.faces)
@@ -160,25 +187,17 @@ def compute_energy(
         inliers = plane_inliers[plane] if plane < len(plane_inliers) else np.zeros(0, dtype=np.int64)
         if len(inliers) == 0:
             continue
-        normal, offset = candidates.normals[plane], candidates.offsets[plane]
-        basis = _plane_basis(normal)
-        pts = points[inliers]
-        dist = np.abs(pts @ normal + offset)
-        weight = np.clip(1.0 - dist / eps, 0.0, None) * point_weight[inliers]
-        origin = pts.mean(axis=0)
-        uv = (pts - origin) @ basis.T
-        # Occupancy raster of the inliers in the plane's frame.
-        lo = uv.min(axis=0) - cell
-        shape = np.ceil((uv.max(axis=0) + cell - lo) / cell).astype(int) + 1
-        grid = np.zeros(shape, dtype=bool)
-        cells = np.floor((uv - lo) / cell).astype(int)
-        grid[cells[:, 0], cells[:, 1]] = True
-        grid = binary_closing(grid, iterations=1)
-        occupied = np.argwhere(grid)
-        centres = lo + (occupied + 0.5) * cell
-        corner_lists = [candidates.faces[f].corners for f in face_ids]
-        width = max(len(c) for c in corner_lists)
-        padded = np.array([np.concatenate([c, np.repeat(c[:1], width - len(c))]) for c in corner_lists])
+        samples = cache.get(plane) if cache is not None else None
+        if samples is None:
+            samples = _plane_samples(points, inliers, candidates.normals[plane], candidates.offsets[plane],
+                                     eps, cell, point_weight)
+            if cache is not None:
+                cache[plane] = samples
+        origin, basis, uv, weight, centres = samples
+        lengths = np.array([len(candidates.faces[f].corners) for f in face_ids])
+        flat = np.concatenate([candidates.faces[f].corners for f in face_ids])
+        width = int(lengths.max())
+        padded = flat[(np.cumsum(lengths) - lengths)[:, None] + np.minimum(np.arange(width)[None, :], lengths[:, None] - 1)]
         corners = (candidates.vertices[padded] - origin) @ basis.T
         face_ids = np.asarray(face_ids)
         support[face_ids] = _sum_inside(uv, weight, corners)

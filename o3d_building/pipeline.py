@@ -267,6 +267,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         fitting, coverage, complexity = config.roof_only_weights
         weights = replace(weights, fitting=fitting, coverage=coverage, complexity=complexity)
     best = None  # (explained share, model, selection, report, candidates) of the best closed model
+    plane_samples: dict = {}  # each plane's samples for the energy, shared by the arrangements
     for attempt, factor in enumerate(_MARGIN_RETRIES):
         t = time.perf_counter()
         candidate_config = replace(config.candidates, margin=margin * factor)
@@ -274,7 +275,8 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
-        energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, weights, n_scanned=n_scanned)
+        energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, weights,
+                                n_scanned=n_scanned, cache=plane_samples)
         timings["energy"] = timings.get("energy", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
