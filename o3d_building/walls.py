@@ -163,14 +163,17 @@ def _grid_on_segment(segment: Segment, heights_fn, ground_z: float, step: float)
     n_u = max(int(np.ceil(segment.length / step)), 1)
     u = (np.arange(n_u) + 0.5) * (segment.length / n_u)
     top = heights_fn(u)
-    rows = []
-    for k in range(n_u):
-        if not np.isfinite(top[k]) or top[k] <= ground_z:
-            continue
-        z = np.arange(ground_z + step / 2, top[k], step)
-        xy = segment.start + u[k] * segment.direction
-        rows.append(np.column_stack([np.full(len(z), xy[0]), np.full(len(z), xy[1]), z]))
-    return np.concatenate(rows) if rows else np.zeros((0, 3))
+    valid = np.isfinite(top) & (top > ground_z)
+    u, top = u[valid], top[valid]
+    # np.arange(start, top, step) for every column at once: the same count and values
+    # (arange steps by (start + step) - start).
+    start = ground_z + step / 2
+    delta = (start + step) - start
+    counts = np.maximum(np.ceil((top - start) / step), 0).astype(np.int64)
+    index = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    z = start + index * delta
+    xy = segment.start + u[:, None] * segment.direction
+    return np.column_stack([np.repeat(xy, counts, axis=0), z])
 
 
 def _edge_heights(points: np.ndarray, segment: Segment, reach: float, bin_size: float):
