@@ -111,7 +111,6 @@ class _Vertices:
         self.normal_floats = normals.tolist()
         self.offset_floats = offsets.tolist()
         self.key_to_id: dict = {}
-        self.points: list = []
         self.coords: list = []
         self.planes: list = []
 
@@ -120,11 +119,21 @@ class _Vertices:
         found = self.key_to_id.get(key)
         if found is not None:
             return found
-        matrix = self.normals[list(key)]
-        point = np.linalg.solve(matrix, -self.offsets[list(key)])
-        self.key_to_id[key] = len(self.points)
-        self.points.append(point)
-        self.coords.append(tuple(point.tolist()))
+        # n_a.x = -d_a for three planes, by Cramer's rule in plain floats (np.linalg.solve
+        # costs 6 us a call here); a singular triplet falls back to it, which raises.
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (self.normal_floats[k] for k in key)
+        da, db, dc = (-self.offset_floats[k] for k in key)
+        # The cross products b x c, c x a, a x b.
+        bc = (by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx)
+        ca = (cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax)
+        ab = (ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
+        det = ax * bc[0] + ay * bc[1] + az * bc[2]
+        if abs(det) < 1e-12:
+            point = tuple(np.linalg.solve(self.normals[list(key)], -self.offsets[list(key)]).tolist())
+        else:
+            point = tuple((da * bc[k] + db * ca[k] + dc * ab[k]) / det for k in range(3))
+        self.key_to_id[key] = len(self.coords)
+        self.coords.append(point)
         self.planes.append(set(key))
         return self.key_to_id[key]
 
