@@ -122,11 +122,16 @@ def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
 
     vertices = candidates.vertices
     # Signed volume per shell, from the faces' fan triangles (exact for planar polygons).
-    shell_volume = np.zeros(shell.max() + 1)
-    for k, f in enumerate(chosen):
-        ring = candidates.faces[f].ring[:: sign[k]]
-        p = vertices[ring]
-        shell_volume[shell[k]] += np.einsum("ij,ij->i", p[0][None, :].repeat(len(p) - 2, 0), np.cross(p[1:-1], p[2:])).sum() / 6.0
+    # Each face's fan in its ring's own order, all faces at once; reversing a ring negates it.
+    rings = [candidates.faces[f].ring for f in chosen]
+    fans = np.array([len(r) - 2 for r in rings])
+    flat = np.concatenate(rings)
+    apex = np.repeat(np.cumsum([0] + [len(r) for r in rings[:-1]]), fans)
+    second = apex + 1 + np.arange(fans.sum()) - np.repeat(np.cumsum(fans) - fans, fans)
+    a, b, c = vertices[flat[apex]], vertices[flat[second]], vertices[flat[second + 1]]
+    fan_volume = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    face_volume = np.bincount(np.repeat(np.arange(len(chosen)), fans), weights=fan_volume, minlength=len(chosen))
+    shell_volume = np.bincount(shell, weights=sign * face_volume, minlength=shell.max() + 1)
     flip = np.where(shell_volume[shell] < 0, -1, 1)
     sign = sign * flip
 
