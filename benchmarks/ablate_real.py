@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import o3d_building as ob  # noqa: E402
-from o3d_building.evaluate import planar_roof_points, points_to_mesh  # noqa: E402
+from o3d_building.evaluate import roof_distances  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 SETS = {"city3d": ("city3d", "*.ply"), "building3d": ("building3d/xyz", "*.xyz")}
@@ -67,10 +67,8 @@ def run(set_name: str, config) -> dict:
         if not result.watertight:
             continue
         vertices, triangles = np.asarray(result.mesh.vertices), np.asarray(result.mesh.triangles)
-        above = points[:, 2] > vertices[:, 2].min() + 1.5
-        gap = points_to_mesh(points[above], vertices, triangles)
+        gap, planar = roof_distances(points, vertices, triangles)
         rms.append(float(np.sqrt(np.mean(gap**2))))
-        planar = planar_roof_points(points)[above]
         if planar.any():
             rms_planar.append(float(np.sqrt(np.mean(gap[planar] ** 2))))
             rms_planar_by_file[-1] = rms_planar[-1]

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
 from o3d_building.energy import EnergyConfig  # noqa: E402
-from o3d_building.evaluate import planar_roof_points, points_to_mesh, surface_distance  # noqa: E402
+from o3d_building.evaluate import roof_distances, surface_distance  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 RESULTS = ROOT / "benchmarks" / "results"
@@ -72,15 +72,12 @@ def _row(set_name, name, kind, energy, result, n_input, truth=None, real_points=
             "hausdorff_over_diagonal": round(distance.hausdorff / diagonal, 5),
         })
     if real_points is not None and result.watertight:
-        above = real_points[:, 2] > vertices[:, 2].min() + 1.5
-        roof = real_points[above]
-        planar = planar_roof_points(real_points)[above]
+        distances, planar = roof_distances(real_points, vertices, triangles)
         if planar.any():
-            gap_planar = points_to_mesh(roof[planar], vertices, triangles)
-            row["rms_planar_roof_points"] = round(float(np.sqrt(np.mean(gap_planar**2))), 4)
+            row["rms_planar_roof_points"] = round(float(np.sqrt(np.mean(distances[planar] ** 2))), 4)
             row["planar_share"] = round(float(planar.mean()), 4)
-        if len(roof):
-            gap = np.sort(points_to_mesh(roof, vertices, triangles))
+        if len(distances):
+            gap = np.sort(distances)
             row["rms_roof_points"] = round(float(np.sqrt(np.mean(gap**2))), 4)
             # Stray returns (trees, antennas) a few metres off the roof dominate an RMS; the
             # trimmed figure leaves out the 5% farthest points.

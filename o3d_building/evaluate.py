@@ -15,7 +15,8 @@ from .errors import require
 from .frame import Recentred
 from .polygons import sample_triangles
 
-__all__ = ["SurfaceDistance", "surface_distance", "points_to_mesh", "sample_mesh", "planar_roof_points", "topology"]
+__all__ = ["SurfaceDistance", "surface_distance", "points_to_mesh", "sample_mesh", "planar_roof_points", "roof_distances",
+           "topology"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,34 @@ def planar_roof_points(points: np.ndarray, k: int = 10, max_variation: float = 0
     variation = np.where(total > 0, eigenvalues[:, 0] / np.where(total > 0, total, 1.0), 1.0)
     normal_z = np.abs(eigenvectors[:, 2, 0])
     return (variation < max_variation) & (normal_z >= min_normal_z)
+
+
+def roof_distances(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, min_height: float = 1.5):
+    """Distances from a real scan's roof points to a model, and which of them are planar.
+
+    The roof points are those more than ``min_height`` metres above the model's lowest vertex
+    (its ground): airborne scans hold ground and low vegetation that no building model covers.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        The scan, in the model's frame (projected coordinates are fine).
+    vertices : (V, 3) float64
+    triangles : (T, 3) int
+
+    Returns
+    -------
+    distances : (R,) float64
+        Metres, one a roof point, in the points' order.
+    planar : (R,) bool
+        `planar_roof_points` of the whole scan, at the roof points: the RMS over these leaves
+        out trees, antennas and wall points.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    above = points[:, 2] > np.asarray(vertices)[:, 2].min() + min_height
+    if not above.any():
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    return points_to_mesh(points[above], vertices, triangles), planar_roof_points(points)[above]
 
 
 def surface_distance(mesh_a, mesh_b, n_samples: int = 20000, seed: int = 0) -> SurfaceDistance:
