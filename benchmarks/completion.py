@@ -88,6 +88,41 @@ def table_rows(generators, test, config):
     return table
 
 
+def seed_runs(config_name: str) -> dict:
+    """{variant: [(seed, run folder), ...]}: ``<config>_<variant>`` and every
+    ``<config>_<variant>_seed<k>`` with a checkpoint (train.py --seed K --run ...)."""
+    import torch
+
+    from training.train import RUNS
+
+    found = {}
+    for variant in VARIANTS:
+        folders = [RUNS / f"{config_name}_{variant}"] + sorted(RUNS.glob(f"{config_name}_{variant}_seed*"))
+        for folder in folders:
+            if (folder / "best.pt").exists():
+                seed = torch.load(folder / "best.pt", map_location="cpu", weights_only=False)["config"]["seed"]
+                found.setdefault(variant, []).append((int(seed), folder))
+    return found
+
+
+def seed_rows(runs: dict, test) -> dict:
+    """Missing-region CD (x1000, mean and median over the test buildings) of every trained seed
+    of every row, and each row's mean and standard deviation over its seeds."""
+    from training.train import load_generator
+
+    out = {}
+    for variant, items in runs.items():
+        per_seed = {}
+        for seed, folder in sorted(items):
+            fine = predict(load_generator(folder / "best.pt"), test)
+            cds = [sum(region_metrics(fine[k], test["fine"][k])) for k in range(len(fine))]
+            per_seed[str(seed)] = {"cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name}
+        means = [v["cd"] for v in per_seed.values()]
+        out[variant] = {"seeds": per_seed, "cd_mean": float(np.mean(means)),
+                        "cd_sd": float(np.std(means, ddof=1)) if len(means) > 1 else 0.0}
+    return out
+
+
 def real_rows(generators, config, limit=60):
     """Real roofs with the viewpoint crop: the cropped points are the truth."""
     from o3d_building.synthetic import Scan, crop_viewpoint
@@ -190,6 +225,7 @@ def main(argv=None) -> None:
     generators = {v: load_generator(RUNS / f"{args.config}_{v}" / "best.pt") for v in present}
     test = load_split(config, "test")
     result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test, config)}
+    result["seeds"] = seed_rows(seed_runs(args.config), test)
     result["real"] = real_rows(generators, config)
     result["robustness"] = robustness_rows(generators, config)
     onnx_path = ROOT / "models" / f"{args.config}.onnx"
@@ -220,6 +256,20 @@ def render(result) -> str:
         other = np.array(t[variant]["cd_each"])
         lines.append(f"- ours has the lower CD than {variant} on {np.mean(ours_each < other):.0%} of the test buildings")
     lines.append("")
+    if "seeds" in result:
+        seeds = result["seeds"]
+        lines.append("## Training seeds (missing-region CD x1000 on the same test set)\n")
+        lines.append("The table above is each row's run in `training/runs/<config>_<variant>`; here every trained seed "
+                     "(weight initialisation and batch order; the data are the same), and each row's mean over them.\n")
+        lines.append("| model | seed | CD | CD median | run |\n|---|---|---|---|---|")
+        for variant in [v for v in VARIANTS if v in seeds]:
+            for seed, m in seeds[variant]["seeds"].items():
+                lines.append(f"| {variant} | {seed} | {m['cd']:.3f} | {m['cd_median']:.3f} | {m['run']} |")
+        lines.append("\n| model | seeds | CD mean over seeds | sd |\n|---|---|---|---|")
+        for variant in [v for v in VARIANTS if v in seeds]:
+            lines.append(f"| {variant} | {len(seeds[variant]['seeds'])} | {seeds[variant]['cd_mean']:.3f} | {seeds[variant]['cd_sd']:.3f} |")
+        if "ours" in seeds and "pfnet_like" in seeds:
+            lines.append(f"\nours / pfnet_like, means over seeds: {seeds['ours']['cd_mean'] / seeds['pfnet_like']['cd_mean']:.3f}\n")
     lines.append("## Real roofs (25% viewpoint crop; the cropped points are the truth), CD x1000\n")
     lines.append("| set | n | ours | pfnet_like |\n|---|---|---|---|")
     for set_name, rows in result.get("real", {}).items():
