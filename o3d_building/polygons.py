@@ -355,7 +355,59 @@ def triangulate_polygon(outer: np.ndarray, holes, normal: np.ndarray) -> tuple[n
     origin = rings[0].mean(axis=0)
     flat = [np.ascontiguousarray((r - origin) @ basis.T) for r in rings]
     triangles = np.asarray(manifold3d.triangulate(flat), dtype=np.int64).reshape(-1, 3)
-    return np.concatenate(rings), triangles
+    return np.concatenate(rings), _split_slivers(np.concatenate(flat), triangles)
+
+
+# A triangle whose height is below this share of its longest edge is a sliver (zero area to
+# rounding): its normal is undefined and mesh checks see it cross its neighbours.
+_SLIVER_HEIGHT = 1e-6
+
+
+def _split_slivers(uv: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Remove zero-area triangles from a planar triangulation by edge flips.
+
+    A ring may hold collinear vertices (where a neighbouring face's edge ends), and the
+    triangulator may join three of them. Such a sliver's third vertex lies on its longest
+    edge; the triangle across that edge is split at that vertex in its place, which keeps
+    every boundary edge and the covered area.
+
+    Parameters
+    ----------
+    uv : (V, 2) float64
+        Vertex positions in the polygon's plane.
+    triangles : (F, 3) int64
+        Counter-clockwise triangles.
+
+    Returns
+    -------
+    (F, 3) int64
+        The same number of triangles, none a sliver where a flip could mend it.
+    """
+    triangles = triangles.copy()
+    for _ in range(len(triangles)):
+        a, b, c = uv[triangles[:, 0]], uv[triangles[:, 1]], uv[triangles[:, 2]]
+        twice_area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+        lengths = np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - b, axis=1), np.linalg.norm(a - c, axis=1)], axis=1)
+        longest = lengths.max(axis=1)
+        slivers = np.flatnonzero(np.abs(twice_area) <= _SLIVER_HEIGHT * longest**2)
+        mended = False
+        for t in slivers:
+            # Rotate the sliver to (p, q, r) with p->q its longest edge.
+            k = int(np.argmax(lengths[t]))
+            p, q, r = np.roll(triangles[t], -k)
+            across = np.flatnonzero(np.any((triangles == q) & (np.roll(triangles, -1, axis=1) == p), axis=1))
+            if len(across) == 0:
+                continue
+            u = across[0]
+            s = [v for v in triangles[u] if v != p and v != q][0]
+            # The triangle (q, p, s) across the edge, split at r on its edge q->p.
+            triangles[t] = (q, r, s)
+            triangles[u] = (r, p, s)
+            mended = True
+            break
+        if not mended:
+            break
+    return triangles
 
 
 def polygons_to_mesh(polygons, weld_tolerance: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
