@@ -3,7 +3,8 @@
 Coplanar neighbouring faces are merged into one polygon (the paper's face count), each polygon
 is triangulated by manifold3d's triangulator (non-convex polygons and holes), faces are oriented
 consistently by propagation across shared segments and each closed component outward by the sign
-of its volume, and manifold3d checks the result (status NoError, volume > 0).
+of its volume, and the result is checked: manifold3d (status NoError, volume > 0) for how the
+triangles are joined, `self_intersections` for where they lie.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from .candidates import CandidateSet
 from .polygons import Polygon, _chain_loops, label_for_normal, manifold_check, signed_ring_area, triangulate_polygon
 
-__all__ = ["ModelMesh", "assemble_mesh"]
+__all__ = ["ModelMesh", "assemble_mesh", "self_intersections"]
 
 
 @dataclass
@@ -35,6 +36,9 @@ class ModelMesh:
         manifold3d's status name.
     volume : float
         m^3 (0 when the check failed).
+    self_intersections : int
+        Triangle pairs that meet away from a shared edge or vertex (`self_intersections`):
+        manifold3d checks how triangles are joined, not where they lie.
     """
 
     vertices: np.ndarray
@@ -43,10 +47,128 @@ class ModelMesh:
     triangle_polygon: np.ndarray
     status: str
     volume: float
+    self_intersections: int = 0
 
     @property
     def watertight(self) -> bool:
-        return self.status == "NoError" and self.volume > 0
+        """Closed, manifold, outward (positive volume) and free of self-intersections."""
+        return self.status == "NoError" and self.volume > 0 and self.self_intersections == 0
+
+
+def _candidate_pairs(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(K, 2) index pairs i < j of boxes [lo, hi] (each (T, 3)) that overlap, by a sweep along x."""
+    order = np.argsort(lo[:, 0], kind="stable")
+    lo_sorted = lo[order, 0]
+    # Box k's partners along x: the later boxes (in x order) that start before it ends.
+    stop = np.searchsorted(lo_sorted, hi[order, 0], side="right")
+    counts = np.maximum(stop - np.arange(len(order)) - 1, 0)
+    first = np.repeat(np.arange(len(order)), counts)
+    second = np.repeat(np.arange(len(order)) + 1 - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+    a, b = order[first], order[second]
+    overlap = np.all((lo[a] <= hi[b]) & (lo[b] <= hi[a]), axis=1)
+    return np.sort(np.column_stack([a[overlap], b[overlap]]), axis=1)
+
+
+def self_intersections(vertices: np.ndarray, triangles: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
+    """Pairs of triangles that meet where the mesh has no edge or vertex joining them.
+
+    Two triangles sharing no vertex must not meet at all; two sharing one vertex only there; two
+    sharing an edge are neighbours and are not tested. Non-coplanar triangles are tested on the
+    line where their planes meet (each triangle's interval on it; they meet where the intervals
+    overlap by more than ``tolerance``, or touch, for triangles sharing no vertex). Coplanar ones
+    are tested for a shared area (separating axes).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+        Metres; recentred before the test.
+    triangles : (T, 3) int
+    tolerance : float
+        Metres.
+
+    Returns
+    -------
+    (K, 2) int64
+        Triangle index pairs, i < j.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    if len(triangles) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    corners = vertices[triangles] - vertices.mean(axis=0)
+    pairs = _candidate_pairs(corners.min(axis=1) - tolerance, corners.max(axis=1) + tolerance)
+    shared = (triangles[pairs[:, 0]][:, :, None] == triangles[pairs[:, 1]][:, None, :]).sum(axis=(1, 2))
+    pairs, shared = pairs[shared < 2], shared[shared < 2]
+    if len(pairs) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    A, B = corners[pairs[:, 0]], corners[pairs[:, 1]]
+    normal_a = np.cross(A[:, 1] - A[:, 0], A[:, 2] - A[:, 0])
+    normal_b = np.cross(B[:, 1] - B[:, 0], B[:, 2] - B[:, 0])
+    normal_a /= np.maximum(np.linalg.norm(normal_a, axis=1, keepdims=True), 1e-300)
+    normal_b /= np.maximum(np.linalg.norm(normal_b, axis=1, keepdims=True), 1e-300)
+    # Signed distances of each triangle's corners to the other's plane.
+    dist_a = np.einsum("pkj,pj->pk", A - B[:, :1], normal_b)
+    dist_b = np.einsum("pkj,pj->pk", B - A[:, :1], normal_a)
+    line = np.cross(normal_a, normal_b)
+    line_length = np.linalg.norm(line, axis=1)
+    # Planes within a microradian are parallel: their meeting line is not defined to rounding.
+    parallel = line_length < 1e-6
+    coplanar = parallel & (np.abs(dist_a).max(axis=1) <= tolerance) & (np.abs(dist_b).max(axis=1) <= tolerance)
+    separated = (dist_a.min(axis=1) > tolerance) | (dist_a.max(axis=1) < -tolerance) | \
+                (dist_b.min(axis=1) > tolerance) | (dist_b.max(axis=1) < -tolerance) | (parallel & ~coplanar)
+    meets = np.zeros(len(pairs), dtype=bool)
+
+    crossing = ~separated & ~coplanar
+    if crossing.any():
+        direction = line[crossing] / line_length[crossing, None]
+        lo_a, hi_a = _line_interval(A[crossing], dist_a[crossing], direction, tolerance)
+        lo_b, hi_b = _line_interval(B[crossing], dist_b[crossing], direction, tolerance)
+        overlap = np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b)
+        # Sharing a vertex, they meet there (a point on the line): only more than that counts.
+        meets[crossing] = np.where(shared[crossing] == 1, overlap > tolerance, overlap >= -tolerance)
+
+    if coplanar.any():
+        meets[coplanar] = _overlap_2d(A[coplanar], B[coplanar], normal_a[coplanar], tolerance)
+    return pairs[meets]
+
+
+def _line_interval(corners, distances, direction, tolerance):
+    """Each triangle's interval (parameters along ``direction``, from the origin) on the line
+    where it meets the other plane: its corners on that plane and its edges' crossings."""
+    params = []
+    for k in range(3):
+        p, q = corners[:, k], corners[:, (k + 1) % 3]
+        dp, dq = distances[:, k], distances[:, (k + 1) % 3]
+        on = np.abs(dp) <= tolerance
+        params.append(np.where(on, np.einsum("ij,ij->i", p, direction), np.nan))
+        cuts = (dp * dq < 0) & ~on & (np.abs(dq) > tolerance)
+        share = np.where(cuts, dp / np.where(cuts, dp - dq, 1.0), 0.0)
+        point = p + (q - p) * share[:, None]
+        params.append(np.where(cuts, np.einsum("ij,ij->i", point, direction), np.nan))
+    params = np.stack(params, axis=1)
+    empty = np.all(np.isnan(params), axis=1)
+    params[empty] = [np.inf, -np.inf, np.inf, -np.inf, np.inf, -np.inf]
+    return np.nanmin(params, axis=1), np.nanmax(params, axis=1)
+
+
+def _overlap_2d(A, B, normals, tolerance):
+    """Whether coplanar triangle pairs share an area (no separating edge direction)."""
+    helper = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(helper, normals)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(normals, u)
+    a2 = np.stack([np.einsum("pkj,pj->pk", A, u), np.einsum("pkj,pj->pk", A, v)], axis=2)
+    b2 = np.stack([np.einsum("pkj,pj->pk", B, u), np.einsum("pkj,pj->pk", B, v)], axis=2)
+    overlapping = np.ones(len(A), dtype=bool)
+    for tri in (a2, b2):
+        for k in range(3):
+            edge = tri[:, (k + 1) % 3] - tri[:, k]
+            axis = np.stack([-edge[:, 1], edge[:, 0]], axis=1)
+            axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-300)
+            pa, pb = np.einsum("pkj,pj->pk", a2, axis), np.einsum("pkj,pj->pk", b2, axis)
+            gap = np.maximum(pb.min(axis=1) - pa.max(axis=1), pa.min(axis=1) - pb.max(axis=1))
+            overlapping &= gap < -tolerance
+    return overlapping
 
 
 def _directed_edges(ring: np.ndarray) -> list:
@@ -168,4 +290,5 @@ def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
     for polygon, label in zip(polygons, labels):
         polygon.label = str(label)
     status, volume = manifold_check(verts, triangles)
-    return ModelMesh(verts, triangles, polygons, np.concatenate(tri_poly) if tri_poly else np.zeros(0, dtype=np.int64), status, volume)
+    return ModelMesh(verts, triangles, polygons, np.concatenate(tri_poly) if tri_poly else np.zeros(0, dtype=np.int64), status, volume,
+                     len(self_intersections(verts, triangles)))

@@ -140,7 +140,8 @@ class ReconstructionResult:
         Seconds per stage.
     solver : SolverReport
     watertight : bool
-        manifold3d says NoError and the volume is positive.
+        manifold3d says NoError, the volume is positive, and no two triangles meet away from a
+        shared edge or vertex (`mesh.self_intersections`).
     volume : float
         m^3.
     frame : Recentred
@@ -161,6 +162,7 @@ class ReconstructionResult:
     frame: Recentred
     walls: WallReport = field(default_factory=WallReport)
     n_points: int = 0
+    self_intersections: int = 0
 
     def summary(self) -> str:
         labels = [p.label for p in self.polygons]
@@ -316,9 +318,10 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             model, selected, report, candidates = best[1:]
     report.attempts = attempt + 1
     if not model.watertight and not return_result:
+        why = (f"{model.self_intersections} pairs of triangles cross" if model.status == "NoError" and model.volume > 0
+               else f"manifold3d: {model.status}")
         raise ReconstructionFailed(
-            f"the selected faces do not form a closed manifold (manifold3d: {model.status}); "
-            "pass return_result=True to inspect them"
+            f"the selected faces do not form a closed manifold ({why}); pass return_result=True to inspect them"
         )
     mesh = to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
     if not return_result:
@@ -335,4 +338,5 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         frame=frame,
         walls=wall_report,
         n_points=n_scanned,
+        self_intersections=model.self_intersections,
     )

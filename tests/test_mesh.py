@@ -39,3 +39,49 @@ def test_real_models_have_no_zero_area_triangles_and_do_not_self_intersect():
         assert areas.min() > 1e-4, path.name
         assert not mesh.is_self_intersecting(), path.name
         assert np.all(np.isfinite(np.asarray(mesh.triangle_normals)))
+
+
+def _box(lo, hi):
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    v = np.array([[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)], dtype=float)
+    t = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return v, t
+
+
+def test_self_intersections_finds_crossing_touching_and_overlapping_triangles_only():
+    from o3d_building.mesh import self_intersections
+
+    # A closed box: neighbours share edges or vertices, nothing else meets.
+    v, t = _box((0, 0, 0), (4, 3, 2.5))
+    assert len(self_intersections(v + [5.4e5, 6.6e6, 0], t)) == 0
+    # Two triangles crossing through each other's interior.
+    v = np.array([[0, 0, 0], [2, 0, 0], [1, 2, 0], [1, 1, -1], [1, 1, 1], [1, 3, 0.5]], dtype=float)
+    assert self_intersections(v, np.array([[0, 1, 2], [3, 4, 5]])).tolist() == [[0, 1]]
+    # A corner of one resting on the other's face (no shared vertex): they touch.
+    v = np.array([[0, 0, 0], [2, 0, 0], [1, 2, 0], [1, 0.5, 0], [1, 0.5, 1], [2, 1, 1]], dtype=float)
+    assert len(self_intersections(v, np.array([[0, 1, 2], [3, 4, 5]]))) == 1
+    # Coplanar: overlapping is caught; two sharing a vertex side by side are fine.
+    v = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0.5, 0.5, 0], [3, 0.5, 0], [0.5, 3, 0]], dtype=float)
+    assert len(self_intersections(v, np.array([[0, 1, 2], [3, 4, 5]]))) == 1
+    v = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [-2, 0, 0], [0, -2, 0]], dtype=float)
+    assert len(self_intersections(v, np.array([[0, 1, 2], [0, 3, 4]]))) == 0
+    # Sharing a vertex, folded onto each other along a line: caught.
+    v = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [2, 2, 1], [1, 1, -1]], dtype=float)
+    assert len(self_intersections(v, np.array([[0, 1, 2], [0, 3, 4]]))) == 1
+
+
+def test_two_interpenetrating_closed_boxes_are_not_watertight():
+    # Each box is closed and manifold, so manifold3d accepts the pair; they cross each other.
+    from o3d_building.mesh import ModelMesh, self_intersections
+    from o3d_building.polygons import manifold_check
+
+    va, ta = _box((0, 0, 0), (4, 4, 3))
+    vb, tb = _box((2, 2, 1), (6, 6, 4))
+    v, t = np.concatenate([va, vb]), np.concatenate([ta, tb + 8])
+    status, volume = manifold_check(v, t)
+    assert status == "NoError" and volume > 0
+    crossings = self_intersections(v, t)
+    assert len(crossings) > 0 and np.all(crossings[:, 0] < 12) and np.all(crossings[:, 1] >= 12)
+    model = ModelMesh(v, t, [], np.zeros(len(t), dtype=np.int64), status, volume, len(crossings))
+    assert not model.watertight
