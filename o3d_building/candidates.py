@@ -350,6 +350,9 @@ def generate_candidates(
 
 
 def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config):
+    if not faces_raw:
+        return CandidateSet(vertices=np.zeros((0, 3)), faces=[], segments=np.zeros((0, 2), dtype=np.int64), segment_faces=[],
+                            normals=all_normals[:n_planes], offsets=all_offsets[:n_planes], box=np.stack([lo, hi]))
     points = np.array(verts.coords)
     # Weld coincident vertices (four or more planes through one point).
     weld = neighbour_components(points, config.weld_tolerance)

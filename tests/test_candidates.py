@@ -31,3 +31,13 @@ def test_support_limits_the_cuts():
     limited = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=1.0))
     full = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=100.0))
     assert len(limited.faces) < len(full.faces)
+
+
+def test_planes_that_miss_the_box_give_no_candidates():
+    from o3d_building.candidates import generate_candidates
+
+    normals = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    offsets = np.array([-100.0, -200.0, -300.0, 100.0])  # z = 100, x = 200, y = 300, z = -100
+    support = [np.zeros((0, 3))] * 4
+    result = generate_candidates(normals, offsets, support, np.array([[0.0, 0.0, 0.0], [10.0, 8.0, 6.0]]))
+    assert len(result) == 0 and result.segments.shape == (0, 2)
