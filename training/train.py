@@ -163,8 +163,8 @@ def main(argv=None) -> None:
                         help="seed of the weights' initialisation and the batch order (the data split is fixed)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
-    overrides = {k: v for k, v in (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau),
-                                                   ("seed", args.seed)) if v is not None}
+    given = (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau), ("seed", args.seed))
+    overrides = {k: v for k, v in given if v is not None}
     if args.attention_gate is not None:
         overrides["attention_gate"] = args.attention_gate
     config = get_config(args.config, args.variant, **overrides)
