@@ -116,11 +116,21 @@ def seed_rows(runs: dict, test) -> dict:
         for seed, folder in sorted(items):
             fine = predict(load_generator(folder / "best.pt"), test)
             cds = [sum(region_metrics(fine[k], test["fine"][k])) for k in range(len(fine))]
-            per_seed[str(seed)] = {"cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name}
+            per_seed[str(seed)] = {"cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
+                                   "best_val_cd": _best_val(folder)}
         means = [v["cd"] for v in per_seed.values()]
         out[variant] = {"seeds": per_seed, "cd_mean": float(np.mean(means)),
                         "cd_sd": float(np.std(means, ddof=1)) if len(means) > 1 else 0.0}
     return out
+
+
+def _best_val(folder) -> float | None:
+    import csv
+
+    log = folder / "log.csv"
+    if not log.exists():
+        return None
+    return min(float(row["val_cd"]) for row in csv.DictReader(open(log)))
 
 
 def real_rows(generators, config, limit=60):
@@ -261,10 +271,11 @@ def render(result) -> str:
         lines.append("## Training seeds (missing-region CD x1000 on the same test set)\n")
         lines.append("The table above is each row's run in `training/runs/<config>_<variant>`; here every trained seed "
                      "(weight initialisation and batch order; the data are the same), and each row's mean over them.\n")
-        lines.append("| model | seed | CD | CD median | run |\n|---|---|---|---|---|")
+        lines.append("| model | seed | CD | CD median | best val CD (x1000) | run |\n|---|---|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             for seed, m in seeds[variant]["seeds"].items():
-                lines.append(f"| {variant} | {seed} | {m['cd']:.3f} | {m['cd_median']:.3f} | {m['run']} |")
+                val = f"{1000 * m['best_val_cd']:.2f}" if m.get("best_val_cd") is not None else "-"
+                lines.append(f"| {variant} | {seed} | {m['cd']:.3f} | {m['cd_median']:.3f} | {val} | {m['run']} |")
         lines.append("\n| model | seeds | CD mean over seeds | sd |\n|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             lines.append(f"| {variant} | {len(seeds[variant]['seeds'])} | {seeds[variant]['cd_mean']:.3f} | {seeds[variant]['cd_sd']:.3f} |")
