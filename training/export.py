@@ -98,6 +98,9 @@ def main(argv=None) -> None:
         "opset": 17,
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "test_metrics": {row: {k: v for k, v in values.items() if k != "cd_each"} for row, values in metrics.get("table", {}).items()},
+        # Every trained seed of every row (benchmarks/completion.py): the rows above are one seed each.
+        "test_cd_over_seeds": {row: {"seeds": len(values["seeds"]), "cd_mean": values["cd_mean"], "cd_sd": values["cd_sd"]}
+                               for row, values in metrics.get("seeds", {}).items()},
         "exported": time.strftime("%Y-%m-%d"),
         # The choices are written from the config, so the card cannot drift from the model.
         "choices": "geometric term: squared distance to the nearest truth point's plane plus the truth->prediction "
