@@ -321,7 +321,8 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         why = (f"{model.self_intersections} pairs of triangles cross" if model.status == "NoError" and model.volume > 0
                else f"manifold3d: {model.status}")
         raise ReconstructionFailed(
-            f"the selected faces do not form a closed manifold ({why}); pass return_result=True to inspect them"
+            f"the selected faces do not form a closed, manifold, self-intersection-free surface ({why}); "
+            "pass return_result=True to inspect them"
         )
     mesh = to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
     if not return_result:
