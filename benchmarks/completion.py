@@ -89,35 +89,35 @@ def table_rows(generators, test, config):
 
 
 def seed_runs(config_name: str) -> dict:
-    """{variant: [(seed, run folder), ...]}: ``<config>_<variant>`` and every
-    ``<config>_<variant>_seed<k>`` with a checkpoint (train.py --seed K --run ...)."""
-    import torch
-
+    """{variant: [run folder, ...]}: ``<config>_<variant>`` and every ``<config>_<variant>_seed<k>``
+    with a checkpoint (train.py --seed K --run ...)."""
     from training.train import RUNS
 
     found = {}
     for variant in VARIANTS:
         folders = [RUNS / f"{config_name}_{variant}"] + sorted(RUNS.glob(f"{config_name}_{variant}_seed*"))
-        for folder in folders:
-            if (folder / "best.pt").exists():
-                seed = torch.load(folder / "best.pt", map_location="cpu", weights_only=False)["config"]["seed"]
-                found.setdefault(variant, []).append((int(seed), folder))
+        found_here = [folder for folder in folders if (folder / "best.pt").exists()]
+        if found_here:
+            found[variant] = found_here
     return found
 
 
 def seed_rows(runs: dict, test) -> dict:
     """Missing-region CD (x1000, mean and median over the test buildings) of every trained seed
-    of every row, and each row's mean and standard deviation over its seeds."""
+    of every row (the seed read from its checkpoint's config), and each row's mean and standard
+    deviation over its seeds."""
     from training.train import load_generator
 
     out = {}
-    for variant, items in runs.items():
-        per_seed = {}
-        for seed, folder in sorted(items):
-            fine = predict(load_generator(folder / "best.pt"), test)
+    for variant, folders in runs.items():
+        results = []
+        for folder in folders:
+            generator = load_generator(folder / "best.pt")
+            fine = predict(generator, test)
             cds = [sum(region_metrics(fine[k], test["fine"][k])) for k in range(len(fine))]
-            per_seed[str(seed)] = {"cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
-                                   "best_val_cd": _best_val(folder)}
+            results.append((int(generator.config.seed), {"cd": float(np.mean(cds)), "cd_median": float(np.median(cds)),
+                                                         "run": folder.name, "best_val_cd": _best_val(folder)}))
+        per_seed = {str(seed): row for seed, row in sorted(results, key=lambda item: item[0])}
         means = [v["cd"] for v in per_seed.values()]
         out[variant] = {"seeds": per_seed, "cd_mean": float(np.mean(means)),
                         "cd_sd": float(np.std(means, ddof=1)) if len(means) > 1 else 0.0}

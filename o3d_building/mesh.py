@@ -152,20 +152,14 @@ def _line_interval(corners, distances, direction, tolerance):
 
 
 def _overlap_2d(A, B, normals, tolerance):
-    """Whether coplanar triangle pairs share an area (no separating edge direction)."""
-    helper = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    u = np.cross(helper, normals)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    v = np.cross(normals, u)
-    a2 = np.stack([np.einsum("pkj,pj->pk", A, u), np.einsum("pkj,pj->pk", A, v)], axis=2)
-    b2 = np.stack([np.einsum("pkj,pj->pk", B, u), np.einsum("pkj,pj->pk", B, v)], axis=2)
+    """Whether coplanar triangle pairs share an area: no edge of either has a separating
+    direction (in the plane, across the edge: normal x edge)."""
     overlapping = np.ones(len(A), dtype=bool)
-    for tri in (a2, b2):
+    for tri in (A, B):
         for k in range(3):
-            edge = tri[:, (k + 1) % 3] - tri[:, k]
-            axis = np.stack([-edge[:, 1], edge[:, 0]], axis=1)
+            axis = np.cross(normals, tri[:, (k + 1) % 3] - tri[:, k])
             axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-300)
-            pa, pb = np.einsum("pkj,pj->pk", a2, axis), np.einsum("pkj,pj->pk", b2, axis)
+            pa, pb = np.einsum("pkj,pj->pk", A, axis), np.einsum("pkj,pj->pk", B, axis)
             gap = np.maximum(pb.min(axis=1) - pa.max(axis=1), pa.min(axis=1) - pb.max(axis=1))
             overlapping &= gap < -tolerance
     return overlapping
