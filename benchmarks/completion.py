@@ -11,7 +11,13 @@ Conventions (PF-Net, the paper): clouds in the unit sphere; on the missing regio
 Gt->Pre and Pre->Gt are mean squared nearest-neighbour distances x 1000 and CD is their sum.
 On the whole shape (every input point + the prediction, against a dense 16384-point sample of
 the complete surface): CD-L1 = mean of the two directions' mean Euclidean NN distance x 1000
-(Building-PCC), F-score at 1% of the radius.
+(Building-PCC), F-score at 1% of the radius and, beside it, at 5%.
+
+Why 5% too: at the cpu config's sizes an input's points lie about 0.02 of the radius apart (the
+median nearest-neighbour spacing), so few points of even a perfect completion come within 1% of
+the radius of a point of the dense truth sample. The row "truth's
+missing points" (the input with the true missing region in place of a prediction) measures that
+ceiling with the same metric; F-score at 5% is the threshold at which the rows can differ.
 """
 
 from __future__ import annotations
@@ -48,12 +54,15 @@ def region_metrics(pred, truth):
     return gt_pre, pre_gt
 
 
-def shape_metrics(shape, complete, threshold=0.01):
+def shape_metrics(shape, complete, thresholds=(0.01, 0.05)):
+    """Whole-shape CD-L1 (x1000) and the F-score at each threshold (unit-sphere radii)."""
     d_sg, d_gs = _nn(shape, complete), _nn(complete, shape)
     cd_l1 = float((d_sg.mean() + d_gs.mean()) / 2 * 1000)
-    precision, recall = float(np.mean(d_sg < threshold)), float(np.mean(d_gs < threshold))
-    fscore = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-    return cd_l1, fscore
+    fscores = []
+    for threshold in thresholds:
+        precision, recall = float(np.mean(d_sg < threshold)), float(np.mean(d_gs < threshold))
+        fscores.append(2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0)
+    return cd_l1, *fscores
 
 
 def predict(generator, samples):
@@ -75,16 +84,21 @@ def table_rows(generators, test, config):
         for k in range(len(fine)):
             gp, pg = region_metrics(fine[k], test["fine"][k])
             shape = np.concatenate([dense[k]["partial_dense"], fine[k]])
-            cd_l1, fs = shape_metrics(shape, dense[k]["complete_dense"])
-            rows.append((gp, pg, gp + pg, cd_l1, fs))
+            cd_l1, fs, fs5 = shape_metrics(shape, dense[k]["complete_dense"])
+            rows.append((gp, pg, gp + pg, cd_l1, fs, fs5))
         mean = np.mean(rows, axis=0)
-        table[variant] = dict(zip(("gt_pre", "pre_gt", "cd", "cd_l1", "fscore"), map(float, mean)))
+        table[variant] = dict(zip(("gt_pre", "pre_gt", "cd", "cd_l1", "fscore", "fscore_5"), map(float, mean)))
         # Per-building CDs are heavy-tailed (a few crops the model misplaces dominate the
         # mean): the median and the paired comparison below are the robust companions.
         table[variant]["cd_median"] = float(np.median([r[2] for r in rows]))
         table[variant]["cd_each"] = [float(r[2]) for r in rows]
-    none = [shape_metrics(d["partial_dense"], d["complete_dense"]) for d in dense]
-    table["no_prediction"] = {"cd_l1": float(np.mean([n[0] for n in none])), "fscore": float(np.mean([n[1] for n in none]))}
+    references = {
+        "no_prediction": [shape_metrics(d["partial_dense"], d["complete_dense"]) for d in dense],
+        "truth_missing_points": [shape_metrics(np.concatenate([d["partial_dense"], test["fine"][k]]), d["complete_dense"])
+                                 for k, d in enumerate(dense)],
+    }
+    for name, values in references.items():
+        table[name] = dict(zip(("cd_l1", "fscore", "fscore_5"), map(float, np.mean(values, axis=0))))
     return table
 
 
@@ -253,12 +267,18 @@ def render(result) -> str:
              f"`python benchmarks/completion.py --config {result['config']}`; {result['n_test']} held-out synthetic test buildings "
              "(seeds never seen in training), unit sphere, PF-Net convention (x1000); CD is the mean over the buildings, "
              "CD median its median.\n",
-             "| model | Gt->Pre | Pre->Gt | CD | CD median | CD-L1 (whole) | F-score@1% |", "|---|---|---|---|---|---|---|"]
+             "| model | Gt->Pre | Pre->Gt | CD | CD median | CD-L1 (whole) | F-score@1% | F-score@5% |",
+             "|---|---|---|---|---|---|---|---|"]
     for variant in [v for v in VARIANTS if v in t]:
         m = t[variant]
-        lines.append(f"| {variant} | {m['gt_pre']:.3f} | {m['pre_gt']:.3f} | {m['cd']:.3f} | {m.get('cd_median', float('nan')):.3f} | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
-    m = t["no_prediction"]
-    lines.append(f"| no prediction (input only) | - | - | - | - | {m['cd_l1']:.2f} | {m['fscore']:.3f} |")
+        lines.append(f"| {variant} | {m['gt_pre']:.3f} | {m['pre_gt']:.3f} | {m['cd']:.3f} | {m.get('cd_median', float('nan')):.3f} "
+                     f"| {m['cd_l1']:.2f} | {m['fscore']:.3f} | {m['fscore_5']:.3f} |")
+    for name, label in (("no_prediction", "no prediction (input only)"), ("truth_missing_points", "truth's missing points (ceiling)")):
+        m = t[name]
+        lines.append(f"| {label} | - | - | - | - | {m['cd_l1']:.2f} | {m['fscore']:.3f} | {m['fscore_5']:.3f} |")
+    lines.append(f"\nF-score@1% is bounded by the point spacing (about 0.02 of the radius here): the ceiling row, the input "
+                 f"with the true missing points, scores {t['truth_missing_points']['fscore']:.3f} and no prediction "
+                 f"{t['no_prediction']['fscore']:.3f}. F-score@5% is where the rows can differ.")
     lines.append(f"\nours / pfnet_like CD ratio: {t['ours']['cd'] / t['pfnet_like']['cd']:.3f} (mean), "
                  f"{t['ours']['cd_median'] / t['pfnet_like']['cd_median']:.3f} (median)\n")
     ours_each = np.array(t["ours"]["cd_each"])

@@ -10,6 +10,7 @@ import argparse
 import csv
 import sys
 import time
+import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,8 +94,13 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
             opt_g.step()
             for key, value in (("rec", rec), ("adv_g", adv_g), ("adv_d", d_loss), ("geo", geo)):
                 sums[key] += value.item() / batches
-        for schedule in schedules:
-            schedule.step()
+        with warnings.catch_warnings():
+            # The discriminator's optimiser has not stepped before the adversarial term starts
+            # (adv_start); its schedule still follows the epochs, so torch's warning about the
+            # order of the two steps does not apply.
+            warnings.filterwarnings("ignore", message=r"Detected call of `lr_scheduler\.step\(\)` before `optimizer\.step\(\)`")
+            for schedule in schedules:
+                schedule.step()
         val_cd = validate(generator, val_data)
         row = {"epoch": epoch, **{k: round(v, 6) for k, v in sums.items()}, "val_cd": round(val_cd, 6),
                "seconds": round(time.perf_counter() - train_start, 1)}
