@@ -120,22 +120,28 @@ def seed_rows(runs: dict, test) -> dict:
     """Missing-region CD (x1000, mean and median over the test buildings) of every trained seed
     of every row (the seed read from its checkpoint's config), and each row's mean and standard
     deviation over its seeds."""
-    from training.train import load_generator
-
     out = {}
     for variant, folders in runs.items():
-        results = []
-        for folder in folders:
-            generator = load_generator(folder / "best.pt")
-            fine = predict(generator, test)
-            cds = [sum(region_metrics(fine[k], test["fine"][k])) for k in range(len(fine))]
-            results.append((int(generator.config.seed), {"cd": float(np.mean(cds)), "cd_median": float(np.median(cds)),
-                                                         "run": folder.name, "best_val_cd": _best_val(folder)}))
-        per_seed = {str(seed): row for seed, row in sorted(results, key=lambda item: item[0])}
+        results = [_run_cd(folder, test) for folder in folders]
+        per_seed = {str(row["seed"]): row for row in sorted(results, key=lambda row: row["seed"])}
         means = [v["cd"] for v in per_seed.values()]
         out[variant] = {"seeds": per_seed, "cd_mean": float(np.mean(means)),
                         "cd_sd": float(np.std(means, ddof=1)) if len(means) > 1 else 0.0}
     return out
+
+
+def _run_cd(folder: Path, test) -> dict:
+    """One trained run's missing-region CD (x1000) on the test set: mean and median over the
+    buildings, with its seed, its best validation CD and the design choices it was trained with."""
+    from training.train import load_generator
+
+    generator = load_generator(folder / "best.pt")
+    fine = predict(generator, test)
+    cds = [sum(region_metrics(fine[k], test["fine"][k])) for k in range(len(fine))]
+    config = generator.config
+    design = {"resolutions": config.resolutions, "fusion": config.fusion, "attention": config.attention, "w_geo": config.w_geo}
+    return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
+            "best_val_cd": _best_val(folder), "design": design}
 
 
 def _best_val(folder) -> float | None:
@@ -240,6 +246,9 @@ def main(argv=None) -> None:
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--config", default="cpu")
+    parser.add_argument("--diagnostic", nargs="*", default=[], metavar="RUN",
+                        help="further run folders under training/runs (e.g. a design change trained with train.py "
+                             "--fusion), measured on the same test set in a table of their own")
     args = parser.parse_args(argv)
     torch.set_num_threads(2)
     config = get_config(args.config)
@@ -250,6 +259,11 @@ def main(argv=None) -> None:
     test = load_split(config, "test")
     result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test, config)}
     result["seeds"] = seed_rows(seed_runs(args.config), test)
+    missing = [name for name in args.diagnostic if not (RUNS / name / "best.pt").exists()]
+    if missing:
+        raise SystemExit(f"--diagnostic: no checkpoint training/runs/<run>/best.pt for {missing}")
+    if args.diagnostic:
+        result["diagnostic"] = [_run_cd(RUNS / name, test) for name in args.diagnostic]
     result["real"] = real_rows(generators, config)
     result["robustness"] = robustness_rows(generators, config)
     onnx_path = ROOT / "models" / f"{args.config}.onnx"
@@ -279,8 +293,9 @@ def render(result) -> str:
     lines.append(f"\nF-score@1% is bounded by the point spacing (about 0.02 of the radius here): the ceiling row, the input "
                  f"with the true missing points, scores {t['truth_missing_points']['fscore']:.3f} and no prediction "
                  f"{t['no_prediction']['fscore']:.3f}. F-score@5% is where the rows can differ.")
-    lines.append(f"\nours / pfnet_like CD ratio: {t['ours']['cd'] / t['pfnet_like']['cd']:.3f} (mean), "
-                 f"{t['ours']['cd_median'] / t['pfnet_like']['cd_median']:.3f} (median)\n")
+    lines.append(f"\nours / pfnet_like CD ratio, this table's runs (one seed a row): {t['ours']['cd'] / t['pfnet_like']['cd']:.3f} (mean), "
+                 f"{t['ours']['cd_median'] / t['pfnet_like']['cd_median']:.3f} (median). The ratio over every trained seed is "
+                 "in the next section; one seed a row does not settle it.\n")
     ours_each = np.array(t["ours"]["cd_each"])
     for variant in [v for v in VARIANTS if v in t and v != "ours"]:
         other = np.array(t[variant]["cd_each"])
@@ -301,6 +316,15 @@ def render(result) -> str:
             lines.append(f"| {variant} | {len(seeds[variant]['seeds'])} | {seeds[variant]['cd_mean']:.3f} | {seeds[variant]['cd_sd']:.3f} |")
         if "ours" in seeds and "pfnet_like" in seeds:
             lines.append(f"\nours / pfnet_like, means over seeds: {seeds['ours']['cd_mean'] / seeds['pfnet_like']['cd_mean']:.3f}\n")
+    if result.get("diagnostic"):
+        lines.append("## Diagnostic runs (design changes, not rows of the paper's table), CD x1000 on the same test set\n")
+        lines.append("| run | seed | resolutions | fusion | attention | w_geo | CD | CD median | best val CD (x1000) |")
+        lines.append("|---|---|---|---|---|---|---|---|---|")
+        for m in result["diagnostic"]:
+            d, val = m["design"], f"{1000 * m['best_val_cd']:.2f}" if m.get("best_val_cd") is not None else "-"
+            lines.append(f"| {m['run']} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['attention']} | {d['w_geo']} "
+                         f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {val} |")
+        lines.append("")
     lines.append("## Real roofs (25% viewpoint crop; the cropped points are the truth), CD x1000\n")
     lines.append("| set | n | ours | pfnet_like |\n|---|---|---|---|")
     for set_name, rows in result.get("real", {}).items():

@@ -167,9 +167,14 @@ def main(argv=None) -> None:
                         help="gated attention (see model.CMLP; the config's default is gated)")
     parser.add_argument("--seed", type=int, default=None,
                         help="seed of the weights' initialisation and the batch order (the data split is fixed)")
+    parser.add_argument("--fusion", choices=["mlp", "conv1x1"], default=None,
+                        help="fusion of the resolutions' vectors (overrides the variant; for diagnostic runs)")
+    parser.add_argument("--resolutions", type=int, choices=[2, 3], default=None,
+                        help="input resolutions (overrides the variant; for diagnostic runs)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
-    given = (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau), ("seed", args.seed))
+    given = (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau), ("seed", args.seed),
+             ("fusion", args.fusion), ("resolutions", args.resolutions))
     overrides = {k: v for k, v in given if v is not None}
     if args.attention_gate is not None:
         overrides["attention_gate"] = args.attention_gate
