@@ -108,3 +108,18 @@ def test_gated_attention_starts_as_the_unweighted_encoder(tiny):
     with torch.no_grad():
         generator.encoders[0].gates.fill_(1.0)
     assert not torch.allclose(generator(high, low)[1], before, atol=1e-6)
+
+
+def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
+    """train.py --fusion / --resolutions (diagnostic runs) train the design they name."""
+    import training.train as train_module
+
+    seen = {}
+    monkeypatch.setattr(train_module, "RUNS", tmp_path)
+    monkeypatch.setattr(train_module, "train", lambda config, out_dir, quiet=False: seen.update(config=config, out=out_dir) or {})
+    train_module.main(["--config", "tiny", "--variant", "ours", "--fusion", "conv1x1", "--seed", "3", "--run", "diag"])
+    config = seen["config"]
+    assert (config.fusion, config.resolutions, config.attention, config.seed) == ("conv1x1", 2, True, 3)
+    assert seen["out"] == tmp_path / "diag"
+    coarse, fine = Generator(config).eval()(torch.rand(2, config.n_high, 4), torch.rand(2, config.n_low, 4))
+    assert coarse.shape == (2, config.n_coarse, 3) and fine.shape == (2, config.n_fine, 3)
