@@ -15,9 +15,9 @@ the complete surface): CD-L1 = mean of the two directions' mean Euclidean NN dis
 
 Why 5% too: at the cpu config's sizes an input's points lie about 0.02 of the radius apart (the
 median nearest-neighbour spacing), so few points of even a perfect completion come within 1% of
-the radius of a point of the dense truth sample. The row "truth's
-missing points" (the input with the true missing region in place of a prediction) measures that
-ceiling with the same metric; F-score at 5% is the threshold at which the rows can differ.
+the radius of a point of the dense truth sample. The row "truth's missing points" (the input with
+the true missing region in place of a prediction) measures that ceiling with the same metric;
+F-score at 5% is the threshold at which the rows can differ.
 """
 
 from __future__ import annotations
@@ -250,6 +250,9 @@ def main(argv=None) -> None:
                         help="further run folders under training/runs (e.g. a design change trained with train.py "
                              "--fusion), measured on the same test set in a table of their own")
     args = parser.parse_args(argv)
+    missing = [name for name in args.diagnostic if not (RUNS / name / "best.pt").exists()]
+    if missing:
+        raise SystemExit(f"--diagnostic: no checkpoint training/runs/<run>/best.pt for {missing}")
     torch.set_num_threads(2)
     config = get_config(args.config)
     present = [v for v in VARIANTS if (RUNS / f"{args.config}_{v}" / "best.pt").exists()]
@@ -259,9 +262,6 @@ def main(argv=None) -> None:
     test = load_split(config, "test")
     result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test, config)}
     result["seeds"] = seed_rows(seed_runs(args.config), test)
-    missing = [name for name in args.diagnostic if not (RUNS / name / "best.pt").exists()]
-    if missing:
-        raise SystemExit(f"--diagnostic: no checkpoint training/runs/<run>/best.pt for {missing}")
     if args.diagnostic:
         result["diagnostic"] = [_run_cd(RUNS / name, test) for name in args.diagnostic]
     result["real"] = real_rows(generators, config)

@@ -33,7 +33,11 @@ class TrainConfig:
     # 0 (model.CMLP). Ungated (scaled by N w) the 60-epoch cpu run reached val CD 0.0305, worse
     # than no attention (0.0277); gated it ended at 0.0272.
     attention_gate: bool = True
-    fusion: str = "mlp"  # "mlp" (ours) or "conv1x1" (PF-Net)
+    # "mlp" (ours, as the method describes: a fully connected layer on the concatenation) or
+    # "conv1x1" (PF-Net: a per-feature weighted sum of the stacked vectors). Diagnostic runs of
+    # ours with "conv1x1" (train.py --fusion conv1x1) reached test CD 10.6 and 10.4 against ours'
+    # 18.1 over five seeds (benchmarks/results/completion_cpu.md).
+    fusion: str = "mlp"
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
     attention: bool = True
     w_fine: float = 1.0
