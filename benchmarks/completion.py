@@ -136,8 +136,7 @@ def _run_cd(folder: Path, test) -> dict:
     from training.train import load_generator
 
     generator = load_generator(folder / "best.pt")
-    fine = predict(generator, test)
-    cds = [sum(region_metrics(fine[k], test["fine"][k])) for k in range(len(fine))]
+    cds = _region_cds(generator, test)
     config = generator.config
     design = {"resolutions": config.resolutions, "fusion": config.fusion, "attention": config.attention, "w_geo": config.w_geo}
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
@@ -205,9 +204,14 @@ def _cd_by_variant(generators, samples):
     stacked = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
     result = {}
     for variant in ("ours", "pfnet_like"):
-        fine = predict(generators[variant], stacked)
-        result[variant] = float(np.mean([sum(region_metrics(fine[k], stacked["fine"][k])) for k in range(len(fine))]))
+        result[variant] = float(np.mean(_region_cds(generators[variant], stacked)))
     return result
+
+
+def _region_cds(generator, samples) -> list:
+    """Missing-region CD (x1000) of each stacked sample's prediction."""
+    fine = predict(generator, samples)
+    return [sum(region_metrics(fine[k], samples["fine"][k])) for k in range(len(fine))]
 
 
 def speed_rows(generator, config, onnx_path: Path, runs=100):
