@@ -117,9 +117,9 @@ def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
     seen = {}
     monkeypatch.setattr(train_module, "RUNS", tmp_path)
     monkeypatch.setattr(train_module, "train", lambda config, out_dir, quiet=False: seen.update(config=config, out=out_dir) or {})
-    train_module.main(["--config", "tiny", "--variant", "ours", "--fusion", "conv1x1", "--seed", "3", "--run", "diag"])
+    train_module.main(["--config", "tiny", "--variant", "ours", "--fusion", "mlp", "--seed", "3", "--run", "diag"])
     config = seen["config"]
-    assert (config.fusion, config.resolutions, config.attention, config.seed) == ("conv1x1", 2, True, 3)
+    assert (config.fusion, config.resolutions, config.attention, config.seed) == ("mlp", 2, True, 3)
     assert seen["out"] == tmp_path / "diag"
     coarse, fine = Generator(config).eval()(torch.rand(2, config.n_high, 4), torch.rand(2, config.n_low, 4))
     assert coarse.shape == (2, config.n_coarse, 3) and fine.shape == (2, config.n_fine, 3)

@@ -5,8 +5,10 @@ Attention: min-max curvature + position (4 numbers a point) -> shared MLP -> one
 -> Gumbel-softmax at temperature tau in training, softmax(logit / tau) otherwise (and in ONNX).
 CMLP (PF-Net): shared per-point MLP; the last four layers' outputs are weighted by the attention
 (scaled by N so that uniform attention is weight 1) and max-pooled with ``amax`` over points.
-Two resolutions' vectors are concatenated and fused by an MLP (ours) or, PF-Net-like, three
-resolutions stacked and fused by a 1x1 convolution.
+The resolutions' vectors (two for ours, three for PF-Net-like) are stacked and fused by a 1x1
+convolution, a per-feature weighted sum (on their concatenation, a linear layer tied to
+[a I | b I]), then a fully connected layer to V. ``fusion="mlp"`` puts one untied fully
+connected layer on the concatenation instead (diagnostic runs; see ``TrainConfig.fusion``).
 """
 
 from __future__ import annotations
