@@ -105,11 +105,14 @@ def _sum_inside(uv: np.ndarray, values, corners: np.ndarray) -> np.ndarray:
     in_box = (v >= lo[polygon, 1]) & (v <= hi[polygon, 1])
     point, polygon = point[in_box], polygon[in_box]
     edges = np.roll(corners, -1, axis=1) - corners
-    rel = uv[point][:, None, :] - corners[polygon]
-    cross = edges[polygon, :, 0] * rel[..., 1] - edges[polygon, :, 1] * rel[..., 0]
-    inside = np.all(cross >= -1e-9, axis=1)
-    weights = None if values is None else values[point[inside]]
-    return np.bincount(polygon[inside], weights=weights, minlength=n_faces).astype(np.float64)
+    u, v = uv[point, 0], uv[point, 1]
+    # One edge at a time, keeping only the pairs still inside: most pairs leave at an early edge.
+    for k in range(corners.shape[1]):
+        cross = edges[polygon, k, 0] * (v - corners[polygon, k, 1]) - edges[polygon, k, 1] * (u - corners[polygon, k, 0])
+        keep = cross >= -1e-9
+        point, polygon, u, v = point[keep], polygon[keep], u[keep], v[keep]
+    weights = None if values is None else values[point]
+    return np.bincount(polygon, weights=weights, minlength=n_faces).astype(np.float64)
 
 
 def _plane_samples(points, inliers, normal, offset, eps, cell, point_weight):

@@ -87,21 +87,33 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     from scipy.sparse import coo_matrix
 
     n_faces = len(candidates.faces)
-    plane_of = np.array([f.plane for f in candidates.faces])
+    plane_of = np.array([f.plane for f in candidates.faces], dtype=np.int64)
     seg_faces = candidates.segment_faces
-    multi = [e for e, fs in enumerate(seg_faces) if len(fs) >= 2]
-    lonely = {fs[0] for fs in seg_faces if len(fs) == 1}
+    sizes = np.array([len(fs) for fs in seg_faces], dtype=np.int64)
+    flat = np.array([f for fs in seg_faces for f in fs], dtype=np.int64)
+    seg_start = np.cumsum(sizes) - sizes
+    multi = np.flatnonzero(sizes >= 2)
     n_multi = len(multi)
+    # Every pair of faces at a multi segment, grouped by the segment's face count (each group
+    # one array), then put in the order (segment, first face, second face).
+    pair_seg, pair_a, pair_b, pair_rank = [], [], [], []
+    for m in np.unique(sizes[multi]).tolist():
+        segs = np.flatnonzero(sizes[multi] == m)
+        faces = flat[seg_start[multi[segs]][:, None] + np.arange(m)]
+        first, second = np.triu_indices(m, 1)
+        pair_seg.append(np.repeat(segs, len(first)))
+        pair_a.append(faces[:, first].reshape(-1))
+        pair_b.append(faces[:, second].reshape(-1))
+        pair_rank.append(np.tile(np.arange(len(first)), len(segs)))
+    pair_seg, pair_a, pair_b, pair_rank = (np.concatenate(x) if x else np.zeros(0, dtype=np.int64)
+                                           for x in (pair_seg, pair_a, pair_b, pair_rank))
     # One sharp indicator per segment that joins faces of different planes.
-    sharp_pairs = []
-    sharp_owner = []
-    for k, e in enumerate(multi):
-        fs = seg_faces[e]
-        pairs = [(a, b) for ai, a in enumerate(fs) for b in fs[ai + 1:] if plane_of[a] != plane_of[b]]
-        if pairs:
-            sharp_owner.append(k)
-            sharp_pairs.append(pairs)
-    n_sharp = len(sharp_owner)
+    sharp = plane_of[pair_a] != plane_of[pair_b]
+    order = np.lexsort((pair_rank[sharp], pair_seg[sharp]))
+    pair_seg, pair_a, pair_b = pair_seg[sharp][order], pair_a[sharp][order], pair_b[sharp][order]
+    owners, sharp_var = np.unique(pair_seg, return_inverse=True)
+    n_sharp = len(owners)
+    n_pairs = len(pair_a)
     n_vars = n_faces + n_multi + n_sharp
 
     c = np.zeros(n_vars)
@@ -112,30 +124,23 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     )
     c[n_faces + n_multi:] = weights.complexity / max(n_multi, 1)
 
-    rows, cols, vals, lo, hi = [], [], [], [], []
-    row = 0
-    for k, e in enumerate(multi):
-        for f in seg_faces[e]:
-            rows.append(row), cols.append(f), vals.append(1.0)
-        rows.append(row), cols.append(n_faces + k), vals.append(-2.0)
-        lo.append(0.0), hi.append(0.0)
-        row += 1
-    for s, pairs in enumerate(sharp_pairs):
-        var = n_faces + n_multi + s
-        for a, b in pairs:
-            rows += [row, row, row]
-            cols += [var, a, b]
-            vals += [1.0, -1.0, -1.0]
-            lo.append(-1.0), hi.append(np.inf)
-            row += 1
-    matrix = coo_matrix((vals, (rows, cols)), shape=(row, n_vars)).tocsr()
+    # Rows: sum of a multi segment's faces - 2 y_e = 0, one a segment; then s_e - x_a - x_b >= -1,
+    # one a sharp pair.
+    counts = sizes[multi]
+    entries = np.repeat(seg_start[multi], counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    rows = np.concatenate([np.repeat(np.arange(n_multi), counts), np.arange(n_multi), n_multi + np.tile(np.arange(n_pairs), 3)])
+    cols = np.concatenate([flat[entries], n_faces + np.arange(n_multi), n_faces + n_multi + sharp_var.reshape(-1), pair_a, pair_b])
+    vals = np.concatenate([np.ones(len(entries)), np.full(n_multi, -2.0), np.ones(n_pairs), -np.ones(2 * n_pairs)])
+    matrix = coo_matrix((vals, (rows, cols)), shape=(n_multi + n_pairs, n_vars)).tocsr()
     integrality = np.zeros(n_vars, dtype=int)
     integrality[: n_faces + n_multi] = 1
     lower = np.zeros(n_vars)
     upper = np.ones(n_vars)
     # A face with an edge no other face meets can never be in a closed model.
-    upper[list(lonely)] = 0.0
-    return c, integrality, lower, upper, matrix, np.array(lo), np.array(hi), n_faces
+    upper[flat[seg_start[sizes == 1]]] = 0.0
+    row_lo = np.concatenate([np.zeros(n_multi), np.full(n_pairs, -1.0)])
+    row_hi = np.concatenate([np.zeros(n_multi), np.full(n_pairs, np.inf)])
+    return c, integrality, lower, upper, matrix, row_lo, row_hi, n_faces
 
 
 def select_faces(

@@ -274,20 +274,22 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
     for _ in range(12):
         if len(remaining) < min_cells:
             break
-        best = None
-        for _ in range(200):
-            i, j = rng.choice(remaining, 2, replace=False)
-            d = mids[j] - mids[i]
-            if np.linalg.norm(d) < cell:
-                continue
-            d = d / np.linalg.norm(d)
-            n = np.array([-d[1], d[0]])
-            inl = remaining[np.abs((mids[remaining] - mids[i]) @ n) <= 0.75 * cell]
-            if best is None or len(inl) > len(best[0]):
-                best = (inl, mids[i], d)
-        if best is None or len(best[0]) < min_cells:
+        # 200 line hypotheses through two random midpoints, scored all at once; the first
+        # of the best-supported wins.
+        pairs = np.array([rng.choice(remaining, 2, replace=False) for _ in range(200)])
+        d = mids[pairs[:, 1]] - mids[pairs[:, 0]]
+        length = np.linalg.norm(d, axis=1)
+        valid = length >= cell
+        if not valid.any():
             break
-        inl, origin, d = best
+        d = d[valid] / length[valid, None]
+        across = np.stack([-d[:, 1], d[:, 0]], axis=1)
+        offsets = mids[remaining][None, :, :] - mids[pairs[valid, 0]][:, None, :]
+        near = np.abs(offsets[..., 0] * across[:, None, 0] + offsets[..., 1] * across[:, None, 1]) <= 0.75 * cell
+        best = int(np.argmax(near.sum(axis=1)))
+        inl = remaining[near[best]]
+        if len(inl) < min_cells:
+            break
         # Refit the direction by PCA of the inliers, then take their extent.
         centre = mids[inl].mean(axis=0)
         _, _, vt = np.linalg.svd(mids[inl] - centre)
