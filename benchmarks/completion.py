@@ -328,6 +328,13 @@ def render(result) -> str:
             d, val = m["design"], f"{1000 * m['best_val_cd']:.2f}" if m.get("best_val_cd") is not None else "-"
             lines.append(f"| {m['run']} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['attention']} | {d['w_geo']} "
                          f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {val} |")
+        groups: dict = {}
+        for m in result["diagnostic"]:
+            groups.setdefault(tuple(m["design"].values()), []).append(m["cd"])
+        lines.append("\n| design: resolutions, fusion, attention, w_geo | runs | CD mean over them | sd |\n|---|---|---|---|")
+        for design, cds in groups.items():
+            sd = f"{np.std(cds, ddof=1):.3f}" if len(cds) > 1 else "-"
+            lines.append(f"| {', '.join(map(str, design))} | {len(cds)} | {np.mean(cds):.3f} | {sd} |")
         lines.append("")
     lines.append("## Real roofs (25% viewpoint crop; the cropped points are the truth), CD x1000\n")
     lines.append("| set | n | ours | pfnet_like |\n|---|---|---|---|")
