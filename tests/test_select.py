@@ -44,6 +44,44 @@ def test_every_segment_constraint_is_zero_or_two():
     assert np.all(rows[:, n_faces: n_faces + len(multi)].sum(axis=1) == -2)
 
 
+def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
+    """One row s_e - x_a - x_b >= -1 per pair of faces of different planes at a shared segment,
+    in the order (segment, first face, second face); faces with a lonely edge are fixed at 0."""
+    # Eight random planes cut only near a few support points: segments of 2, 4 and 8 faces from
+    # one to three planes.
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(8, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.uniform(-1, 1, 8)
+    support = []
+    for normal, offset in zip(normals, offsets):
+        points = rng.uniform(-2, 2, (6, 3))
+        support.append(points - np.outer(points @ normal + offset, normal))
+    candidates = generate_candidates(normals, offsets, support, np.array([[-3, -3, -3], [3, 3, 3.0]]), CandidateConfig(margin=0.3))
+    n = len(candidates.faces)
+    energy = FaceEnergy(np.ones(n), np.zeros(n), np.ones(n), np.zeros(n), n, 10.0)
+    c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, EnergyConfig())
+    plane = [f.plane for f in candidates.faces]
+    multi = [fs for fs in candidates.segment_faces if len(fs) >= 2]
+    expected, owners = [], []
+    for k, fs in enumerate(multi):
+        pairs = [(a, b) for i, a in enumerate(fs) for b in fs[i + 1:] if plane[a] != plane[b]]
+        if pairs:
+            owners.append(k)
+            expected += [(len(owners) - 1, a, b) for a, b in pairs]
+    assert {len(fs) for fs in multi} >= {2, 4, 8}
+    sharp = matrix[len(multi):].toarray()
+    assert len(sharp) == len(expected) and len(c) == n_faces + len(multi) + len(owners)
+    for row, (var, a, b) in zip(sharp, expected):
+        want = np.zeros(len(c))
+        want[[a, b]] = -1.0
+        want[n_faces + len(multi) + var] = 1.0
+        assert np.array_equal(row, want)
+    assert np.all(lo[len(multi):] == -1) and np.all(np.isinf(hi[len(multi):]))
+    lonely = {fs[0] for fs in candidates.segment_faces if len(fs) == 1}
+    assert set(np.flatnonzero(upper[:n_faces] == 0)) == lonely
+
+
 def test_time_limit_is_honoured_on_a_large_problem():
     rng = np.random.default_rng(0)
     n_planes = 28
