@@ -140,16 +140,17 @@ def _run_cd(folder: Path, test) -> dict:
     config = generator.config
     design = {"resolutions": config.resolutions, "fusion": config.fusion, "attention": config.attention, "w_geo": config.w_geo}
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
-            "best_val_cd": _best_val(folder), "design": design}
+            "best_val_cd": _val_cd(folder, min), "first_val_cd": _val_cd(folder, lambda values: values[0]), "design": design}
 
 
-def _best_val(folder) -> float | None:
+def _val_cd(folder, pick) -> float | None:
+    """``pick`` (e.g. min, or the first) of a run's per-epoch validation CDs, None without a log."""
     import csv
 
     log = folder / "log.csv"
     if not log.exists():
         return None
-    return min(float(row["val_cd"]) for row in csv.DictReader(open(log)))
+    return pick([float(row["val_cd"]) for row in csv.DictReader(open(log))])
 
 
 def real_rows(generators, config, limit=60):
@@ -279,6 +280,10 @@ def main(argv=None) -> None:
     print(render(result))
 
 
+def _milli(value) -> str:
+    return "-" if value is None else f"{1000 * value:.2f}"
+
+
 def render(result) -> str:
     t = result["table"]
     lines = [f"# Completion benchmark ({result['config']} config)\n",
@@ -310,11 +315,12 @@ def render(result) -> str:
         lines.append("## Training seeds (missing-region CD x1000 on the same test set)\n")
         lines.append("The table above is each row's run in `training/runs/<config>_<variant>`; here every trained seed "
                      "(weight initialisation and batch order; the data are the same), and each row's mean over them.\n")
-        lines.append("| model | seed | CD | CD median | best val CD (x1000) | run |\n|---|---|---|---|---|---|")
+        lines.append("| model | seed | CD | CD median | best val CD (x1000) | first epoch's val CD (x1000) | run |\n"
+                     "|---|---|---|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             for seed, m in seeds[variant]["seeds"].items():
-                val = f"{1000 * m['best_val_cd']:.2f}" if m.get("best_val_cd") is not None else "-"
-                lines.append(f"| {variant} | {seed} | {m['cd']:.3f} | {m['cd_median']:.3f} | {val} | {m['run']} |")
+                lines.append(f"| {variant} | {seed} | {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} "
+                             f"| {_milli(m.get('first_val_cd'))} | {m['run']} |")
         lines.append("\n| model | seeds | CD mean over seeds | sd |\n|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             lines.append(f"| {variant} | {len(seeds[variant]['seeds'])} | {seeds[variant]['cd_mean']:.3f} | {seeds[variant]['cd_sd']:.3f} |")
@@ -322,12 +328,13 @@ def render(result) -> str:
             lines.append(f"\nours / pfnet_like, means over seeds: {seeds['ours']['cd_mean'] / seeds['pfnet_like']['cd_mean']:.3f}\n")
     if result.get("diagnostic"):
         lines.append("## Diagnostic runs (design changes, not rows of the paper's table), CD x1000 on the same test set\n")
-        lines.append("| run | seed | resolutions | fusion | attention | w_geo | CD | CD median | best val CD (x1000) |")
-        lines.append("|---|---|---|---|---|---|---|---|---|")
+        lines.append("| run | seed | resolutions | fusion | attention | w_geo | CD | CD median | best val CD (x1000) "
+                     "| first epoch's val CD (x1000) |")
+        lines.append("|---|---|---|---|---|---|---|---|---|---|")
         for m in result["diagnostic"]:
-            d, val = m["design"], f"{1000 * m['best_val_cd']:.2f}" if m.get("best_val_cd") is not None else "-"
+            d = m["design"]
             lines.append(f"| {m['run']} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['attention']} | {d['w_geo']} "
-                         f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {val} |")
+                         f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} | {_milli(m.get('first_val_cd'))} |")
         groups: dict = {}
         for m in result["diagnostic"]:
             groups.setdefault(tuple(m["design"].values()), []).append(m["cd"])
