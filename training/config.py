@@ -37,8 +37,8 @@ class TrainConfig:
     # stacked and a 1x1 convolution takes a weighted sum of them, feature by feature, before the
     # fully connected layer to V; on the concatenation that is a linear layer tied to [a I | b I].
     # "mlp": one untied fully connected layer on the concatenation, as first built. With it, ours
-    # reached test CD 18.1 over five seeds, against 10.6 and 10.4 for the first two seeds with
-    # "conv1x1" (benchmarks/results/completion_cpu.md, runs cpu_fc_*). An "mlp" started at the
+    # averaged test CD 18.1 over five seeds, against 13.6 over five with "conv1x1"
+    # (benchmarks/results/completion_cpu.md; the "mlp" runs are cpu_fc_*). An "mlp" started at the
     # tied average [I/2 | I/2] tracked the untied one (val CD 0.051 at epoch 5, against 0.042
     # untied and 0.021 with "conv1x1"): Adam moves every zero weight of it from the first steps.
     fusion: str = "conv1x1"
