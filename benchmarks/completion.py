@@ -139,18 +139,20 @@ def _run_cd(folder: Path, test) -> dict:
     cds = _region_cds(generator, test)
     config = generator.config
     design = {"resolutions": config.resolutions, "fusion": config.fusion, "attention": config.attention, "w_geo": config.w_geo}
+    val = _val_cds(folder)
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
-            "best_val_cd": _val_cd(folder, min), "first_val_cd": _val_cd(folder, lambda values: values[0]), "design": design}
+            "best_val_cd": min(val) if val else None, "first_val_cd": val[0] if val else None, "design": design}
 
 
-def _val_cd(folder, pick) -> float | None:
-    """``pick`` (e.g. min, or the first) of a run's per-epoch validation CDs, None without a log."""
+def _val_cds(folder) -> list:
+    """A run's per-epoch validation CDs, in epoch order (empty without a log)."""
     import csv
 
     log = folder / "log.csv"
     if not log.exists():
-        return None
-    return pick([float(row["val_cd"]) for row in csv.DictReader(open(log))])
+        return []
+    with open(log) as handle:
+        return [float(row["val_cd"]) for row in csv.DictReader(handle)]
 
 
 def real_rows(generators, config, limit=60):
