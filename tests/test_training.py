@@ -123,3 +123,25 @@ def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
     assert seen["out"] == tmp_path / "diag"
     coarse, fine = Generator(config).eval()(torch.rand(2, config.n_high, 4), torch.rand(2, config.n_low, 4))
     assert coarse.shape == (2, config.n_coarse, 3) and fine.shape == (2, config.n_fine, 3)
+
+
+def test_checkpoint_from_before_fc_norm_loads_as_the_norm_free_design(tiny, tmp_path):
+    """Runs saved before TrainConfig.fc_norm existed have no such key: they were trained without
+    the norm, and must load (and predict) as that design."""
+    from dataclasses import replace
+
+    from training.train import load_generator
+
+    torch.manual_seed(4)
+    old = Generator(replace(tiny, fc_norm=False)).eval()
+    saved = tiny.to_dict()
+    del saved["fc_norm"]
+    torch.save({"state_dict": old.state_dict(), "config": saved, "epoch": 0}, tmp_path / "best.pt")
+    loaded = load_generator(tmp_path / "best.pt")
+    assert loaded.config.fc_norm is False
+    high, low = torch.rand(2, tiny.n_high, 4), torch.rand(2, tiny.n_low, 4)
+    assert torch.equal(loaded(high, low)[1], old(high, low)[1])
+    # The default design has a norm in each of its three hidden fully connected layers.
+    generator = Generator(tiny)
+    heads = (generator.fuse, generator.coarse, generator.detail)
+    assert tiny.fc_norm and all(any(isinstance(m, torch.nn.BatchNorm1d) for m in head) for head in heads)

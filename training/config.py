@@ -42,6 +42,13 @@ class TrainConfig:
     # tied average [I/2 | I/2] tracked the untied one (val CD 0.051 at epoch 5, against 0.042
     # untied and 0.021 with "conv1x1"): Adam moves every zero weight of it from the first steps.
     fusion: str = "conv1x1"
+    # BatchNorm before the ReLU of the generator's fully connected layers (fused V and the two
+    # hidden layers of the coarse and detail heads). Without it (runs before 2026-12-14, whose
+    # checkpoints have no "fc_norm" and load as False) most units of V died in some runs' first
+    # epoch: 186-238 of 256 never fired on the val split in the four slow-start runs checked,
+    # against 10-32 in the four fast ones, and the slow runs ended at val CD 0.019-0.024 against
+    # 0.012-0.014.
+    fc_norm: bool = True
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
     attention: bool = True
     w_fine: float = 1.0

@@ -20,6 +20,12 @@ from torch import nn
 from .config import TrainConfig
 
 
+def _dense(in_features: int, out_features: int, norm: bool) -> list:
+    """Linear -> [BatchNorm] -> ReLU, as a flat list so that the layer indices of checkpoints
+    trained without the norm stay the same."""
+    return [nn.Linear(in_features, out_features)] + ([nn.BatchNorm1d(out_features)] if norm else []) + [nn.ReLU()]
+
+
 def _shared_mlp(widths, in_ch):
     layers, prev = nn.ModuleList(), in_ch
     for w in widths:
@@ -77,14 +83,14 @@ class Generator(nn.Module):
                                        for _ in range(config.resolutions)])
         latent = self.encoders[0].out_dim
         if config.fusion == "mlp":
-            self.fuse = nn.Sequential(nn.Linear(latent * config.resolutions, config.fusion_width), nn.ReLU())
+            self.fuse = nn.Sequential(*_dense(latent * config.resolutions, config.fusion_width, config.fc_norm))
         else:
             self.fuse_conv = nn.Conv1d(config.resolutions, 1, 1)
-            self.fuse = nn.Sequential(nn.Linear(latent, config.fusion_width), nn.ReLU())
-        self.coarse = nn.Sequential(nn.Linear(config.fusion_width, config.detail_width), nn.ReLU(),
+            self.fuse = nn.Sequential(*_dense(latent, config.fusion_width, config.fc_norm))
+        self.coarse = nn.Sequential(*_dense(config.fusion_width, config.detail_width, config.fc_norm),
                                     nn.Linear(config.detail_width, config.n_coarse * 3))
         per_centre = config.n_fine // config.n_coarse
-        self.detail = nn.Sequential(nn.Linear(config.fusion_width, config.detail_width), nn.ReLU(),
+        self.detail = nn.Sequential(*_dense(config.fusion_width, config.detail_width, config.fc_norm),
                                     nn.Linear(config.detail_width, config.n_coarse * per_centre * 3))
         self.per_centre = per_centre
 

@@ -149,7 +149,9 @@ def _plot(rows, path: Path, config: TrainConfig) -> None:
 
 def load_generator(checkpoint: Path) -> Generator:
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    config = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in state["config"].items()})
+    # Checkpoints from before TrainConfig.fc_norm existed were trained without the norm.
+    saved = {"fc_norm": False, **state["config"]}
+    config = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
     generator = Generator(config)
     generator.load_state_dict(state["state_dict"])
     generator.eval()
@@ -171,6 +173,9 @@ def main(argv=None) -> None:
                         help="fusion of the resolutions' vectors (overrides the variant; for diagnostic runs)")
     parser.add_argument("--resolutions", type=int, choices=[2, 3], default=None,
                         help="input resolutions (overrides the variant; for diagnostic runs)")
+    parser.add_argument("--fc-norm", action=argparse.BooleanOptionalAction, default=None,
+                        help="BatchNorm in the generator's fully connected layers (see TrainConfig.fc_norm)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (two runs side by side: 1 each)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
     given = (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau), ("seed", args.seed),
@@ -178,8 +183,10 @@ def main(argv=None) -> None:
     overrides = {k: v for k, v in given if v is not None}
     if args.attention_gate is not None:
         overrides["attention_gate"] = args.attention_gate
+    if args.fc_norm is not None:
+        overrides["fc_norm"] = args.fc_norm
     config = get_config(args.config, args.variant, **overrides)
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.threads)
     summary = train(config, RUNS / (args.run or f"{args.config}_{args.variant}"))
     print(summary)
 
