@@ -142,7 +142,8 @@ def _run_cd(folder: Path, test) -> dict:
               "w_geo": config.w_geo}
     val = _val_cds(folder)
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
-            "best_val_cd": min(val) if val else None, "first_val_cd": val[0] if val else None, "design": design}
+            "best_val_cd": min(val) if val else None, "first_val_cd": val[0] if val else None, "design": design,
+            "dead_v": dead_units(generator, test), "width_v": config.fusion_width}
 
 
 def _val_cds(folder) -> list:
@@ -218,6 +219,21 @@ def _region_cds(generator, samples) -> list:
     return [sum(region_metrics(fine[k], samples["fine"][k])) for k in range(len(fine))]
 
 
+def dead_units(generator, samples) -> int:
+    """Units of the fused vector V (after its ReLU) that are zero on every stacked sample: a
+    run whose V died early in training stays far behind (see TrainConfig.fc_norm)."""
+    import torch
+
+    relu = [m for m in generator.fuse if isinstance(m, torch.nn.ReLU)][-1]
+    seen = []
+    handle = relu.register_forward_hook(lambda module, inputs, output: seen.append(output))
+    try:
+        predict(generator, samples)
+    finally:
+        handle.remove()
+    return int((~(seen[0] > 0).any(dim=0)).sum())
+
+
 def speed_rows(generator, config, onnx_path: Path, runs=100):
     import onnxruntime as ort
     import torch
@@ -287,6 +303,10 @@ def _milli(value) -> str:
     return "-" if value is None else f"{1000 * value:.2f}"
 
 
+def _dead(m) -> str:
+    return f"{m['dead_v']}/{m['width_v']}" if "dead_v" in m else "-"
+
+
 def render(result) -> str:
     t = result["table"]
     lines = [f"# Completion benchmark ({result['config']} config)\n",
@@ -317,13 +337,14 @@ def render(result) -> str:
         seeds = result["seeds"]
         lines.append("## Training seeds (missing-region CD x1000 on the same test set)\n")
         lines.append("The table above is each row's run in `training/runs/<config>_<variant>`; here every trained seed "
-                     "(weight initialisation and batch order; the data are the same), and each row's mean over them.\n")
-        lines.append("| model | seed | CD | CD median | best val CD (x1000) | first epoch's val CD (x1000) | run |\n"
-                     "|---|---|---|---|---|---|---|")
+                     "(weight initialisation and batch order; the data are the same), and each row's mean over them. "
+                     "Dead units of V: units of the fused vector that are zero on every test building.\n")
+        lines.append("| model | seed | CD | CD median | best val CD (x1000) | first epoch's val CD (x1000) | dead units of V | run |\n"
+                     "|---|---|---|---|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             for seed, m in seeds[variant]["seeds"].items():
                 lines.append(f"| {variant} | {seed} | {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} "
-                             f"| {_milli(m.get('first_val_cd'))} | {m['run']} |")
+                             f"| {_milli(m.get('first_val_cd'))} | {_dead(m)} | {m['run']} |")
         lines.append("\n| model | seeds | CD mean over seeds | sd |\n|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             lines.append(f"| {variant} | {len(seeds[variant]['seeds'])} | {seeds[variant]['cd_mean']:.3f} | {seeds[variant]['cd_sd']:.3f} |")
@@ -332,12 +353,12 @@ def render(result) -> str:
     if result.get("diagnostic"):
         lines.append("## Diagnostic runs (design changes, not rows of the paper's table), CD x1000 on the same test set\n")
         lines.append("| run | seed | resolutions | fusion | fc_norm | attention | w_geo | CD | CD median | best val CD (x1000) "
-                     "| first epoch's val CD (x1000) |")
-        lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+                     "| first epoch's val CD (x1000) | dead units of V |")
+        lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for m in result["diagnostic"]:
             d = m["design"]
             lines.append(f"| {m['run']} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['fc_norm']} | {d['attention']} | {d['w_geo']} "
-                         f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} | {_milli(m.get('first_val_cd'))} |")
+                         f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} | {_milli(m.get('first_val_cd'))} | {_dead(m)} |")
         groups: dict = {}
         for m in result["diagnostic"]:
             groups.setdefault(tuple(m["design"].values()), []).append(m["cd"])
