@@ -125,23 +125,47 @@ def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
     assert coarse.shape == (2, config.n_coarse, 3) and fine.shape == (2, config.n_fine, 3)
 
 
-def test_checkpoint_from_before_fc_norm_loads_as_the_norm_free_design(tiny, tmp_path):
-    """Runs saved before TrainConfig.fc_norm existed have no such key: they were trained without
-    the norm, and must load (and predict) as that design."""
-    from dataclasses import replace
-
+def test_checkpoint_from_before_the_warmup_loads_as_trained(tiny, tmp_path):
+    """Runs saved before TrainConfig.lr_warmup and fc_norm existed have no such keys: they were
+    trained without them, and must load (and predict) as that design."""
     from training.train import load_generator
 
     torch.manual_seed(4)
-    old = Generator(replace(tiny, fc_norm=False)).eval()
+    old = Generator(tiny).eval()
     saved = tiny.to_dict()
-    del saved["fc_norm"]
+    del saved["fc_norm"], saved["lr_warmup"]
     torch.save({"state_dict": old.state_dict(), "config": saved, "epoch": 0}, tmp_path / "best.pt")
     loaded = load_generator(tmp_path / "best.pt")
-    assert loaded.config.fc_norm is False
+    assert (loaded.config.fc_norm, loaded.config.lr_warmup) == (False, 0.0) and tiny.lr_warmup > 0
     high, low = torch.rand(2, tiny.n_high, 4), torch.rand(2, tiny.n_low, 4)
     assert torch.equal(loaded(high, low)[1], old(high, low)[1])
-    # The default design has a norm in each of its three hidden fully connected layers.
-    generator = Generator(tiny)
+
+
+def test_fc_norm_puts_a_norm_in_each_fully_connected_layer(tiny):
+    from dataclasses import replace
+
+    generator = Generator(replace(tiny, fc_norm=True))
     heads = (generator.fuse, generator.coarse, generator.detail)
-    assert tiny.fc_norm and all(any(isinstance(m, torch.nn.BatchNorm1d) for m in head) for head in heads)
+    assert all(any(isinstance(m, torch.nn.BatchNorm1d) for m in head) for head in heads)
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in Generator(tiny).fuse)
+
+
+def test_learning_rate_warms_up_then_follows_torchs_cosine(tiny):
+    from dataclasses import replace
+
+    from training.train import learning_rate_scale
+
+    config, batches = replace(tiny, epochs=8, lr_warmup=1.0, lr_final=0.05), 10
+    first = [learning_rate_scale(config, step, batches) for step in range(batches)]
+    assert np.allclose(first, np.arange(1, batches + 1) / batches)  # linear over the first epoch
+    # After the warm-up (and without one), epoch by epoch as torch's CosineAnnealingLR.
+    opt = torch.optim.SGD([torch.zeros(1, requires_grad=True)], lr=1.0)
+    cosine = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs, eta_min=config.lr_final)
+    for epoch in range(config.epochs):
+        expected = opt.param_groups[0]["lr"]
+        for step in range(epoch * batches, (epoch + 1) * batches):
+            assert learning_rate_scale(replace(config, lr_warmup=0.0), step, batches) == pytest.approx(expected)
+            if epoch >= 1:
+                assert learning_rate_scale(config, step, batches) == pytest.approx(expected)
+        opt.step()
+        cosine.step()

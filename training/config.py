@@ -42,13 +42,18 @@ class TrainConfig:
     # tied average [I/2 | I/2] tracked the untied one (val CD 0.051 at epoch 5, against 0.042
     # untied and 0.021 with "conv1x1"): Adam moves every zero weight of it from the first steps.
     fusion: str = "conv1x1"
-    # BatchNorm before the ReLU of the generator's fully connected layers (fused V and the two
-    # hidden layers of the coarse and detail heads). Without it (runs before 2026-12-14, whose
-    # checkpoints have no "fc_norm" and load as False) most units of V died in some runs' first
-    # epoch: 186-238 of 256 never fired on the val split in the four slow-start runs checked,
-    # against 10-32 in the four fast ones, and the slow runs ended at val CD 0.019-0.024 against
-    # 0.012-0.014.
-    fc_norm: bool = True
+    # Dead units of V. In the runs that started slowly (first val CD above 0.066) most units
+    # of the fused vector V never fired on the val split (186-238 of 256 in the four checked),
+    # against 10-32 in the fast ones; the slow runs ended at val CD 0.019-0.024, the fast ones
+    # at 0.012-0.014. V's inputs are max-pooled, all positive, 480 of them: Adam moves every
+    # weight by about the learning rate each step, so a few coordinated first steps can push a
+    # unit below zero for every building. Our choice: a linear learning-rate warm-up over the
+    # first epoch (lr_warmup, in epochs). Tried without it: a LeakyReLU (slope 0.2) on the same
+    # seeds left 133 and 169 units never positive after two epochs; BatchNorm before the ReLU of
+    # V and of both heads (fc_norm, kept for diagnostic runs) kept every unit alive but trained
+    # slower (val CD 0.0182 at epoch 14 against 0.0141 without, seed 0).
+    lr_warmup: float = 1.0
+    fc_norm: bool = False
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
     attention: bool = True
     w_fine: float = 1.0

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 import time
-import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,6 +50,16 @@ def validate(generator, data: dict, batch_size: int = 64) -> float:
     return total / max(count, 1)
 
 
+def learning_rate_scale(config: TrainConfig, step: int, batches: int) -> float:
+    """Multiplier of the base learning rate at a training step (``batches`` steps an epoch):
+    a cosine decay over the epochs, epoch by epoch, to ``lr_final`` (as torch's
+    CosineAnnealingLR), times a linear warm-up over the first ``lr_warmup`` epochs."""
+    epoch = step // batches
+    cosine = config.lr_final + (1.0 - config.lr_final) * 0.5 * (1.0 + math.cos(math.pi * epoch / max(config.epochs, 1)))
+    warmup_steps = config.lr_warmup * batches
+    return cosine * (min(1.0, (step + 1) / warmup_steps) if warmup_steps > 0 else 1.0)
+
+
 def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
     """Train one model; returns a summary (best val CD, epochs, seconds, paths)."""
     torch.manual_seed(config.seed)
@@ -60,8 +70,6 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
     generator, discriminator = Generator(config), Discriminator()
     opt_g = torch.optim.Adam(generator.parameters(), lr=config.lr, betas=(0.9, 0.999))
     opt_d = torch.optim.Adam(discriminator.parameters(), lr=config.lr * config.d_lr_ratio, betas=(0.9, 0.999))
-    schedules = [torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(config.epochs, 1), eta_min=opt.param_groups[0]["lr"] * config.lr_final)
-                 for opt in (opt_g, opt_d)]
     out_dir.mkdir(parents=True, exist_ok=True)
     rows, best = [], float("inf")
     n_train = len(train_data["high"])
@@ -78,6 +86,10 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
         order = rng.permutation(n_train)
         sums = {"rec": 0.0, "adv_g": 0.0, "adv_d": 0.0, "geo": 0.0}
         for b in range(batches):
+            scale = learning_rate_scale(config, epoch * batches + b, batches)
+            for opt, base in ((opt_g, config.lr), (opt_d, config.lr * config.d_lr_ratio)):
+                for group in opt.param_groups:
+                    group["lr"] = base * scale
             batch = _batch(train_data, order[b * config.batch:(b + 1) * config.batch])
             coarse, fine = _forward(generator, batch)
             opt_d.zero_grad()
@@ -94,13 +106,6 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
             opt_g.step()
             for key, value in (("rec", rec), ("adv_g", adv_g), ("adv_d", d_loss), ("geo", geo)):
                 sums[key] += value.item() / batches
-        with warnings.catch_warnings():
-            # The discriminator's optimiser has not stepped before the adversarial term starts
-            # (adv_start); its schedule still follows the epochs, so torch's warning about the
-            # order of the two steps does not apply.
-            warnings.filterwarnings("ignore", message=r"Detected call of `lr_scheduler\.step\(\)` before `optimizer\.step\(\)`")
-            for schedule in schedules:
-                schedule.step()
         val_cd = validate(generator, val_data)
         row = {"epoch": epoch, **{k: round(v, 6) for k, v in sums.items()}, "val_cd": round(val_cd, 6),
                "seconds": round(time.perf_counter() - train_start, 1)}
@@ -149,8 +154,8 @@ def _plot(rows, path: Path, config: TrainConfig) -> None:
 
 def load_generator(checkpoint: Path) -> Generator:
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    # Checkpoints from before TrainConfig.fc_norm existed were trained without the norm.
-    saved = {"fc_norm": False, **state["config"]}
+    # Checkpoints from before TrainConfig.fc_norm and lr_warmup existed were trained without them.
+    saved = {"fc_norm": False, "lr_warmup": 0.0, **state["config"]}
     config = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
     generator = Generator(config)
     generator.load_state_dict(state["state_dict"])
@@ -175,11 +180,13 @@ def main(argv=None) -> None:
                         help="input resolutions (overrides the variant; for diagnostic runs)")
     parser.add_argument("--fc-norm", action=argparse.BooleanOptionalAction, default=None,
                         help="BatchNorm in the generator's fully connected layers (see TrainConfig.fc_norm)")
+    parser.add_argument("--lr-warmup", type=float, default=None,
+                        help="epochs of linear learning-rate warm-up (see TrainConfig.lr_warmup)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (two runs side by side: 1 each)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
     given = (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau), ("seed", args.seed),
-             ("fusion", args.fusion), ("resolutions", args.resolutions))
+             ("fusion", args.fusion), ("resolutions", args.resolutions), ("lr_warmup", args.lr_warmup))
     overrides = {k: v for k, v in given if v is not None}
     if args.attention_gate is not None:
         overrides["attention_gate"] = args.attention_gate
