@@ -125,18 +125,21 @@ def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
     assert coarse.shape == (2, config.n_coarse, 3) and fine.shape == (2, config.n_fine, 3)
 
 
-def test_checkpoint_from_before_the_warmup_loads_as_trained(tiny, tmp_path):
-    """Runs saved before TrainConfig.lr_warmup and fc_norm existed have no such keys: they were
-    trained without them, and must load (and predict) as that design."""
+def test_checkpoint_from_before_the_latent_norm_loads_as_trained(tiny, tmp_path):
+    """Runs saved before TrainConfig.latent_norm, fc_norm and lr_warmup existed have no such
+    keys: they were trained without them, and must load (and predict) as that design."""
+    from dataclasses import replace
+
     from training.train import load_generator
 
     torch.manual_seed(4)
-    old = Generator(tiny).eval()
+    old = Generator(replace(tiny, latent_norm=False)).eval()
     saved = tiny.to_dict()
-    del saved["fc_norm"], saved["lr_warmup"]
+    del saved["fc_norm"], saved["lr_warmup"], saved["latent_norm"]
     torch.save({"state_dict": old.state_dict(), "config": saved, "epoch": 0}, tmp_path / "best.pt")
     loaded = load_generator(tmp_path / "best.pt")
-    assert (loaded.config.fc_norm, loaded.config.lr_warmup) == (False, 0.0) and tiny.lr_warmup > 0
+    assert (loaded.config.latent_norm, loaded.config.fc_norm, loaded.config.lr_warmup) == (False, False, 0.0)
+    assert tiny.latent_norm
     high, low = torch.rand(2, tiny.n_high, 4), torch.rand(2, tiny.n_low, 4)
     assert torch.equal(loaded(high, low)[1], old(high, low)[1])
 
@@ -169,3 +172,27 @@ def test_learning_rate_warms_up_then_follows_torchs_cosine(tiny):
                 assert learning_rate_scale(config, step, batches) == pytest.approx(expected)
         opt.step()
         cosine.step()
+
+
+def test_latent_norm_leaves_no_unit_of_v_off_for_every_building(tiny):
+    """Without the norm, V's inputs (max-pooled, all positive, alike from building to building)
+    put a unit of V either on for every building or off for every one, and an off unit never
+    learns; the norm centres each input feature over the batch."""
+    from dataclasses import replace
+
+    config = replace(get_config("tiny"), widths=(16, 32, 64, 128, 256), fusion_width=256)
+    batch = load_split(tiny, "train")
+    high, low = torch.from_numpy(batch["high"]), torch.from_numpy(batch["low"])
+    dead = {}
+    for norm in (False, True):
+        counts = []
+        for seed in range(3):
+            torch.manual_seed(seed)
+            generator = Generator(replace(config, latent_norm=norm)).train()
+            seen = []
+            generator.fuse[-1].register_forward_hook(lambda module, inputs, output: seen.append(output))
+            with torch.no_grad():
+                generator(high, low)
+            counts.append(int((~(seen[0] > 0).any(dim=0)).sum()))
+        dead[norm] = counts
+    assert max(dead[True]) == 0 and max(dead[False]) > 0

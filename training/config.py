@@ -45,15 +45,20 @@ class TrainConfig:
     # Dead units of V. In the runs that started slowly (first val CD above 0.066) most units
     # of the fused vector V never fired on the val split (186-238 of 256 in the four checked),
     # against 10-32 in the fast ones; the slow runs ended at val CD 0.019-0.024, the fast ones
-    # at 0.012-0.014. V's inputs are max-pooled, all positive, 480 of them: Adam moves every
-    # weight by about the learning rate each step, so a few coordinated first steps can push a
-    # unit below zero for every building. Our choice: a linear learning-rate warm-up over the
-    # first epoch (lr_warmup, in epochs). Tried without it: a LeakyReLU (slope 0.2) on the same
-    # seeds left 133 and 169 units never positive after two epochs; BatchNorm before the ReLU of
-    # V and of both heads (fc_norm, kept for diagnostic runs) kept every unit alive but trained
-    # slower (val CD 0.0182 at epoch 14 against 0.0141 without, seed 0).
-    lr_warmup: float = 1.0
+    # at 0.012-0.014. The cause is at initialisation: V's inputs are max-pooled, all positive
+    # and alike from building to building, so a unit of V is on for every building or off for
+    # every one, and an off unit gets no gradient. Units of V off for all of 64 val buildings
+    # at init, seeds 0-5: ours 22, 20, 82, 87, 10, 68 and PF-Net-like 99, 4, 106, 90, 70, 58;
+    # the fast starts were exactly ours 0, 1, 4 and PF-Net-like 1. Our choice (latent_norm):
+    # BatchNorm on V's input, which centres each feature over the batch: 0 units off at init
+    # on all twelve. Tried first, not kept: BatchNorm after the Linear of V and of both heads
+    # (fc_norm) kept every unit alive but trained slower (val CD 0.0182 at epoch 14 against
+    # 0.0141 without, seed 0); a LeakyReLU (slope 0.2) left 133 and 169 units never positive
+    # after two epochs on seeds 2 and 3; a one-epoch learning-rate warm-up (lr_warmup) left
+    # 145 and 189 after one.
+    latent_norm: bool = True
     fc_norm: bool = False
+    lr_warmup: float = 0.0  # epochs of linear warm-up
     resolutions: int = 2  # 2 (ours) or 3 (PF-Net)
     attention: bool = True
     w_fine: float = 1.0

@@ -82,6 +82,9 @@ class Generator(nn.Module):
         self.encoders = nn.ModuleList([CMLP(config.widths, config.attention and config.attention_gate)
                                        for _ in range(config.resolutions)])
         latent = self.encoders[0].out_dim
+        # config.latent_norm: the fused vector's input centred and scaled feature by feature.
+        fused_in = latent * config.resolutions if config.fusion == "mlp" else latent
+        self.latent_norm = nn.BatchNorm1d(fused_in) if config.latent_norm else nn.Identity()
         if config.fusion == "mlp":
             self.fuse = nn.Sequential(*_dense(latent * config.resolutions, config.fusion_width, config.fc_norm))
         else:
@@ -102,9 +105,9 @@ class Generator(nn.Module):
         inputs = [high, low] + ([lowest] if self.config.resolutions == 3 else [])
         vectors = [enc(x[..., :3], self.attention_weights(x)) for enc, x in zip(self.encoders, inputs)]
         if self.config.fusion == "mlp":
-            v = self.fuse(torch.cat(vectors, dim=1))
+            v = self.fuse(self.latent_norm(torch.cat(vectors, dim=1)))
         else:
-            v = self.fuse(self.fuse_conv(torch.stack(vectors, dim=1)).squeeze(1))
+            v = self.fuse(self.latent_norm(self.fuse_conv(torch.stack(vectors, dim=1)).squeeze(1)))
         batch = high.shape[0]
         coarse = self.coarse(v).view(batch, self.config.n_coarse, 3)
         offsets = 0.1 * torch.tanh(self.detail(v)).view(batch, self.config.n_coarse, self.per_centre, 3)

@@ -155,7 +155,7 @@ def _plot(rows, path: Path, config: TrainConfig) -> None:
 def load_generator(checkpoint: Path) -> Generator:
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
     # Checkpoints from before TrainConfig.fc_norm and lr_warmup existed were trained without them.
-    saved = {"fc_norm": False, "lr_warmup": 0.0, **state["config"]}
+    saved = {"fc_norm": False, "lr_warmup": 0.0, "latent_norm": False, **state["config"]}
     config = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
     generator = Generator(config)
     generator.load_state_dict(state["state_dict"])
@@ -180,6 +180,8 @@ def main(argv=None) -> None:
                         help="input resolutions (overrides the variant; for diagnostic runs)")
     parser.add_argument("--fc-norm", action=argparse.BooleanOptionalAction, default=None,
                         help="BatchNorm in the generator's fully connected layers (see TrainConfig.fc_norm)")
+    parser.add_argument("--latent-norm", action=argparse.BooleanOptionalAction, default=None,
+                        help="BatchNorm on the fused layer's input (see TrainConfig.latent_norm)")
     parser.add_argument("--lr-warmup", type=float, default=None,
                         help="epochs of linear learning-rate warm-up (see TrainConfig.lr_warmup)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (two runs side by side: 1 each)")
@@ -192,6 +194,8 @@ def main(argv=None) -> None:
         overrides["attention_gate"] = args.attention_gate
     if args.fc_norm is not None:
         overrides["fc_norm"] = args.fc_norm
+    if args.latent_norm is not None:
+        overrides["latent_norm"] = args.latent_norm
     config = get_config(args.config, args.variant, **overrides)
     torch.set_num_threads(args.threads)
     summary = train(config, RUNS / (args.run or f"{args.config}_{args.variant}"))
