@@ -143,7 +143,7 @@ def _run_cd(folder: Path, test) -> dict:
     val = _val_cds(folder)
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
             "best_val_cd": min(val) if val else None, "first_val_cd": val[0] if val else None, "design": design,
-            "dead_v": dead_units(generator, test), "width_v": config.fusion_width}
+            "dead_v": dead_units(generator, test), "dead_v_init": dead_units_at_init(config, test), "width_v": config.fusion_width}
 
 
 def _val_cds(folder) -> list:
@@ -231,6 +231,22 @@ def dead_units(generator, samples) -> int:
     return int((~(seen[0] > 0).any(dim=0)).sum())
 
 
+def dead_units_at_init(config, samples) -> int:
+    """`dead_units` of a run's generator as initialised (its config's seed, batch statistics):
+    the training start that decides how far a run gets without TrainConfig.latent_norm."""
+    import torch
+
+    from training.model import Generator
+
+    torch.manual_seed(config.seed)
+    generator = Generator(config).train()
+    seen = []
+    generator.fuse[-1].register_forward_hook(lambda module, inputs, output: seen.append(output))
+    with torch.no_grad():
+        generator(*(torch.from_numpy(samples[key]) for key in ("high", "low", "lowest")))
+    return int((~(seen[0] > 0).any(dim=0)).sum())
+
+
 def speed_rows(generator, config, onnx_path: Path, runs=100):
     import onnxruntime as ort
     import torch
@@ -301,7 +317,8 @@ def _milli(value) -> str:
 
 
 def _dead(m) -> str:
-    return f"{m['dead_v']}/{m['width_v']}" if "dead_v" in m else "-"
+    """Dead units of V: at initialisation -> trained."""
+    return f"{m['dead_v_init']} -> {m['dead_v']} of {m['width_v']}" if "dead_v" in m else "-"
 
 
 def render(result) -> str:
@@ -335,7 +352,8 @@ def render(result) -> str:
         lines.append("## Training seeds (missing-region CD x1000 on the same test set)\n")
         lines.append("The table above is each row's run in `training/runs/<config>_<variant>`; here every trained seed "
                      "(weight initialisation and batch order; the data are the same), and each row's mean over them. "
-                     "Dead units of V: units of the fused vector that are zero on every test building.\n")
+                     "Dead units of V: units of the fused vector that are zero on every test building, as initialised "
+                     "(batch statistics) -> trained.\n")
         lines.append("| model | seed | CD | CD median | best val CD (x1000) | first epoch's val CD (x1000) | dead units of V | run |\n"
                      "|---|---|---|---|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
