@@ -138,7 +138,7 @@ def _run_cd(folder: Path, test) -> dict:
     generator = load_generator(folder / "best.pt")
     cds = _region_cds(generator, test)
     config = generator.config
-    design = {"resolutions": config.resolutions, "fusion": config.fusion, "fc_norm": config.fc_norm, "lr_warmup": config.lr_warmup, "attention": config.attention,
+    design = {"resolutions": config.resolutions, "fusion": config.fusion, "latent_norm": config.latent_norm, "fc_norm": config.fc_norm, "lr_warmup": config.lr_warmup, "attention": config.attention,
               "w_geo": config.w_geo}
     val = _val_cds(folder)
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
@@ -367,17 +367,17 @@ def render(result) -> str:
             lines.append(f"\nours / pfnet_like, means over seeds: {seeds['ours']['cd_mean'] / seeds['pfnet_like']['cd_mean']:.3f}\n")
     if result.get("diagnostic"):
         lines.append("## Diagnostic runs (design changes, not rows of the paper's table), CD x1000 on the same test set\n")
-        lines.append("| run | seed | resolutions | fusion | fc_norm | lr_warmup | attention | w_geo | CD | CD median | best val CD (x1000) "
+        lines.append("| run | seed | resolutions | fusion | latent_norm | fc_norm | lr_warmup | attention | w_geo | CD | CD median | best val CD (x1000) "
                      "| first epoch's val CD (x1000) | dead units of V |")
-        lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+        lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         for m in result["diagnostic"]:
             d = m["design"]
-            lines.append(f"| {m['run']} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['fc_norm']} | {d['lr_warmup']} | {d['attention']} | {d['w_geo']} "
+            lines.append(f"| {m['run']} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['latent_norm']} | {d['fc_norm']} | {d['lr_warmup']} | {d['attention']} | {d['w_geo']} "
                          f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} | {_milli(m.get('first_val_cd'))} | {_dead(m)} |")
         groups: dict = {}
         for m in result["diagnostic"]:
             groups.setdefault(tuple(m["design"].values()), []).append(m["cd"])
-        lines.append("\n| design: resolutions, fusion, fc_norm, lr_warmup, attention, w_geo | runs | CD mean over them | sd |\n|---|---|---|---|")
+        lines.append("\n| design: resolutions, fusion, latent_norm, fc_norm, lr_warmup, attention, w_geo | runs | CD mean over them | sd |\n|---|---|---|---|")
         for design, cds in groups.items():
             sd = f"{np.std(cds, ddof=1):.3f}" if len(cds) > 1 else "-"
             lines.append(f"| {', '.join(map(str, design))} | {len(cds)} | {np.mean(cds):.3f} | {sd} |")
