@@ -42,20 +42,19 @@ class TrainConfig:
     # tied average [I/2 | I/2] tracked the untied one (val CD 0.051 at epoch 5, against 0.042
     # untied and 0.021 with "conv1x1"): Adam moves every zero weight of it from the first steps.
     fusion: str = "conv1x1"
-    # Dead units of V. In the runs that started slowly (first val CD above 0.066) most units
-    # of the fused vector V never fired on the val split (186-238 of 256 in the four checked),
-    # against 10-32 in the fast ones; the slow runs ended at val CD 0.019-0.024, the fast ones
-    # at 0.012-0.014. The cause is at initialisation: V's inputs are max-pooled, all positive
-    # and alike from building to building, so a unit of V is on for every building or off for
-    # every one, and an off unit gets no gradient. Units of V off for all of 64 val buildings
-    # at init, seeds 0-5: ours 22, 20, 82, 87, 10, 68 and PF-Net-like 99, 4, 106, 90, 70, 58;
-    # the fast starts were exactly ours 0, 1, 4 and PF-Net-like 1. Our choice (latent_norm):
-    # BatchNorm on V's input, which centres each feature over the batch: 0 units off at init
-    # on all twelve. Tried first, not kept: BatchNorm after the Linear of V and of both heads
-    # (fc_norm) kept every unit alive but trained slower (val CD 0.0182 at epoch 14 against
-    # 0.0141 without, seed 0); a LeakyReLU (slope 0.2) left 133 and 169 units never positive
-    # after two epochs on seeds 2 and 3; a one-epoch learning-rate warm-up (lr_warmup) left
-    # 145 and 189 after one.
+    # Dead units of V (benchmarks/results/completion_cpu.md, "dead units of V": units of the
+    # fused vector off for every test building). Without latent_norm, the runs with 3-16 units
+    # off at initialisation ended at best val CD 0.0120-0.0146, those with 60-103 off at
+    # 0.0148-0.0238 (13 conv1x1 runs). The cause: V's inputs are max-pooled, all positive and
+    # alike from building to building, so a unit of V is on for every building or off for
+    # every one, and an off unit gets no gradient. Off at init, seeds
+    # 0-4: ours 16, 15, 79, 81, 4 and PF-Net-like 94, 4, 103, 82, 60; the fast starts were ours
+    # 0, 1, 4 and PF-Net-like 1. Our choice (latent_norm): BatchNorm on V's input, which centres
+    # each feature over the batch: no unit off at init in any run, and ours seeds 2 and 3 went
+    # from test CD 17.0 and 18.7 to 11.5 and 9.4. Tried first, not kept: BatchNorm after the
+    # Linear of V and of both heads (fc_norm) kept every unit on but trained slower (cpu_bn_ours,
+    # stopped at epoch 14: test CD 15.6 against 10.6); a LeakyReLU (slope 0.2) and a one-epoch
+    # learning-rate warm-up (lr_warmup) each left most units of V off after the first epoch.
     latent_norm: bool = True
     fc_norm: bool = False
     lr_warmup: float = 0.0  # epochs of linear warm-up

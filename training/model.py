@@ -7,7 +7,9 @@ CMLP (PF-Net): shared per-point MLP; the last four layers' outputs are weighted 
 (scaled by N so that uniform attention is weight 1) and max-pooled with ``amax`` over points.
 The resolutions' vectors (two for ours, three for PF-Net-like) are stacked and fused by a 1x1
 convolution, a per-feature weighted sum (on their concatenation, a linear layer tied to
-[a I | b I]), then a fully connected layer to V. ``fusion="mlp"`` puts one untied fully
+[a I | b I]), then a BatchNorm of that vector (``latent_norm``: without it some seeds start
+with a third of V's units off for every building, and those never learn) and a fully
+connected layer to V. ``fusion="mlp"`` puts one untied fully
 connected layer on the concatenation instead (diagnostic runs; see ``TrainConfig.fusion``).
 """
 
