@@ -154,7 +154,7 @@ def _plot(rows, path: Path, config: TrainConfig) -> None:
 
 def load_generator(checkpoint: Path) -> Generator:
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    # Checkpoints from before TrainConfig.fc_norm and lr_warmup existed were trained without them.
+    # Checkpoints from before TrainConfig.latent_norm, fc_norm and lr_warmup existed were trained without them.
     saved = {"fc_norm": False, "lr_warmup": 0.0, "latent_norm": False, **state["config"]}
     config = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
     generator = Generator(config)
