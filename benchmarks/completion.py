@@ -220,12 +220,16 @@ def _region_cds(generator, samples) -> list:
 
 
 def dead_units(generator, samples) -> int:
-    """Units of the fused vector V (after its activation) that are not positive on any stacked sample: a
-    run whose V died early in training stays far behind (see TrainConfig.fc_norm)."""
+    """Units of the fused vector V (after its activation) that are not positive on any stacked
+    sample, with the generator in the mode it is in: a run whose V died stays far behind (see
+    TrainConfig.latent_norm)."""
+    import torch
+
     seen = []
     handle = generator.fuse[-1].register_forward_hook(lambda module, inputs, output: seen.append(output))
     try:
-        predict(generator, samples)
+        with torch.no_grad():
+            generator(*(torch.from_numpy(samples[key]) for key in ("high", "low", "lowest")))
     finally:
         handle.remove()
     return int((~(seen[0] > 0).any(dim=0)).sum())
@@ -239,12 +243,7 @@ def dead_units_at_init(config, samples) -> int:
     from training.model import Generator
 
     torch.manual_seed(config.seed)
-    generator = Generator(config).train()
-    seen = []
-    generator.fuse[-1].register_forward_hook(lambda module, inputs, output: seen.append(output))
-    with torch.no_grad():
-        generator(*(torch.from_numpy(samples[key]) for key in ("high", "low", "lowest")))
-    return int((~(seen[0] > 0).any(dim=0)).sum())
+    return dead_units(Generator(config).train(), samples)
 
 
 def speed_rows(generator, config, onnx_path: Path, runs=100):
