@@ -88,10 +88,12 @@ class Generator(nn.Module):
         fused_in = latent * config.resolutions if config.fusion == "mlp" else latent
         self.latent_norm = nn.BatchNorm1d(fused_in) if config.latent_norm else nn.Identity()
         if config.fusion == "mlp":
-            self.fuse = nn.Sequential(*_dense(latent * config.resolutions, config.fusion_width, config.fc_norm))
+            self.fuse = nn.Sequential(*_dense(fused_in, config.fusion_width, config.fc_norm))
         else:
+            # Made after fuse_conv, as before: the order of the modules' random initialisation
+            # is what a seed reproduces.
             self.fuse_conv = nn.Conv1d(config.resolutions, 1, 1)
-            self.fuse = nn.Sequential(*_dense(latent, config.fusion_width, config.fc_norm))
+            self.fuse = nn.Sequential(*_dense(fused_in, config.fusion_width, config.fc_norm))
         self.coarse = nn.Sequential(*_dense(config.fusion_width, config.detail_width, config.fc_norm),
                                     nn.Linear(config.detail_width, config.n_coarse * 3))
         per_centre = config.n_fine // config.n_coarse
