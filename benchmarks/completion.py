@@ -127,7 +127,66 @@ def seed_rows(runs: dict, test) -> dict:
         means = [v["cd"] for v in per_seed.values()]
         out[variant] = {"seeds": per_seed, "cd_mean": float(np.mean(means)),
                         "cd_sd": float(np.std(means, ddof=1)) if len(means) > 1 else 0.0}
+    if "ours" in out:
+        ours = [row["cd_each"] for row in out["ours"]["seeds"].values()]
+        for variant in [v for v in out if v != "ours"]:
+            out[variant]["ours_ratio"] = ratio_interval(ours, [row["cd_each"] for row in out[variant]["seeds"].values()])
     return out
+
+
+def ratio_interval(ours, other, draws: int = 20000, level: float = 0.90, seed: int = 0) -> dict:
+    """Ratio of two rows' mean CDs over their seeds and test buildings, with a bootstrap interval.
+
+    Parameters
+    ----------
+    ours, other : array_like, shape (n_seeds, n_buildings)
+        Per-building missing-region CDs of each trained seed of a row, on the same test
+        buildings in the same order (the seed counts may differ).
+    draws : int
+        Bootstrap draws.
+    level : float
+        Central share of the draws the interval holds.
+    seed : int
+        Seed of the resampling.
+
+    Returns
+    -------
+    dict
+        ``ratio`` (mean of ``ours`` over its seeds and buildings / the same of ``other``),
+        ``low`` and ``high`` (the interval), ``share_below_1`` (share of draws in which ours
+        has the lower mean) and the seed counts.
+
+    Notes
+    -----
+    Two levels, because both vary: the buildings are drawn with replacement once a draw, the
+    same for both rows (the rows are paired on them), and each row's seeds are drawn with
+    replacement within that row. With few seeds the seed level understates the spread (a
+    bootstrap over k values has a variance (k - 1) / k of theirs), so read the interval as
+    narrow rather than conservative.
+    """
+    ours, other = np.atleast_2d(np.asarray(ours, float)), np.atleast_2d(np.asarray(other, float))
+    if ours.shape[1] != other.shape[1]:
+        raise ValueError(f"rows measured on different test sets: {ours.shape[1]} and {other.shape[1]} buildings")
+    rng = np.random.default_rng(seed)
+    n_buildings = ours.shape[1]
+    building_weights = _draw_counts(rng, draws, n_buildings)
+    means = []
+    for row in (ours, other):
+        seed_weights = _draw_counts(rng, draws, len(row))
+        means.append(np.einsum("ds,sn,dn->d", seed_weights, row, building_weights) / (len(row) * n_buildings))
+    ratios = means[0] / means[1]
+    tail = (1 - level) / 2
+    return {"ratio": float(ours.mean() / other.mean()), "low": float(np.quantile(ratios, tail)),
+            "high": float(np.quantile(ratios, 1 - tail)), "share_below_1": float(np.mean(ratios < 1)),
+            "level": level, "seeds": [len(ours), len(other)], "draws": draws}
+
+
+def _draw_counts(rng, draws: int, n: int) -> np.ndarray:
+    """(draws, n): how often each of n items is drawn in each of `draws` resamples of size n."""
+    picks = rng.integers(0, n, size=(draws, n))
+    counts = np.zeros((draws, n))
+    np.add.at(counts, (np.arange(draws)[:, None], picks), 1.0)
+    return counts
 
 
 def _run_cd(folder: Path, test) -> dict:
@@ -141,7 +200,7 @@ def _run_cd(folder: Path, test) -> dict:
     design = {"resolutions": config.resolutions, "fusion": config.fusion, "latent_norm": config.latent_norm, "fc_norm": config.fc_norm, "lr_warmup": config.lr_warmup, "attention": config.attention,
               "w_geo": config.w_geo}
     val = _val_cds(folder)
-    return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "run": folder.name,
+    return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "cd_each": [float(c) for c in cds], "run": folder.name,
             "best_val_cd": min(val) if val else None, "first_val_cd": val[0] if val else None, "design": design,
             "dead_v": dead_units(generator, test), "dead_v_init": dead_units_at_init(config, test), "width_v": config.fusion_width}
 
@@ -362,8 +421,18 @@ def render(result) -> str:
         lines.append("\n| model | seeds | CD mean over seeds | sd |\n|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             lines.append(f"| {variant} | {len(seeds[variant]['seeds'])} | {seeds[variant]['cd_mean']:.3f} | {seeds[variant]['cd_sd']:.3f} |")
-        if "ours" in seeds and "pfnet_like" in seeds:
-            lines.append(f"\nours / pfnet_like, means over seeds: {seeds['ours']['cd_mean'] / seeds['pfnet_like']['cd_mean']:.3f}\n")
+        ratios = {v: seeds[v]["ours_ratio"] for v in VARIANTS if "ours_ratio" in seeds.get(v, {})}
+        if ratios:
+            level = next(iter(ratios.values()))["level"]
+            lines.append(f"\nours / each row: the ratio of mean CDs over all seeds and test buildings, with a {level:.0%} bootstrap "
+                         "interval (`ratio_interval`: test buildings drawn with replacement, the same for both rows; each row's seeds "
+                         "drawn with replacement; with few seeds the interval is on the narrow side). The targets: <= 0.75 against "
+                         "pfnet_like, < 1 against each ablation.\n")
+            lines.append(f"| ours / row | seeds (ours, row) | ratio | {level:.0%} interval | draws with ours lower |\n|---|---|---|---|---|")
+            for variant, r in ratios.items():
+                lines.append(f"| ours / {variant} | {r['seeds'][0]}, {r['seeds'][1]} | {r['ratio']:.3f} | {r['low']:.3f} - {r['high']:.3f} "
+                             f"| {r['share_below_1']:.0%} |")
+            lines.append("")
     if result.get("diagnostic"):
         lines.append("## Diagnostic runs (design changes, not rows of the paper's table), CD x1000 on the same test set\n")
         lines.append("| run | seed | resolutions | fusion | latent_norm | fc_norm | lr_warmup | attention | w_geo | CD | CD median | best val CD (x1000) "
