@@ -104,13 +104,16 @@ def table_rows(generators, test, config):
 
 def seed_runs(config_name: str) -> dict:
     """{variant: [run folder, ...]}: ``<config>_<variant>`` and every ``<config>_<variant>_seed<k>``
-    with a checkpoint (train.py --seed K --run ...)."""
+    that finished (train.py --seed K --run ...).
+
+    Finished means it has its ``log.csv`` as well as ``best.pt``: train.py writes the checkpoint
+    from the first epoch on but the log only at the end, so a run still training is left out."""
     from training.train import RUNS
 
     found = {}
     for variant in VARIANTS:
         folders = [RUNS / f"{config_name}_{variant}"] + sorted(RUNS.glob(f"{config_name}_{variant}_seed*"))
-        found_here = [folder for folder in folders if (folder / "best.pt").exists()]
+        found_here = [folder for folder in folders if (folder / "best.pt").exists() and (folder / "log.csv").exists()]
         if found_here:
             found[variant] = found_here
     return found
