@@ -99,7 +99,9 @@ def main(argv=None) -> None:
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "test_metrics": {row: {k: v for k, v in values.items() if k != "cd_each"} for row, values in metrics.get("table", {}).items()},
         # Every trained seed of every row (benchmarks/completion.py): the rows above are one seed each.
-        "test_cd_over_seeds": {row: {"seeds": len(values["seeds"]), "cd_mean": values["cd_mean"], "cd_sd": values["cd_sd"]}
+        # ours_ratio: ours / that row over all seeds and test buildings, with its bootstrap interval.
+        "test_cd_over_seeds": {row: {"seeds": len(values["seeds"]), "cd_mean": values["cd_mean"], "cd_sd": values["cd_sd"],
+                                     **({"ours_ratio": values["ours_ratio"]} if "ours_ratio" in values else {})}
                                for row, values in metrics.get("seeds", {}).items()},
         "exported": time.strftime("%Y-%m-%d"),
         # The choices are written from the config, so the card cannot drift from the model.
