@@ -193,8 +193,9 @@ def _draw_counts(rng, draws: int, n: int) -> np.ndarray:
 
 
 def _run_cd(folder: Path, test) -> dict:
-    """One trained run's missing-region CD (x1000) on the test set: mean and median over the
-    buildings, with its seed, its best validation CD and the design choices it was trained with."""
+    """One trained run's missing-region CD (x1000) on the test set: mean, median and each
+    building's (``cd_each``, in test order, for `ratio_interval`), with its seed, its best
+    validation CD and the design choices it was trained with."""
     from training.train import load_generator
 
     generator = load_generator(folder / "best.pt")

@@ -9,8 +9,8 @@ The resolutions' vectors (two for ours, three for PF-Net-like) are stacked and f
 convolution, a per-feature weighted sum (on their concatenation, a linear layer tied to
 [a I | b I]), then a BatchNorm of that vector (``latent_norm``: without it some seeds start
 with a third of V's units off for every building, and those never learn) and a fully
-connected layer to V. ``fusion="mlp"`` puts one untied fully
-connected layer on the concatenation instead (diagnostic runs; see ``TrainConfig.fusion``).
+connected layer to V. ``fusion="mlp"`` puts one untied fully connected layer on the
+concatenation instead (diagnostic runs; see ``TrainConfig.fusion``).
 """
 
 from __future__ import annotations
