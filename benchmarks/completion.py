@@ -7,6 +7,12 @@ Needs the four trained runs ``training/runs/<config>_<variant>/best.pt`` (traini
 and, for the speed row, ``models/<config>.onnx`` (training/export.py). Writes
 ``benchmarks/results/completion_<config>.md`` and ``.json``.
 
+Runs of the seed and diagnostic tables whose checkpoints are not here (training/runs/ is not
+kept from one machine to the next) are carried from the previous ``.json``, marked "record",
+but only where that record is of the same test set and every run measured now that it also
+holds reproduces its per-building CDs (`carry_record`). Training is deterministic for a seed
+and thread count, so a carried run is one that ``train.py`` with its seed rebuilds exactly.
+
 Conventions (PF-Net, the paper): clouds in the unit sphere; on the missing region only,
 Gt->Pre and Pre->Gt are mean squared nearest-neighbour distances x 1000 and CD is their sum.
 On the whole shape (every input point + the prediction, against a dense 16384-point sample of
@@ -23,6 +29,9 @@ F-score at 5% is the threshold at which the rows can differ.
 from __future__ import annotations
 
 import argparse
+import datetime
+import fnmatch
+import hashlib
 import json
 import statistics
 import sys
@@ -119,14 +128,15 @@ def seed_runs(config_name: str) -> dict:
     return found
 
 
-def seed_rows(runs: dict, test) -> dict:
-    """Missing-region CD (x1000, mean and median over the test buildings) of every trained seed
-    of every row (the seed read from its checkpoint's config), and each row's mean and standard
-    deviation over its seeds."""
+def summarise_seeds(results: dict) -> dict:
+    """{variant: [run row (`_run_cd`), ...]} -> every trained seed of every row (the seed read
+    from its checkpoint's config), each row's mean and standard deviation over its seeds, and
+    ours / each row (`ratio_interval`)."""
     out = {}
-    for variant, folders in runs.items():
-        results = [_run_cd(folder, test) for folder in folders]
-        per_seed = {str(row["seed"]): row for row in sorted(results, key=lambda row: row["seed"])}
+    for variant in [v for v in VARIANTS if results.get(v)]:
+        per_seed = {str(row["seed"]): row for row in sorted(results[variant], key=lambda row: row["seed"])}
+        if len(per_seed) < len(results[variant]):
+            raise ValueError(f"{variant}: two runs of the same seed")
         means = [v["cd"] for v in per_seed.values()]
         out[variant] = {"seeds": per_seed, "cd_mean": float(np.mean(means)),
                         "cd_sd": float(np.std(means, ddof=1)) if len(means) > 1 else 0.0}
@@ -135,6 +145,81 @@ def seed_rows(runs: dict, test) -> dict:
         for variant in [v for v in out if v != "ours"]:
             out[variant]["ours_ratio"] = ratio_interval(ours, [row["cd_each"] for row in out[variant]["seeds"].values()])
     return out
+
+
+def _record_runs(record: dict) -> dict:
+    """{run name: (variant or None for a diagnostic run, its row)} of an earlier result."""
+    runs = {}
+    for variant, entry in record.get("seeds", {}).items():
+        for row in entry["seeds"].values():
+            runs[row["run"]] = (variant, row)
+    for row in record.get("diagnostic", []):
+        runs[row["run"]] = (None, row)
+    return runs
+
+
+def carry_record(record: dict | None, measured: list, fingerprint: str, present: set, atol: float = 1e-6) -> tuple:
+    """The runs of an earlier result that may stand in for checkpoints not here.
+
+    Parameters
+    ----------
+    record : dict or None
+        The previous ``completion_<config>.json``.
+    measured : list of dict
+        Run rows measured now (`_run_cd`), with their ``run`` names.
+    fingerprint : str
+        `split_fingerprint` of the test set measured now.
+    present : set of str
+        Run names whose checkpoints are here (never carried: they are measured).
+    atol : float
+        Largest difference of a building's CD (x1000) that still counts as reproduced.
+
+    Returns
+    -------
+    carried : dict
+        {run name: (variant or None, row marked ``"source": "record"``)}; empty where the record
+        may not be carried.
+    reason : str
+        Why the record was or was not carried, for the table's notes.
+
+    Notes
+    -----
+    A record is carried only if it names the same test set (``test_fingerprint``, where it has
+    one) and at least one run measured now is also in it (a record without a fingerprint needs
+    that check), with every such run's per-building CDs reproduced within ``atol``: a changed
+    metric, test set or training code then shows as a mismatch instead of mixing two benchmarks
+    in one table.
+    """
+    if not record:
+        return {}, "no earlier result"
+    if record.get("test_fingerprint") not in (None, fingerprint):
+        return {}, "the earlier result is of another test set"
+    runs = _record_runs(record)
+    overlap = [row for row in measured if row["run"] in runs]
+    if not overlap and "test_fingerprint" not in record:
+        return {}, "no run measured now is in the earlier result, and it names no test set"
+    worst = 0.0
+    for row in overlap:
+        then = np.asarray(runs[row["run"]][1]["cd_each"])
+        now = np.asarray(row["cd_each"])
+        if then.shape != now.shape:
+            return {}, f"{row['run']} was measured on {then.size} buildings then and {now.size} now"
+        worst = max(worst, float(np.max(np.abs(then - now))))
+        if worst > atol:
+            return {}, f"{row['run']} does not reproduce its record (a building's CD differs by {worst:.3g})"
+    carried = {name: (variant, {**row, "source": "record"}) for name, (variant, row) in runs.items() if name not in present}
+    return carried, (f"{len(overlap)} runs measured now reproduce their record (largest difference of a building's "
+                     f"CD x1000: {worst:.1e})")
+
+
+def split_fingerprint(test) -> str:
+    """sha256 (first 16 hex digits) of a test split's arrays, rounded to 1e-6 so that the last
+    bits of a platform's floating point don't change it."""
+    digest = hashlib.sha256()
+    for key in sorted(test):
+        digest.update(key.encode())
+        digest.update(np.round(np.asarray(test[key], np.float64), 6).tobytes())
+    return digest.hexdigest()[:16]
 
 
 def ratio_interval(ours, other, draws: int = 20000, level: float = 0.90, seed: int = 0) -> dict:
@@ -206,7 +291,8 @@ def _run_cd(folder: Path, test) -> dict:
     val = _val_cds(folder)
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "cd_each": [float(c) for c in cds], "run": folder.name,
             "best_val_cd": min(val) if val else None, "first_val_cd": val[0] if val else None, "design": design,
-            "dead_v": dead_units(generator, test), "dead_v_init": dead_units_at_init(config, test), "width_v": config.fusion_width}
+            "dead_v": dead_units(generator, test), "dead_v_init": dead_units_at_init(config, test), "width_v": config.fusion_width,
+            "source": "measured", "measured": datetime.datetime.now(datetime.timezone.utc).date().isoformat()}
 
 
 def _val_cds(folder) -> list:
@@ -346,23 +432,42 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--config", default="cpu")
     parser.add_argument("--diagnostic", nargs="*", default=[], metavar="RUN",
-                        help="further run folders under training/runs (e.g. a design change trained with train.py "
-                             "--fusion), measured on the same test set in a table of their own")
+                        help="further runs under training/runs (e.g. a design change trained with train.py "
+                             "--fusion), by name or quoted shell-style pattern, measured on the same test set in a "
+                             "table of their own; one whose checkpoint is not here is carried from the record")
+    parser.add_argument("--no-record", action="store_true",
+                        help="carry nothing from the previous result: measure only the runs whose checkpoints are here")
     args = parser.parse_args(argv)
-    missing = [name for name in args.diagnostic if not (RUNS / name / "best.pt").exists()]
-    if missing:
-        raise SystemExit(f"--diagnostic: no checkpoint training/runs/<run>/best.pt for {missing}")
     torch.set_num_threads(2)
     config = get_config(args.config)
     present = [v for v in VARIANTS if (RUNS / f"{args.config}_{v}" / "best.pt").exists()]
     if "ours" not in present or "pfnet_like" not in present:
         raise SystemExit(f"needs training/runs/{args.config}_ours and _pfnet_like (training/train.py); found {present}")
+    json_path = RESULTS / f"completion_{args.config}.json"
+    record = None if args.no_record or not json_path.exists() else json.loads(json_path.read_text())
+    here = sorted(p.name for p in RUNS.iterdir() if (p / "best.pt").exists() and (p / "log.csv").exists())
+    diagnostic = _match_runs(args.diagnostic, here + [row["run"] for row in (record or {}).get("diagnostic", [])])
     generators = {v: load_generator(RUNS / f"{args.config}_{v}" / "best.pt") for v in present}
     test = load_split(config, "test")
-    result = {"config": args.config, "n_test": len(test["high"]), "table": table_rows(generators, test, config)}
-    result["seeds"] = seed_rows(seed_runs(args.config), test)
-    if args.diagnostic:
-        result["diagnostic"] = [_run_cd(RUNS / name, test) for name in args.diagnostic]
+    fingerprint = split_fingerprint(test)
+    result = {"config": args.config, "n_test": len(test["high"]), "test_fingerprint": fingerprint,
+              "table": table_rows(generators, test, config)}
+    measured = {variant: [_run_cd(folder, test) for folder in folders] for variant, folders in seed_runs(args.config).items()}
+    measured_diagnostic = {name: _run_cd(RUNS / name, test) for name in diagnostic if name in here}
+    carried, reason = carry_record(record, [row for rows in measured.values() for row in rows]
+                                   + list(measured_diagnostic.values()), fingerprint, set(here))
+    result["record"] = {"carried": bool(carried), "reason": reason}
+    seeds = {variant: list(rows) for variant, rows in measured.items()}
+    for variant, row in carried.values():
+        if variant is not None and row["seed"] not in {r["seed"] for r in seeds.get(variant, [])}:
+            seeds.setdefault(variant, []).append(row)
+    result["seeds"] = summarise_seeds(seeds)
+    lost = [name for name in diagnostic if name not in measured_diagnostic and name not in carried]
+    if lost:
+        raise SystemExit(f"--diagnostic: no checkpoint training/runs/<run>/best.pt for {lost}, and the record was not "
+                         f"carried ({reason})")
+    if diagnostic:
+        result["diagnostic"] = [measured_diagnostic[name] if name in measured_diagnostic else carried[name][1] for name in diagnostic]
     result["real"] = real_rows(generators, config)
     result["robustness"] = robustness_rows(generators, config)
     onnx_path = ROOT / "models" / f"{args.config}.onnx"
@@ -372,6 +477,24 @@ def main(argv=None) -> None:
     (RESULTS / f"completion_{args.config}.json").write_text(json.dumps(result, indent=2) + "\n")
     (RESULTS / f"completion_{args.config}.md").write_text(render(result))
     print(render(result))
+
+
+def _match_runs(patterns, names) -> list:
+    """The run names matching each name or shell-style pattern, in order, each once."""
+    matched = []
+    for pattern in patterns:
+        hits = [name for name in names if fnmatch.fnmatchcase(name, pattern)]
+        if not hits:
+            raise SystemExit(f"--diagnostic: no run under training/runs and none in the record matches {pattern!r}")
+        matched += [name for name in hits if name not in matched]
+    return matched
+
+
+def _run_label(m) -> str:
+    """A run's name, and where its figures come from when not measured in this run."""
+    if m.get("source") != "record":
+        return m["run"]
+    return f"{m['run']} (record{', measured ' + m['measured'] if 'measured' in m else ''})"
 
 
 def _milli(value) -> str:
@@ -416,12 +539,19 @@ def render(result) -> str:
                      "(weight initialisation and batch order; the data are the same), and each row's mean over them. "
                      "Dead units of V: units of the fused vector that are zero on every test building, as initialised "
                      "(batch statistics) -> trained.\n")
+        record = result.get("record")
+        if record and record["carried"]:
+            lines.append("Runs marked \"record\" have no checkpoint here (training/runs/ is not kept from one machine to the "
+                         "next): their figures are carried from the previous result, because "
+                         f"{record['reason']} (`carry_record`). Without a date they were measured before 2026-12-15.\n")
+        elif record:
+            lines.append(f"Nothing was carried from the previous result: {record['reason']}.\n")
         lines.append("| model | seed | CD | CD median | best val CD (x1000) | first epoch's val CD (x1000) | dead units of V | run |\n"
                      "|---|---|---|---|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             for seed, m in seeds[variant]["seeds"].items():
                 lines.append(f"| {variant} | {seed} | {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} "
-                             f"| {_milli(m.get('first_val_cd'))} | {_dead(m)} | {m['run']} |")
+                             f"| {_milli(m.get('first_val_cd'))} | {_dead(m)} | {_run_label(m)} |")
         lines.append("\n| model | seeds | CD mean over seeds | sd |\n|---|---|---|---|")
         for variant in [v for v in VARIANTS if v in seeds]:
             lines.append(f"| {variant} | {len(seeds[variant]['seeds'])} | {seeds[variant]['cd_mean']:.3f} | {seeds[variant]['cd_sd']:.3f} |")
@@ -444,7 +574,7 @@ def render(result) -> str:
         lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         for m in result["diagnostic"]:
             d = m["design"]
-            lines.append(f"| {m['run']} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['latent_norm']} | {d['fc_norm']} | {d['lr_warmup']} | {d['attention']} | {d['w_geo']} "
+            lines.append(f"| {_run_label(m)} | {m['seed']} | {d['resolutions']} | {d['fusion']} | {d['latent_norm']} | {d['fc_norm']} | {d['lr_warmup']} | {d['attention']} | {d['w_geo']} "
                          f"| {m['cd']:.3f} | {m['cd_median']:.3f} | {_milli(m.get('best_val_cd'))} | {_milli(m.get('first_val_cd'))} | {_dead(m)} |")
         groups: dict = {}
         for m in result["diagnostic"]:

@@ -42,3 +42,77 @@ def test_ratio_interval_is_seeded_and_refuses_different_test_sets():
     assert completion.ratio_interval(a, b, seed=5) == completion.ratio_interval(a, b, seed=5)
     with pytest.raises(ValueError, match="different test sets"):
         completion.ratio_interval(a, b[:, :40])
+
+
+def _row(run, seed, cds, source="measured"):
+    return {"run": run, "seed": seed, "cd": float(np.mean(cds)), "cd_each": list(map(float, cds)), "source": source}
+
+
+def _record(rows_by_variant, diagnostic=(), fingerprint=None):
+    record = {"seeds": {v: {"seeds": {str(r["seed"]): r for r in rows}} for v, rows in rows_by_variant.items()},
+              "diagnostic": list(diagnostic)}
+    if fingerprint is not None:
+        record["test_fingerprint"] = fingerprint
+    return record
+
+
+def test_record_is_carried_only_where_the_runs_measured_now_reproduce_it():
+    rng = np.random.default_rng(4)
+    seed0, seed1, diag = (rng.gamma(2.0, 5.0, size=20) for _ in range(3))
+    record = _record({"ours": [_row("cpu_ours", 0, seed0), _row("cpu_ours_seed1", 1, seed1)]}, [_row("cpu_diag", 0, diag)])
+    carried, reason = completion.carry_record(record, [_row("cpu_ours", 0, seed0 + 1e-8)], "abc", {"cpu_ours"})
+    assert set(carried) == {"cpu_ours_seed1", "cpu_diag"}
+    assert carried["cpu_ours_seed1"] == ("ours", {**record["seeds"]["ours"]["seeds"]["1"], "source": "record"})
+    assert carried["cpu_diag"][0] is None
+    assert "1 runs measured now reproduce" in reason
+    # A run measured now that no longer gives its recorded CDs (metric, data or training
+    # changed): nothing is carried, and the reason names the run.
+    changed = seed0.copy()
+    changed[3] += 0.01
+    carried, reason = completion.carry_record(record, [_row("cpu_ours", 0, changed)], "abc", {"cpu_ours"})
+    assert carried == {} and "cpu_ours does not reproduce" in reason
+    carried, reason = completion.carry_record(record, [_row("cpu_ours", 0, seed0[:10])], "abc", {"cpu_ours"})
+    assert carried == {} and "20 buildings then and 10 now" in reason
+
+
+def test_record_of_another_test_set_or_with_nothing_to_check_is_not_carried():
+    cds = np.arange(1.0, 11.0)
+    record = _record({"ours": [_row("cpu_ours", 0, cds), _row("cpu_ours_seed1", 1, cds)]}, fingerprint="abc")
+    assert completion.carry_record(record, [_row("cpu_ours", 0, cds)], "xyz", {"cpu_ours"})[0] == {}
+    # Same test set by its fingerprint: carried without an overlapping run.
+    assert set(completion.carry_record(record, [], "abc", set())[0]) == {"cpu_ours", "cpu_ours_seed1"}
+    del record["test_fingerprint"]
+    carried, reason = completion.carry_record(record, [], "abc", set())
+    assert carried == {} and "names no test set" in reason
+    assert completion.carry_record(None, [], "abc", set()) == ({}, "no earlier result")
+
+
+def test_split_fingerprint_ignores_rounding_noise_but_not_a_changed_point():
+    rng = np.random.default_rng(5)
+    test = {"high": rng.normal(size=(4, 8, 4)).astype(np.float32), "fine": rng.normal(size=(4, 6, 3)).astype(np.float32)}
+    same = {k: v.astype(np.float64) + 1e-9 for k, v in test.items()}
+    moved = {k: v.copy() for k, v in test.items()}
+    moved["fine"][2, 1, 0] += 1e-3
+    assert completion.split_fingerprint(test) == completion.split_fingerprint(same)
+    assert completion.split_fingerprint(test) != completion.split_fingerprint(moved)
+
+
+def test_seed_summary_mixes_measured_and_carried_runs_and_refuses_a_seed_twice():
+    rng = np.random.default_rng(6)
+    ours = [_row("cpu_ours", 0, rng.gamma(2.0, 5.0, size=30)), _row("cpu_ours_seed1", 1, rng.gamma(2.0, 5.0, size=30), "record")]
+    base = [_row("cpu_pfnet_like", 0, rng.gamma(2.0, 6.0, size=30))]
+    summary = completion.summarise_seeds({"pfnet_like": base, "ours": ours})
+    assert list(summary) == ["ours", "pfnet_like"] and list(summary["ours"]["seeds"]) == ["0", "1"]
+    assert summary["ours"]["cd_mean"] == pytest.approx(np.mean([r["cd"] for r in ours]))
+    expected = np.mean([r["cd_each"] for r in ours]) / np.mean(base[0]["cd_each"])
+    assert summary["pfnet_like"]["ours_ratio"]["ratio"] == pytest.approx(expected)
+    with pytest.raises(ValueError, match="two runs of the same seed"):
+        completion.summarise_seeds({"ours": ours + [_row("cpu_ours_again", 1, ours[1]["cd_each"])]})
+
+
+def test_diagnostic_patterns_match_in_order_once_and_fail_on_no_match():
+    names = ["cpu_bn_ours", "cpu_fc_ours", "cpu_fc_ours_seed1", "cpu_2res_pfnet_like"]
+    assert completion._match_runs(["cpu_fc_*", "cpu_fc_ours", "cpu_2res_pfnet_like"], names) == [
+        "cpu_fc_ours", "cpu_fc_ours_seed1", "cpu_2res_pfnet_like"]
+    with pytest.raises(SystemExit, match="cpu_zz"):
+        completion._match_runs(["cpu_zz*"], names)
