@@ -292,7 +292,37 @@ def _run_cd(folder: Path, test) -> dict:
     return {"seed": int(config.seed), "cd": float(np.mean(cds)), "cd_median": float(np.median(cds)), "cd_each": [float(c) for c in cds], "run": folder.name,
             "best_val_cd": min(val) if val else None, "first_val_cd": val[0] if val else None, "design": design,
             "dead_v": dead_units(generator, test), "dead_v_init": dead_units_at_init(config, test), "width_v": config.fusion_width,
-            "source": "measured", "measured": datetime.datetime.now(datetime.timezone.utc).date().isoformat()}
+            "attention_use": attention_use(generator, test), "source": "measured", "measured": datetime.datetime.now(datetime.timezone.utc).date().isoformat()}
+
+
+def attention_use(generator, samples) -> dict | None:
+    """How far a run's gated attention moves the features it pools (None without attention).
+
+    Each pooled layer l scales a point's features by 1 + g_l (N w - 1) (model.CMLP), with w the
+    point's attention weight over the N points of its cloud and g_l the layer's learnt gate.
+    Returns, over both resolutions and the stacked samples: the quantiles (1%, 50%, 99%) of N w,
+    the gates, the range of that scale over the layers between N w's 1% and 99% quantiles (1 means
+    the attention changes nothing), and the median over the clouds of the correlation of N w with
+    the point's curvature (channel 3 of the input)."""
+    import torch
+
+    if generator.attention is None:
+        return None
+    nw, correlations, gates = [], [], []
+    for key, encoder in zip(("high", "low", "lowest"), generator.encoders):
+        x = torch.from_numpy(samples[key])
+        with torch.no_grad():
+            weights = generator.attention_weights(x).numpy() * x.shape[1]
+        nw.append(weights.ravel())
+        curvature = samples[key][..., 3]
+        correlations += [np.corrcoef(w, c)[0, 1] for w, c in zip(weights, curvature) if np.ptp(c) > 0]
+        if encoder.gates is not None:
+            gates += encoder.gates.detach().numpy().tolist()
+    q01, q50, q99 = np.quantile(np.concatenate(nw), [0.01, 0.5, 0.99])
+    scales = [1 + g * (q - 1) for g in (gates or [1.0]) for q in (q01, q99)]
+    return {"nw_quantiles": [float(q01), float(q50), float(q99)], "gates": [float(g) for g in gates],
+            "scale_range": [float(min(scales)), float(max(scales))],
+            "corr_curvature": float(np.median(correlations)) if correlations else None}
 
 
 def _val_cds(folder) -> list:
@@ -497,6 +527,12 @@ def _run_label(m) -> str:
     return f"{m['run']} (record{', measured ' + m['measured'] if 'measured' in m else ''})"
 
 
+def _all_runs(result) -> list:
+    """Every run row of a result measured in this run (seeds, then diagnostic runs)."""
+    rows = [m for entry in result.get("seeds", {}).values() for m in entry["seeds"].values()] + result.get("diagnostic", [])
+    return [m for m in rows if m.get("source") != "record"]
+
+
 def _milli(value) -> str:
     return "-" if value is None else f"{1000 * value:.2f}"
 
@@ -567,6 +603,20 @@ def render(result) -> str:
                 lines.append(f"| ours / {variant} | {r['seeds'][0]}, {r['seeds'][1]} | {r['ratio']:.3f} | {r['low']:.3f} - {r['high']:.3f} "
                              f"| {r['share_below_1']:.0%} |")
             lines.append("")
+    used = [m for m in _all_runs(result) if m.get("attention_use")]
+    if used:
+        lines.append("## How much of the attention the runs take (runs measured now that have it)\n")
+        lines.append("A pooled layer scales a point's features by 1 + g (N w - 1): w the point's attention weight, N the "
+                     "cloud's points, g the layer's learnt gate (`attention_use`). Scale range: that factor over the layers, "
+                     "between N w's 1% and 99% quantiles (1 - 1 would be no effect).\n")
+        lines.append("| run | N w at 1% / 50% / 99% | gates (high, then low resolution) | scale range | corr(N w, curvature) |\n"
+                     "|---|---|---|---|---|")
+        for m in used:
+            a = m["attention_use"]
+            corr = "-" if a["corr_curvature"] is None else f"{a['corr_curvature']:.2f}"
+            lines.append(f"| {m['run']} | {' / '.join(f'{q:.2f}' for q in a['nw_quantiles'])} | "
+                         f"{', '.join(f'{g:+.2f}' for g in a['gates'])} | {a['scale_range'][0]:.2f} - {a['scale_range'][1]:.2f} | {corr} |")
+        lines.append("")
     if result.get("diagnostic"):
         lines.append("## Diagnostic runs (design changes, not rows of the paper's table), CD x1000 on the same test set\n")
         lines.append("| run | seed | resolutions | fusion | latent_norm | fc_norm | lr_warmup | attention | w_geo | CD | CD median | best val CD (x1000) "

@@ -116,3 +116,28 @@ def test_diagnostic_patterns_match_in_order_once_and_fail_on_no_match():
         "cpu_fc_ours", "cpu_fc_ours_seed1", "cpu_2res_pfnet_like"]
     with pytest.raises(SystemExit, match="cpu_zz"):
         completion._match_runs(["cpu_zz*"], names)
+
+
+def test_attention_use_reads_the_gates_and_is_none_without_attention():
+    torch = pytest.importorskip("torch")
+    from training.config import get_config
+    from training.model import Generator
+
+    rng = np.random.default_rng(7)
+    config = get_config("tiny")
+    samples = {"high": rng.normal(size=(4, config.n_high, 4)).astype(np.float32),
+               "low": rng.normal(size=(4, config.n_low, 4)).astype(np.float32)}
+    torch.manual_seed(0)
+    generator = Generator(config).eval()
+    # Gates as initialised (0): the attention changes no feature, whatever its weights.
+    use = completion.attention_use(generator, samples)
+    assert use["scale_range"] == [1.0, 1.0] and use["gates"] == [0.0] * 8
+    low, median, high = use["nw_quantiles"]
+    assert low <= median <= high
+    with torch.no_grad():
+        for encoder in generator.encoders:
+            encoder.gates.fill_(0.5)
+    use = completion.attention_use(generator, samples)
+    assert use["scale_range"] == pytest.approx([1 + 0.5 * (low - 1), 1 + 0.5 * (high - 1)])
+    assert -1.0 <= use["corr_curvature"] <= 1.0
+    assert completion.attention_use(Generator(get_config("tiny", "no_attention")), samples) is None

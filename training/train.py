@@ -184,11 +184,14 @@ def main(argv=None) -> None:
                         help="BatchNorm on the fused layer's input (see TrainConfig.latent_norm)")
     parser.add_argument("--lr-warmup", type=float, default=None,
                         help="epochs of linear learning-rate warm-up (see TrainConfig.lr_warmup)")
+    parser.add_argument("--w-geo", type=float, default=None,
+                        help="weight of the geometric term (overrides the variant; for diagnostic runs)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (two runs side by side: 1 each)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
     given = (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau), ("seed", args.seed),
-             ("fusion", args.fusion), ("resolutions", args.resolutions), ("lr_warmup", args.lr_warmup))
+             ("fusion", args.fusion), ("resolutions", args.resolutions), ("lr_warmup", args.lr_warmup),
+             ("w_geo", args.w_geo))
     overrides = {k: v for k, v in given if v is not None}
     if args.attention_gate is not None:
         overrides["attention_gate"] = args.attention_gate
