@@ -35,7 +35,10 @@ def test_splits_use_disjoint_seeds(tiny):
 
 
 def test_tiny_training_lowers_the_loss(tiny, tmp_path):
-    config = get_config("tiny", epochs=6, minutes=2.0)
+    # The wall-clock budget is far above the ~10 s this takes, so that a loaded machine (the
+    # test starved beside two training runs stopped after one epoch at 2 minutes) still runs
+    # all six epochs: the test is of the loss, not of the speed.
+    config = get_config("tiny", epochs=6, minutes=30.0)
     summary = train(config, tmp_path / "run", quiet=True)
     rows = (tmp_path / "run" / "log.csv").read_text().splitlines()[1:]
     rec = [float(r.split(",")[1]) for r in rows]
