@@ -511,7 +511,7 @@ def main(argv=None) -> None:
 
 def _match_runs(patterns, names) -> list:
     """The run names matching each name or shell-style pattern, in order, each once."""
-    matched = []
+    matched, names = [], list(dict.fromkeys(names))  # a run both here and in the record is one run
     for pattern in patterns:
         hits = [name for name in names if fnmatch.fnmatchcase(name, pattern)]
         if not hits:
@@ -608,7 +608,7 @@ def render(result) -> str:
         lines.append("## How much of the attention the runs take (runs measured now that have it)\n")
         lines.append("A pooled layer scales a point's features by 1 + g (N w - 1): w the point's attention weight, N the "
                      "cloud's points, g the layer's learnt gate (`attention_use`). Scale range: that factor over the layers, "
-                     "between N w's 1% and 99% quantiles (1 - 1 would be no effect).\n")
+                     "between N w's 1% and 99% quantiles (1.00 - 1.00 would be no effect).\n")
         lines.append("| run | N w at 1% / 50% / 99% | gates (high, then low resolution) | scale range | corr(N w, curvature) |\n"
                      "|---|---|---|---|---|")
         for m in used:

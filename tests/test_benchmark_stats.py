@@ -111,7 +111,8 @@ def test_seed_summary_mixes_measured_and_carried_runs_and_refuses_a_seed_twice()
 
 
 def test_diagnostic_patterns_match_in_order_once_and_fail_on_no_match():
-    names = ["cpu_bn_ours", "cpu_fc_ours", "cpu_fc_ours_seed1", "cpu_2res_pfnet_like"]
+    # cpu_fc_ours twice: its checkpoint is here and it is in the record.
+    names = ["cpu_bn_ours", "cpu_fc_ours", "cpu_fc_ours_seed1", "cpu_2res_pfnet_like", "cpu_fc_ours"]
     assert completion._match_runs(["cpu_fc_*", "cpu_fc_ours", "cpu_2res_pfnet_like"], names) == [
         "cpu_fc_ours", "cpu_fc_ours_seed1", "cpu_2res_pfnet_like"]
     with pytest.raises(SystemExit, match="cpu_zz"):
