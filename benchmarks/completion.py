@@ -111,6 +111,11 @@ def table_rows(generators, test, config):
     return table
 
 
+def _finished(folder: Path) -> bool:
+    """A run that ended: train.py writes ``best.pt`` from the first epoch on, ``log.csv`` at the end."""
+    return (folder / "best.pt").exists() and (folder / "log.csv").exists()
+
+
 def seed_runs(config_name: str) -> dict:
     """{variant: [run folder, ...]}: ``<config>_<variant>`` and every ``<config>_<variant>_seed<k>``
     that finished (train.py --seed K --run ...).
@@ -122,7 +127,7 @@ def seed_runs(config_name: str) -> dict:
     found = {}
     for variant in VARIANTS:
         folders = [RUNS / f"{config_name}_{variant}"] + sorted(RUNS.glob(f"{config_name}_{variant}_seed*"))
-        found_here = [folder for folder in folders if (folder / "best.pt").exists() and (folder / "log.csv").exists()]
+        found_here = [folder for folder in folders if _finished(folder)]
         if found_here:
             found[variant] = found_here
     return found
@@ -147,15 +152,16 @@ def summarise_seeds(results: dict) -> dict:
     return out
 
 
+def _run_rows(result: dict) -> list:
+    """[(variant, or None for a diagnostic run; its row)] of every run of a result: seeds, then
+    diagnostic runs."""
+    return ([(variant, row) for variant, entry in result.get("seeds", {}).items() for row in entry["seeds"].values()]
+            + [(None, row) for row in result.get("diagnostic", [])])
+
+
 def _record_runs(record: dict) -> dict:
     """{run name: (variant or None for a diagnostic run, its row)} of an earlier result."""
-    runs = {}
-    for variant, entry in record.get("seeds", {}).items():
-        for row in entry["seeds"].values():
-            runs[row["run"]] = (variant, row)
-    for row in record.get("diagnostic", []):
-        runs[row["run"]] = (None, row)
-    return runs
+    return {row["run"]: (variant, row) for variant, row in _run_rows(record)}
 
 
 def carry_record(record: dict | None, measured: list, fingerprint: str, present: set, atol: float = 1e-6) -> tuple:
@@ -475,7 +481,7 @@ def main(argv=None) -> None:
         raise SystemExit(f"needs training/runs/{args.config}_ours and _pfnet_like (training/train.py); found {present}")
     json_path = RESULTS / f"completion_{args.config}.json"
     record = None if args.no_record or not json_path.exists() else json.loads(json_path.read_text())
-    here = sorted(p.name for p in RUNS.iterdir() if (p / "best.pt").exists() and (p / "log.csv").exists())
+    here = sorted(folder.name for folder in RUNS.iterdir() if _finished(folder))
     diagnostic = _match_runs(args.diagnostic, here + [row["run"] for row in (record or {}).get("diagnostic", [])])
     generators = {v: load_generator(RUNS / f"{args.config}_{v}" / "best.pt") for v in present}
     test = load_split(config, "test")
@@ -529,8 +535,7 @@ def _run_label(m) -> str:
 
 def _all_runs(result) -> list:
     """Every run row of a result measured in this run (seeds, then diagnostic runs)."""
-    rows = [m for entry in result.get("seeds", {}).values() for m in entry["seeds"].values()] + result.get("diagnostic", [])
-    return [m for m in rows if m.get("source") != "record"]
+    return [row for _, row in _run_rows(result) if row.get("source") != "record"]
 
 
 def _milli(value) -> str:

@@ -19,7 +19,6 @@ import argparse
 import os
 import sys
 import tempfile
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -40,13 +39,11 @@ def step_seconds(name: str, steps: int, threads: int) -> dict:
     full = get_config(name)
     short = replace(full, n_train=full.batch * steps, n_val=full.batch, epochs=1, adv_start=0.0, minutes=600.0)
     with tempfile.TemporaryDirectory() as folder:
-        start = time.perf_counter()
         summary = train(short, Path(folder), quiet=True)
-        total = time.perf_counter() - start
     per_step = summary["train_seconds"] / steps
     steps_per_epoch = full.n_train // full.batch
     return {"config": name, "batch": full.batch, "n_high": full.n_high, "widths": full.widths, "steps": steps,
-            "step_s": per_step, "data_s": summary["data_seconds"], "wall_s": total,
+            "step_s": per_step,
             "steps_per_epoch": steps_per_epoch, "epochs": full.epochs,
             "epoch_min": per_step * steps_per_epoch / 60, "run_h": per_step * steps_per_epoch * full.epochs / 3600}
 
