@@ -20,7 +20,7 @@ import numpy as np
 from .errors import ModelFileError
 from .frame import Recentred, as_points
 
-__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "default_model_path"]
+__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "default_model_path"]
 
 
 def default_model_path() -> Path:
@@ -92,6 +92,9 @@ def network_inputs(points: np.ndarray, n_high: int, n_low: int, k: int = 16, see
     return features, features[low_idx]
 
 
+_LOADED: dict = {}  # (path, size, mtime) -> CompletionModel, see CompletionModel.load
+
+
 @dataclass
 class CompletionModel:
     """An exported generator and its card.
@@ -110,10 +113,28 @@ class CompletionModel:
 
     @classmethod
     def load(cls, path=None) -> "CompletionModel":
-        """Load and verify a model (default: the bundled `cpu` model)."""
+        """Load and verify a model (default: the bundled `cpu` model), once a process per file.
+
+        The loaded model is cached by resolved path, size and modification time: a second call
+        costs nothing, and a file replaced on disk is loaded and verified afresh.
+        """
+        path = Path(path) if path is not None else default_model_path()
+        try:
+            stat = path.resolve().stat()
+            key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+        except OSError:
+            key = None
+        if key is not None and key in _LOADED:
+            return _LOADED[key]
+        model = cls._load_uncached(path)
+        if key is not None:
+            _LOADED[key] = model
+        return model
+
+    @classmethod
+    def _load_uncached(cls, path: Path) -> "CompletionModel":
         import onnxruntime as ort
 
-        path = Path(path) if path is not None else default_model_path()
         card_path = path.with_suffix(".json")
         if not path.is_file() or not card_path.is_file():
             raise ModelFileError(f"{path}: completion model or its card {card_path.name} is missing")
@@ -123,7 +144,10 @@ class CompletionModel:
             raise ModelFileError(f"{path}: sha256 {digest[:12]}... does not match its card ({str(card.get('sha256'))[:12]}...)")
         options = ort.SessionOptions()
         options.intra_op_num_threads = 2
-        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        try:
+            session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        except Exception as error:  # onnxruntime raises its own untyped errors on a bad graph
+            raise ModelFileError(f"{path}: onnxruntime cannot load this model: {error}") from None
         return cls(path, card, session)
 
     @property
@@ -138,6 +162,36 @@ class CompletionModel:
         """Run the generator on batched inputs (B, n, 4); returns (coarse, fine) (B, M, 3)."""
         coarse, fine = self._session.run(["coarse", "fine"], {"high": high.astype(np.float32), "low": low.astype(np.float32)})
         return coarse, fine
+
+
+def predict_missing(cloud, model: CompletionModel | str | Path | None = None, seed: int = 0) -> np.ndarray:
+    """The generator's points for the missing region of an incomplete building cloud.
+
+    Parameters
+    ----------
+    cloud : o3d.geometry.PointCloud or (N, 3) array
+        Metres, any frame.
+    model : CompletionModel or path, optional
+        Default: the bundled generator (loaded once a process).
+    seed : int
+        Seeds the farthest point sampling of the network's inputs.
+
+    Returns
+    -------
+    (M, 3) float64
+        Predicted points in the input's frame (M: the model's output size).
+    """
+    points = as_points(cloud)
+    if not isinstance(model, CompletionModel):
+        model = CompletionModel.load(model)
+    # The cloud is reduced to the network's input size first: farthest point sampling and the
+    # curvature on all of a dense scan would cost seconds and change nothing the network sees.
+    if len(points) > 8 * model.n_high:
+        points = points[np.random.default_rng(seed).choice(len(points), 8 * model.n_high, replace=False)]
+    normalised, centre, scale = normalise(points)
+    high, low = network_inputs(normalised, model.n_high, model.n_low, seed=seed)
+    _, fine = model.predict_normalised(high[None], low[None])
+    return fine[0].astype(np.float64) * scale + centre
 
 
 def complete(cloud, model: CompletionModel | str | Path | None = None, seed: int = 0):
@@ -158,10 +212,5 @@ def complete(cloud, model: CompletionModel | str | Path | None = None, seed: int
     import open3d as o3d
 
     points = as_points(cloud)
-    if not isinstance(model, CompletionModel):
-        model = CompletionModel.load(model)
-    normalised, centre, scale = normalise(points)
-    high, low = network_inputs(normalised, model.n_high, model.n_low, seed=seed)
-    _, fine = model.predict_normalised(high[None], low[None])
-    predicted = fine[0].astype(np.float64) * scale + centre
+    predicted = predict_missing(points, model, seed=seed)
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate([points, predicted])))

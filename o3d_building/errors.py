@@ -16,6 +16,7 @@ __all__ = [
     "NotEnoughPlanesError",
     "ReconstructionFailed",
     "ModelFileError",
+    "PredictedPointsError",
 ]
 
 
@@ -53,6 +54,11 @@ class ReconstructionFailed(BuildingError, RuntimeError):
 
 class ModelFileError(BuildingError, OSError):
     """A completion model file (ONNX + JSON card) is missing or does not match its card."""
+
+
+class PredictedPointsError(BuildingError, ValueError):
+    """Predicted points (``reconstruct(..., predicted=...)``) have the wrong shape or lie in
+    another frame than the cloud."""
 
 
 def require(module: str, extra: str, feature: str):

@@ -19,6 +19,7 @@ from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
+from .predicted import PredictedConfig, check_predicted, join_predicted, predicted_share, predicted_support
 from .select import SelectConfig, SolverReport, select_faces
 from .walls import WallConfig, WallReport, infer_walls
 
@@ -87,6 +88,10 @@ class ReconstructionConfig:
         synthetic-trained (see models/cpu.json), and airborne scans are handled by `walls`.
     completion_model : str or None
         Path of the generator's ``.onnx`` (None: the bundled one).
+    predicted : PredictedConfig
+        How predicted points (``reconstruct(..., predicted=)`` or ``complete=True``) become
+        support: dropped where the scan saw the surface, snapped onto observed planes, densified
+        to the observed spacing (see `predicted`).
     roof_only_weights : (3,) tuple of float or None
         Fitting, coverage and complexity weights that replace ``energy``'s when the scan lacks
         walls and they are inferred (`WallReport.lacks_walls`); None keeps ``energy``'s.
@@ -115,6 +120,7 @@ class ReconstructionConfig:
     seed: int = 0
     complete: bool = False
     completion_model: str | None = None
+    predicted: PredictedConfig = field(default_factory=PredictedConfig)
 
     def __post_init__(self):
         weights = self.roof_only_weights
@@ -148,7 +154,13 @@ class ReconstructionResult:
     walls : WallReport
         What was inferred for a scan lacking walls or ground.
     n_points : int
-        Points after optimisation (virtual points excluded).
+        Points after optimisation (virtual and predicted points excluded).
+    n_predicted : int
+        Predicted points that entered the reconstruction after the drop and densification
+        (0 without a completion).
+    predicted_share : (F,) float64
+        Per polygon, the share of its supporting points that are predicted rather than
+        observed; a face above 0.5 rests mainly on the completion.
     """
 
     mesh: object
@@ -163,6 +175,13 @@ class ReconstructionResult:
     walls: WallReport = field(default_factory=WallReport)
     n_points: int = 0
     self_intersections: int = 0
+    n_predicted: int = 0
+    predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def predicted_faces(self) -> int:
+        """Polygons that rest mainly (over half their support) on predicted points."""
+        return int(np.sum(np.asarray(self.predicted_share) > 0.5))
 
     def summary(self) -> str:
         labels = [p.label for p in self.polygons]
@@ -173,10 +192,11 @@ class ReconstructionResult:
             f", {self.n_candidates} candidates, "
             f"volume {self.volume:.1f} m^3, {'watertight' if self.watertight else 'NOT watertight'}, "
             f"solver {self.solver.status}, {sum(self.timings.values()):.2f} s"
+            + (f", {self.predicted_faces} faces mainly on predicted points" if self.n_predicted else "")
         )
 
 
-def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result: bool = False, footprint=None):
+def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result: bool = False, footprint=None, predicted=None):
     """Reconstruct a closed LoD-2 model from a building point cloud.
 
     Parameters
@@ -190,6 +210,11 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     footprint : optional
         Building footprint ((K, 2) ring in the input's frame, shapely Polygon, GeoJSON, or a
         path to a GeoJSON / OBJ ring); replaces the roof outline when walls are inferred.
+    predicted : o3d.geometry.PointCloud or (M, 3) array, optional
+        Points a completion predicted for the missing region (any network's), in the cloud's
+        own frame. They are weighted to the observed density where they fill a hole and
+        dropped where the scan saw the surface (`predicted`); ``config.complete`` adds the
+        bundled generator's through the same door.
 
     Returns
     -------
@@ -201,6 +226,8 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     ------
     EmptyInputError, NonFiniteInputError
         Bad input.
+    PredictedPointsError
+        ``predicted`` is not an (M, 3) array or lies in another frame than the cloud.
     NotEnoughPlanesError
         Fewer than four planes found (one wall, a line of points, ...).
     ReconstructionFailed
@@ -211,11 +238,12 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     timings = {}
     start = time.perf_counter()
     world = as_points(cloud, name="cloud")
+    given = check_predicted(predicted, world, config.predicted) if predicted is not None else np.zeros((0, 3))
     if config.complete:
-        from .complete import complete as complete_cloud
+        from .complete import predict_missing
 
         t = time.perf_counter()
-        world = np.asarray(complete_cloud(world, config.completion_model, seed=config.seed).points)
+        given = np.concatenate([given, predict_missing(world, config.completion_model, seed=config.seed)])
         timings["complete"] = time.perf_counter() - t
         start = time.perf_counter()
     if len(world) < config.planes.min_support + 3:
@@ -237,6 +265,12 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     t = time.perf_counter()
     planes = detect_planes(points, normals, spacing, config.planes, seed=config.seed)
     timings["planes"] = time.perf_counter() - t
+    n_observed = len(points)
+    if len(given):
+        t = time.perf_counter()
+        support_p = predicted_support(frame.to_local(given), points, spacing, planes, config.predicted, seed=config.seed)
+        points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes, seed=config.seed)
+        timings["predicted"] = time.perf_counter() - t
 
     if all(abs(p.normal[2]) < 0.1 for p in planes) and len(planes) < _MIN_PLANES:
         raise NotEnoughPlanesError(
@@ -338,6 +372,9 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         volume=model.volume,
         frame=frame,
         walls=wall_report,
-        n_points=n_scanned,
+        n_points=n_observed,
         self_intersections=model.self_intersections,
+        n_predicted=n_scanned - n_observed,
+        predicted_share=(predicted_share(model.polygons, points[:n_scanned], np.arange(n_scanned) >= n_observed,
+                                         config.planes.distance * 2) if n_scanned > n_observed else np.zeros(len(model.polygons))),
     )

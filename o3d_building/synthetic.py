@@ -30,6 +30,11 @@ __all__ = [
     "scan_terrestrial",
     "crop_viewpoint",
     "crop_occlusion",
+    "crop_walls",
+    "crop_roof",
+    "crop_band",
+    "crop_pattern",
+    "PATTERNS",
 ]
 
 ROOF_TYPES = ("flat", "shed", "gable", "hip", "pyramid")
@@ -530,3 +535,99 @@ def crop_occlusion(scan: Scan, building: SyntheticBuilding, target: str = "wall"
     face = int(rng.choice(present))
     removed = scan.polygon_ids == face
     return scan.subset(~removed), scan.subset(removed)
+
+
+def crop_walls(scan: Scan, building: SyntheticBuilding, count: int = 1, seed: int = 0):
+    """Remove every point of ``count`` walls (a side never scanned), chosen among the walls that
+    hold points; the first is drawn at random, the others are its nearest neighbours in plan (two
+    sides hidden from one position are adjacent).
+
+    Returns
+    -------
+    kept, removed : Scan
+    """
+    rng = np.random.default_rng(seed)
+    labels = np.array([p.label for p in building.polygons])
+    walls = np.flatnonzero(labels == "wall")
+    walls = walls[np.isin(walls, scan.polygon_ids)]
+    if len(walls) < count:
+        raise ValueError(f"the scan holds points on {len(walls)} walls; {count} requested")
+    centres = np.array([building.polygons[w].outer[:, :2].mean(axis=0) for w in walls])
+    first = int(rng.integers(len(walls)))
+    chosen = walls[np.argsort(np.linalg.norm(centres - centres[first], axis=1), kind="stable")[:count]]
+    removed = np.isin(scan.polygon_ids, chosen)
+    return scan.subset(~removed), scan.subset(removed)
+
+
+def crop_roof(scan: Scan, building: SyntheticBuilding):
+    """Remove every roof point (a terrestrial scanner does not see the roof).
+
+    Returns
+    -------
+    kept, removed : Scan
+    """
+    labels = np.array([p.label for p in building.polygons])
+    removed = np.isin(scan.polygon_ids, np.flatnonzero(labels == "roof"))
+    if not removed.any():
+        raise ValueError("the scan holds no roof point")
+    return scan.subset(~removed), scan.subset(removed)
+
+
+def crop_band(scan: Scan, width: float = 0.25, seed: int = 0):
+    """Occlusion band: an object between scanner and building (a tree, a parked van) hides a
+    vertical band of the facing side. Removes the points that face a random horizontal view
+    direction and lie in a vertical slab across it, ``width`` of the building's extent wide.
+
+    Returns
+    -------
+    kept, removed : Scan
+    """
+    if not 0.0 < width < 1.0:
+        raise ValueError(f"width must be in (0, 1), got {width}")
+    rng = np.random.default_rng(seed)
+    angle = rng.uniform(0.0, 2 * np.pi)
+    view = np.array([np.cos(angle), np.sin(angle), 0.0])
+    across = np.array([-view[1], view[0], 0.0])
+    t = scan.points @ across
+    lo, hi = np.percentile(t, [2, 98])
+    centre = rng.uniform(lo + 0.5 * width * (hi - lo), hi - 0.5 * width * (hi - lo))
+    facing = scan.normals @ view > 0.1
+    removed = facing & (np.abs(t - centre) <= 0.5 * width * (hi - lo))
+    return scan.subset(~removed), scan.subset(removed)
+
+
+#: Incomplete-scan patterns of `crop_pattern` (training and the incomplete benchmark).
+PATTERNS = ("viewpoint", "wall", "two_walls", "roof", "band", "airborne_part")
+
+
+def crop_pattern(scan: Scan, building: SyntheticBuilding, pattern: str, seed: int = 0, fraction: float = 0.25):
+    """One incomplete-scan pattern of `PATTERNS` applied to a complete scan.
+
+    ``fraction`` is the viewpoint crop's share (``"viewpoint"``, ``"airborne_part"``) or the
+    band's width (``"band"``). ``"airborne_part"`` first thins the walls to 2% of their points
+    (an airborne scan) and then crops the roof from a viewpoint; its removed points are roof
+    points only.
+
+    Returns
+    -------
+    kept, removed : Scan
+    """
+    if pattern == "viewpoint":
+        return crop_viewpoint(scan, fraction, seed=seed)
+    if pattern == "wall":
+        return crop_walls(scan, building, 1, seed=seed)
+    if pattern == "two_walls":
+        return crop_walls(scan, building, 2, seed=seed)
+    if pattern == "roof":
+        return crop_roof(scan, building)
+    if pattern == "band":
+        return crop_band(scan, fraction, seed=seed)
+    if pattern == "airborne_part":
+        rng = np.random.default_rng(seed)
+        labels = np.array([p.label for p in building.polygons])[np.maximum(scan.polygon_ids, 0)]
+        keep = (labels != "wall") | (rng.random(len(scan)) < 0.02)
+        airborne = scan.subset(keep)
+        kept, removed = crop_viewpoint(airborne, fraction, seed=seed)
+        removed_labels = np.array([p.label for p in building.polygons])[np.maximum(removed.polygon_ids, 0)]
+        return kept, removed.subset(removed_labels == "roof")
+    raise ValueError(f"unknown pattern {pattern!r}; one of {PATTERNS}")

@@ -75,6 +75,18 @@ class TrainConfig:
     lr_final: float = 0.05  # cosine decay of the learning rate to this fraction by the last epoch
     crop_fraction: tuple = (0.2, 0.3)  # missing share, drawn per sample
     occlusion_share: float = 0.3  # share of samples cropped by occlusion instead of viewpoint
+    # Incomplete-scan patterns (synthetic.PATTERNS) and the share of samples each takes; empty:
+    # the viewpoint / occlusion mix above (the configs the recorded tables were trained on).
+    # With patterns, ``viewpoint`` crops draw their share from ``pattern_fraction``, bands their
+    # width from ``band_width`` and ``airborne_part`` its roof crop from ``airborne_fraction``.
+    patterns: tuple = ()
+    pattern_fraction: tuple = (0.1, 0.5)
+    band_width: tuple = (0.15, 0.35)
+    airborne_fraction: tuple = (0.1, 0.3)
+    # The frame the input is normalised in: "complete" (PF-Net: the unit sphere of the whole
+    # building) or "partial" (the unit sphere of the incomplete input, all that the runtime has:
+    # `complete.complete` normalises the user's cloud itself).
+    frame: str = "complete"
     n_train: int = 2000
     n_val: int = 200
     n_test: int = 200
@@ -100,6 +112,15 @@ CONFIGS = {
     "cpu": TrainConfig("cpu", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
                        widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
                        n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=45.0),
+    # cpu_mix: the cpu network trained on the patterns real incomplete scans have, normalised as
+    # the runtime does (issue 15). Shares our choice: viewpoint crops are the benchmark's core
+    # case, walls and the roof are what terrestrial and airborne scans lose.
+    "cpu_mix": TrainConfig("cpu_mix", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
+                           widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
+                           n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=45.0,
+                           patterns=(("viewpoint", 0.35), ("wall", 0.15), ("two_walls", 0.1), ("roof", 0.15),
+                                     ("band", 0.1), ("airborne_part", 0.15)),
+                           frame="partial"),
     "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
                          n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
 }

@@ -37,21 +37,20 @@ def make_sample(config: TrainConfig, building_seed: int, fraction: float | None 
     kind = synthetic.KINDS[building_seed % len(synthetic.KINDS)]
     building = synthetic.make_building(kind, seed=building_seed)
     scan = synthetic.sample_surface(building, config.n_points, seed=building_seed, include_ground=False)
-    points, centre, scale = normalise(scan.points)
+    if config.patterns:
+        kept, removed = _crop_by_pattern(config, scan, building, rng, building_seed, mode)
+        frame_points = kept.points if config.frame == "partial" else scan.points
+        _, centre, scale = normalise(frame_points)
+        points = (scan.points - centre) / scale
+        kept = synthetic.Scan((kept.points - centre) / scale, kept.normals, kept.polygon_ids)
+        removed = synthetic.Scan((removed.points - centre) / scale, removed.normals, removed.polygon_ids)
+    else:
+        points, centre, scale = normalise(scan.points)
+        kept, removed = _crop_classic(config, synthetic.Scan(points, scan.normals, scan.polygon_ids), building, rng, building_seed,
+                                      fraction, mode)
     dense_truth = None
     if dense:
         dense_truth = (synthetic.sample_surface(building, 16384, seed=building_seed + 1, include_ground=False).points - centre) / scale
-    scan = synthetic.Scan(points, scan.normals, scan.polygon_ids)
-    fraction = fraction if fraction is not None else float(rng.uniform(*config.crop_fraction))
-    mode = mode or ("occlusion" if rng.random() < config.occlusion_share else "viewpoint")
-    kept = removed = None
-    if mode == "occlusion":
-        target = "wall" if rng.random() < 0.6 else "roof"
-        kept, removed = synthetic.crop_occlusion(scan, building, target, seed=building_seed)
-        if not 0.08 <= len(removed) / len(scan) <= 0.45:
-            kept = None
-    if kept is None:
-        kept, removed = synthetic.crop_viewpoint(scan, fraction, seed=building_seed)
     partial = kept.points
     if noise > 0:
         partial = partial + rng.normal(0.0, noise, partial.shape)
@@ -70,6 +69,48 @@ def make_sample(config: TrainConfig, building_seed: int, fraction: float | None 
     }
 
 
+def _crop_classic(config: TrainConfig, scan, building, rng, building_seed: int, fraction, mode):
+    """The recorded configs' crop: a viewpoint crop around 25%, or an occlusion of one face."""
+    fraction = fraction if fraction is not None else float(rng.uniform(*config.crop_fraction))
+    mode = mode or ("occlusion" if rng.random() < config.occlusion_share else "viewpoint")
+    kept = removed = None
+    if mode == "occlusion":
+        target = "wall" if rng.random() < 0.6 else "roof"
+        kept, removed = synthetic.crop_occlusion(scan, building, target, seed=building_seed)
+        if not 0.08 <= len(removed) / len(scan) <= 0.45:
+            kept = None
+    if kept is None:
+        kept, removed = synthetic.crop_viewpoint(scan, fraction, seed=building_seed)
+    return kept, removed
+
+
+def _crop_by_pattern(config: TrainConfig, scan, building, rng, building_seed: int, pattern: str | None = None):
+    """A crop of ``config.patterns``, drawn by share (or ``pattern``). A crop that leaves under
+    3% or over 60% of the points missing, or fewer than 64 kept, becomes a viewpoint crop."""
+    names = [name for name, _ in config.patterns]
+    shares = np.array([share for _, share in config.patterns], dtype=float)
+    pattern = pattern or names[int(rng.choice(len(names), p=shares / shares.sum()))]
+    widths = {"viewpoint": config.pattern_fraction, "band": config.band_width, "airborne_part": config.airborne_fraction}
+    fraction = float(rng.uniform(*widths.get(pattern, config.pattern_fraction)))
+    try:
+        kept, removed = synthetic.crop_pattern(scan, building, pattern, seed=building_seed, fraction=fraction)
+    except ValueError:
+        kept = None
+    if kept is None or not (0.03 <= len(removed) / len(scan) <= 0.6) or len(kept) < 64:
+        kept, removed = synthetic.crop_viewpoint(scan, fraction, seed=building_seed)
+    return kept, removed
+
+
+def _pattern_key(config: TrainConfig) -> str:
+    """A stable cache-key part for a patterns config ('' for the recorded configs)."""
+    if not config.patterns:
+        return ""
+    import hashlib
+
+    text = repr((config.patterns, config.pattern_fraction, config.band_width, config.airborne_fraction, config.frame))
+    return "_" + hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
 def split_seeds(config: TrainConfig, split: str) -> range:
     start, count = {
         "train": (config.train_seed, config.n_train),
@@ -85,7 +126,7 @@ def load_split(config: TrainConfig, split: str, cache: bool = True, workers: int
     A split not cached yet is generated in ``workers`` processes (default: every core); each
     sample depends only on its building seed, so the arrays are the same for any count.
     """
-    key = f"{config.name}_{split}_{config.n_points}_{config.n_high}_{config.n_low}_{config.n_coarse}_{config.n_fine}_{len(split_seeds(config, split))}"
+    key = f"{config.name}{_pattern_key(config)}_{split}_{config.n_points}_{config.n_high}_{config.n_low}_{config.n_coarse}_{config.n_fine}_{len(split_seeds(config, split))}"
     path = CACHE / f"{key}.npz"
     if cache and path.exists():
         with np.load(path) as data:

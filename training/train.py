@@ -152,11 +152,16 @@ def _plot(rows, path: Path, config: TrainConfig) -> None:
     plt.close(fig)
 
 
+def _as_tuple(value):
+    """JSON-style lists (a saved config) back to the config's tuples, nested ones too."""
+    return tuple(_as_tuple(v) for v in value) if isinstance(value, (list, tuple)) else value
+
+
 def load_generator(checkpoint: Path) -> Generator:
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
     # Checkpoints from before TrainConfig.latent_norm, fc_norm and lr_warmup existed were trained without them.
     saved = {"fc_norm": False, "lr_warmup": 0.0, "latent_norm": False, **state["config"]}
-    config = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
+    config = TrainConfig(**{k: _as_tuple(v) for k, v in saved.items()})
     generator = Generator(config)
     generator.load_state_dict(state["state_dict"])
     generator.eval()
@@ -165,7 +170,7 @@ def load_generator(checkpoint: Path) -> Generator:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--config", default="cpu", choices=["tiny", "cpu", "paper"])
+    parser.add_argument("--config", default="cpu", choices=["tiny", "cpu", "cpu_mix", "paper"])
     parser.add_argument("--variant", default="ours", choices=["ours", "no_attention", "no_geometric_loss", "pfnet_like"])
     parser.add_argument("--minutes", type=float, default=None, help="wall-clock budget (overrides the config)")
     parser.add_argument("--epochs", type=int, default=None)

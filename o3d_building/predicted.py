@@ -1,0 +1,305 @@
+"""Predicted points (a completion's output) turned into support for the reconstruction.
+
+A completion network gives a few hundred points for a missing region that the scan samples with
+thousands; fed in as they are, they are too few to win a plane, an outline or a face against
+the observed density. This stage makes them count, in numpy, in the recentred local frame:
+
+1. *Drop* predictions that lie on an observed surface (within ``keep_out`` spacings of an
+   observed point): nothing is missing there, so the number kept follows the missing share.
+2. *Snap* each remaining prediction onto the nearest observed plane extended into the hole,
+   when within ``snap_distance`` (the paper's geometric constraint, carried into the runtime):
+   a seen wall or roof face goes on across the hole rather than stopping at its edge.
+3. *Densify*: each kept prediction stands for the area around it (its neighbour spacing
+   squared) and becomes a patch of points on its plane (snapped: that plane; free: the local
+   plane of its predicted neighbours) at the observed spacing, so that a predicted region
+   weighs in every later stage (planes, outline, walls, candidate extents, fitting, coverage)
+   like an observed one of the same area.
+
+The points it returns are marked, so the result can say which faces rest on predicted support.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import EmptyInputError, PredictedPointsError
+
+__all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "predicted_support"]
+
+
+@dataclass(frozen=True)
+class PredictedConfig:
+    """Parameters of how predicted points become support.
+
+    Attributes
+    ----------
+    keep_out : float
+        A prediction closer than this many observed point spacings to an observed point lies on
+        a seen surface and is dropped.
+    snap_distance : float
+        A prediction within this distance (metres) of an observed plane, and inside that
+        plane's extent grown by ``snap_reach``, is projected onto it.
+    snap_reach : float
+        How far beyond its inliers' extent (as a share of the building's plan diagonal) an
+        observed plane may be extended to take a prediction.
+    neighbours : int
+        Predicted neighbours for a free prediction's local plane and its area.
+    max_patch : int
+        Most points one prediction may become (bounds the cost of a far too sparse prediction).
+    weight : float
+        Density of the densified patches against the observed density (1: a predicted region
+        weighs as an observed one of the same area).
+    max_frame_distance : float
+        Predictions farther than this many building diagonals from the observed cloud's box are
+        taken to be in another frame: `PredictedPointsError`.
+    """
+
+    keep_out: float = 3.0
+    snap_distance: float = 0.4
+    snap_reach: float = 0.6
+    neighbours: int = 6
+    max_patch: int = 400
+    weight: float = 1.0
+    max_frame_distance: float = 1.0
+
+
+@dataclass
+class PredictedSupport:
+    """What `predicted_support` made of the predictions.
+
+    Attributes
+    ----------
+    points, normals : (M, 3) float64
+        The densified predicted points and their unit normals (local frame).
+    plane : (M,) int64
+        The observed plane each point was snapped to, -1 for free points.
+    n_given, n_kept, n_snapped : int
+        Predictions given, kept after the drop, and of those snapped onto an observed plane.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    plane: np.ndarray
+    n_given: int = 0
+    n_kept: int = 0
+    n_snapped: int = 0
+
+
+def check_predicted(predicted, observed_world: np.ndarray, config: PredictedConfig = PredictedConfig()) -> np.ndarray:
+    """Validate predicted points against the observed cloud (both in the input's frame).
+
+    Returns
+    -------
+    (M, 3) float64
+
+    Raises
+    ------
+    PredictedPointsError
+        Not an (M, 3) array, or far from the observed cloud (another frame or unit).
+    NonFiniteInputError
+        NaN or infinite coordinates (from `frame.as_points`).
+    """
+    from .frame import as_points
+
+    if isinstance(predicted, np.ndarray) and predicted.ndim == 2 and predicted.shape[0] == 0:
+        return np.zeros((0, 3))
+    try:
+        points = as_points(predicted, name="predicted")
+    except EmptyInputError as error:  # the shape (an empty prediction is fine, handled above)
+        raise PredictedPointsError(f"predicted points must be an (M, 3) array or a point cloud: {error}") from None
+    lo, hi = observed_world.min(axis=0), observed_world.max(axis=0)
+    diagonal = float(np.linalg.norm(hi - lo)) or 1.0
+    outside = np.linalg.norm(np.maximum(lo - points, 0.0) + np.maximum(points - hi, 0.0), axis=1)
+    if np.median(outside) > config.max_frame_distance * diagonal:
+        raise PredictedPointsError(
+            f"the predicted points lie a median {np.median(outside):.3g} m outside the observed cloud's box "
+            f"(diagonal {diagonal:.3g} m): are they in another frame or unit? Pass them in the cloud's own coordinates"
+        )
+    return points
+
+
+def _tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangent vectors (M, 3) each, orthogonal to the (M, 3) unit normals."""
+    helper = np.where(np.abs(normals[:, 2:3]) < 0.9, np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]]))
+    u = np.cross(normals, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(normals, u)
+
+
+def predicted_support(
+    predicted: np.ndarray,
+    observed: np.ndarray,
+    spacing: float,
+    planes: list,
+    config: PredictedConfig = PredictedConfig(),
+    seed: int = 0,
+) -> PredictedSupport:
+    """Densified, snapped predicted points in the local frame.
+
+    Parameters
+    ----------
+    predicted : (P, 3) float64
+        A completion's points, local frame (metres).
+    observed : (N, 3) float64
+        The optimised observed cloud, local frame.
+    spacing : float
+        Observed point spacing after optimisation (metres): the patches' spacing.
+    planes : list[Plane]
+        Planes detected in the observed cloud (inliers index ``observed``).
+    seed : int
+        Seeds the patches' jitter.
+
+    Returns
+    -------
+    PredictedSupport
+    """
+    from scipy.spatial import cKDTree
+
+    empty = PredictedSupport(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64), n_given=len(predicted))
+    if len(predicted) == 0 or len(observed) == 0:
+        return empty
+    near, _ = cKDTree(observed).query(predicted, k=1)
+    kept = predicted[near > config.keep_out * spacing]
+    if len(kept) == 0:
+        return empty
+
+    # Snap onto the nearest observed plane whose inlier extent, grown by snap_reach, holds the point.
+    lo, hi = observed.min(axis=0), observed.max(axis=0)
+    reach = config.snap_reach * float(np.linalg.norm(hi[:2] - lo[:2]))
+    plane_of = np.full(len(kept), -1)
+    best = np.full(len(kept), np.inf)
+    for k, plane in enumerate(planes):
+        if len(plane.inliers) < 3:
+            continue
+        inl = observed[plane.inliers]
+        dist = np.abs(kept @ plane.normal + plane.offset)
+        box_lo, box_hi = inl.min(axis=0) - reach, inl.max(axis=0) + reach
+        inside = np.all((kept >= box_lo) & (kept <= box_hi), axis=1)
+        better = inside & (dist <= config.snap_distance) & (dist < best)
+        plane_of[better] = k
+        best[better] = dist[better]
+    normals = np.zeros_like(kept)
+    snapped = plane_of >= 0
+    if snapped.any():
+        plane_normals = np.array([p.normal for p in planes])[plane_of[snapped]]
+        plane_offsets = np.array([p.offset for p in planes])[plane_of[snapped]]
+        d = np.einsum("ij,ij->i", kept[snapped], plane_normals) + plane_offsets
+        kept[snapped] -= d[:, None] * plane_normals
+        normals[snapped] = plane_normals
+
+    # Each prediction's area from the k-nearest-neighbour density on a surface: k neighbours
+    # within r_k means pi r_k^2 / k square metres a point.
+    k = min(config.neighbours + 1, len(kept))
+    tree = cKDTree(kept)
+    dist, index = tree.query(kept, k=k)
+    dist, index = np.atleast_2d(dist), np.atleast_2d(index)
+    step = np.sqrt(np.pi / (k - 1)) * dist[:, -1] if k > 1 else np.full(len(kept), spacing)
+    step = np.maximum(step, spacing)
+    free = ~snapped
+    if free.any():
+        neighbourhood = kept[index[free]]  # (F, k, 3)
+        centred = neighbourhood - neighbourhood.mean(axis=1, keepdims=True)
+        _, _, vt = np.linalg.svd(centred, full_matrices=False)
+        normals[free] = vt[:, -1, :] if k >= 3 else np.array([0.0, 0.0, 1.0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+
+    # A square patch of side `step` around each prediction, on its plane, at the observed spacing.
+    patch_spacing = spacing / np.sqrt(max(config.weight, 1e-6))
+    side = np.clip(np.round(step / patch_spacing).astype(int), 1, int(np.sqrt(config.max_patch)))
+    counts = side * side
+    owner = np.repeat(np.arange(len(kept)), counts)
+    local = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    rng = np.random.default_rng(seed)
+    grid_side = side[owner]
+    a = (local % grid_side + 0.5) / grid_side - 0.5 + rng.uniform(-0.25, 0.25, len(owner)) / grid_side
+    b = (local // grid_side + 0.5) / grid_side - 0.5 + rng.uniform(-0.25, 0.25, len(owner)) / grid_side
+    u, v = _tangent_basis(normals)
+    points = kept[owner] + (a * step[owner])[:, None] * u[owner] + (b * step[owner])[:, None] * v[owner]
+    out_normals = normals[owner].copy()
+    out_normals[out_normals[:, 2] < 0] *= -1.0
+    # Patches tile the predicted region without overlap: a patch point belongs to the prediction
+    # nearest it (a Voronoi cell); and a patch must not spill onto observed surfaces.
+    _, nearest = tree.query(points, k=1)
+    near, _ = cKDTree(observed).query(points, k=1)
+    off_seen = (near > 0.5 * config.keep_out * spacing) & (np.atleast_1d(nearest) == owner)
+    # ... nor reach past the points it comes from: a patch at a wall's foot or a roof's edge
+    # would otherwise hang half a patch below the ground or beyond the eave (a lower ground, a
+    # larger roof). Kept: inside the plan hull and height span of the observed and predicted
+    # points.
+    off_seen &= _inside_hull(points, np.concatenate([observed, kept]))
+    return PredictedSupport(points[off_seen], out_normals[off_seen], plane_of[owner][off_seen],
+                            n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()))
+
+
+def _inside_hull(points: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """(N,) bool: inside the plan convex hull and the height span of the reference points."""
+    import shapely
+
+    z_lo, z_hi = reference[:, 2].min(), reference[:, 2].max()
+    hull = shapely.MultiPoint(reference[:, :2]).convex_hull.buffer(1e-6)
+    return (points[:, 2] >= z_lo) & (points[:, 2] <= z_hi) & shapely.contains_xy(hull, points[:, 0], points[:, 1])
+
+
+def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, support: PredictedSupport, spacing: float,
+                   plane_config, seed: int = 0):
+    """Append densified predictions to the optimised cloud and its planes.
+
+    Snapped points join their observed plane's inliers; free points get planes of their own
+    (`planes.detect_planes` on the free points alone, so that observed planes are not re-cut).
+
+    Returns
+    -------
+    points, normals : (N + M, 3) float64
+    planes : list[Plane]
+        Observed planes (with snapped inliers added) followed by planes of free predictions.
+    n_observed : int
+        ``points[n_observed:]`` are predicted.
+    """
+    from .planes import Plane, detect_planes
+
+    n_observed = len(points)
+    if len(support.points) == 0:
+        return points, normals, planes, n_observed
+    index = n_observed + np.arange(len(support.points))
+    planes = [Plane(p.normal.copy(), p.offset, p.inliers.copy(), p.kind) for p in planes]
+    snapped = support.plane >= 0
+    for k in np.unique(support.plane[snapped]):
+        planes[k].inliers = np.concatenate([planes[k].inliers, index[support.plane == k]])
+    free = np.flatnonzero(~snapped)
+    if len(free) >= plane_config.min_support:
+        for plane in detect_planes(support.points[free], support.normals[free], spacing, plane_config, seed=seed):
+            planes.append(Plane(plane.normal, plane.offset, index[free[plane.inliers]], "detected"))
+    return np.concatenate([points, support.points]), np.concatenate([normals, support.normals]), planes, n_observed
+
+
+def predicted_share(polygons: list, points: np.ndarray, predicted: np.ndarray, distance: float) -> np.ndarray:
+    """Per model polygon, the share of its supporting points that are predicted.
+
+    A point supports the polygon it lies nearest to, within ``distance`` (metres) of its plane
+    and inside it in the plane's frame. ``points`` (N, 3) and ``polygons`` share one frame;
+    ``predicted`` (N,) bool marks predicted points. A polygon with no support gets 0.
+
+    Returns
+    -------
+    (F,) float64 in [0, 1]
+    """
+    import shapely
+
+    from .polygons import _plane_basis
+
+    shares = np.zeros(len(polygons))
+    for f, polygon in enumerate(polygons):
+        dist = np.abs(points @ polygon.normal + polygon.offset)
+        near = np.flatnonzero(dist <= distance)
+        if len(near) == 0:
+            continue
+        basis = _plane_basis(polygon.normal)
+        origin = polygon.outer[0]
+        ring = shapely.Polygon((polygon.outer - origin) @ basis.T, [(h - origin) @ basis.T for h in polygon.holes])
+        uv = (points[near] - origin) @ basis.T
+        inside = near[shapely.contains_xy(ring.buffer(distance), uv[:, 0], uv[:, 1])]
+        if len(inside):
+            shares[f] = float(predicted[inside].mean())
+    return shares
