@@ -20,6 +20,7 @@ from .optimize import OptimizeConfig, optimize_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
 from .predicted import PredictedConfig, check_predicted, join_predicted, predicted_share, predicted_support
+from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
 from .walls import WallConfig, WallReport, infer_walls
 
@@ -77,9 +78,9 @@ class ReconstructionConfig:
 
     Attributes
     ----------
-    optimize, planes, walls, candidates, energy, select : stage configs
-        See `OptimizeConfig`, `PlaneConfig`, `WallConfig`, `CandidateConfig`, `EnergyConfig`,
-        `SelectConfig`.
+    optimize, planes, walls, roof, candidates, energy, select : stage configs
+        See `OptimizeConfig`, `PlaneConfig`, `WallConfig`, `RoofConfig`, `CandidateConfig`,
+        `EnergyConfig`, `SelectConfig`.
     seed : int
         Seeds every random choice (RANSAC, spacing estimate).
     complete : bool
@@ -112,6 +113,7 @@ class ReconstructionConfig:
     optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
     planes: PlaneConfig = field(default_factory=PlaneConfig)
     walls: WallConfig = field(default_factory=WallConfig)
+    roof: RoofConfig = field(default_factory=RoofConfig)
     candidates: CandidateConfig = field(default_factory=CandidateConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     roof_only_weights: tuple | None = (0.7, 0.15, 0.15)
@@ -153,6 +155,8 @@ class ReconstructionResult:
     frame : Recentred
     walls : WallReport
         What was inferred for a scan lacking walls or ground.
+    roof : RoofReport
+        What was inferred for a scan lacking its roof (from the walls' top edges).
     n_points : int
         Points after optimisation (virtual and predicted points excluded).
     n_predicted : int
@@ -173,6 +177,7 @@ class ReconstructionResult:
     volume: float
     frame: Recentred
     walls: WallReport = field(default_factory=WallReport)
+    roof: RoofReport = field(default_factory=RoofReport)
     n_points: int = 0
     self_intersections: int = 0
     n_predicted: int = 0
@@ -189,6 +194,7 @@ class ReconstructionResult:
             f"{len(self.polygons)} faces ({labels.count('roof')} roof, {labels.count('wall')} wall, "
             f"{labels.count('ground')} ground), {len(self.planes)} planes"
             f"{f' ({self.walls.inferred_walls + self.walls.step_walls} walls inferred)' if self.walls.inferred_walls + self.walls.step_walls else ''}"
+            f"{f' (roof not seen: {self.roof.inferred_planes} {self.roof.from_walls} plane(s) inferred from the walls)' if self.roof.lacks_roof else ''}"
             f", {self.n_candidates} candidates, "
             f"volume {self.volume:.1f} m^3, {'watertight' if self.watertight else 'NOT watertight'}, "
             f"solver {self.solver.status}, {sum(self.timings.values()):.2f} s"
@@ -279,6 +285,13 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         )
     t = time.perf_counter()
     n_scanned = len(points)
+    points, planes, roof_report = infer_roof(points, planes, spacing, config.roof, config.seed, config.walls.outline)
+    timings["roof"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if footprint is None and roof_report.outline is not None:
+        import shapely.affinity
+
+        footprint = shapely.affinity.translate(roof_report.outline, *frame.offset[:2])
     points, planes, wall_report = infer_walls(points, planes, spacing, frame.offset, config.walls, footprint, config.seed, raw=local)
     timings["walls"] = time.perf_counter() - t
     if len(planes) < _MIN_PLANES:
@@ -372,6 +385,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         volume=model.volume,
         frame=frame,
         walls=wall_report,
+        roof=roof_report,
         n_points=n_observed,
         self_intersections=model.self_intersections,
         n_predicted=n_scanned - n_observed,

@@ -199,10 +199,12 @@ def _edge_heights(points: np.ndarray, segment: Segment, reach: float, bin_size: 
 
 
 def _coverage_along(points: np.ndarray, plane: Plane, segment: Segment, bin_size: float) -> float:
-    """Share of a segment's length where a vertical plane has inliers."""
-    if len(plane.inliers) == 0:
+    """Share of a segment's length where a vertical plane has scanned inliers (``points``: the
+    scanned cloud; virtual inliers an earlier segment gave the plane lie past its end)."""
+    inliers = plane.inliers[plane.inliers < len(points)]
+    if len(inliers) == 0:
         return 0.0
-    along = (points[plane.inliers, :2] - segment.start) @ segment.direction
+    along = (points[inliers, :2] - segment.start) @ segment.direction
     n_bins = max(int(np.ceil(segment.length / bin_size)), 1)
     inside = (along >= 0) & (along <= segment.length)
     hit = np.zeros(n_bins, dtype=bool)
@@ -433,7 +435,8 @@ def infer_walls(
     bottom = [p for p in planes if p.kind == "detected" and abs(p.normal[2]) > 0.99 and abs(-p.offset / p.normal[2] - ground_z) < 0.5]
     ground_seen = False
     if bottom:
-        seen_xy = points[np.concatenate([p.inliers for p in bottom]), :2]
+        seen = np.concatenate([p.inliers for p in bottom])
+        seen_xy = points[seen[seen < len(points)], :2]
         ground_seen = _hull_area(seen_xy) >= config.observed_share * polygon.area
     if config.mode == "always" or not ground_seen:
         lo_xy, hi_xy = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])

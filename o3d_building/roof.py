@@ -1,0 +1,257 @@
+"""A roof for scans that lack it (a terrestrial scanner sees the walls, not the roof).
+
+When no plane above the walls' mid-height carries points, the roof is inferred from what the
+walls show: the top edge of each wall (the highest point in each bin along it) lies on the roof.
+Gable ends and a shed's sloped sides give sloped top edges, eaves give level ones. Planes are
+hypothesised through the top-edge points of at least two walls (seeded RANSAC in numpy), and
+the set of at most ``max_planes`` of them whose lower envelope best matches every wall's top
+edge is the roof (the lower envelope: a gable is the lower of its two planes everywhere). Where
+the walls show no slope (all tops level: a flat, hip or pyramid roof), that set is one level
+plane, which caps the walls flat.
+
+The roof planes enter the selection with virtual support (like `walls`): points on a grid of
+the walls' plan outline, at the envelope's height, each given to the plane that forms the
+envelope there. All coordinates are in the recentred local frame (metres).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+
+from .planes import Plane, fit_plane
+
+__all__ = ["RoofConfig", "RoofReport", "lacks_roof", "infer_roof"]
+
+
+@dataclass(frozen=True)
+class RoofConfig:
+    """Parameters of roof inference.
+
+    Attributes
+    ----------
+    mode : str
+        ``"auto"`` (infer a roof when the scan has none) or ``"never"``.
+    min_share : float
+        A scan lacks its roof when the non-vertical planes above the walls' mid-height hold less
+        than this share of the points.
+    bin_size : float or None
+        Bin along a wall for its top edge (metres); None: 3 x point spacing, at least 0.25.
+    tolerance : float
+        A top-edge point lies on a roof plane within this distance (metres).
+    max_planes : int
+        Most roof planes inferred.
+    min_tilt_z : float
+        A roof plane's normal has at least this vertical component (|n_z|; 0.34: no steeper
+        than 70 degrees).
+    hypotheses : int
+        RANSAC plane hypotheses a round.
+    """
+
+    mode: str = "auto"
+    min_share: float = 0.02
+    bin_size: float | None = None
+    tolerance: float = 0.15
+    max_planes: int = 4
+    min_tilt_z: float = 0.34
+    hypotheses: int = 600
+
+
+@dataclass
+class RoofReport:
+    """What was inferred.
+
+    Attributes
+    ----------
+    lacks_roof : bool
+        The scan showed no roof (see `RoofConfig.min_share`).
+    inferred_planes : int
+        Roof planes inferred from the walls' top edges (0 when the roof was seen).
+    from_walls : str
+        ``"sloped"`` (the walls' top edges gave sloped planes), ``"flat"`` (level tops: the
+        walls are capped flat) or ``""`` (nothing inferred).
+    top_residual : float
+        Median distance (metres) of the walls' top-edge points to the inferred roof.
+    n_virtual : int
+        Virtual roof points added.
+    outline : shapely.Polygon or None
+        The walls' plan outline the roof covers (local frame); the walls stage takes it as the
+        building's outline.
+    """
+
+    lacks_roof: bool = False
+    inferred_planes: int = 0
+    from_walls: str = ""
+    top_residual: float = 0.0
+    n_virtual: int = 0
+    outline: object = None
+
+
+def lacks_roof(points: np.ndarray, planes: list, config: RoofConfig = RoofConfig()) -> bool:
+    """Whether the planes above the walls' mid-height hold less than ``min_share`` of the points
+    and some vertical planes were found (walls without a roof)."""
+    vertical = [p for p in planes if abs(p.normal[2]) < 0.1]
+    if not vertical or len(points) == 0:
+        return False
+    z_lo, z_hi = float(points[:, 2].min()), float(points[:, 2].max())
+    mid = z_lo + 0.5 * (z_hi - z_lo)
+    roof = sum(len(p.inliers) for p in planes
+               if abs(p.normal[2]) >= 0.1 and len(p.inliers) and np.median(points[p.inliers, 2]) > mid)
+    return roof < config.min_share * len(points)
+
+
+def _top_edges(points: np.ndarray, walls: list, bin_size: float):
+    """The highest inlier in each bin along each wall: (T, 3) points and (T,) wall index."""
+    tops, owner = [], []
+    for w, plane in enumerate(walls):
+        pts = points[plane.inliers]
+        if len(pts) < 3:
+            continue
+        direction = np.array([-plane.normal[1], plane.normal[0], 0.0])
+        direction /= np.linalg.norm(direction)
+        along = pts @ direction
+        index = np.floor((along - along.min()) / bin_size).astype(int)
+        order = np.lexsort((pts[:, 2], index))
+        last = np.r_[index[order][1:] != index[order][:-1], True]
+        top = pts[order[last]]
+        # The bins at a wall's two ends hold its corner, where a neighbour's top may be lower.
+        tops.append(top[1:-1] if len(top) > 4 else top)
+        owner.append(np.full(len(tops[-1]), w))
+    if not tops:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    return np.concatenate(tops), np.concatenate(owner)
+
+
+def _envelope(normals: np.ndarray, offsets: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower envelope of non-vertical planes over (M, 2) plan points: heights and plane index."""
+    heights = -(xy @ normals[:, :2].T + offsets[None, :]) / normals[None, :, 2]
+    which = np.argmin(heights, axis=1)
+    return heights[np.arange(len(xy)), which], which
+
+
+def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) -> list[tuple[np.ndarray, float]]:
+    """Roof plane candidates: seeded RANSAC rounds over the top-edge points, each plane held by
+    the top edges of at least two walls, refitted by least squares; and a level plane at the
+    walls' median top height (the flat cap)."""
+    found = [(np.array([0.0, 0.0, 1.0]), -float(np.median(tops[:, 2])))]
+    remaining = np.arange(len(tops))
+    for _ in range(2 * config.max_planes):
+        if len(remaining) < 6:
+            break
+        triples = np.array([rng.choice(remaining, 3, replace=False) for _ in range(config.hypotheses)])
+        a, b, c = tops[triples[:, 0]], tops[triples[:, 1]], tops[triples[:, 2]]
+        normal = np.cross(b - a, c - a)
+        length = np.linalg.norm(normal, axis=1)
+        ok = length > 1e-6
+        normal[ok] /= length[ok, None]
+        ok &= np.abs(normal[:, 2]) >= config.min_tilt_z
+        if not ok.any():
+            continue
+        normal, a = normal[ok], a[ok]
+        offset = -np.einsum("ij,ij->i", normal, a)
+        near = np.abs(tops[remaining] @ normal.T + offset[None, :]) <= config.tolerance  # (R, H)
+        walls_held = np.array([len(np.unique(owner[remaining][near[:, h]])) for h in range(near.shape[1])])
+        score = np.where(walls_held >= 2, near.sum(axis=0), 0)
+        best = int(np.argmax(score))
+        if score[best] < 6:
+            break
+        inliers = remaining[near[:, best]]
+        n, d = fit_plane(tops[inliers])
+        if abs(n[2]) >= config.min_tilt_z:
+            found.append((n, d))
+        remaining = np.setdiff1d(remaining, inliers)
+    return found
+
+
+def infer_roof(
+    points: np.ndarray,
+    planes: list,
+    spacing: float,
+    config: RoofConfig = RoofConfig(),
+    seed: int = 0,
+    outline_config=None,
+):
+    """Add inferred roof planes, with virtual support points, to a scan that lacks its roof.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        The cloud (local frame); planes' inliers index it.
+    planes : list[Plane]
+    spacing : float
+        Point spacing (metres).
+    outline_config : OutlineConfig, optional
+        For the walls' plan outline (see `outline.roof_outline`).
+
+    Returns
+    -------
+    points : (N + M, 3) float64
+        With M virtual roof points appended.
+    planes : list[Plane]
+        The planes given, then the inferred roof planes (kind ``"roof"``).
+    report : RoofReport
+    """
+    import shapely
+
+    from .outline import OutlineConfig, roof_outline
+
+    report = RoofReport()
+    if config.mode == "never" or not lacks_roof(points, planes, config):
+        return points, planes, report
+    report.lacks_roof = True
+    walls = [p for p in planes if abs(p.normal[2]) < 0.1 and len(p.inliers) >= 3]
+    bin_size = config.bin_size if config.bin_size is not None else max(3.0 * spacing, 0.25)
+    tops, owner = _top_edges(points, walls, bin_size)
+    if len(tops) < 6:
+        return points, planes, report
+    rng = np.random.default_rng(seed)
+    candidates = _hypotheses(tops, owner, config, rng)
+    normals = np.array([n for n, _ in candidates])
+    offsets = np.array([d for _, d in candidates])
+
+    # The subset whose lower envelope follows the walls' top edges best; a plane more must lower
+    # the median misfit by a tolerance's worth, so a level cap stays one plane.
+    best = None
+    for size in range(1, min(config.max_planes, len(candidates)) + 1):
+        for subset in combinations(range(len(candidates)), size):
+            heights, _ = _envelope(normals[list(subset)], offsets[list(subset)], tops[:, :2])
+            misfit = float(np.median(np.abs(heights - tops[:, 2]))) + float(np.mean(np.abs(heights - tops[:, 2]) > 2 * config.tolerance))
+            cost = misfit + 0.5 * config.tolerance * size
+            if best is None or cost < best[0]:
+                best = (cost, subset, float(np.median(np.abs(heights - tops[:, 2]))))
+    subset = list(best[1])
+    normals, offsets = normals[subset], offsets[subset]
+    report.top_residual = best[2]
+
+    wall_xy = np.concatenate([points[p.inliers, :2] for p in walls])
+    if len(wall_xy) > 3000:
+        wall_xy = wall_xy[rng.choice(len(wall_xy), 3000, replace=False)]
+    # Wall points in plan ring an interior no one scanned: the outline's holes are filled.
+    polygon = shapely.Polygon(roof_outline(wall_xy, outline_config or OutlineConfig()).exterior)
+    report.outline = polygon
+    step = max(float(np.sqrt(polygon.area / max(len(points), 1))), spacing)
+    lo, hi = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
+    gx, gy = np.meshgrid(np.arange(lo[0] + step / 2, hi[0], step), np.arange(lo[1] + step / 2, hi[1], step))
+    gx, gy = gx.ravel(), gy.ravel()
+    inside = shapely.contains_xy(polygon, gx, gy)
+    xy = np.column_stack([gx[inside], gy[inside]])
+    if len(xy) == 0:
+        return points, planes, report
+    z, which = _envelope(normals, offsets, xy)
+    virtual = np.column_stack([xy, z])
+    start = len(points)
+    planes = list(planes)
+    for k in range(len(normals)):
+        members = np.flatnonzero(which == k)
+        if len(members) == 0:
+            continue
+        n, d = normals[k], offsets[k]
+        if n[2] < 0:
+            n, d = -n, -d
+        planes.append(Plane(n.copy(), float(d), start + members, kind="roof"))
+        report.inferred_planes += 1
+    report.from_walls = "flat" if all(abs(n[2]) > 0.999 for n in normals) else "sloped"
+    report.n_virtual = len(virtual)
+    return np.concatenate([points, virtual]), planes, report
