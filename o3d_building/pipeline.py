@@ -285,7 +285,9 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         )
     t = time.perf_counter()
     n_scanned = len(points)
-    points, planes, roof_report = infer_roof(points, planes, spacing, config.roof, config.seed, config.walls.outline)
+    # WallConfig(mode="never") is PolyFit's behaviour, nothing inferred: no roof either.
+    roof_config = config.roof if config.walls.mode != "never" else replace(config.roof, mode="never")
+    points, planes, roof_report = infer_roof(points, planes, spacing, roof_config, config.seed, config.walls.outline)
     timings["roof"] = time.perf_counter() - t
     t = time.perf_counter()
     if footprint is None and roof_report.outline is not None:

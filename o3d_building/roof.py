@@ -33,7 +33,9 @@ class RoofConfig:
     Attributes
     ----------
     mode : str
-        ``"auto"`` (infer a roof when the scan has none) or ``"never"``.
+        ``"auto"`` (infer a roof when the scan has none) or ``"never"``. `pipeline.reconstruct`
+        takes ``"never"`` when ``WallConfig.mode`` is ``"never"`` (PolyFit's behaviour: nothing
+        inferred).
     min_share : float
         A scan lacks its roof when the non-vertical planes above the walls' mid-height hold less
         than this share of the points.

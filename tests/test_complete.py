@@ -64,3 +64,19 @@ def test_bundled_model_completes_a_cropped_building():
     to_missing = cKDTree(removed.points).query(added)[0].mean()
     kept_to_missing = cKDTree(removed.points).query(kept.points)[0].mean()
     assert to_missing < kept_to_missing
+
+
+def test_the_model_is_loaded_once_a_process():
+    from o3d_building.complete import predict_missing
+
+    path = default_model_path()
+    if not path.exists():
+        pytest.skip(f"no bundled model at {path}")
+    first = CompletionModel.load(path)
+    assert CompletionModel.load(path) is first
+    rng = np.random.default_rng(0)
+    cloud = rng.uniform(0, 10, (20000, 3))
+    out = predict_missing(cloud, path)  # a path goes through the same cache
+    assert out.shape == (first.card["config"]["n_fine"], 3)
+    assert np.isfinite(out).all()
+    assert np.array_equal(out, predict_missing(cloud, first))

@@ -134,3 +134,27 @@ def test_planar_regions_of_a_cube_are_six():
     mesh = manifold3d.Manifold.cube([2.0, 3.0, 4.0]).to_mesh64()
     regions = planar_regions(np.asarray(mesh.vert_properties), np.asarray(mesh.tri_verts, dtype=np.int64))
     assert len(set(regions.tolist())) == 6
+
+
+@pytest.mark.parametrize("pattern", synthetic.PATTERNS)
+def test_every_incomplete_pattern_removes_what_it_names(pattern):
+    building = synthetic.make_building("gable", seed=5)
+    scan = synthetic.sample_surface(building, 4000, seed=5, include_ground=False)
+    kept, removed = synthetic.crop_pattern(scan, building, pattern, seed=5, fraction=0.25)
+    assert len(kept) + len(removed) <= len(scan) and len(removed) > 0
+    labels = np.array([p.label for p in building.polygons])
+    removed_labels = set(labels[removed.polygon_ids])
+    kept_labels = labels[kept.polygon_ids]
+    if pattern == "roof":
+        assert removed_labels == {"roof"} and "roof" not in set(kept_labels)
+    if pattern in ("wall", "two_walls"):
+        assert removed_labels == {"wall"}
+        gone = set(removed.polygon_ids.tolist())
+        assert len(gone) == (1 if pattern == "wall" else 2) and not gone & set(kept.polygon_ids.tolist())
+    if pattern == "airborne_part":
+        assert removed_labels == {"roof"}
+        # Walls thinned to 2% of their points, as an airborne scan's (a share of a kept cloud
+        # that lost a quarter of its roof points).
+        assert np.mean(kept_labels == "wall") < 0.1
+    if pattern == "band":
+        assert 0.01 < len(removed) / len(scan) < 0.3

@@ -72,10 +72,11 @@ def onnx_max_difference(path: Path, generator, high: np.ndarray, low: np.ndarray
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--config", default="cpu")
-    parser.add_argument("--name", default=None, help="model file name (default: the config name)")
+    parser.add_argument("--name", default=None, help="model file name (default: the config name, with the variant unless ours)")
+    parser.add_argument("--variant", default="ours", help="which row's run to export (training/runs/<config>_<variant>)")
     args = parser.parse_args(argv)
-    name = args.name or args.config
-    run = RUNS / f"{args.config}_ours"
+    name = args.name or (args.config if args.variant == "ours" else f"{args.config}_{args.variant}")
+    run = RUNS / f"{args.config}_{args.variant}"
     generator = load_generator(run / "best.pt")
     config = generator.config
     test = load_split(config, "test")

@@ -1,0 +1,188 @@
+"""Incomplete scans end to end: what completion does to the LoD-2 model a user gets.
+
+    python benchmarks/incomplete.py                  # every kind x pattern, 3 test seeds
+    python benchmarks/incomplete.py --seeds 1 --kinds gable hip --patterns crop25 roof
+
+Scans: every synthetic kind (`synthetic.KINDS`) x {crop 10/25/40% (PF-Net's viewpoint crop),
+one wall gone, two walls gone, roof gone, occlusion band}, 15 000 points with 2 cm noise and no
+ground, in projected coordinates (offset 5e5, 6.5e6). Building seeds start at 3 000 000: the
+completion models train on 0-5999 and validate / test on 1e6 / 2e6 and up, so no scan here was
+seen in training. Real roofs: the City3D and Building3D airborne scans of `../shared/data` with
+a viewpoint crop of 25%; their truth is the model of the uncropped scan (skipped where absent).
+
+Rows: ``plain`` (no completion), each completion model found in ``models/`` (``ours`` =
+``cpu_mix.onnx``, trained on these patterns; ``ours_pfnet_like`` = its PF-Net-like row;
+``cpu_2025`` = the earlier ``cpu.onnx``), ``oracle256`` (the true missing points at the
+generator's output size, through ``predicted=``) and ``oracle_dense`` (all of them).
+
+Columns: closed (watertight), within 3% / 5% of the true volume, polygons equal to the truth's,
+mean |volume error|, median symmetric Hausdorff distance over the truth's diagonal, median
+seconds. Writes ``benchmarks/results/incomplete.md`` and ``incomplete.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import o3d_building as ob  # noqa: E402
+from o3d_building import synthetic  # noqa: E402
+from o3d_building.complete import CompletionModel, farthest_point_sample, predict_missing  # noqa: E402
+from o3d_building.evaluate import surface_distance  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results"
+SHARED = ROOT.parent / "shared" / "data"
+PATTERNS = {"crop10": ("viewpoint", 0.10), "crop25": ("viewpoint", 0.25), "crop40": ("viewpoint", 0.40),
+            "wall": ("wall", 0.0), "two_walls": ("two_walls", 0.0), "roof": ("roof", 0.0), "band": ("band", 0.25)}
+MODELS = {"ours": "cpu_mix.onnx", "ours_pfnet_like": "cpu_mix_pfnet_like.onnx", "cpu_2025": "cpu.onnx"}
+SEED0 = 3_000_000
+OFFSET = (5e5, 6.5e6, 30.0)
+
+
+def _models() -> dict:
+    found = {}
+    for row, name in MODELS.items():
+        path = ROOT / "models" / name
+        if path.exists():
+            found[row] = CompletionModel.load(path)
+    return found
+
+
+def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None) -> dict:
+    start = time.perf_counter()
+    try:
+        if model is not None:
+            predicted = predict_missing(cloud, model)
+        result = ob.reconstruct(cloud, return_result=True, predicted=predicted)
+    except ob.BuildingError as error:
+        return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
+    seconds = time.perf_counter() - start
+    row = {"closed": bool(result.watertight), "seconds": seconds, "faces": len(result.polygons),
+           "predicted_faces": result.predicted_faces, "error": ""}
+    if result.watertight:
+        row["volume_error"] = result.volume / truth_volume - 1.0
+        row["faces_equal"] = len(result.polygons) == truth_faces
+        lo, hi = truth_mesh[0].min(axis=0), truth_mesh[0].max(axis=0)
+        distance = surface_distance((np.asarray(result.mesh.vertices), np.asarray(result.mesh.triangles)), truth_mesh, 4000)
+        row["hausdorff"] = distance.hausdorff / float(np.linalg.norm(hi - lo))
+    return row
+
+
+def synthetic_cases(kinds, patterns, seeds):
+    for kind in kinds:
+        for i in range(seeds):
+            seed = SEED0 + 100 * synthetic.KINDS.index(kind) + i
+            building = synthetic.make_building(kind, seed=seed, offset=OFFSET)
+            scan = synthetic.sample_surface(building, 15000, seed=seed, noise=0.02, include_ground=False)
+            for name in patterns:
+                pattern, fraction = PATTERNS[name]
+                try:
+                    kept, removed = synthetic.crop_pattern(scan, building, pattern, seed=seed, fraction=fraction)
+                except ValueError:
+                    continue
+                yield ("synthetic", name, kind, seed, kept.points, removed.points,
+                       (building.vertices, building.triangles), building.volume, building.n_polygons)
+
+
+def real_cases(seeds_per_set: int):
+    """Real airborne roofs cropped by 25% from a viewpoint; truth: the uncropped scan's model."""
+    sets = []
+    city = sorted((SHARED / "city3d").glob("*.ply"))
+    b3d = sorted((SHARED / "building3d" / "xyz").glob("*.xyz"))
+    for label, files in (("city3d", city), ("building3d", b3d)):
+        half = len(files) // 2
+        # Tuned on nothing here: both halves reported, first (tuning) half marked.
+        for index, path in enumerate(files[:seeds_per_set] + files[half:half + seeds_per_set]):
+            sets.append((label + ("_first" if index < seeds_per_set else "_second"), path))
+    for label, path in sets:
+        points = np.asarray(ob.read_point_cloud(str(path)).points)
+        try:
+            truth = ob.reconstruct(points, return_result=True)
+        except ob.BuildingError:
+            continue
+        if not truth.watertight:
+            continue
+        scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+        kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=0)
+        truth_mesh = (np.asarray(truth.mesh.vertices), np.asarray(truth.mesh.triangles))
+        yield (label, "crop25", path.stem, 0, kept.points, removed.points, truth_mesh, truth.volume, len(truth.polygons))
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    table = {}
+    for row in rows:
+        table.setdefault((row["set"], row["pattern"], row["row"]), []).append(row)
+    out = []
+    for (set_, pattern, name), items in sorted(table.items()):
+        closed = [r for r in items if r["closed"]]
+        errors = np.array([abs(r["volume_error"]) for r in closed]) if closed else np.zeros(0)
+        out.append({
+            "set": set_, "pattern": pattern, "row": name, "n": len(items),
+            "closed": len(closed) / len(items),
+            "within_3pct": float(np.sum(errors <= 0.03)) / len(items),
+            "within_5pct": float(np.sum(errors <= 0.05)) / len(items),
+            "faces_equal": sum(bool(r.get("faces_equal")) for r in items) / len(items),
+            "mean_abs_volume_error": float(errors.mean()) if len(errors) else float("nan"),
+            "median_hausdorff_over_diagonal": float(np.median([r["hausdorff"] for r in closed])) if closed else float("nan"),
+            "median_seconds": float(np.median([r["seconds"] for r in items])),
+        })
+    return out
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--kinds", nargs="+", default=list(synthetic.KINDS))
+    parser.add_argument("--patterns", nargs="+", default=list(PATTERNS))
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--real", type=int, default=5, help="real scans from each half of City3D and Building3D (0: none)")
+    parser.add_argument("--out", default="incomplete")
+    args = parser.parse_args(argv)
+    models = _models()
+    rows = []
+    cases = list(synthetic_cases(args.kinds, args.patterns, args.seeds))
+    if args.real and SHARED.exists():
+        cases += list(real_cases(args.real))
+    for case in cases:
+        set_, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
+        runs = {"plain": {}, **{name: {"model": model} for name, model in models.items()},
+                "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
+                "oracle_dense": {"predicted": removed}}
+        for name, extra in runs.items():
+            result = _run(kept, truth_mesh, volume, faces, **extra)
+            rows.append({"set": set_, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
+        print(set_, pattern, kind, seed, " ".join(f"{r['row']}:{r.get('volume_error', float('nan')):+.3f}" for r in rows[-len(runs):]),
+              flush=True)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
+            "hausdorff", "seconds", "error"]
+    with open(RESULTS / f"{args.out}.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    summary = summarise(rows)
+    lines = [f"# Incomplete scans end to end ({time.strftime('%Y-%m-%d')})", "",
+             f"Command: `python benchmarks/incomplete.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
+             f"{len(cases)} scans; rows: plain, {', '.join(models) or 'no completion model found'}, oracle256, oracle_dense. "
+             "Synthetic scans: test seeds from 3 000 000 (never in training). Real: 25% viewpoint crops of "
+             "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
+             "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",
+             "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | Hausdorff / diag | s (median) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for s in summary:
+        lines.append(f"| {s['set']} | {s['pattern']} | {s['row']} | {s['n']} | {s['closed']:.0%} | {s['within_3pct']:.0%} | "
+                     f"{s['within_5pct']:.0%} | {s['faces_equal']:.0%} | {s['mean_abs_volume_error']:.3f} | "
+                     f"{s['median_hausdorff_over_diagonal']:.3f} | {s['median_seconds']:.2f} |")
+    (RESULTS / f"{args.out}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,90 @@
+"""The door for predicted points: drop, snap, densify, and the faces they carry."""
+
+import numpy as np
+import pytest
+
+import o3d_building as ob
+from o3d_building import synthetic
+from o3d_building.complete import farthest_point_sample
+from o3d_building.errors import NonFiniteInputError, PredictedPointsError
+from o3d_building.planes import Plane
+from o3d_building.predicted import PredictedConfig, predicted_share, predicted_support
+
+OFFSET = (5e5, 6.5e6, 30.0)
+
+
+def _cropped(kind, seed, fraction=0.25):
+    building = synthetic.make_building(kind, seed=seed, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 12000, seed=seed, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_viewpoint(scan, fraction, seed=seed)
+    return building, kept.points, removed.points
+
+
+def test_predictions_on_seen_surfaces_are_dropped_and_holes_are_densified():
+    rng = np.random.default_rng(0)
+    # An observed half plane z = 0 (x < 0) at 0.1 m spacing, and predictions over both halves.
+    gx, gy = np.meshgrid(np.arange(-5, 0, 0.1), np.arange(-5, 5, 0.1))
+    observed = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0, np.arange(len(observed)))
+    predicted = np.column_stack([rng.uniform(-5, 5, 200), rng.uniform(-5, 5, 200), rng.normal(0, 0.05, 200)])
+    support = predicted_support(predicted, observed, 0.1, [plane], PredictedConfig())
+    assert support.n_kept < 130  # about half lie on the seen half
+    assert (support.points[:, 0] > -0.2).all()  # nothing left on the seen half
+    assert support.n_snapped == support.n_kept  # all within snap distance of the extended plane
+    assert np.abs(support.points[:, 2]).max() < 1e-9  # snapped exactly onto it
+    # The hole (5 m x 10 m) is filled at about the observed density (0.01 m^2 a point).
+    assert 0.6 * 5000 < len(support.points) < 1.4 * 5000
+
+
+@pytest.mark.parametrize("kind,seed", [("gable", 3_000_001), ("hip", 3_000_001), ("L", 3_000_002)])
+def test_true_missing_points_at_generator_size_close_a_cropped_corner(kind, seed):
+    """PF-Net's 25% crop cuts a corner off: plain reconstruction closes the model at the crop's
+    edge (measured: 27-66% too small); 256 true missing points through the door restore it."""
+    building, kept, removed = _cropped(kind, seed)
+    plain = ob.reconstruct(kept, return_result=True)
+    assert abs(plain.volume / building.volume - 1) > 0.1
+    oracle = removed[farthest_point_sample(removed, 256, 0)]
+    result = ob.reconstruct(kept, return_result=True, predicted=oracle)
+    assert result.watertight
+    assert abs(result.volume / building.volume - 1) < 0.03
+    assert len(result.polygons) == building.n_polygons
+    assert result.n_predicted > 0
+    # Some faces rest mainly on predicted points, most on observed ones.
+    assert 1 <= result.predicted_faces < len(result.polygons)
+
+
+def test_complete_scan_with_predictions_on_it_is_unchanged():
+    building = synthetic.make_building("gable", seed=3_000_002, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 12000, seed=1, noise=0.02, include_ground=False)
+    plain = ob.reconstruct(scan.points, return_result=True)
+    on_surface = scan.points[farthest_point_sample(scan.points, 256, 0)]
+    result = ob.reconstruct(scan.points, return_result=True, predicted=on_surface)
+    # Nearly all dropped (a noisy scan point the outlier filter took may stand alone), and the
+    # model is the same.
+    assert result.n_predicted <= 0.01 * result.n_points
+    assert len(result.polygons) == len(plain.polygons)
+    assert result.volume == pytest.approx(plain.volume, rel=1e-3)
+
+
+def test_bad_predicted_points_get_typed_errors():
+    _, kept, removed = _cropped("gable", 3_000_001)
+    with pytest.raises(PredictedPointsError, match="shape"):
+        ob.reconstruct(kept, predicted=np.zeros((10, 2)))
+    nan = removed[:20].copy()
+    nan[3, 1] = np.nan
+    with pytest.raises(NonFiniteInputError):
+        ob.reconstruct(kept, predicted=nan)
+    with pytest.raises(PredictedPointsError, match="another frame"):
+        ob.reconstruct(kept, predicted=removed[:50] - np.array(OFFSET))  # a local frame, not the cloud's
+    empty = ob.reconstruct(kept, return_result=True, predicted=np.zeros((0, 3)))
+    assert empty.n_predicted == 0
+
+
+def test_predicted_share_counts_supporting_points_per_polygon():
+    from o3d_building.polygons import Polygon
+
+    square = Polygon(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]), normal=np.array([0, 0, 1.0]))
+    points = np.array([[0.2, 0.2, 0], [0.5, 0.5, 0.01], [0.8, 0.2, 0], [0.5, 0.5, 2.0], [3, 3, 0]])
+    predicted = np.array([True, True, False, True, True])
+    # Two of the three points on the square are predicted; the far ones support nothing.
+    assert predicted_share([square], points, predicted, 0.05)[0] == pytest.approx(2 / 3)

@@ -1,0 +1,66 @@
+"""Roof inference for scans that lack it: planes through the walls' top edges, or a flat cap."""
+
+import numpy as np
+import pytest
+
+import o3d_building as ob
+from o3d_building import synthetic
+from o3d_building.planes import Plane
+from o3d_building.roof import RoofConfig, infer_roof, lacks_roof
+
+
+def _roofless(kind, seed):
+    building = synthetic.make_building(kind, seed=seed, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(building, 15000, seed=seed, noise=0.02, include_ground=False)
+    kept, _ = synthetic.crop_roof(scan, building)
+    return building, kept.points
+
+
+@pytest.mark.parametrize("kind,seed", [("gable", 3_000_001), ("gable", 3_000_002), ("shed", 3_000_001), ("flat", 3_000_001)])
+def test_a_roofless_scan_gets_its_roof_from_the_walls(kind, seed):
+    """Gable ends and a shed's sides show the roof's slopes; a flat roof's walls show its height."""
+    building, points = _roofless(kind, seed)
+    result = ob.reconstruct(points, return_result=True)
+    assert result.watertight
+    assert result.roof.lacks_roof and result.roof.inferred_planes >= 1
+    assert result.roof.from_walls == ("flat" if kind == "flat" else "sloped")
+    assert abs(result.volume / building.volume - 1) < 0.05
+    assert len(result.polygons) == building.n_polygons
+    assert "roof not seen" in result.summary()
+
+
+def test_a_hip_roof_the_walls_cannot_show_is_capped_flat_and_closed():
+    building, points = _roofless("hip", 3_000_001)
+    result = ob.reconstruct(points, return_result=True)
+    assert result.watertight and result.roof.from_walls == "flat"
+    # The cap sits at the eaves: the model holds the walls' volume, less than the truth.
+    assert result.volume < building.volume
+
+
+def test_a_scan_with_its_roof_infers_none():
+    building = synthetic.make_building("gable", seed=3_000_001)
+    scan = synthetic.sample_surface(building, 12000, seed=0, noise=0.02, include_ground=False)
+    result = ob.reconstruct(scan.points, return_result=True)
+    assert not result.roof.lacks_roof and result.roof.inferred_planes == 0
+
+
+def test_lacks_roof_needs_walls_and_no_plane_above_their_mid_height():
+    rng = np.random.default_rng(0)
+    wall = np.column_stack([rng.uniform(0, 10, 500), np.zeros(500), rng.uniform(0, 5, 500)])
+    roof = np.column_stack([rng.uniform(0, 10, 500), rng.uniform(0, 5, 500), np.full(500, 5.0)])
+    points = np.concatenate([wall, roof])
+    wall_plane = Plane(np.array([0.0, 1.0, 0.0]), 0.0, np.arange(500))
+    roof_plane = Plane(np.array([0.0, 0.0, 1.0]), -5.0, np.arange(500, 1000))
+    assert lacks_roof(points, [wall_plane])
+    assert not lacks_roof(points, [wall_plane, roof_plane])
+    assert not lacks_roof(points, [roof_plane])  # no walls: an airborne scan, for `walls`
+    same, planes, report = infer_roof(points, [wall_plane, roof_plane], 0.1)
+    assert same is points and not report.lacks_roof
+    _, _, off = infer_roof(points, [wall_plane], 0.1, RoofConfig(mode="never"))
+    assert not off.lacks_roof
+
+
+def test_wall_mode_always_on_a_roofless_scan_raises_no_index_error():
+    _, points = _roofless("gable", 3_000_001)
+    result = ob.reconstruct(points, ob.ReconstructionConfig(walls=ob.WallConfig(mode="always")), return_result=True)
+    assert result.watertight
