@@ -51,7 +51,8 @@ def _cmd_reconstruct(args) -> int:
         select=SelectConfig(time_limit=args.time_limit),
         complete=args.complete,
     )
-    result = reconstruct(cloud, config, return_result=True, footprint=args.footprint)
+    predicted = read_point_cloud(args.predicted) if args.predicted else None
+    result = reconstruct(cloud, config, return_result=True, footprint=args.footprint, predicted=predicted)
     if not result.watertight:
         print(f"o3d-building: error: {args.input}: no closed model ({result.summary()})", file=sys.stderr)
         return 1
@@ -107,6 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--classes", type=int, nargs="*", default=None, help="LAS classes to keep (e.g. 6)")
     rec.add_argument("--time-limit", type=float, default=10.0, help="MILP wall-clock limit (seconds)")
     rec.add_argument("--complete", action="store_true", help="add points predicted by the completion network first")
+    rec.add_argument("--predicted", default=None,
+                     help="points another completion predicted for the missing region (a point cloud file in the input's frame)")
     rec.set_defaults(func=_cmd_reconstruct)
     batch = sub.add_parser("batch", help="reconstruct many files (or folders of them), one model each")
     batch.add_argument("inputs", nargs="+", help="point cloud files or folders")

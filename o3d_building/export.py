@@ -78,11 +78,19 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
         surfaces.append(surface)
         values.append(list(_SEMANTICS).index(polygon.label))
 
+    semantics = {"surfaces": [{"type": t} for t in _SEMANTICS.values()], "values": [values]}
+    shares = np.asarray(getattr(model, "predicted_share", np.zeros(0)), dtype=float)
+    if getattr(model, "n_predicted", 0) and len(shares) == len(polygons):
+        # With a completion, one semantic surface a face, each saying how much of its support
+        # was predicted rather than observed (CityJSON semantic objects take extra attributes).
+        semantics = {"surfaces": [{"type": _SEMANTICS[p.label], "o3d_building_predicted_share": round(float(x), 3)}
+                                  for p, x in zip(polygons, shares)],
+                     "values": [list(range(len(polygons)))]}
     geometry = {
         "type": "Solid",
         "lod": "2.2",
         "boundaries": [surfaces],
-        "semantics": {"surfaces": [{"type": t} for t in _SEMANTICS.values()], "values": [values]},
+        "semantics": semantics,
     }
     lo = (unique.min(axis=0) * scale + translate).tolist()
     hi = (unique.max(axis=0) * scale + translate).tolist()
@@ -90,6 +98,11 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
     extra = dict(attributes or {})
     if hasattr(model, "volume"):
         extra.setdefault("o3d_building_volume_m3", round(float(model.volume), 3))
+    if getattr(model, "n_predicted", 0):
+        extra.setdefault("o3d_building_predicted_faces", int(model.predicted_faces))
+    roof = getattr(model, "roof", None)
+    if roof is not None and roof.lacks_roof:
+        extra.setdefault("o3d_building_roof_inferred", roof.from_walls or "none")
     if extra:
         building["attributes"] = extra
     metadata = {"geographicalExtent": lo + hi}

@@ -54,3 +54,20 @@ def test_reconstruct_command_writes_cityjson(capsys, tmp_path):
     (building,) = document["CityObjects"].values()
     assert len(building["geometry"][0]["boundaries"][0]) == 9
     assert document["metadata"]["referenceSystem"].endswith("/7415")
+
+
+def test_reconstruct_takes_a_file_of_predicted_points(tmp_path, capsys):
+    import numpy as np
+
+    from o3d_building import synthetic
+    from o3d_building.cli import main
+    from o3d_building.complete import farthest_point_sample
+    from o3d_building.io import write_point_cloud
+
+    building = synthetic.make_building("gable", seed=3_000_001)
+    scan = synthetic.sample_surface(building, 12000, seed=1, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=1)
+    write_point_cloud(kept.points, tmp_path / "scan.ply")
+    write_point_cloud(removed.points[farthest_point_sample(removed.points, 256, 0)], tmp_path / "pred.ply")
+    assert main(["reconstruct", str(tmp_path / "scan.ply"), "--predicted", str(tmp_path / "pred.ply"), "-o", str(tmp_path / "m.obj")]) == 0
+    assert "mainly on predicted points" in capsys.readouterr().out

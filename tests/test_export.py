@@ -77,3 +77,25 @@ def test_projected_coordinates_survive_to_the_millimetre(gable_result, tmp_path)
 def test_empty_model_is_a_clear_error():
     with pytest.raises(ValueError, match="no polygons"):
         to_cityjson([])
+
+
+def test_cityjson_says_which_faces_rest_on_predicted_points_and_validates(tmp_path):
+    jsonschema = pytest.importorskip("jsonschema", reason="the test extra (jsonschema) is not installed")
+    import o3d_building as ob
+    from o3d_building import synthetic
+    from o3d_building.complete import farthest_point_sample
+
+    if not SCHEMA.exists():
+        pytest.skip(f"CityJSON schema {SCHEMA} is absent (it lives beside the project, not in it)")
+    building = synthetic.make_building("gable", seed=3_000_001, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(building, 12000, seed=1, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=1)
+    result = ob.reconstruct(kept.points, return_result=True, predicted=removed.points[farthest_point_sample(removed.points, 256, 0)])
+    document = ob.to_cityjson(result, epsg=3301)
+    building_json = document["CityObjects"]["building"]
+    surfaces = building_json["geometry"][0]["semantics"]["surfaces"]
+    assert len(surfaces) == len(result.polygons)
+    shares = [s["o3d_building_predicted_share"] for s in surfaces]
+    assert max(shares) > 0.5 and min(shares) < 0.5
+    assert building_json["attributes"]["o3d_building_predicted_faces"] == result.predicted_faces >= 1
+    jsonschema.Draft7Validator(json.loads(SCHEMA.read_text())).validate(document)
