@@ -83,6 +83,9 @@ class WallReport:
         Outline walls given virtual support.
     step_walls : int
         Walls inferred at height jumps inside the roof.
+    hole_edges : int
+        Unseen outline segments of a scan that has its walls, taken for the edge of a hole and
+        left to the seen walls, extended, to close (see `_hole_edge`).
     inferred_ground : bool
     ground_z : float
         Ground height used (local frame, metres).
@@ -96,6 +99,7 @@ class WallReport:
     outline_segments: int = 0
     inferred_walls: int = 0
     step_walls: int = 0
+    hole_edges: int = 0
     inferred_ground: bool = False
     ground_z: float = 0.0
     n_virtual: int = 0
@@ -303,6 +307,45 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
     return found
 
 
+def _hole_edge(points: np.ndarray, planes: list, vertical: list, segment: Segment, config: WallConfig, polygon) -> bool:
+    """Whether an unseen outline segment of a scan that has its walls is the edge of a hole (a
+    crop, an occlusion) rather than a missing wall: seen walls, extended, close it instead.
+
+    It is when it runs oblique to every detected wall (walls of a walled scan follow the seen
+    walls' directions; a crop's edge cuts across them), or when a detected wall parallel to it
+    stands beyond it (outwards, ``match_distance`` or more away) along at least half its length,
+    with the outside of the outline behind it (the hole lies between the segment and that outer
+    wall; behind a wall across a U's notch or a courtyard lies the building, and the segment is
+    a missing inner wall).
+    """
+    import shapely
+    if not vertical:
+        return False
+    normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
+    cos_match = np.cos(np.radians(config.match_angle_deg))
+    cos_oblique = np.cos(np.radians(config.outline.snap_angle_deg))
+    mid = (segment.start + segment.end) / 2.0
+    aligned = False
+    facing = []  # (distance outwards, plane) of the parallel walls beyond the segment along it
+    for k in vertical:
+        plane = planes[k]
+        cosine = abs(plane.normal @ normal3)
+        if cosine >= cos_oblique or cosine <= np.sin(np.radians(config.outline.snap_angle_deg)):
+            aligned = True
+        if cosine < cos_match:
+            continue
+        sign = 1.0 if plane.normal @ normal3 > 0 else -1.0
+        beyond = -sign * (plane.normal[:2] @ mid + plane.offset)
+        if beyond >= config.match_distance and _coverage_along(points, plane, segment, 1.0) >= config.observed_share:
+            facing.append((beyond, k))
+    if facing:
+        # The nearest such wall decides: outside behind it, it is the building's outer wall.
+        beyond, _ = min(facing)
+        behind = mid + (beyond + 1.0) * segment.normal
+        return not bool(shapely.contains_xy(polygon, *behind))
+    return not aligned
+
+
 def infer_walls(
     points: np.ndarray,
     planes: list[Plane],
@@ -380,6 +423,7 @@ def infer_walls(
         virtual_parts.append(new_points)
         return np.arange(start, start + len(new_points))
 
+    matches, seens = [], []
     for segment in segments:
         normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
         match = None
@@ -391,9 +435,18 @@ def infer_walls(
             if abs(plane.normal[:2] @ mid + plane.offset) <= config.match_distance:
                 match = k
                 break
-        seen = _coverage_along(points, planes[match], segment, 1.0) if match is not None else 0.0
-        covered_length += seen * segment.length
+        matches.append(match)
+        seens.append(_coverage_along(points, planes[match], segment, 1.0) if match is not None else 0.0)
+        covered_length += seens[-1] * segment.length
+    perimeter = sum(s.length for s in segments)
+    report.lacks_walls = perimeter > 0 and covered_length < config.observed_share * perimeter
+
+    for segment, match, seen in zip(segments, matches, seens):
+        normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
         if config.mode == "auto" and seen >= config.observed_share:
+            continue
+        if config.mode == "auto" and not report.lacks_walls and _hole_edge(points, planes, vertical, segment, config, polygon):
+            report.hole_edges += 1
             continue
         heights = _edge_heights(roof_points, segment, reach=max(1.0, 3 * spacing), bin_size=1.0)
         strip = _grid_on_segment(segment, heights, ground_z, step)
@@ -407,8 +460,6 @@ def infer_walls(
             offset_d = -float(normal3 @ np.array([*segment.start, 0.0]))
             planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
         report.inferred_walls += 1
-    perimeter = sum(s.length for s in segments)
-    report.lacks_walls = perimeter > 0 and covered_length < config.observed_share * perimeter
 
     if report.lacks_walls or config.mode == "always":
         cell = config.step_cell if config.step_cell is not None else max(2.0 * spacing, 0.4)

@@ -36,10 +36,11 @@ def test_predictions_on_seen_surfaces_are_dropped_and_holes_are_densified():
     assert 0.6 * 5000 < len(support.points) < 1.4 * 5000
 
 
-@pytest.mark.parametrize("kind,seed", [("gable", 3_000_001), ("hip", 3_000_001), ("L", 3_000_002)])
+@pytest.mark.parametrize("kind,seed", [("flat", 3_000_001), ("L", 3_000_001), ("L", 3_000_002)])
 def test_true_missing_points_at_generator_size_close_a_cropped_corner(kind, seed):
-    """PF-Net's 25% crop cuts a corner off: plain reconstruction closes the model at the crop's
-    edge (measured: 27-66% too small); 256 true missing points through the door restore it."""
+    """PF-Net's 25% crop takes a roof edge with the walls' tops: these three come back 17-66%
+    too small without completion (the roof plane's or a wing's points are gone); 256 true
+    missing points through the door restore them."""
     building, kept, removed = _cropped(kind, seed)
     plain = ob.reconstruct(kept, return_result=True)
     assert abs(plain.volume / building.volume - 1) > 0.1
