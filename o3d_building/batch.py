@@ -63,6 +63,8 @@ def _one(source: str, output: str, config, epsg) -> BatchItem:
         return BatchItem(source, output, True, result.summary(), time.perf_counter() - start)
     except BuildingError as exc:
         return BatchItem(source, None, False, f"{type(exc).__name__}: {exc}", time.perf_counter() - start)
+    except Exception as exc:  # one building's unforeseen failure must not stop the others
+        return BatchItem(source, None, False, f"unexpected {type(exc).__name__}: {exc}", time.perf_counter() - start)
 
 
 def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers: int = 1,

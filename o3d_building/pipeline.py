@@ -13,7 +13,7 @@ import numpy as np
 
 from .candidates import CandidateConfig, generate_candidates
 from .energy import EnergyConfig, compute_energy
-from .errors import EmptyInputError, NotEnoughPlanesError, ReconstructionFailed
+from .errors import BuildingError, EmptyInputError, NotEnoughPlanesError, ReconstructionFailed
 from .frame import Recentred, as_points
 from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
@@ -240,7 +240,33 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         No closed model could be selected, or (``return_result=False``) the model failed the
         manifold check.
     """
-    config = config or ReconstructionConfig()
+    try:
+        return _reconstruct(cloud, config or ReconstructionConfig(), return_result, footprint, predicted)
+    except BuildingError:
+        raise
+    except Exception as error:
+        # A dependency's exception (numpy, scipy, Open3D, manifold3d, shapely) is a bug of ours
+        # or an input we did not foresee; the user gets our type, the stage, and the cause.
+        raise ReconstructionFailed(
+            f"internal error in the {_failing_stage(error)} stage: {type(error).__name__}: {error}; "
+            "please report it with the input (a different seed or PlaneConfig.distance may avoid it)"
+        ) from error
+
+
+def _failing_stage(error: BaseException) -> str:
+    """The o3d_building module (one module a stage) nearest where ``error`` was raised."""
+    import traceback
+
+    stage = "pipeline"
+    for frame in traceback.extract_tb(error.__traceback__):
+        parts = frame.filename.replace("\\", "/").split("/")
+        if len(parts) >= 2 and parts[-2] == "o3d_building":
+            stage = parts[-1].removesuffix(".py")
+    return stage
+
+
+def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footprint, predicted):
+    """`reconstruct`'s steps; `reconstruct` types what escapes them."""
     timings = {}
     start = time.perf_counter()
     world = as_points(cloud, name="cloud")

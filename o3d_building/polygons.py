@@ -463,7 +463,10 @@ def manifold_check(vertices: np.ndarray, triangles: np.ndarray) -> tuple[str, fl
         vert_properties=np.ascontiguousarray(local),
         tri_verts=np.ascontiguousarray(np.asarray(triangles, dtype=np.uint64)),
     )
-    solid = manifold3d.Manifold(mesh)
+    try:
+        solid = manifold3d.Manifold(mesh)
+    except Exception as error:  # some manifold3d builds raise ManifoldError instead of a status
+        return f"NotManifold ({type(error).__name__}: {error})", 0.0
     status = solid.status().name
     if status != "NoError":
         return status, 0.0

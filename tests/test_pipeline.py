@@ -122,3 +122,15 @@ def test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_ful
 def test_bad_roof_only_weights_are_refused(weights):
     with pytest.raises(ValueError, match="roof_only_weights"):
         ob.ReconstructionConfig(roof_only_weights=weights)
+
+
+def test_a_dependency_error_inside_a_stage_leaves_as_a_typed_error_naming_the_stage(monkeypatch):
+    from o3d_building import energy
+
+    def broken(*args, **kwargs):
+        raise IndexError("index 7 is out of bounds")  # what a numpy bug in a stage looks like
+
+    monkeypatch.setattr(energy, "_plane_samples", broken)
+    cloud = ob.samples.load("gable")
+    with pytest.raises(ob.ReconstructionFailed, match="internal error in the energy stage: IndexError"):
+        ob.reconstruct(cloud)
