@@ -301,7 +301,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     if len(given):
         t = time.perf_counter()
         support_p = predicted_support(frame.to_local(given), points, spacing, planes, config.predicted, seed=config.seed)
-        points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes, seed=config.seed)
+        points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes,
+                                                            seed=config.seed, config=config.predicted)
         timings["predicted"] = time.perf_counter() - t
 
     if all(abs(p.normal[2]) < 0.1 for p in planes) and len(planes) < _MIN_PLANES:

@@ -54,6 +54,17 @@ class PredictedConfig:
     max_frame_distance : float
         Predictions farther than this many building diagonals from the observed cloud's box are
         taken to be in another frame: `PredictedPointsError`.
+    free_distance : float
+        RANSAC inlier distance (metres) among free predictions (a network's scatter is wider
+        than a scan's noise).
+    min_free_predictions : int
+        A plane of free (unsnapped) predictions must hold at least this many predictions (not
+        densified points): a network's scatter otherwise forms many small planes that slow the
+        selection and can win it (measured with the first cpu model: 24 planes instead of 7,
+        3 s of MILP, an L 88% too small). At 12, 256 true missing points of an L lost a wing's
+        small face (11 polygons for 12); 8 kept it.
+    max_free_planes : int
+        Most planes formed by free predictions (the best supported are kept).
     """
 
     keep_out: float = 3.0
@@ -63,6 +74,9 @@ class PredictedConfig:
     max_patch: int = 400
     weight: float = 1.0
     max_frame_distance: float = 1.0
+    free_distance: float = 0.25
+    min_free_predictions: int = 8
+    max_free_planes: int = 6
 
 
 @dataclass
@@ -75,6 +89,14 @@ class PredictedSupport:
         The densified predicted points and their unit normals (local frame).
     plane : (M,) int64
         The observed plane each point was snapped to, -1 for free points.
+    owner : (M,) int64
+        The kept prediction each point was densified from.
+    centres, centre_normals : (K, 3) float64
+        The kept predictions (snapped where snapped) and their normals.
+    centre_step : (K,) float64
+        The side of each kept prediction's patch (metres).
+    centre_plane : (K,) int64
+        The observed plane each kept prediction was snapped to, -1 when free.
     n_given, n_kept, n_snapped : int
         Predictions given, kept after the drop, and of those snapped onto an observed plane.
     """
@@ -82,6 +104,11 @@ class PredictedSupport:
     points: np.ndarray
     normals: np.ndarray
     plane: np.ndarray
+    owner: np.ndarray = None
+    centres: np.ndarray = None
+    centre_normals: np.ndarray = None
+    centre_step: np.ndarray = None
+    centre_plane: np.ndarray = None
     n_given: int = 0
     n_kept: int = 0
     n_snapped: int = 0
@@ -229,8 +256,8 @@ def predicted_support(
     # larger roof). Kept: inside the plan hull and height span of the observed and predicted
     # points.
     off_seen &= _inside_hull(points, np.concatenate([observed, kept]))
-    return PredictedSupport(points[off_seen], out_normals[off_seen], plane_of[owner][off_seen],
-                            n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()))
+    return PredictedSupport(points[off_seen], out_normals[off_seen], plane_of[owner][off_seen], owner[off_seen],
+                            kept, normals, step, plane_of, n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()))
 
 
 def _inside_hull(points: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -243,7 +270,7 @@ def _inside_hull(points: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, support: PredictedSupport, spacing: float,
-                   plane_config, seed: int = 0):
+                   plane_config, seed: int = 0, config: PredictedConfig = PredictedConfig()):
     """Append densified predictions to the optimised cloud and its planes.
 
     Snapped points join their observed plane's inliers; free points get planes of their own
@@ -257,6 +284,9 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
     n_observed : int
         ``points[n_observed:]`` are predicted.
     """
+    from dataclasses import replace
+
+    from .errors import NotEnoughPlanesError
     from .planes import Plane, detect_planes
 
     n_observed = len(points)
@@ -268,10 +298,39 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
     for k in np.unique(support.plane[snapped]):
         planes[k].inliers = np.concatenate([planes[k].inliers, index[support.plane == k]])
     free = np.flatnonzero(~snapped)
-    if len(free) >= plane_config.min_support:
-        for plane in detect_planes(support.points[free], support.normals[free], spacing, plane_config, seed=seed):
-            planes.append(Plane(plane.normal, plane.offset, index[free[plane.inliers]], "detected"))
-    return np.concatenate([points, support.points]), np.concatenate([normals, support.normals]), planes, n_observed
+    keep = snapped.copy()
+    free_centres = np.flatnonzero(support.centre_plane < 0) if support.centres is not None else np.zeros(0, dtype=np.int64)
+    if len(free) and len(free_centres) >= config.min_free_predictions:
+        # Planes among the free predictions themselves (a few hundred at most, not their
+        # thousands of patch points), then each patch follows its prediction.
+        free_config = replace(plane_config, min_support=config.min_free_predictions, min_support_fraction=0.0,
+                              distance=max(plane_config.distance, config.free_distance))
+        try:
+            found = detect_planes(support.centres[free_centres], support.centre_normals[free_centres],
+                                  float(np.median(support.centre_step[free_centres])), free_config, seed=seed)
+        except NotEnoughPlanesError:  # the free predictions are scatter: they form no plane
+            found = []
+        found = sorted(found, key=lambda p: -len(p.inliers))[: config.max_free_planes]
+        centre_plane = np.full(len(support.centres), -1)
+        for k, plane in enumerate(found):
+            centre_plane[free_centres[plane.inliers]] = k
+        point_plane = centre_plane[support.owner[free]]
+        for k, plane in enumerate(found):
+            members = free[point_plane == k]
+            if len(members) == 0:
+                continue
+            # Onto the plane the predictions agree on (a patch lies on its own local plane).
+            support.points[members] -= np.outer(support.points[members] @ plane.normal + plane.offset, plane.normal)
+            support.normals[members] = plane.normal
+            planes.append(Plane(plane.normal, plane.offset, index[members], "detected"))
+            keep[members] = True
+    # Free points on no kept plane are dropped: they would support nothing, yet widen the box.
+    reindex = np.cumsum(keep) - 1
+    for plane in planes:
+        predicted = plane.inliers >= n_observed
+        plane.inliers = np.concatenate([plane.inliers[~predicted], n_observed + reindex[plane.inliers[predicted] - n_observed]])
+    return (np.concatenate([points, support.points[keep]]), np.concatenate([normals, support.normals[keep]]), planes,
+            n_observed)
 
 
 def predicted_share(polygons: list, points: np.ndarray, predicted: np.ndarray, distance: float) -> np.ndarray:
