@@ -10,9 +10,11 @@ completion models train on 0-5999 and validate / test on 1e6 / 2e6 and up, so no
 seen in training. Real roofs: the City3D and Building3D airborne scans of `../shared/data` with
 a viewpoint crop of 25%; their truth is the model of the uncropped scan (skipped where absent).
 
-Rows: ``plain`` (no completion), each completion model found in ``models/`` (``ours`` =
-``cpu_mix.onnx``, trained on these patterns; ``ours_pfnet_like`` = its PF-Net-like row;
-``cpu_2025`` = the earlier ``cpu.onnx``), ``oracle256`` (the true missing points at the
+Rows: ``plain`` (no completion), each completion model found in ``models/`` through the
+``predicted=`` door, always (``ours`` = ``cpu_mix.onnx``, trained on these patterns;
+``ours_no_attention``, ``ours_no_geometric_loss``, ``ours_pfnet_like`` = its ablation rows;
+``cpu_2025`` = the earlier ``cpu.onnx``), ``ours_auto`` (``complete="auto"`` with ``ours``:
+completed only when the plain model shows a hole), ``oracle256`` (the true missing points at the
 generator's output size, through ``predicted=``) and ``oracle_dense`` (all of them).
 
 Columns: closed (watertight), within 3% / 5% of the true volume, polygons equal to the truth's,
@@ -42,7 +44,10 @@ RESULTS = ROOT / "benchmarks" / "results"
 SHARED = ROOT.parent / "shared" / "data"
 PATTERNS = {"crop10": ("viewpoint", 0.10), "crop25": ("viewpoint", 0.25), "crop40": ("viewpoint", 0.40),
             "wall": ("wall", 0.0), "two_walls": ("two_walls", 0.0), "roof": ("roof", 0.0), "band": ("band", 0.25)}
-MODELS = {"ours": "cpu_mix.onnx", "ours_pfnet_like": "cpu_mix_pfnet_like.onnx", "cpu_2025": "cpu.onnx"}
+MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_attention.onnx",
+          "ours_no_geometric_loss": "ablations/cpu_mix_no_geometric_loss.onnx",
+          "ours_pfnet_like": "ablations/cpu_mix_pfnet_like.onnx",
+          "cpu_2025": "cpu.onnx"}
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
 
@@ -56,17 +61,21 @@ def _models() -> dict:
     return found
 
 
-def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None) -> dict:
+def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None) -> dict:
     start = time.perf_counter()
     try:
+        config = ob.ReconstructionConfig()
         if model is not None:
             predicted = predict_missing(cloud, model)
-        result = ob.reconstruct(cloud, return_result=True, predicted=predicted)
+        if auto is not None:
+            config = ob.ReconstructionConfig(complete="auto", completion_model=str(auto.path))
+        result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
     seconds = time.perf_counter() - start
     row = {"closed": bool(result.watertight), "seconds": seconds, "faces": len(result.polygons),
-           "predicted_faces": result.predicted_faces, "error": ""}
+           "predicted_faces": result.predicted_faces, "error": "", "completion": result.completion,
+           "fit_within": result.fit.within}
     if result.watertight:
         row["volume_error"] = result.volume / truth_volume - 1.0
         row["faces_equal"] = len(result.polygons) == truth_faces
@@ -153,6 +162,7 @@ def main(argv=None) -> None:
     for case in cases:
         set_, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
         runs = {"plain": {}, **{name: {"model": model} for name, model in models.items()},
+                **({"ours_auto": {"auto": models["ours"]}} if "ours" in models else {}),
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         for name, extra in runs.items():
@@ -162,7 +172,7 @@ def main(argv=None) -> None:
               flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
     keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
-            "hausdorff", "seconds", "error"]
+            "hausdorff", "fit_within", "seconds", "completion", "error"]
     with open(RESULTS / f"{args.out}.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()

@@ -20,7 +20,7 @@ import numpy as np
 from .errors import ModelFileError
 from .frame import Recentred, as_points
 
-__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "default_model_path"]
+__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "lowest_resolution", "default_model_path"]
 
 
 def default_model_path() -> Path:
@@ -95,6 +95,12 @@ def network_inputs(points: np.ndarray, n_high: int, n_low: int, k: int = 16, see
 _LOADED: dict = {}  # (path, size, mtime) -> CompletionModel, see CompletionModel.load
 
 
+def lowest_resolution(low: np.ndarray, seed: int = 0) -> np.ndarray:
+    """The third input of a three-resolution (PF-Net-like) generator: a farthest-point half of
+    ``low`` ((n, 4) -> (max(n // 2, 8), 4)), as `training.data` makes it."""
+    return low[farthest_point_sample(low[:, :3], max(len(low) // 2, 8), seed)]
+
+
 @dataclass
 class CompletionModel:
     """An exported generator and its card.
@@ -159,8 +165,13 @@ class CompletionModel:
         return int(self.card["config"]["n_low"])
 
     def predict_normalised(self, high: np.ndarray, low: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Run the generator on batched inputs (B, n, 4); returns (coarse, fine) (B, M, 3)."""
-        coarse, fine = self._session.run(["coarse", "fine"], {"high": high.astype(np.float32), "low": low.astype(np.float32)})
+        """Run the generator on batched inputs (B, n, 4); returns (coarse, fine) (B, M, 3).
+
+        A three-resolution model's third input is made here (`lowest_resolution`)."""
+        feeds = {"high": high.astype(np.float32), "low": low.astype(np.float32)}
+        if "lowest" in {i.name for i in self._session.get_inputs()}:
+            feeds["lowest"] = np.stack([lowest_resolution(x) for x in feeds["low"]])
+        coarse, fine = self._session.run(["coarse", "fine"], feeds)
         return coarse, fine
 
 

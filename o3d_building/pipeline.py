@@ -19,6 +19,7 @@ from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
+from .policy import CompletionPolicy, FitReport, model_fit
 from .predicted import PredictedConfig, check_predicted, join_predicted, predicted_share, predicted_support
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
@@ -83,10 +84,13 @@ class ReconstructionConfig:
         `EnergyConfig`, `SelectConfig`.
     seed : int
         Seeds every random choice (RANSAC, spacing estimate).
-    complete : bool
-        Run the completion network first and join its predicted points to the input
-        (METHOD.md part 2, step 1). Off by default: the bundled generator is small and
-        synthetic-trained (see models/cpu.json), and airborne scans are handled by `walls`.
+    complete : bool or "auto"
+        True: run the completion network and join its predicted points to the input through
+        the ``predicted`` door (METHOD.md part 2, step 1). ``"auto"``: reconstruct without it
+        first, and complete only when that model shows a hole (`policy.CompletionPolicy`).
+        False (default): see the README for the measured reasons.
+    completion_policy : CompletionPolicy
+        When ``"auto"`` completes, and which model it keeps.
     completion_model : str or None
         Path of the generator's ``.onnx`` (None: the bundled one).
     predicted : PredictedConfig
@@ -120,12 +124,15 @@ class ReconstructionConfig:
     widen_on_dropped_roof: bool = True
     select: SelectConfig = field(default_factory=SelectConfig)
     seed: int = 0
-    complete: bool = False
+    complete: bool | str = False
+    completion_policy: CompletionPolicy = field(default_factory=CompletionPolicy)
     completion_model: str | None = None
     predicted: PredictedConfig = field(default_factory=PredictedConfig)
 
     def __post_init__(self):
         weights = self.roof_only_weights
+        if self.complete not in (True, False, "auto"):
+            raise ValueError(f"complete must be True, False or 'auto', not {self.complete!r}")
         if weights is not None and (len(weights) != 3 or not all(np.isfinite(w) and w >= 0 for w in weights)):
             raise ValueError(f"roof_only_weights must be None or three non-negative numbers (fitting, coverage, complexity), not {weights!r}")
 
@@ -165,6 +172,10 @@ class ReconstructionResult:
     predicted_share : (F,) float64
         Per polygon, the share of its supporting points that are predicted rather than
         observed; a face above 0.5 rests mainly on the completion.
+    fit : FitReport
+        How well the model explains the observed points (RMS, share within two spacings).
+    completion : str
+        With ``complete="auto"``: why the scan was completed ("" when it was not).
     """
 
     mesh: object
@@ -182,6 +193,8 @@ class ReconstructionResult:
     self_intersections: int = 0
     n_predicted: int = 0
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    fit: FitReport = field(default_factory=FitReport)
+    completion: str = ""
 
     @property
     def predicted_faces(self) -> int:
@@ -199,6 +212,9 @@ class ReconstructionResult:
             f"volume {self.volume:.1f} m^3, {'watertight' if self.watertight else 'NOT watertight'}, "
             f"solver {self.solver.status}, {sum(self.timings.values()):.2f} s"
             + (f", {self.predicted_faces} faces mainly on predicted points" if self.n_predicted else "")
+            + (f", {self.fit.within:.0%} of points within {self.fit.tolerance:.2g} m (RMS {self.fit.rms:.2f} m)"
+               if np.isfinite(self.fit.within) else "")
+            + (f"; completion: {self.completion}" if self.completion else "")
         )
 
 
@@ -240,8 +256,11 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         No closed model could be selected, or (``return_result=False``) the model failed the
         manifold check.
     """
+    config = config or ReconstructionConfig()
     try:
-        return _reconstruct(cloud, config or ReconstructionConfig(), return_result, footprint, predicted)
+        if config.complete == "auto" and predicted is None:
+            return _reconstruct_auto(cloud, config, return_result, footprint)
+        return _reconstruct(cloud, config, return_result, footprint, predicted)
     except BuildingError:
         raise
     except Exception as error:
@@ -251,6 +270,34 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             f"internal error in the {_failing_stage(error)} stage: {type(error).__name__}: {error}; "
             "please report it with the input (a different seed or PlaneConfig.distance may avoid it)"
         ) from error
+
+
+def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, footprint):
+    """``complete="auto"``: the scan's own model, completed only when it shows a hole."""
+    policy = config.completion_policy
+    try:
+        plain = _reconstruct(cloud, replace(config, complete=False), True, footprint, None)
+    except (NotEnoughPlanesError, ReconstructionFailed):
+        plain = None
+    reason = policy.reason(plain)
+    if reason is not None:
+        try:
+            completed = _reconstruct(cloud, replace(config, complete=True), True, footprint, None)
+            completed.completion = reason
+        except (NotEnoughPlanesError, ReconstructionFailed):
+            if plain is None:
+                raise
+            completed = None
+        result = policy.choose(plain, completed)
+        if result is plain and plain is not None:
+            plain.completion = f"{reason}; completion tried, not kept"
+    else:
+        result = plain
+    if return_result:
+        return result
+    if not result.watertight:
+        raise ReconstructionFailed(f"no closed model ({result.summary()}); pass return_result=True to inspect it")
+    return result.mesh
 
 
 def _failing_stage(error: BaseException) -> str:
@@ -271,7 +318,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     start = time.perf_counter()
     world = as_points(cloud, name="cloud")
     given = check_predicted(predicted, world, config.predicted) if predicted is not None else np.zeros((0, 3))
-    if config.complete:
+    if config.complete is True:
         from .complete import predict_missing
 
         t = time.perf_counter()
@@ -403,6 +450,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     mesh = to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
     if not return_result:
         return mesh
+    fit = model_fit(points[:n_observed], model.vertices, model.triangles, max(2.0 * spacing, 2.0 * config.planes.distance))
     return ReconstructionResult(
         mesh=mesh,
         polygons=[p.translated(frame.offset) for p in model.polygons],
@@ -417,6 +465,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         roof=roof_report,
         n_points=n_observed,
         self_intersections=model.self_intersections,
+        fit=fit,
         n_predicted=n_scanned - n_observed,
         predicted_share=(predicted_share(model.polygons, points[:n_scanned], np.arange(n_scanned) >= n_observed,
                                          config.planes.distance * 2) if n_scanned > n_observed else np.zeros(len(model.polygons))),

@@ -30,26 +30,36 @@ MODELS = ROOT / "models"
 
 
 class _Exported(torch.nn.Module):
-    """Two-input wrapper (high, low) for the two-resolution generator."""
+    """Input wrapper: (high, low) for the two-resolution generator, (high, low, lowest) for the
+    three-resolution PF-Net-like one (the runtime builds ``lowest`` as training does)."""
 
     def __init__(self, generator):
         super().__init__()
         self.generator = generator
 
-    def forward(self, high, low):
-        return self.generator(high, low)
+    def forward(self, high, low, lowest=None):
+        return self.generator(high, low, lowest)
+
+
+def _lowest(low: torch.Tensor) -> torch.Tensor:
+    """The third resolution of a batch, as `complete.network_inputs` makes it at run time."""
+    from o3d_building.complete import lowest_resolution
+
+    return torch.from_numpy(np.stack([lowest_resolution(x) for x in low.numpy()]))
 
 
 def export_onnx(generator, path: Path, example_high: torch.Tensor, example_low: torch.Tensor) -> None:
     generator.eval()
-    if generator.config.resolutions != 2:
-        raise ValueError("only two-resolution generators are exported (the runtime feeds two inputs)")
     path.parent.mkdir(parents=True, exist_ok=True)
+    three = generator.config.resolutions == 3
+    inputs = (example_high, example_low) + ((_lowest(example_low),) if three else ())
+    names = ["high", "low"] + (["lowest"] if three else [])
+    axes = {"high": {0: "batch", 1: "n_high"}, "low": {0: "batch", 1: "n_low"}, "coarse": {0: "batch"}, "fine": {0: "batch"}}
+    if three:
+        axes["lowest"] = {0: "batch", 1: "n_lowest"}
     torch.onnx.export(
-        _Exported(generator).eval(), (example_high, example_low), str(path),
-        input_names=["high", "low"], output_names=["coarse", "fine"],
-        dynamic_axes={"high": {0: "batch", 1: "n_high"}, "low": {0: "batch", 1: "n_low"},
-                      "coarse": {0: "batch"}, "fine": {0: "batch"}},
+        _Exported(generator).eval(), inputs, str(path),
+        input_names=names, output_names=["coarse", "fine"], dynamic_axes=axes,
         opset_version=17, dynamo=False,
     )
 
@@ -63,8 +73,11 @@ def onnx_max_difference(path: Path, generator, high: np.ndarray, low: np.ndarray
     with torch.no_grad():
         for start in range(0, len(high), batch):
             h, lo = high[start:start + batch], low[start:start + batch]
-            ref = generator(torch.from_numpy(h), torch.from_numpy(lo))
-            out = session.run(["coarse", "fine"], {"high": h, "low": lo})
+            feeds = {"high": h, "low": lo}
+            if generator.config.resolutions == 3:
+                feeds["lowest"] = _lowest(torch.from_numpy(lo)).numpy()
+            ref = generator(torch.from_numpy(h), torch.from_numpy(lo), torch.from_numpy(feeds["lowest"]) if "lowest" in feeds else None)
+            out = session.run(["coarse", "fine"], feeds)
             worst = max(worst, *(float(np.abs(o - r.numpy()).max()) for o, r in zip(out, ref)))
     return worst
 

@@ -1,0 +1,93 @@
+"""When to complete a scan, and which of two models to keep (``ReconstructionConfig.complete="auto"``).
+
+A completion network's points help where the scan has a hole and hurt where it has none (they
+add planes the building does not have). The scan's model without completion says which it is:
+
+- it is not closed, or the scan had no roof and the walls' tops are level
+  (`roof.RoofReport`): a flat cap on them is a guess, while sloped tops (gable ends, a shed's
+  sides) show the roof;
+- the walls stage left outline edges to close as a hole's edges (`walls.WallReport.hole_edges`):
+  a crop or an occlusion cut the building there;
+- the model misses its own points: fewer than ``min_within`` of the observed points lie within
+  two spacings of it (a sliver, a part left out).
+
+Only then is the scan completed and reconstructed again; the completed model is kept when it is
+closed and explains the observed points about as well (``max_fit_loss``), else the first one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FitReport", "CompletionPolicy", "model_fit"]
+
+
+@dataclass
+class FitReport:
+    """How well a model explains the observed points (in the manner of 3DBAG's attributes).
+
+    Attributes
+    ----------
+    rms : float
+        Root mean square distance (metres) of the observed points to the model's surface.
+    within : float
+        Share of the observed points within ``tolerance`` of the surface.
+    tolerance : float
+        Metres: two point spacings (at least twice the plane distance).
+    """
+
+    rms: float = float("nan")
+    within: float = float("nan")
+    tolerance: float = 0.0
+
+
+def model_fit(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, tolerance: float) -> FitReport:
+    """`FitReport` of (N, 3) observed points against a triangle mesh, one frame (metres)."""
+    from .evaluate import points_to_mesh
+
+    if len(points) == 0 or len(triangles) == 0:
+        return FitReport(tolerance=tolerance)
+    distance = points_to_mesh(points, vertices, triangles)
+    return FitReport(float(np.sqrt(np.mean(distance**2))), float(np.mean(distance <= tolerance)), tolerance)
+
+
+@dataclass(frozen=True)
+class CompletionPolicy:
+    """The constants of ``complete="auto"``.
+
+    Attributes
+    ----------
+    min_within : float
+        A model with fewer of its observed points within two spacings misses part of the scan.
+        0.9: complete synthetic and real airborne models keep 0.95 and more (see
+        ``benchmarks/results/incomplete.md``).
+    max_fit_loss : float
+        The completed model is kept only if its share of observed points within two spacings is
+        at most this much lower than the first model's.
+    """
+
+    min_within: float = 0.9
+    max_fit_loss: float = 0.02
+
+    def reason(self, result) -> str | None:
+        """Why a model without completion shows a hole (None: it shows none)."""
+        if result is None or not result.watertight:
+            return "no closed model"
+        if result.roof.lacks_roof and result.roof.from_walls != "sloped":
+            # Sloped wall tops (gable ends, a shed's sides) show the roof; level ones don't.
+            return "the roof was not seen"
+        if result.walls.hole_edges:
+            return f"{result.walls.hole_edges} outline edge(s) of a hole"
+        if result.fit.within < self.min_within:
+            return f"the model misses {1 - result.fit.within:.0%} of its points"
+        return None
+
+    def choose(self, plain, completed):
+        """The model to keep: the completed one when closed and about as true to the points."""
+        if completed is None or not completed.watertight:
+            return plain if plain is not None else completed
+        if plain is None or not plain.watertight:
+            return completed
+        return completed if completed.fit.within >= plain.fit.within - self.max_fit_loss else plain
