@@ -1,0 +1,63 @@
+"""complete="auto": complete only when the scan's own model shows a hole; the fit measure."""
+
+import numpy as np
+import pytest
+
+import o3d_building as ob
+from o3d_building import synthetic
+from o3d_building.complete import default_model_path
+from o3d_building.policy import CompletionPolicy, FitReport, model_fit
+from o3d_building.roof import RoofReport
+from o3d_building.walls import WallReport
+
+OFFSET = (5e5, 6.5e6, 30.0)
+
+
+class _Result:
+    def __init__(self, watertight=True, hole_edges=0, lacks_roof=False, from_walls="", within=1.0):
+        self.watertight = watertight
+        self.walls = WallReport(hole_edges=hole_edges)
+        self.roof = RoofReport(lacks_roof=lacks_roof, from_walls=from_walls)
+        self.fit = FitReport(0.02, within, 0.4)
+
+
+def test_policy_reasons_and_choice():
+    policy = CompletionPolicy()
+    assert policy.reason(_Result()) is None
+    assert policy.reason(None) == "no closed model"
+    assert policy.reason(_Result(watertight=False)) == "no closed model"
+    assert "hole" in policy.reason(_Result(hole_edges=2))
+    assert policy.reason(_Result(lacks_roof=True, from_walls="flat")) == "the roof was not seen"
+    assert policy.reason(_Result(lacks_roof=True, from_walls="sloped")) is None  # the walls showed it
+    assert "misses 20%" in policy.reason(_Result(within=0.8))
+    plain, completed = _Result(within=0.99), _Result(within=0.98)
+    assert policy.choose(plain, completed) is completed
+    assert policy.choose(plain, _Result(within=0.9)) is plain  # completed explains the scan worse
+    assert policy.choose(plain, _Result(watertight=False)) is plain
+    assert policy.choose(None, completed) is completed
+
+
+def test_model_fit_measures_points_against_the_surface():
+    building = synthetic.make_building("gable", seed=3)
+    scan = synthetic.sample_surface(building, 3000, seed=0)
+    on = model_fit(scan.points, building.vertices, building.triangles, 0.1)
+    assert on.within == 1.0 and on.rms < 1e-6
+    off = model_fit(scan.points + [0, 0, 1.0], building.vertices, building.triangles, 0.1)
+    assert off.within < 0.7 and off.rms > 0.3
+
+
+def test_auto_leaves_a_complete_scan_alone_and_completes_a_cropped_one():
+    if not default_model_path().exists():
+        pytest.skip("no bundled completion model")
+    config = ob.ReconstructionConfig(complete="auto")
+    building = synthetic.make_building("multi", seed=3_000_900, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 15000, seed=3_000_900, noise=0.02, include_ground=False)
+    whole = ob.reconstruct(scan.points, config, return_result=True)
+    assert whole.completion == "" and whole.n_predicted == 0
+    assert whole.fit.within > 0.95
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, seed=3_000_900)
+    cropped = ob.reconstruct(kept.points, config, return_result=True)
+    assert cropped.completion  # it says why it completed (and whether the completion was kept)
+    assert cropped.watertight
+    with pytest.raises(ValueError, match="complete must be"):
+        ob.ReconstructionConfig(complete="yes")
