@@ -17,6 +17,7 @@ __all__ = [
     "ReconstructionFailed",
     "ModelFileError",
     "PredictedPointsError",
+    "UpAxisError",
 ]
 
 
@@ -59,6 +60,11 @@ class ModelFileError(BuildingError, OSError):
 class PredictedPointsError(BuildingError, ValueError):
     """Predicted points (``reconstruct(..., predicted=...)``) have the wrong shape or lie in
     another frame than the cloud."""
+
+
+class UpAxisError(BuildingError, ValueError):
+    """A cloud's up axis could not be decided (``ReconstructionConfig.up="auto"``); the message
+    names the parameter to set."""
 
 
 def require(module: str, extra: str, feature: str):

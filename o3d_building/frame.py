@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import EmptyInputError, NonFiniteInputError
 
-__all__ = ["Recentred", "as_points"]
+__all__ = ["Recentred", "as_points", "UP_AXES", "detect_up"]
 
 
 def as_points(points, name: str = "points") -> np.ndarray:
@@ -84,3 +84,77 @@ class Recentred:
     def to_world(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) local coordinates -> world coordinates (float64)."""
         return np.asarray(points, dtype=np.float64) + self.offset
+
+
+#: Signed axes a cloud's up may be, and the exact rotation (a signed permutation, det +1) that
+#: turns each onto +z.
+UP_AXES = {
+    "z": np.eye(3),
+    "-z": np.diag([1.0, -1.0, -1.0]),
+    "y": np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]),
+    "-y": np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]),
+    "x": np.array([[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0]]),
+    "-x": np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]),
+}
+# +z stays up unless its net share of up-facing surface is below _Z_UP_MIN (nothing faces up
+# along z more than down: z is a horizontal axis) and another axis scores at least _UP_MIN: a
+# box scanned with its floor reads the same from every side, a terrestrial scan sees walls on
+# one side only, and z is the convention of LiDAR and GIS data.
+# Measured on synthetic scans (scores: net up-facing share): Y-up airborne 0.51-0.97, Y-up
+# without floor 0.23-0.37; Z-up terrestrial scans (walls from two sides, little roof) score up
+# to 0.26 along a horizontal axis, so 0.3 keeps them Z-up (and misses a Y-up U at 0.23).
+_Z_UP_MIN = 0.05
+_UP_MIN = 0.3
+_WALLS_ONLY = 0.9
+_WALLS_ONLY_UP = 0.45
+
+
+def detect_up(points: np.ndarray, seed: int = 0) -> str:
+    """The signed axis (a key of `UP_AXES`) a building cloud's up most likely is.
+
+    A building's outward normals face up over its roof and sideways over its walls; down only
+    over a floor, which scans seldom see. For each signed axis d the score is the share of
+    normals facing d (n . d > 0.5) less the share facing away (< -0.5), normals turned outward
+    from the cloud's centre; walls seen from both sides cancel out, roofs don't. ``+z`` is kept
+    unless it scores under ``_Z_UP_MIN`` and another axis at least ``_UP_MIN``. A terrestrial
+    scan of a Y-up building whose seen walls face +z reads as Z-up: pass ``up="y"`` for it.
+
+    Raises
+    ------
+    UpAxisError
+        Two other axes score alike and better than +z (the up axis cannot be decided): pass
+        ``ReconstructionConfig(up=...)``.
+    """
+    import open3d as o3d
+
+    from .errors import UpAxisError
+
+    rng = np.random.default_rng(seed)
+    sample = points if len(points) <= 5000 else points[rng.choice(len(points), 5000, replace=False)]
+    if len(sample) < 20:
+        return "z"
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample - sample.mean(axis=0)))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+    normals = np.asarray(cloud.normals)
+    outward = np.einsum("ij,ij->i", normals, np.asarray(cloud.points))
+    normals = normals * np.where(outward < 0, -1.0, 1.0)[:, None]
+    scores = {}
+    for name, rotation in UP_AXES.items():
+        direction = rotation.T @ np.array([0.0, 0.0, 1.0])  # the axis this rotation turns onto +z
+        cosine = normals @ direction
+        scores[name] = float(np.mean(cosine > 0.5) - np.mean(cosine < -0.5))
+    best = max(scores.values())
+    if scores["z"] >= _Z_UP_MIN or best < _UP_MIN:
+        return "z"
+    # Walls without their roof (a terrestrial scan): nearly every normal is horizontal, and one
+    # wall larger than its opposite scores as up. Measured: 0.99 of a roofless scan's normals
+    # lie within 12 degrees of horizontal, at most 0.84 of a Y-up scan's with walls and roof.
+    if np.mean(np.abs(normals[:, 2]) < 0.2) >= _WALLS_ONLY and best < _WALLS_ONLY_UP:
+        return "z"
+    leaders = [name for name, score in scores.items() if score >= best - 0.02]
+    if len(leaders) > 1:
+        raise UpAxisError(
+            f"the up axis cannot be decided: {', '.join(leaders)} face up alike (scores "
+            f"{', '.join(f'{k} {v:.2f}' for k, v in scores.items())}); pass ReconstructionConfig(up='z') or up='y'"
+        )
+    return max(scores, key=scores.get)

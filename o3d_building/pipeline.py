@@ -14,7 +14,7 @@ import numpy as np
 from .candidates import CandidateConfig, generate_candidates
 from .energy import EnergyConfig, compute_energy
 from .errors import BuildingError, EmptyInputError, NotEnoughPlanesError, ReconstructionFailed
-from .frame import Recentred, as_points
+from .frame import UP_AXES, Recentred, as_points, detect_up
 from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
 from .planes import PlaneConfig, detect_planes
@@ -84,6 +84,10 @@ class ReconstructionConfig:
         `EnergyConfig`, `SelectConfig`.
     seed : int
         Seeds every random choice (RANSAC, spacing estimate).
+    up : str
+        The cloud's up axis: ``"auto"`` (default: `frame.detect_up` from the normals; Z-up
+        unless another axis clearly faces up), or one of ``"z"``, ``"y"``, ``"x"``, ``"-z"``,
+        ``"-y"``, ``"-x"`` (Y-up: many photogrammetry and mesh tools).
     complete : bool or "auto"
         True: run the completion network and join its predicted points to the input through
         the ``predicted`` door (METHOD.md part 2, step 1). ``"auto"``: reconstruct without it
@@ -124,6 +128,7 @@ class ReconstructionConfig:
     widen_on_dropped_roof: bool = True
     select: SelectConfig = field(default_factory=SelectConfig)
     seed: int = 0
+    up: str = "auto"
     complete: bool | str = False
     completion_policy: CompletionPolicy = field(default_factory=CompletionPolicy)
     completion_model: str | None = None
@@ -131,6 +136,8 @@ class ReconstructionConfig:
 
     def __post_init__(self):
         weights = self.roof_only_weights
+        if self.up != "auto" and self.up not in UP_AXES:
+            raise ValueError(f"up must be 'auto' or one of {sorted(UP_AXES)}, not {self.up!r}")
         if self.complete not in (True, False, "auto"):
             raise ValueError(f"complete must be True, False or 'auto', not {self.complete!r}")
         if weights is not None and (len(weights) != 3 or not all(np.isfinite(w) and w >= 0 for w in weights)):
@@ -176,6 +183,10 @@ class ReconstructionResult:
         How well the model explains the observed points (RMS, share within two spacings).
     completion : str
         With ``complete="auto"``: why the scan was completed ("" when it was not).
+    up : str
+        The cloud's up axis (a key of `frame.UP_AXES`). When not ``"z"``, the cloud was turned
+        Z-up for the reconstruction; ``mesh`` and ``polygons`` are in the cloud's own axes,
+        ``planes`` and ``frame`` in the turned ones.
     """
 
     mesh: object
@@ -195,6 +206,7 @@ class ReconstructionResult:
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fit: FitReport = field(default_factory=FitReport)
     completion: str = ""
+    up: str = "z"
 
     @property
     def predicted_faces(self) -> int:
@@ -215,6 +227,7 @@ class ReconstructionResult:
             + (f", {self.fit.within:.0%} of points within {self.fit.tolerance:.2g} m (RMS {self.fit.rms:.2f} m)"
                if np.isfinite(self.fit.within) else "")
             + (f"; completion: {self.completion}" if self.completion else "")
+            + (f"; the cloud's up axis is {self.up}: turned to z for the reconstruction" if self.up != "z" else "")
         )
 
 
@@ -258,9 +271,22 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     """
     config = config or ReconstructionConfig()
     try:
+        world = as_points(cloud, name="cloud")
+        up = detect_up(world, seed=config.seed) if config.up == "auto" else config.up
+        rotation = UP_AXES[up]
+        if up != "z":
+            # Turned exactly (a signed permutation) to Z-up, and the model turned back below.
+            world = world @ rotation.T
+            if predicted is not None:
+                predicted = as_points(predicted, name="predicted") @ rotation.T
+            if footprint is not None:
+                raise ReconstructionFailed(f"a footprint is given in plan (x, y), but the cloud's up axis is {up}: "
+                                           "pass a Z-up cloud with it, or ReconstructionConfig(up='z')")
         if config.complete == "auto" and predicted is None:
-            return _reconstruct_auto(cloud, config, return_result, footprint)
-        return _reconstruct(cloud, config, return_result, footprint, predicted)
+            out = _reconstruct_auto(world, config, return_result, footprint)
+        else:
+            out = _reconstruct(world, config, return_result, footprint, predicted)
+        return out if up == "z" else _turned_back(out, rotation, up)
     except BuildingError:
         raise
     except Exception as error:
@@ -270,6 +296,20 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             f"internal error in the {_failing_stage(error)} stage: {type(error).__name__}: {error}; "
             "please report it with the input (a different seed or PlaneConfig.distance may avoid it)"
         ) from error
+
+
+def _turned_back(out, rotation: np.ndarray, up: str):
+    """A mesh or result of a cloud turned Z-up by ``rotation``, in the cloud's own axes."""
+    from .polygons import Polygon
+
+    mesh = out.mesh if isinstance(out, ReconstructionResult) else out
+    mesh.vertices = type(mesh.vertices)(np.asarray(mesh.vertices) @ rotation)
+    mesh.compute_triangle_normals()
+    if isinstance(out, ReconstructionResult):
+        out.polygons = [Polygon(p.outer @ rotation, [h @ rotation for h in p.holes], p.normal @ rotation, p.label)
+                        for p in out.polygons]
+        out.up = up
+    return out
 
 
 def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, footprint):

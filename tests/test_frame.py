@@ -33,3 +33,53 @@ def test_as_points_refuses_bad_shapes(bad):
 def test_as_points_refuses_nan():
     with pytest.raises(NonFiniteInputError, match="1 point"):
         as_points(np.array([[0, 0, 0], [np.nan, 0, 0.0]]))
+
+
+def test_a_y_up_cloud_is_detected_turned_and_its_model_returned_in_its_own_axes():
+    import o3d_building as ob
+    from o3d_building import synthetic
+    from o3d_building.frame import UP_AXES, detect_up
+
+    # A photogrammetric-like scan (roof and walls, no floor): it scores 0.36 along +y, above the
+    # 0.3 that keeps Z-up terrestrial scans (up to 0.26 along a horizontal axis) Z-up.
+    building = synthetic.make_building("gable", seed=7)
+    scan = synthetic.sample_surface(building, 12000, seed=1, noise=0.02, include_ground=False)
+    y_up = scan.points @ UP_AXES["y"]  # the same building with y as its up axis
+    assert detect_up(scan.points) == "z" and detect_up(y_up) == "y"
+    z_result = ob.reconstruct(scan.points, return_result=True)
+    y_result = ob.reconstruct(y_up, return_result=True)
+    assert y_result.up == "y" and "up axis is y" in y_result.summary()
+    assert len(y_result.polygons) == len(z_result.polygons) == building.n_polygons
+    assert y_result.volume == pytest.approx(z_result.volume, rel=1e-6)
+    # The model lies where the Y-up points are: its top is at the largest y.
+    vertices = np.asarray(y_result.mesh.vertices)
+    assert vertices[:, 1].max() == pytest.approx(y_up[:, 1].max(), abs=0.2)
+    roofs = [p for p in y_result.polygons if p.label == "roof"]
+    assert roofs and all(p.normal[1] > 0.5 for p in roofs)  # polygons turned back too
+    forced = ob.reconstruct(y_up, ob.ReconstructionConfig(up="z"), return_result=True)
+    assert forced.up == "z"
+    with pytest.raises(ValueError, match="up must be"):
+        ob.ReconstructionConfig(up="up")
+
+
+def test_z_up_scans_stay_z_up():
+    from o3d_building import synthetic
+    from o3d_building.frame import detect_up
+
+    for kind in synthetic.KINDS:
+        building = synthetic.make_building(kind, seed=7)
+        for scan in (synthetic.sample_surface(building, 8000, seed=1, noise=0.02), synthetic.scan_airborne(building, 8000, seed=1),
+                     synthetic.scan_terrestrial(building, 8000, seed=1)):
+            assert detect_up(scan.points) == "z", kind
+
+
+def test_an_undecidable_up_axis_gets_a_typed_error_naming_the_parameter():
+    import o3d_building as ob
+    from o3d_building.errors import UpAxisError
+
+    rng = np.random.default_rng(1)
+    u, v = rng.uniform(0, 5, (2, 1500))
+    corner = np.concatenate([np.column_stack([u, v, np.zeros_like(u)]), np.column_stack([u, np.zeros_like(u), v]),
+                             np.column_stack([np.zeros_like(u), u, v])])
+    with pytest.raises(UpAxisError, match="up="):
+        ob.reconstruct(corner)

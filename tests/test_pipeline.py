@@ -91,7 +91,9 @@ def test_three_planes_raise_quickly():
         np.column_stack([u, np.zeros_like(u), v]),
         np.column_stack([np.zeros_like(u), u, v]),
     ])
-    config = ob.ReconstructionConfig(walls=ob.WallConfig(mode="never"))
+    # up="z": three perpendicular faces look alike from every axis, so "auto" cannot tell up
+    # (UpAxisError, tested in test_frame); this test is about the planes.
+    config = ob.ReconstructionConfig(walls=ob.WallConfig(mode="never"), up="z")
     start = time.perf_counter()
     with pytest.raises(NotEnoughPlanesError, match="need at least 4"):
         ob.reconstruct(corner, config)
