@@ -60,6 +60,9 @@ def _row(set_name, name, kind, energy, result, n_input, truth=None, real_points=
         "solver": result.solver.status,
         "attempts": result.solver.attempts,
         "watertight": result.watertight,
+        "flags": ";".join(result.flags),
+        "fit_within": round(result.fit.within, 4),
+        "fit_rms": round(result.fit.rms, 4),
     })
     if truth is not None and result.watertight:
         lo, hi = truth.vertices.min(axis=0), truth.vertices.max(axis=0)
@@ -149,6 +152,24 @@ def _median(values):
     return statistics.median(values) if values else float("nan")
 
 
+def flag_table(rows) -> str:
+    """How many models each quality flag (`policy.QualityGate`) catches, by set, and how many
+    unflagged closed models still have a roof RMS over 1 m (returned as success)."""
+    names = ("misses_points", "rms_over_1m", "footprint_too_small", "too_low")
+    lines = ["Quality flags (`ReconstructionResult.flags`, thresholds in `policy.QualityGate`): models flagged doubtful, "
+             "and closed unflagged models whose roof RMS is over 1 m.", "",
+             "| set | energy | closed | flagged | " + " | ".join(names) + " | unflagged with roof RMS > 1 m |",
+             "|---|---|---|---|" + "---|" * len(names) + "---|"]
+    for set_name, energy in sorted({(r["set"], r.get("energy", "")) for r in rows}):
+        group = [r for r in rows if r["set"] == set_name and r.get("energy", "") == energy and r.get("watertight") is True]
+        flagged = [r for r in group if r.get("flags")]
+        bad = sum(1 for r in group if not r.get("flags") and r.get("rms_roof_points", 0) > 1.0)
+        lines.append(f"| {set_name} | {energy} | {len(group)} | {len(flagged)} | "
+                     + " | ".join(str(sum(1 for r in group if n in r.get("flags", "").split(";"))) for n in names)
+                     + f" | {bad} |")
+    return "\n".join(lines) + "\n"
+
+
 def summary(rows) -> str:
     lines = [
         "| set | energy | buildings | watertight | polygons = truth | median t (s) | max t (s) | mean Hausdorff / diag | median abs volume error | median roof RMS (m) | median roof RMS, 95% nearest (m) | median roof RMS, planar points (m) | corners within 0.5 m |",
@@ -207,7 +228,7 @@ def main(argv=None) -> None:
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
-    table = summary(rows)
+    table = summary(rows) + "\n" + flag_table(rows)
     header = (
         "# Reconstruction benchmark\n\n"
         f"`python benchmarks/reconstruction.py{' --quick' if args.quick else ''}"

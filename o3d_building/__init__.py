@@ -6,13 +6,16 @@ Free functions that take Open3D objects (or numpy arrays) and return Open3D obje
 from . import samples, synthetic
 from .errors import (
     BuildingError,
+    DoubtfulModelWarning,
     EmptyInputError,
     MissingDependencyError,
     ModelFileError,
     NonFiniteInputError,
     NotEnoughPlanesError,
     PointCloudReadError,
+    PredictedPointsError,
     ReconstructionFailed,
+    UpAxisError,
 )
 from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
 from .candidates import CandidateConfig
@@ -22,6 +25,9 @@ from .export import to_cityjson, write_cityjson
 from .batch import BatchItem, reconstruct_files
 from .optimize import OptimizeConfig
 from .planes import PlaneConfig
+from .policy import CompletionPolicy, QualityGate
+from .predicted import PredictedConfig
+from .roof import RoofConfig
 from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
 from .select import SelectConfig
 from .walls import WallConfig
@@ -58,4 +64,11 @@ __all__ = [
     "NotEnoughPlanesError",
     "ReconstructionFailed",
     "ModelFileError",
+    "PredictedPointsError",
+    "UpAxisError",
+    "DoubtfulModelWarning",
+    "RoofConfig",
+    "PredictedConfig",
+    "CompletionPolicy",
+    "QualityGate",
 ]

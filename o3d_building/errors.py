@@ -18,6 +18,7 @@ __all__ = [
     "ModelFileError",
     "PredictedPointsError",
     "UpAxisError",
+    "DoubtfulModelWarning",
 ]
 
 
@@ -65,6 +66,11 @@ class PredictedPointsError(BuildingError, ValueError):
 class UpAxisError(BuildingError, ValueError):
     """A cloud's up axis could not be decided (``ReconstructionConfig.up="auto"``); the message
     names the parameter to set."""
+
+
+class DoubtfulModelWarning(UserWarning):
+    """A closed model fails quality checks against its own points (a sliver, a part left out):
+    ``reconstruct(..., return_result=True).flags`` says which."""
 
 
 def require(module: str, extra: str, feature: str):

@@ -100,6 +100,8 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
         extra.setdefault("o3d_building_volume_m3", round(float(model.volume), 3))
     if getattr(model, "n_predicted", 0):
         extra.setdefault("o3d_building_predicted_faces", int(model.predicted_faces))
+    if getattr(model, "flags", None):
+        extra.setdefault("o3d_building_flags", list(model.flags))
     roof = getattr(model, "roof", None)
     if roof is not None and roof.lacks_roof:
         extra.setdefault("o3d_building_roof_inferred", roof.from_walls or "none")

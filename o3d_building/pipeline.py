@@ -13,13 +13,13 @@ import numpy as np
 
 from .candidates import CandidateConfig, generate_candidates
 from .energy import EnergyConfig, compute_energy
-from .errors import BuildingError, EmptyInputError, NotEnoughPlanesError, ReconstructionFailed
+from .errors import BuildingError, DoubtfulModelWarning, EmptyInputError, NotEnoughPlanesError, ReconstructionFailed
 from .frame import UP_AXES, Recentred, as_points, detect_up
 from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
-from .policy import CompletionPolicy, FitReport, model_fit
+from .policy import CompletionPolicy, FitReport, QualityGate, model_fit
 from .predicted import PredictedConfig, check_predicted, join_predicted, predicted_share, predicted_support
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
@@ -95,6 +95,8 @@ class ReconstructionConfig:
         False (default): see the README for the measured reasons.
     completion_policy : CompletionPolicy
         When ``"auto"`` completes, and which model it keeps.
+    quality : QualityGate
+        When a closed model is doubtful against its points (``ReconstructionResult.flags``).
     completion_model : str or None
         Path of the generator's ``.onnx`` (None: the bundled one).
     predicted : PredictedConfig
@@ -131,6 +133,7 @@ class ReconstructionConfig:
     up: str = "auto"
     complete: bool | str = False
     completion_policy: CompletionPolicy = field(default_factory=CompletionPolicy)
+    quality: QualityGate = field(default_factory=QualityGate)
     completion_model: str | None = None
     predicted: PredictedConfig = field(default_factory=PredictedConfig)
 
@@ -181,6 +184,9 @@ class ReconstructionResult:
         observed; a face above 0.5 rests mainly on the completion.
     fit : FitReport
         How well the model explains the observed points (RMS, share within two spacings).
+    flags : list[str]
+        The quality checks a closed model fails (`policy.QualityGate`): a doubtful model. Empty
+        for a model that passes them.
     completion : str
         With ``complete="auto"``: why the scan was completed ("" when it was not).
     up : str
@@ -205,6 +211,7 @@ class ReconstructionResult:
     n_predicted: int = 0
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fit: FitReport = field(default_factory=FitReport)
+    flags: list = field(default_factory=list)
     completion: str = ""
     up: str = "z"
 
@@ -227,6 +234,7 @@ class ReconstructionResult:
             + (f", {self.fit.within:.0%} of points within {self.fit.tolerance:.2g} m (RMS {self.fit.rms:.2f} m)"
                if np.isfinite(self.fit.within) else "")
             + (f"; completion: {self.completion}" if self.completion else "")
+            + (f"; DOUBTFUL: {', '.join(self.flags)}" if self.flags else "")
             + (f"; the cloud's up axis is {self.up}: turned to z for the reconstruction" if self.up != "z" else "")
         )
 
@@ -256,6 +264,9 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     o3d.geometry.TriangleMesh or ReconstructionResult
         The mesh is closed, manifold and outward-oriented. With ``return_result=True`` a model
         that failed the check is returned with ``watertight=False``; without it, that raises.
+        A closed model that fails the quality checks against its points (`policy.QualityGate`)
+        comes back with ``flags`` set, or with a `DoubtfulModelWarning` without
+        ``return_result``.
 
     Raises
     ------
@@ -488,9 +499,16 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
             "pass return_result=True to inspect them"
         )
     mesh = to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
-    if not return_result:
-        return mesh
     fit = model_fit(points[:n_observed], model.vertices, model.triangles, max(2.0 * spacing, 2.0 * config.planes.distance))
+    flags = config.quality.flags(fit, points[:n_observed], model.vertices) if model.watertight else []
+    if not return_result:
+        if flags:
+            import warnings
+
+            warnings.warn(f"the model is closed but doubtful against its points ({', '.join(flags)}; "
+                          f"{fit.within:.0%} within {fit.tolerance:.2g} m, RMS {fit.rms:.2f} m): pass return_result=True "
+                          "to inspect it", DoubtfulModelWarning, stacklevel=3)
+        return mesh
     return ReconstructionResult(
         mesh=mesh,
         polygons=[p.translated(frame.offset) for p in model.polygons],
@@ -506,6 +524,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         n_points=n_observed,
         self_intersections=model.self_intersections,
         fit=fit,
+        flags=flags,
         n_predicted=n_scanned - n_observed,
         predicted_share=(predicted_share(model.polygons, points[:n_scanned], np.arange(n_scanned) >= n_observed,
                                          config.planes.distance * 2) if n_scanned > n_observed else np.zeros(len(model.polygons))),

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FitReport", "CompletionPolicy", "model_fit"]
+__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit"]
 
 
 @dataclass
@@ -91,3 +91,48 @@ class CompletionPolicy:
         if plain is None or not plain.watertight:
             return completed
         return completed if completed.fit.within >= plain.fit.within - self.max_fit_loss else plain
+
+
+@dataclass(frozen=True)
+class QualityGate:
+    """When a closed model is doubtful, measured against its own points (3DBAG-style checks).
+
+    Attributes
+    ----------
+    min_within : float
+        ``"misses_points"`` below this share of observed points within two spacings.
+    max_rms : float
+        ``"rms_over_1m"`` above this RMS (metres) of the observed points to the model.
+    min_footprint : float
+        ``"footprint_too_small"`` when the model's plan area is below this share of the points'
+        plan hull area (a sliver, a part cut off).
+    min_height : float
+        ``"too_low"`` when the model's height is below this share of the points' height span.
+    """
+
+    min_within: float = 0.8
+    max_rms: float = 1.0
+    min_footprint: float = 0.6
+    min_height: float = 0.6
+
+    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray) -> list[str]:
+        """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
+        one frame (metres)."""
+        from scipy.spatial import ConvexHull, QhullError
+
+        out = []
+        if np.isfinite(fit.within) and fit.within < self.min_within:
+            out.append("misses_points")
+        if np.isfinite(fit.rms) and fit.rms > self.max_rms:
+            out.append("rms_over_1m")
+        if len(vertices) >= 3 and len(points) >= 3:
+            try:
+                ratio = ConvexHull(vertices[:, :2]).volume / ConvexHull(points[:, :2]).volume
+            except QhullError:
+                ratio = 0.0
+            if ratio < self.min_footprint:
+                out.append("footprint_too_small")
+            span = float(np.ptp(points[:, 2]))
+            if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
+                out.append("too_low")
+        return out

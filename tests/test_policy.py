@@ -61,3 +61,18 @@ def test_auto_leaves_a_complete_scan_alone_and_completes_a_cropped_one():
     assert cropped.watertight
     with pytest.raises(ValueError, match="complete must be"):
         ob.ReconstructionConfig(complete="yes")
+
+
+def test_a_model_doubtful_against_its_points_is_flagged():
+    from o3d_building.policy import QualityGate
+
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    gate = QualityGate()
+    good = model_fit(points, building.vertices, building.triangles, 0.2)
+    assert gate.flags(good, points, building.vertices) == []
+    # A sliver a quarter of the building's height: most points far from it.
+    sliver = building.vertices.copy()
+    sliver[:, 2] = sliver[:, 2].min() + 0.25 * (sliver[:, 2] - sliver[:, 2].min())
+    fit = model_fit(points, sliver, building.triangles, 0.2)
+    assert {"misses_points", "too_low"} <= set(gate.flags(fit, points, sliver))
