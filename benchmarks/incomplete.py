@@ -47,7 +47,9 @@ PATTERNS = {"crop10": ("viewpoint", 0.10), "crop25": ("viewpoint", 0.25), "crop4
 MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_attention.onnx",
           "ours_no_geometric_loss": "ablations/cpu_mix_no_geometric_loss.onnx",
           "ours_pfnet_like": "ablations/cpu_mix_pfnet_like.onnx",
-          "cpu_2025": "cpu.onnx"}
+          "cpu_2025": "cpu.onnx",
+          # Second training seeds (the seed spread of a row).
+          "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx"}
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
 
@@ -74,7 +76,7 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
     seconds = time.perf_counter() - start
     row = {"closed": bool(result.watertight), "seconds": seconds, "faces": len(result.polygons),
-           "predicted_faces": result.predicted_faces, "error": "", "completion": result.completion,
+           "predicted_faces": result.predicted_faces, "predictions_kept": result.predictions_kept, "error": "", "completion": result.completion,
            "fit_within": result.fit.within}
     if result.watertight:
         row["volume_error"] = result.volume / truth_volume - 1.0
@@ -125,10 +127,25 @@ def real_cases(seeds_per_set: int):
         yield (label, "crop25", path.stem, 0, kept.points, removed.points, truth_mesh, truth.volume, len(truth.polygons))
 
 
+def _typed(row: dict) -> dict:
+    """A CSV row back to the types `summarise` reads."""
+    out = dict(row)
+    out["closed"] = row["closed"] == "True"
+    out["faces_equal"] = row.get("faces_equal") == "True"
+    for key in ("volume_error", "hausdorff", "seconds", "fit_within", "predictions_kept"):
+        if row.get(key) not in (None, ""):
+            out[key] = float(row[key])
+        else:
+            out.pop(key, None)
+    return out
+
+
 def summarise(rows: list[dict]) -> list[dict]:
     table = {}
     for row in rows:
         table.setdefault((row["set"], row["pattern"], row["row"]), []).append(row)
+        if row["set"] == "synthetic":
+            table.setdefault(("synthetic", "all", row["row"]), []).append(row)
     out = []
     for (set_, pattern, name), items in sorted(table.items()):
         closed = [r for r in items if r["closed"]]
@@ -140,8 +157,12 @@ def summarise(rows: list[dict]) -> list[dict]:
             "within_5pct": float(np.sum(errors <= 0.05)) / len(items),
             "faces_equal": sum(bool(r.get("faces_equal")) for r in items) / len(items),
             "mean_abs_volume_error": float(errors.mean()) if len(errors) else float("nan"),
+            # A model that is not closed counts as a 100% volume error: the user got nothing.
+            "mean_abs_volume_error_open_1": float(np.mean([min(abs(r["volume_error"]), 1.0) if r["closed"] and "volume_error" in r
+                                                           else 1.0 for r in items])),
             "median_hausdorff_over_diagonal": float(np.median([r["hausdorff"] for r in closed])) if closed else float("nan"),
             "median_seconds": float(np.median([r["seconds"] for r in items])),
+            "mean_kept": float(np.mean([r.get("predictions_kept", 0) for r in items])),
         })
     return out
 
@@ -153,6 +174,9 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--real", type=int, default=5, help="real scans from each half of City3D and Building3D (0: none)")
     parser.add_argument("--out", default="incomplete")
+    parser.add_argument("--rows", nargs="*", default=None, help="run only these rows (default: all)")
+    parser.add_argument("--append", action="store_true",
+                        help="keep the other rows of an existing <out>.csv (the same cases) and rewrite the table")
     args = parser.parse_args(argv)
     models = _models()
     rows = []
@@ -165,14 +189,19 @@ def main(argv=None) -> None:
                 **({"ours_auto": {"auto": models["ours"]}} if "ours" in models else {}),
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
+        runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}
         for name, extra in runs.items():
             result = _run(kept, truth_mesh, volume, faces, **extra)
             rows.append({"set": set_, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
         print(set_, pattern, kind, seed, " ".join(f"{r['row']}:{r.get('volume_error', float('nan')):+.3f}" for r in rows[-len(runs):]),
               flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
+    if args.append and (RESULTS / f"{args.out}.csv").exists():
+        done = {r["row"] for r in rows}
+        old = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv")) if r["row"] not in done]
+        rows = old + rows
     keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
-            "hausdorff", "fit_within", "seconds", "completion", "error"]
+            "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "error"]
     with open(RESULTS / f"{args.out}.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()
@@ -180,16 +209,17 @@ def main(argv=None) -> None:
     summary = summarise(rows)
     lines = [f"# Incomplete scans end to end ({time.strftime('%Y-%m-%d')})", "",
              f"Command: `python benchmarks/incomplete.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
-             f"{len(cases)} scans; rows: plain, {', '.join(models) or 'no completion model found'}, oracle256, oracle_dense. "
+             f"{len(cases)} scans; rows: {', '.join(sorted({r['row'] for r in rows}))}. "
              "Synthetic scans: test seeds from 3 000 000 (never in training). Real: 25% viewpoint crops of "
              "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
              "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",
-             "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | Hausdorff / diag | s (median) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | mean abs dV (open = 1) | Hausdorff / diag | s (median) | predictions kept (mean) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    summary = sorted(summary, key=lambda s: (s["set"] != "synthetic", s["pattern"] != "all", s["set"], s["pattern"], s["row"]))
     for s in summary:
         lines.append(f"| {s['set']} | {s['pattern']} | {s['row']} | {s['n']} | {s['closed']:.0%} | {s['within_3pct']:.0%} | "
-                     f"{s['within_5pct']:.0%} | {s['faces_equal']:.0%} | {s['mean_abs_volume_error']:.3f} | "
-                     f"{s['median_hausdorff_over_diagonal']:.3f} | {s['median_seconds']:.2f} |")
+                     f"{s['within_5pct']:.0%} | {s['faces_equal']:.0%} | {s['mean_abs_volume_error']:.3f} | {s['mean_abs_volume_error_open_1']:.3f} | "
+                     f"{s['median_hausdorff_over_diagonal']:.3f} | {s['median_seconds']:.2f} | {s['mean_kept']:.0f} |")
     (RESULTS / f"{args.out}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

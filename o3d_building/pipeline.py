@@ -179,6 +179,9 @@ class ReconstructionResult:
     n_predicted : int
         Predicted points that entered the reconstruction after the drop and densification
         (0 without a completion).
+    predictions_kept : int
+        Predictions kept after those on seen surfaces were dropped (before densification):
+        it follows the missing share.
     predicted_share : (F,) float64
         Per polygon, the share of its supporting points that are predicted rather than
         observed; a face above 0.5 rests mainly on the completion.
@@ -209,6 +212,7 @@ class ReconstructionResult:
     n_points: int = 0
     self_intersections: int = 0
     n_predicted: int = 0
+    predictions_kept: int = 0
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fit: FitReport = field(default_factory=FitReport)
     flags: list = field(default_factory=list)
@@ -396,12 +400,14 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     planes = detect_planes(points, normals, spacing, config.planes, seed=config.seed)
     timings["planes"] = time.perf_counter() - t
     n_observed = len(points)
+    predictions_kept = 0
     if len(given):
         t = time.perf_counter()
         support_p = predicted_support(frame.to_local(given), points, spacing, planes, config.predicted, seed=config.seed)
         points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes,
                                                             seed=config.seed, config=config.predicted)
         timings["predicted"] = time.perf_counter() - t
+        predictions_kept = support_p.n_kept
 
     if all(abs(p.normal[2]) < 0.1 for p in planes) and len(planes) < _MIN_PLANES:
         raise NotEnoughPlanesError(
@@ -526,6 +532,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         fit=fit,
         flags=flags,
         n_predicted=n_scanned - n_observed,
+        predictions_kept=predictions_kept,
         predicted_share=(predicted_share(model.polygons, points[:n_scanned], np.arange(n_scanned) >= n_observed,
                                          config.planes.distance * 2) if n_scanned > n_observed else np.zeros(len(model.polygons))),
     )
