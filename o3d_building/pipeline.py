@@ -182,6 +182,8 @@ class ReconstructionResult:
     predictions_kept : int
         Predictions kept after those on seen surfaces were dropped (before densification):
         it follows the missing share.
+    predictions : (K, 3) float64
+        Those kept predictions (snapped where snapped), in the input's frame.
     predicted_share : (F,) float64
         Per polygon, the share of its supporting points that are predicted rather than
         observed; a face above 0.5 rests mainly on the completion.
@@ -213,6 +215,7 @@ class ReconstructionResult:
     self_intersections: int = 0
     n_predicted: int = 0
     predictions_kept: int = 0
+    predictions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fit: FitReport = field(default_factory=FitReport)
     flags: list = field(default_factory=list)
@@ -343,7 +346,10 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
             if plain is None:
                 raise
             completed = None
-        result = policy.choose(plain, completed)
+        observed = as_points(cloud, name="cloud")
+        if len(observed) > 20000:
+            observed = observed[np.random.default_rng(config.seed).choice(len(observed), 20000, replace=False)]
+        result = policy.choose(plain, completed, observed)
         if result is plain and plain is not None:
             plain.completion = f"{reason}; completion tried, not kept"
     else:
@@ -401,6 +407,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     timings["planes"] = time.perf_counter() - t
     n_observed = len(points)
     predictions_kept = 0
+    kept_predictions = np.zeros((0, 3))
     if len(given):
         t = time.perf_counter()
         support_p = predicted_support(frame.to_local(given), points, spacing, planes, config.predicted, seed=config.seed)
@@ -408,6 +415,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                                                             seed=config.seed, config=config.predicted)
         timings["predicted"] = time.perf_counter() - t
         predictions_kept = support_p.n_kept
+        kept_predictions = frame.to_world(support_p.centres) if support_p.centres is not None else np.zeros((0, 3))
 
     if all(abs(p.normal[2]) < 0.1 for p in planes) and len(planes) < _MIN_PLANES:
         raise NotEnoughPlanesError(
@@ -533,6 +541,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         flags=flags,
         n_predicted=n_scanned - n_observed,
         predictions_kept=predictions_kept,
+        predictions=kept_predictions,
         predicted_share=(predicted_share(model.polygons, points[:n_scanned], np.arange(n_scanned) >= n_observed,
                                          config.planes.distance * 2) if n_scanned > n_observed else np.zeros(len(model.polygons))),
     )

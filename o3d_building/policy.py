@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit"]
+__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support"]
 
 
 @dataclass
@@ -53,6 +53,22 @@ def model_fit(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, t
     return FitReport(float(np.sqrt(np.mean(distance**2))), float(np.mean(distance <= tolerance)), tolerance)
 
 
+def surface_support(mesh, points: np.ndarray, tolerance: float, n_samples: int = 4000, seed: int = 0) -> float:
+    """Share of a mesh's surface (area-uniform samples) within ``tolerance`` metres of a point
+    of (N, 3) ``points`` (same frame; projected coordinates are fine)."""
+    from scipy.spatial import cKDTree
+
+    from .evaluate import sample_mesh
+
+    vertices, triangles = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+    if len(triangles) == 0 or len(points) == 0:
+        return 0.0
+    centre = points.mean(axis=0)
+    samples = sample_mesh(vertices - centre, triangles, n_samples, seed)
+    distance, _ = cKDTree(points - centre).query(samples, k=1)
+    return float(np.mean(distance <= tolerance))
+
+
 @dataclass(frozen=True)
 class CompletionPolicy:
     """The constants of ``complete="auto"``.
@@ -66,10 +82,15 @@ class CompletionPolicy:
     max_fit_loss : float
         The completed model is kept only if its share of observed points within two spacings is
         at most this much lower than the first model's.
+    support_factor, max_support_loss : float
+        ... and if the share of its surface within ``support_factor`` x the fit tolerance of a
+        point (`surface_support`) is at most ``max_support_loss`` lower than the first model's.
     """
 
     min_within: float = 0.9
     max_fit_loss: float = 0.02
+    support_factor: float = 2.0
+    max_support_loss: float = 0.0
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -84,13 +105,24 @@ class CompletionPolicy:
             return f"the model misses {1 - result.fit.within:.0%} of its points"
         return None
 
-    def choose(self, plain, completed):
-        """The model to keep: the completed one when closed and about as true to the points."""
+    def choose(self, plain, completed, observed: np.ndarray | None = None):
+        """The model to keep: the completed one when closed, about as true to the observed
+        points, and its surface at least as well supported by points (observed, and for the
+        completed model its kept predictions, ``completed.predictions``) as the first model's:
+        a completion that closes a hole puts points where the first model has only inferred
+        support, one that goes wrong builds surface that no point asked for."""
         if completed is None or not completed.watertight:
             return plain if plain is not None else completed
         if plain is None or not plain.watertight:
             return completed
-        return completed if completed.fit.within >= plain.fit.within - self.max_fit_loss else plain
+        if completed.fit.within < plain.fit.within - self.max_fit_loss:
+            return plain
+        if observed is not None:
+            tolerance = self.support_factor * max(plain.fit.tolerance, completed.fit.tolerance)
+            with_predictions = np.concatenate([observed, completed.predictions]) if len(completed.predictions) else observed
+            if surface_support(completed.mesh, with_predictions, tolerance) < surface_support(plain.mesh, observed, tolerance) - self.max_support_loss:
+                return plain
+        return completed
 
 
 @dataclass(frozen=True)

@@ -76,3 +76,14 @@ def test_a_model_doubtful_against_its_points_is_flagged():
     sliver[:, 2] = sliver[:, 2].min() + 0.25 * (sliver[:, 2] - sliver[:, 2].min())
     fit = model_fit(points, sliver, building.triangles, 0.2)
     assert {"misses_points", "too_low"} <= set(gate.flags(fit, points, sliver))
+
+
+def test_surface_support_is_the_share_of_a_surface_near_points():
+    from o3d_building.policy import surface_support
+
+    building = synthetic.make_building("gable", seed=3)
+    mesh = building.to_open3d()
+    points = synthetic.sample_surface(building, 5000, seed=0).points
+    assert surface_support(mesh, points, 0.5) > 0.99
+    roof_only = points[points[:, 2] > np.percentile(points[:, 2], 60)]
+    assert surface_support(mesh, roof_only, 0.5) < 0.8
