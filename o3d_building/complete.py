@@ -23,14 +23,20 @@ from .frame import Recentred, as_points
 __all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "lowest_resolution", "default_model_path"]
 
 
+#: The bundled generator's file name: the cpu network trained on incomplete-scan patterns and
+#: normalised as the runtime does (models/cpu_mix.json). models/cpu.onnx, the first cpu model,
+#: stays beside it for the recorded completion tables.
+DEFAULT_MODEL = "cpu_mix.onnx"
+
+
 def default_model_path() -> Path:
-    """The bundled generator: ``o3d_building/models/cpu.onnx`` (installed package) or the
-    repository's ``models/cpu.onnx``."""
+    """The bundled generator: ``o3d_building/models/cpu_mix.onnx`` (installed package) or the
+    repository's ``models/cpu_mix.onnx``."""
     here = Path(__file__).resolve().parent
-    for candidate in (here / "models" / "cpu.onnx", here.parent / "models" / "cpu.onnx"):
+    for candidate in (here / "models" / DEFAULT_MODEL, here.parent / "models" / DEFAULT_MODEL):
         if candidate.exists():
             return candidate
-    return here / "models" / "cpu.onnx"
+    return here / "models" / DEFAULT_MODEL
 
 
 def local_covariances(points: np.ndarray, k: int = 16) -> np.ndarray:
@@ -119,7 +125,7 @@ class CompletionModel:
 
     @classmethod
     def load(cls, path=None) -> "CompletionModel":
-        """Load and verify a model (default: the bundled `cpu` model), once a process per file.
+        """Load and verify a model (default: the bundled one, `DEFAULT_MODEL`), once a process per file.
 
         The loaded model is cached by resolved path, size and modification time: a second call
         costs nothing, and a file replaced on disk is loaded and verified afresh.
@@ -213,7 +219,7 @@ def complete(cloud, model: CompletionModel | str | Path | None = None, seed: int
     cloud : o3d.geometry.PointCloud or (N, 3) array
         Metres, any frame.
     model : CompletionModel or path, optional
-        Default: the bundled `cpu` generator.
+        Default: the bundled generator (`DEFAULT_MODEL`).
 
     Returns
     -------
