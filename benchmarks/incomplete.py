@@ -167,6 +167,25 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
+ROW_ORDER = ("plain", "ours_auto", "ours", "ours_seed1", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
+             "ours_pfnet_like_seed1", "cpu_2025", "oracle256", "oracle_dense")
+
+
+def headline(summary: list[dict]) -> list[str]:
+    """Synthetic scans, a row per method and a column per pattern: share within 5% of the true
+    volume / mean |volume error| with an open model counted as 1."""
+    patterns = ["all"] + [p for p in PATTERNS if any(s["pattern"] == p for s in summary)]
+    cell = {(s["row"], s["pattern"]): s for s in summary if s["set"] == "synthetic"}
+    rows = [r for r in ROW_ORDER if (r, "all") in cell] + sorted({r for r, _ in cell} - set(ROW_ORDER))
+    out = ["Synthetic scans: within 5% of the true volume / mean |volume error| (a model that is not closed counts as 1).", "",
+           "| row | " + " | ".join(patterns) + " |", "|---|" + "---|" * len(patterns)]
+    for r in rows:
+        out.append(f"| {r} | " + " | ".join(
+            f"{cell[(r, p)]['within_5pct']:.0%} / {cell[(r, p)]['mean_abs_volume_error_open_1']:.3f}" if (r, p) in cell else "-"
+            for p in patterns) + " |")
+    return out
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--kinds", nargs="+", default=list(synthetic.KINDS))
@@ -213,8 +232,10 @@ def main(argv=None) -> None:
              "Synthetic scans: test seeds from 3 000 000 (never in training). Real: 25% viewpoint crops of "
              "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
              "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",
-             "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | mean abs dV (open = 1) | Hausdorff / diag | s (median) | predictions kept (mean) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             ]
+    lines += headline(summary) + ["", "All rows:", "",
+                                  "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | mean abs dV (open = 1) | Hausdorff / diag | s (median) | predictions kept (mean) |",
+                                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     summary = sorted(summary, key=lambda s: (s["set"] != "synthetic", s["pattern"] != "all", s["set"], s["pattern"], s["row"]))
     for s in summary:
         lines.append(f"| {s['set']} | {s['pattern']} | {s['row']} | {s['n']} | {s['closed']:.0%} | {s['within_3pct']:.0%} | "

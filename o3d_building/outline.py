@@ -255,8 +255,7 @@ def footprint_polygon(footprint, offset: np.ndarray):
         if not path.is_file():
             raise BuildingError(f"{path}: footprint file not found")
         if path.suffix.lower() == ".obj":
-            ring = [list(map(float, line.split()[1:3])) for line in path.read_text().splitlines() if line.startswith("v ")]
-            footprint = np.array(ring)
+            footprint = _obj_footprint(path)
         else:
             footprint = json.loads(path.read_text())
     if isinstance(footprint, dict):
@@ -275,5 +274,36 @@ def footprint_polygon(footprint, offset: np.ndarray):
         footprint = shapely.Polygon(ring[:, :2])
     shifted = shapely.affinity.translate(footprint, xoff=-offset[0], yoff=-offset[1])
     if not shifted.is_valid or shifted.area <= 0:
-        raise BuildingError("the footprint polygon is invalid or has no area")
+        from shapely.validation import explain_validity
+
+        raise BuildingError(f"the footprint polygon is invalid or has no area ({explain_validity(shifted)}, "
+                            f"area {shifted.area:.3g} m^2)")
     return shifted
+
+
+def _obj_footprint(path: Path):
+    """A footprint from an OBJ: its faces' rings (``f 21//21 14//14 ...``: the vertex index before
+    any slash, 1-based or negative), the largest polygon of their union; an OBJ without faces
+    takes its vertices in file order as the ring."""
+    import shapely
+
+    vertices, faces = [], []
+    for line in path.read_text().splitlines():
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] == "v" and len(parts) >= 3:
+            vertices.append([float(parts[1]), float(parts[2])])
+        elif parts[0] == "f" and len(parts) >= 4:
+            faces.append([int(token.split("/")[0]) for token in parts[1:]])
+    vertices = np.array(vertices, dtype=np.float64).reshape(-1, 2)
+    if not faces:
+        return vertices
+    try:
+        rings = [vertices[[i - 1 if i > 0 else len(vertices) + i for i in face]] for face in faces]
+    except IndexError:
+        raise BuildingError(f"{path}: a face refers to a vertex the file does not hold") from None
+    union = shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
+    if union.geom_type == "MultiPolygon":
+        union = max(union.geoms, key=lambda g: g.area)
+    return union

@@ -1,3 +1,4 @@
+import pytest
 import numpy as np
 
 from o3d_building.outline import OutlineConfig, footprint_polygon, regularise, roof_outline
@@ -28,3 +29,30 @@ def test_footprint_ring_is_moved_to_the_local_frame():
     polygon = footprint_polygon(ring, np.array([500005.0, 6500002.5, 0.0]))
     assert abs(polygon.area - 50.0) < 1e-6
     assert np.allclose(polygon.centroid.coords[0], (0.0, 0.0))
+
+
+def test_an_obj_footprint_takes_its_faces_ring_order(tmp_path):
+    from o3d_building.errors import BuildingError
+
+    # City3D writes the ring as a face ("f 3//3 1//1 ..."), its vertices in another order.
+    square = np.array([[0, 0], [10, 0], [10, 10], [0, 10.0]])
+    order = [2, 0, 3, 1]  # vertex lines in a scrambled order
+    text = "".join(f"v {square[i, 0]} {square[i, 1]} 0\n" for i in order)
+    ring = [order.index(k) + 1 for k in range(4)]
+    text += "f " + " ".join(f"{i}//{i}" for i in ring) + "\n"
+    path = tmp_path / "fp.obj"
+    path.write_text(text)
+    polygon = footprint_polygon(path, np.zeros(3))
+    assert polygon.area == pytest.approx(100.0)
+    # Without the face, the scrambled vertex order is a bow tie: a typed error that says why.
+    (tmp_path / "bad.obj").write_text("".join(f"v {square[i, 0]} {square[i, 1]} 0\n" for i in order))
+    with pytest.raises(BuildingError, match="Self-intersection"):
+        footprint_polygon(tmp_path / "bad.obj", np.zeros(3))
+
+
+def test_city3d_large_block_footprint_is_read(tmp_path):
+    from .conftest import shared_folder
+
+    folder = shared_folder("city3d_large")
+    polygon = footprint_polygon(folder / "001_footprint.obj", np.zeros(3))
+    assert polygon.area == pytest.approx(993, abs=1.0)
