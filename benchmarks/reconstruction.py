@@ -94,7 +94,7 @@ def _row(set_name, name, kind, energy, result, n_input, truth=None, real_points=
     return row
 
 
-COMPLETE = {"complete": False}  # set by --complete (main)
+COMPLETE = {"complete": "auto"}  # set by --complete (main)
 
 
 def _run(cloud, energy):
@@ -207,12 +207,11 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--seeds", type=int, default=10, help="seeds a kind (10 kinds)")
-    parser.add_argument("--complete", choices=["off", "auto", "on"], default="off",
-                        help="ReconstructionConfig.complete (writes reconstruction_complete_<mode>.*)")
+    parser.add_argument("--complete", choices=["off", "auto", "on"], default="auto",
+                        help="ReconstructionConfig.complete (default auto, the library's; others write reconstruction_complete_<mode>.*)")
     parser.add_argument("--completion-model", default=None, help="generator .onnx (default: the bundled one)")
     args = parser.parse_args(argv)
-    if args.complete != "off":
-        COMPLETE.update(complete={"auto": "auto", "on": True}[args.complete], completion_model=args.completion_model)
+    COMPLETE.update(complete={"auto": "auto", "on": True, "off": False}[args.complete], completion_model=args.completion_model)
     seeds = range(2) if args.quick else range(args.seeds)
     limit = 3 if args.quick else 10**6
     warm = synthetic.sample_surface(synthetic.make_building("gable", seed=99), 5000, seed=0)
@@ -223,7 +222,7 @@ def main(argv=None) -> None:
     fields = []
     for row in rows:
         fields += [k for k in row if k not in fields]
-    suffix = ("_quick" if args.quick else "") + (f"_complete_{args.complete}" if args.complete != "off" else "")
+    suffix = ("_quick" if args.quick else "") + (f"_complete_{args.complete}" if args.complete != "auto" else "")
     with open(RESULTS / f"reconstruction{suffix}.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
@@ -232,7 +231,7 @@ def main(argv=None) -> None:
     header = (
         "# Reconstruction benchmark\n\n"
         f"`python benchmarks/reconstruction.py{' --quick' if args.quick else ''}"
-        f"{f' --complete {args.complete}' if args.complete != 'off' else ''}"
+        f"{f' --complete {args.complete}' if args.complete != 'auto' else ''}"
         f"{f' --completion-model {args.completion_model}' if args.completion_model else ''}` on this machine "
         f"({time.strftime('%Y-%m-%d')}, {time.perf_counter() - start:.0f} s in all). Synthetic: "
         f"{len(seeds)} seeds x {len(synthetic.KINDS)} kinds; complete = 20000 uniform points, 2 cm noise; "

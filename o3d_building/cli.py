@@ -49,7 +49,7 @@ def _cmd_reconstruct(args) -> int:
     config = ReconstructionConfig(
         walls=WallConfig(mode=args.walls, ground_z=args.ground_z),
         select=SelectConfig(time_limit=args.time_limit),
-        complete=args.complete,
+        complete={"auto": "auto", "on": True, "off": False}[args.complete],
     )
     predicted = read_point_cloud(args.predicted) if args.predicted else None
     result = reconstruct(cloud, config, return_result=True, footprint=args.footprint, predicted=predicted)
@@ -107,7 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--footprint", default=None, help="footprint ring (GeoJSON or OBJ) replacing the roof outline")
     rec.add_argument("--classes", type=int, nargs="*", default=None, help="LAS classes to keep (e.g. 6)")
     rec.add_argument("--time-limit", type=float, default=10.0, help="MILP wall-clock limit (seconds)")
-    rec.add_argument("--complete", action="store_true", help="add points predicted by the completion network first")
+    rec.add_argument("--complete", nargs="?", choices=["auto", "on", "off"], default="auto", const="on",
+                     help="completion network: auto (default: only when the scan's own model shows a hole), "
+                          "on (always; --complete alone), off")
     rec.add_argument("--predicted", default=None,
                      help="points another completion predicted for the missing region (a point cloud file in the input's frame)")
     rec.set_defaults(func=_cmd_reconstruct)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .candidates import CandidateConfig, generate_candidates
 from .energy import EnergyConfig, compute_energy
-from .errors import BuildingError, DoubtfulModelWarning, EmptyInputError, NotEnoughPlanesError, ReconstructionFailed
+from .errors import BuildingError, DoubtfulModelWarning, EmptyInputError, ModelFileError, NotEnoughPlanesError, ReconstructionFailed
 from .frame import UP_AXES, Recentred, as_points, detect_up
 from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud
@@ -91,8 +91,11 @@ class ReconstructionConfig:
     complete : bool or "auto"
         True: run the completion network and join its predicted points to the input through
         the ``predicted`` door (METHOD.md part 2, step 1). ``"auto"``: reconstruct without it
-        first, and complete only when that model shows a hole (`policy.CompletionPolicy`).
-        False (default): see the README for the measured reasons.
+        first, and complete only when that model shows a hole (`policy.CompletionPolicy`):
+        the default, since on the incomplete benchmark it is never worse than False on a
+        pattern's mean volume error and leaves the complete, airborne and real sets as they are
+        or better (benchmarks/results/incomplete.md, reconstruction_complete_auto.md). False:
+        never complete.
     completion_policy : CompletionPolicy
         When ``"auto"`` completes, and which model it keeps.
     quality : QualityGate
@@ -131,7 +134,7 @@ class ReconstructionConfig:
     select: SelectConfig = field(default_factory=SelectConfig)
     seed: int = 0
     up: str = "auto"
-    complete: bool | str = False
+    complete: bool | str = "auto"
     completion_policy: CompletionPolicy = field(default_factory=CompletionPolicy)
     quality: QualityGate = field(default_factory=QualityGate)
     completion_model: str | None = None
@@ -333,23 +336,28 @@ def _turned_back(out, rotation: np.ndarray, up: str):
 def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, footprint):
     """``complete="auto"``: the scan's own model, completed only when it shows a hole."""
     policy = config.completion_policy
+    plain_error = None
     try:
         plain = _reconstruct(cloud, replace(config, complete=False), True, footprint, None)
-    except (NotEnoughPlanesError, ReconstructionFailed):
-        plain = None
+    except (NotEnoughPlanesError, ReconstructionFailed) as error:
+        plain, plain_error = None, error
     reason = policy.reason(plain)
     if reason is not None:
         try:
             completed = _reconstruct(cloud, replace(config, complete=True), True, footprint, None)
             completed.completion = reason
-        except (NotEnoughPlanesError, ReconstructionFailed):
+        except (NotEnoughPlanesError, ReconstructionFailed, ModelFileError):
+            # No completion model installed, or none helps: the scan's own result (or failure,
+            # which says more than the completion's) stands.
             if plain is None:
-                raise
+                raise plain_error from None
             completed = None
         observed = as_points(cloud, name="cloud")
         if len(observed) > 20000:
             observed = observed[np.random.default_rng(config.seed).choice(len(observed), 20000, replace=False)]
         result = policy.choose(plain, completed, observed)
+        if plain is None and not result.watertight:
+            raise plain_error  # the completion did not rescue a scan that failed on its own
         if result is plain and plain is not None:
             plain.completion = f"{reason}; completion tried, not kept"
     else:
@@ -358,6 +366,11 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
         return result
     if not result.watertight:
         raise ReconstructionFailed(f"no closed model ({result.summary()}); pass return_result=True to inspect it")
+    if result.flags:
+        import warnings
+
+        warnings.warn(f"the model is closed but doubtful against its points ({', '.join(result.flags)}): "
+                      "pass return_result=True to inspect it", DoubtfulModelWarning, stacklevel=3)
     return result.mesh
 
 

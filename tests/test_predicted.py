@@ -42,7 +42,7 @@ def test_true_missing_points_at_generator_size_close_a_cropped_corner(kind, seed
     too small without completion (the roof plane's or a wing's points are gone); 256 true
     missing points through the door restore them."""
     building, kept, removed = _cropped(kind, seed)
-    plain = ob.reconstruct(kept, return_result=True)
+    plain = ob.reconstruct(kept, ob.ReconstructionConfig(complete=False), return_result=True)
     assert abs(plain.volume / building.volume - 1) > 0.1
     oracle = removed[farthest_point_sample(removed, 256, 0)]
     result = ob.reconstruct(kept, return_result=True, predicted=oracle)

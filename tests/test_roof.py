@@ -20,7 +20,7 @@ def _roofless(kind, seed):
 def test_a_roofless_scan_gets_its_roof_from_the_walls(kind, seed):
     """Gable ends and a shed's sides show the roof's slopes; a flat roof's walls show its height."""
     building, points = _roofless(kind, seed)
-    result = ob.reconstruct(points, return_result=True)
+    result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
     assert result.watertight
     assert result.roof.lacks_roof and result.roof.inferred_planes >= 1
     assert result.roof.from_walls == ("flat" if kind == "flat" else "sloped")
@@ -31,7 +31,7 @@ def test_a_roofless_scan_gets_its_roof_from_the_walls(kind, seed):
 
 def test_a_hip_roof_the_walls_cannot_show_is_capped_flat_and_closed():
     building, points = _roofless("hip", 3_000_001)
-    result = ob.reconstruct(points, return_result=True)
+    result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
     assert result.watertight and result.roof.from_walls == "flat"
     # The cap sits at the eaves: the model holds the walls' volume, less than the truth.
     assert result.volume < building.volume
