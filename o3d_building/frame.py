@@ -139,7 +139,12 @@ def detect_up(points: np.ndarray, seed: int = 0) -> str:
     outward = np.einsum("ij,ij->i", normals, np.asarray(cloud.points))
     normals = normals * np.where(outward < 0, -1.0, 1.0)[:, None]
     scores = {}
+    # "-z" (upside down) is never chosen here: a roof-only scan's normals, turned outward from a
+    # centre that lies on the roof itself, point down as often as up (7 of the 93 real airborne
+    # roofs scored -z). up="-z" stays explicit.
     for name, rotation in UP_AXES.items():
+        if name == "-z":
+            continue
         direction = rotation.T @ np.array([0.0, 0.0, 1.0])  # the axis this rotation turns onto +z
         cosine = normals @ direction
         scores[name] = float(np.mean(cosine > 0.5) - np.mean(cosine < -0.5))

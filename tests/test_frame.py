@@ -83,3 +83,15 @@ def test_an_undecidable_up_axis_gets_a_typed_error_naming_the_parameter():
                              np.column_stack([np.zeros_like(u), u, v])])
     with pytest.raises(UpAxisError, match="up="):
         ob.reconstruct(corner)
+
+
+def test_real_airborne_roofs_stay_z_up():
+    """Roof-only scans: normals turned outward from a centre on the roof point down as often as
+    up; 7 of 93 real roofs once scored -z, which is never chosen automatically now."""
+    import o3d_building as ob
+    from o3d_building.frame import detect_up
+
+    from .conftest import shared_folder
+
+    files = sorted(shared_folder("city3d").glob("*.ply"))[:25] + sorted(shared_folder("building3d").glob("xyz/*.xyz"))[:25]
+    assert all(detect_up(np.asarray(ob.read_point_cloud(str(f)).points)) == "z" for f in files)
