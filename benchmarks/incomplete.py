@@ -66,7 +66,9 @@ def _models() -> dict:
 def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None) -> dict:
     start = time.perf_counter()
     try:
-        config = ob.ReconstructionConfig()
+        # Every row but ours_auto without the library's default completion: plain is the scan
+        # alone, the door rows take exactly the points they are given.
+        config = ob.ReconstructionConfig(complete=False)
         if model is not None:
             predicted = predict_missing(cloud, model)
         if auto is not None:
