@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .errors import BuildingError, require
 
-__all__ = ["BatchItem", "reconstruct_files"]
+__all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS"]
 
 _FORMATS = (".obj", ".ply", ".city.json")
 
@@ -36,6 +36,10 @@ class BatchItem:
         The model's one-line summary, or the error (its type and text).
     seconds : float
         Wall-clock time of read + reconstruct + write.
+    faces, volume, rms : int, float, float
+        The model's polygons, volume (m^3) and RMS of its points to it (m); 0 / NaN on failure.
+    flags : str
+        Its quality flags (`policy.QualityGate`), ";"-joined; "" when it passes them.
     """
 
     source: str
@@ -43,6 +47,29 @@ class BatchItem:
     ok: bool
     message: str
     seconds: float
+    faces: int = 0
+    volume: float = float("nan")
+    rms: float = float("nan")
+    flags: str = ""
+
+
+#: Columns of the ``summary.csv`` a batch run writes beside its models.
+SUMMARY_COLUMNS = ("source", "status", "error", "seconds", "faces", "volume", "rms", "flags", "output")
+
+
+def write_summary(items: list, path) -> Path:
+    """One row a building (`SUMMARY_COLUMNS`): status ``ok`` or ``failed``, the error for a
+    failed one."""
+    import csv
+
+    path = Path(os.fspath(path))
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(SUMMARY_COLUMNS)
+        for item in items:
+            writer.writerow([item.source, "ok" if item.ok else "failed", "" if item.ok else item.message, f"{item.seconds:.3f}",
+                             item.faces, f"{item.volume:.3f}", f"{item.rms:.4f}", item.flags, item.output or ""])
+    return path
 
 
 def _one(source: str, output: str, config, epsg) -> BatchItem:
@@ -60,7 +87,8 @@ def _one(source: str, output: str, config, epsg) -> BatchItem:
             write_cityjson(result, output, epsg=epsg, object_id=Path(source).stem)
         else:
             write_mesh(result.mesh, output)
-        return BatchItem(source, output, True, result.summary(), time.perf_counter() - start)
+        return BatchItem(source, output, True, result.summary(), time.perf_counter() - start, len(result.polygons),
+                         float(result.volume), float(result.fit.rms), ";".join(result.flags))
     except BuildingError as exc:
         return BatchItem(source, None, False, f"{type(exc).__name__}: {exc}", time.perf_counter() - start)
     except Exception as exc:  # one building's unforeseen failure must not stop the others
@@ -91,7 +119,8 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
     Returns
     -------
     list[BatchItem]
-        In the order of ``paths``.
+        In the order of ``paths``. ``output_dir/summary.csv`` holds one row each
+        (`SUMMARY_COLUMNS`), failed buildings included.
     """
     if fmt not in _FORMATS:
         raise ValueError(f"fmt must be one of {_FORMATS}, not {fmt!r}")
@@ -112,9 +141,12 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
             options = {}  # a running client schedules the tasks
         except (ImportError, ValueError):
             options = {"scheduler": "processes", "num_workers": max(workers, 1)}
-        return list(dask.compute(*tasks, **options))
-    if workers <= 1:
-        return [_one(s, o, config, epsg) for s, o in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_one, s, o, config, epsg) for s, o in jobs]
-        return [f.result() for f in futures]
+        items = list(dask.compute(*tasks, **options))
+    elif workers <= 1:
+        items = [_one(s, o, config, epsg) for s, o in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_one, s, o, config, epsg) for s, o in jobs]
+            items = [f.result() for f in futures]
+    write_summary(items, out / "summary.csv")
+    return items

@@ -52,3 +52,33 @@ def test_batch_command_reads_a_folder_and_counts_failures(inputs, tmp_path, caps
     assert main(["batch", str(folder), "-o", str(tmp_path / "cli")]) == 1  # broken.xyz fails
     out = capsys.readouterr().out
     assert "1/2 buildings reconstructed" in out and "FAILED" in out
+
+
+def test_summary_csv_lists_every_building_failed_ones_with_their_error(inputs, tmp_path):
+    import csv
+
+    from o3d_building.batch import SUMMARY_COLUMNS
+
+    reconstruct_files(inputs, tmp_path / "out")
+    rows = list(csv.DictReader(open(tmp_path / "out" / "summary.csv")))
+    assert tuple(rows[0]) == SUMMARY_COLUMNS
+    assert [r["status"] for r in rows] == ["ok", "ok", "failed"]
+    assert "EmptyInputError" in rows[2]["error"] and rows[0]["error"] == ""
+    assert int(rows[0]["faces"]) >= 5 and float(rows[0]["volume"]) > 0 and float(rows[0]["rms"]) < 0.2
+
+
+def test_an_unexpected_error_inside_one_building_is_isolated(inputs, tmp_path, monkeypatch):
+    """A stand-in that raises from inside the reader for one file (not our error type)."""
+    import o3d_building.io as io_module
+
+    real = io_module.read_point_cloud
+
+    def flaky(path, *args, **kwargs):
+        if "hip" in str(path):
+            raise RuntimeError("simulated crash inside a dependency")
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(io_module, "read_point_cloud", flaky)
+    items = reconstruct_files(inputs, tmp_path / "out")
+    assert [item.ok for item in items] == [True, False, False]
+    assert "unexpected RuntimeError" in items[1].message
