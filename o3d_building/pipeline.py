@@ -366,12 +366,19 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
         return result
     if not result.watertight:
         raise ReconstructionFailed(f"no closed model ({result.summary()}); pass return_result=True to inspect it")
-    if result.flags:
+    _warn_if_doubtful(result.flags, result.fit)
+    return result.mesh
+
+
+def _warn_if_doubtful(flags: list, fit: FitReport) -> None:
+    """The `DoubtfulModelWarning` for a caller that asked for the mesh alone (no flags to read)."""
+    if flags:
         import warnings
 
-        warnings.warn(f"the model is closed but doubtful against its points ({', '.join(result.flags)}): "
-                      "pass return_result=True to inspect it", DoubtfulModelWarning, stacklevel=3)
-    return result.mesh
+        # stacklevel 4: reconstruct -> _reconstruct(_auto) -> here; the warning points at the caller.
+        warnings.warn(f"the model is closed but doubtful against its points ({', '.join(flags)}; "
+                      f"{fit.within:.0%} within {fit.tolerance:.2g} m, RMS {fit.rms:.2f} m): pass return_result=True "
+                      "to inspect it", DoubtfulModelWarning, stacklevel=4)
 
 
 def _failing_stage(error: BaseException) -> str:
@@ -428,7 +435,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                                                             seed=config.seed, config=config.predicted)
         timings["predicted"] = time.perf_counter() - t
         predictions_kept = support_p.n_kept
-        kept_predictions = frame.to_world(support_p.centres) if support_p.centres is not None else np.zeros((0, 3))
+        kept_predictions = frame.to_world(support_p.centres)
 
     if all(abs(p.normal[2]) < 0.1 for p in planes) and len(planes) < _MIN_PLANES:
         raise NotEnoughPlanesError(
@@ -529,12 +536,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     fit = model_fit(points[:n_observed], model.vertices, model.triangles, max(2.0 * spacing, 2.0 * config.planes.distance))
     flags = config.quality.flags(fit, points[:n_observed], model.vertices) if model.watertight else []
     if not return_result:
-        if flags:
-            import warnings
-
-            warnings.warn(f"the model is closed but doubtful against its points ({', '.join(flags)}; "
-                          f"{fit.within:.0%} within {fit.tolerance:.2g} m, RMS {fit.rms:.2f} m): pass return_result=True "
-                          "to inspect it", DoubtfulModelWarning, stacklevel=3)
+        _warn_if_doubtful(flags, fit)
         return mesh
     return ReconstructionResult(
         mesh=mesh,

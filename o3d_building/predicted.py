@@ -104,11 +104,11 @@ class PredictedSupport:
     points: np.ndarray
     normals: np.ndarray
     plane: np.ndarray
-    owner: np.ndarray = None
-    centres: np.ndarray = None
-    centre_normals: np.ndarray = None
-    centre_step: np.ndarray = None
-    centre_plane: np.ndarray = None
+    owner: np.ndarray
+    centres: np.ndarray
+    centre_normals: np.ndarray
+    centre_step: np.ndarray
+    centre_plane: np.ndarray
     n_given: int = 0
     n_kept: int = 0
     n_snapped: int = 0
@@ -184,7 +184,9 @@ def predicted_support(
     """
     from scipy.spatial import cKDTree
 
-    empty = PredictedSupport(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64), n_given=len(predicted))
+    none = np.zeros(0, dtype=np.int64)
+    empty = PredictedSupport(np.zeros((0, 3)), np.zeros((0, 3)), none, none, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), none,
+                             n_given=len(predicted))
     if len(predicted) == 0 or len(observed) == 0:
         return empty
     near, _ = cKDTree(observed).query(predicted, k=1)
@@ -280,8 +282,11 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
                    plane_config, seed: int = 0, config: PredictedConfig = PredictedConfig()):
     """Append densified predictions to the optimised cloud and its planes.
 
-    Snapped points join their observed plane's inliers; free points get planes of their own
-    (`planes.detect_planes` on the free points alone, so that observed planes are not re-cut).
+    Snapped points join their observed plane's inliers. Free points get planes of their own:
+    `planes.detect_planes` on the free predictions alone (not their patch points, and not the
+    observed cloud, so that observed planes are not re-cut), each patch then projected onto its
+    prediction's plane; free points on no such plane are dropped. ``support.points`` and
+    ``support.normals`` are projected in place.
 
     Returns
     -------
@@ -306,7 +311,7 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
         planes[k].inliers = np.concatenate([planes[k].inliers, index[support.plane == k]])
     free = np.flatnonzero(~snapped)
     keep = snapped.copy()
-    free_centres = np.flatnonzero(support.centre_plane < 0) if support.centres is not None else np.zeros(0, dtype=np.int64)
+    free_centres = np.flatnonzero(support.centre_plane < 0)
     if len(free) and len(free_centres) >= config.min_free_predictions:
         # Planes among the free predictions themselves (a few hundred at most, not their
         # thousands of patch points), then each patch follows its prediction.

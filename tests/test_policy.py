@@ -87,3 +87,14 @@ def test_surface_support_is_the_share_of_a_surface_near_points():
     assert surface_support(mesh, points, 0.5) > 0.99
     roof_only = points[points[:, 2] > np.percentile(points[:, 2], 60)]
     assert surface_support(mesh, roof_only, 0.5) < 0.8
+
+
+@pytest.mark.parametrize("complete", [False, "auto"])
+def test_a_doubtful_mesh_asked_for_alone_warns_at_the_caller(complete):
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    # A dense cluster 30 m above the house: a closed house model leaves it far away.
+    cloud = np.concatenate([points, points[:200] + [0, 0, 30.0]])
+    with pytest.warns(ob.DoubtfulModelWarning, match="doubtful") as record:
+        ob.reconstruct(cloud, ob.ReconstructionConfig(complete=complete))
+    assert record[0].filename == __file__
