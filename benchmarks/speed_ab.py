@@ -52,24 +52,49 @@ def load_base(commit: str, folder: Path):
     return importlib.import_module("o3d_building_base")
 
 
+def _model(result, points: np.ndarray) -> tuple[int, float, bool]:
+    """Polygon count, RMS from the input points to the model (metres), closed: one measure for both versions."""
+    from o3d_building.evaluate import points_to_mesh
+
+    mesh = result.mesh
+    distances = points_to_mesh(points, np.asarray(mesh.vertices), np.asarray(mesh.triangles))
+    return len(result.polygons), float(np.sqrt(np.mean(distances ** 2))), bool(result.watertight)
+
+
 def compare(base, files, reps: int) -> dict:
-    """Per building: the median of ``reps`` timed runs of each version, alternating the order."""
+    """Per building: the median of ``reps`` timed runs of each version, alternating the order,
+    and whether both gave the same model (polygon count, RMS within 1%)."""
     times = {"base": [], "tree": []}
+    models = []
     for k, path in enumerate(files):
         points = np.asarray(ob.read_point_cloud(path).points)
         runs = {"base": [], "tree": []}
+        results = {}
         for rep in range(reps):
             order = (("base", base), ("tree", ob)) if (k + rep) % 2 == 0 else (("tree", ob), ("base", base))
             for name, lib in order:
                 start = time.perf_counter()
-                lib.reconstruct(points, return_result=True)
+                try:
+                    results[name] = lib.reconstruct(points, return_result=True)
+                except Exception as error:  # a failure is a model too: it is compared, not timed away
+                    results[name] = error
                 runs[name].append(time.perf_counter() - start)
         for name in times:
             times[name].append(statistics.median(runs[name]))
+        row = {"building": path.name}
+        for name in ("base", "tree"):
+            got = results[name]
+            faces, rms, closed = (0, float("nan"), False) if isinstance(got, Exception) else _model(got, points)
+            row.update({f"{name}_faces": faces, f"{name}_rms": rms, f"{name}_closed": closed})
+        models.append(row)
     ratios = np.array(times["tree"]) / np.array(times["base"])
+    same = [m for m in models if m["base_faces"] == m["tree_faces"] and m["base_closed"] == m["tree_closed"]
+            and abs(m["tree_rms"] - m["base_rms"]) <= 0.01 * m["base_rms"] + 1e-9]
+    better = [m for m in models if m not in same and m["tree_closed"] and (not m["base_closed"] or m["tree_rms"] < m["base_rms"])]
+    worse = [m for m in models if m not in same and m not in better]
     return {"n": len(files), "base_median_s": statistics.median(times["base"]), "tree_median_s": statistics.median(times["tree"]),
             "ratio_median": float(np.median(ratios)), "ratio_q25": float(np.quantile(ratios, 0.25)),
-            "ratio_q75": float(np.quantile(ratios, 0.75))}
+            "ratio_q75": float(np.quantile(ratios, 0.75)), "same": len(same), "better": better, "worse": worse}
 
 
 def main(argv=None) -> None:
@@ -96,11 +121,22 @@ def main(argv=None) -> None:
     lines = [f"\n## {time.strftime('%Y-%m-%d %H:%M')}: working tree {tree} against {base_commit}\n",
              f"`python benchmarks/speed_ab.py --base {args.base} --reps {args.reps}`; per building the median of "
              f"{args.reps} runs of each version, alternated; ratio = working tree / base.\n",
-             "| set | buildings | base median s | working tree median s | ratio median | ratio quartiles |",
-             "|---|---|---|---|---|---|"]
+             "Same model: equal polygon count and closedness, RMS from the input points within 1%. Better: "
+             "closed where the base is not, or lower RMS.\n",
+             "| set | buildings | base median s | working tree median s | ratio median | ratio quartiles "
+             "| same model | better | worse |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         lines.append(f"| {name} | {r['n']} | {r['base_median_s']:.3f} | {r['tree_median_s']:.3f} | {r['ratio_median']:.3f} "
-                     f"| {r['ratio_q25']:.3f} to {r['ratio_q75']:.3f} |")
+                     f"| {r['ratio_q25']:.3f} to {r['ratio_q75']:.3f} | {r['same']} | {len(r['better'])} | {len(r['worse'])} |")
+    changed = [(name, m) for name, r in rows.items() for m in r["better"] + r["worse"]]
+    if changed:
+        lines += ["", "Models that changed (faces, RMS m, closed):", "",
+                  "| set | building | base | working tree | |", "|---|---|---|---|---|"]
+        for name, m in changed:
+            verdict = "better" if m in rows[name]["better"] else "worse"
+            lines.append(f"| {name} | {m['building']} | {m['base_faces']}, {m['base_rms']:.3f}, {m['base_closed']} "
+                         f"| {m['tree_faces']}, {m['tree_rms']:.3f}, {m['tree_closed']} | {verdict} |")
     text = "\n".join(lines) + "\n"
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / "speed_ab.md"

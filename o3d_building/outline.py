@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import BuildingError
 
-__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "footprint_polygon"]
+__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "footprint_polygon", "crop_to_footprint"]
 
 
 @dataclass(frozen=True)
@@ -279,6 +279,31 @@ def footprint_polygon(footprint, offset: np.ndarray):
         raise BuildingError(f"the footprint polygon is invalid or has no area ({explain_validity(shifted)}, "
                             f"area {shifted.area:.3g} m^2)")
     return shifted
+
+
+def crop_to_footprint(points: np.ndarray, footprint, buffer: float) -> np.ndarray:
+    """The points that stand over a footprint, grown by ``buffer`` metres (roof overhangs).
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        In the footprint's frame (metres).
+    footprint
+        Anything `footprint_polygon` reads.
+    buffer : float
+        Metres the footprint is grown by before the test; points of a neighbour that stands
+        closer than that come in with it.
+
+    Returns
+    -------
+    (M, 3) float64
+        The points whose (x, y) fall inside (shapely's vectorised ``contains_xy``).
+    """
+    import shapely
+
+    polygon = footprint_polygon(footprint, np.zeros(3))
+    inside = shapely.contains_xy(polygon.buffer(buffer) if buffer > 0 else polygon, points[:, 0], points[:, 1])
+    return points[inside]
 
 
 def _obj_footprint(path: Path):

@@ -16,7 +16,7 @@ from .energy import EnergyConfig, compute_energy
 from .errors import BuildingError, DoubtfulModelWarning, EmptyInputError, ModelFileError, NotEnoughPlanesError, ReconstructionFailed
 from .frame import UP_AXES, Recentred, as_points, detect_up
 from .mesh import assemble_mesh
-from .optimize import OptimizeConfig, optimize_cloud
+from .optimize import OptimizeConfig, optimize_cloud, thin_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
 from .policy import CompletionPolicy, FitReport, QualityGate, model_fit
@@ -121,6 +121,12 @@ class ReconstructionConfig:
         points is not accepted at once: the arrangement is widened (such a part may only be
         closable with cuts the restricted arrangement lacks) and, of the closed models found,
         the one that explains most support is kept.
+    footprint_buffer : float
+        With a footprint, only the points over it grown by this (metres) are reconstructed: a
+        cloud cut from a tile holds its neighbours' roofs, whose planes would enter the
+        arrangement. 0.5 m takes a roof's usual overhang. On City3D's large block, 0.5 m gives a
+        closed model at 0.24 m RMS, 1 m lets a neighbour's roof in (RMS 4.3 m), and the whole
+        cloud gave RMS 14 m (benchmarks/results/scaling.md).
     """
 
     optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
@@ -139,11 +145,14 @@ class ReconstructionConfig:
     quality: QualityGate = field(default_factory=QualityGate)
     completion_model: str | None = None
     predicted: PredictedConfig = field(default_factory=PredictedConfig)
+    footprint_buffer: float = 0.5
 
     def __post_init__(self):
         weights = self.roof_only_weights
         if self.up != "auto" and self.up not in UP_AXES:
             raise ValueError(f"up must be 'auto' or one of {sorted(UP_AXES)}, not {self.up!r}")
+        if not (np.isfinite(self.footprint_buffer) and self.footprint_buffer >= 0):
+            raise ValueError(f"footprint_buffer must be a non-negative number of metres, not {self.footprint_buffer!r}")
         if self.complete not in (True, False, "auto"):
             raise ValueError(f"complete must be True, False or 'auto', not {self.complete!r}")
         if weights is not None and (len(weights) != 3 or not all(np.isfinite(w) and w >= 0 for w in weights)):
@@ -293,6 +302,11 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     config = config or ReconstructionConfig()
     try:
         world = as_points(cloud, name="cloud")
+        start = time.perf_counter()
+        if footprint is not None:
+            world = _over_footprint(world, footprint, config)
+        world = _thinned(world, config)
+        thin_seconds = time.perf_counter() - start
         up = detect_up(world, seed=config.seed) if config.up == "auto" else config.up
         rotation = UP_AXES[up]
         if up != "z":
@@ -307,6 +321,8 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             out = _reconstruct_auto(world, config, return_result, footprint)
         else:
             out = _reconstruct(world, config, return_result, footprint, predicted)
+        if isinstance(out, ReconstructionResult):
+            out.timings = {"thin": thin_seconds, **out.timings}
         return out if up == "z" else _turned_back(out, rotation, up)
     except BuildingError:
         raise
@@ -317,6 +333,32 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             f"internal error in the {_failing_stage(error)} stage: {type(error).__name__}: {error}; "
             "please report it with the input (a different seed or PlaneConfig.distance may avoid it)"
         ) from error
+
+
+def _thinned(world: np.ndarray, config: ReconstructionConfig) -> np.ndarray:
+    """The cloud, thinned once (`optimize.thin_cloud`) in a recentred frame, in the input's frame.
+
+    Every later step, the completion and both passes of ``complete="auto"`` included, works on
+    this cloud, so a dense scan costs little more than a sparse one of the same building.
+    """
+    if len(world) <= config.optimize.thin_above:
+        return world
+    frame = Recentred.around(world)
+    return frame.to_world(thin_cloud(frame.to_local(world), config.optimize, seed=config.seed))
+
+
+def _over_footprint(world: np.ndarray, footprint, config: ReconstructionConfig) -> np.ndarray:
+    """The points over the footprint (grown by ``config.footprint_buffer``): a cloud cut from a tile
+    holds its neighbours' roofs too, and their planes would enter the arrangement."""
+    from .outline import crop_to_footprint
+
+    inside = crop_to_footprint(world, footprint, config.footprint_buffer)
+    if len(inside) < config.planes.min_support + 3:
+        box = np.stack([world.min(axis=0)[:2], world.max(axis=0)[:2]]).round(1).tolist()
+        raise EmptyInputError(f"{len(inside)} of the cloud's {len(world)} points lie over the footprint (grown by "
+                              f"{config.footprint_buffer} m); the cloud spans {box} in x, y: are both in the same "
+                              "coordinate reference system?")
+    return inside
 
 
 def _turned_back(out, rotation: np.ndarray, up: str):

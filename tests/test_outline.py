@@ -56,3 +56,16 @@ def test_city3d_large_block_footprint_is_read(tmp_path):
     folder = shared_folder("city3d_large")
     polygon = footprint_polygon(folder / "001_footprint.obj", np.zeros(3))
     assert polygon.area == pytest.approx(993, abs=1.0)
+
+
+def test_crop_to_footprint_keeps_the_points_over_it_and_its_overhang():
+    from o3d_building.outline import crop_to_footprint
+
+    xy = np.random.default_rng(0).uniform(-20, 20, size=(20000, 2))
+    points = np.column_stack([xy, np.zeros(len(xy))])
+    square = np.array([[-5, -5], [5, -5], [5, 5], [-5, 5.0]])
+    inside = crop_to_footprint(points, square, buffer=0.0)
+    assert np.all(np.abs(inside[:, :2]) <= 5.0)
+    assert len(inside) == pytest.approx(len(points) * 100 / 1600, rel=0.1)
+    grown = crop_to_footprint(points, square, buffer=1.0)
+    assert np.abs(grown[:, :2]).max() > 5.5 and np.all(np.abs(grown[:, :2]) <= 6.0)

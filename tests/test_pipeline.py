@@ -50,6 +50,45 @@ def test_tensor_cloud_is_accepted_and_result_reports_stages():
     assert "watertight" in result.summary()
 
 
+def test_a_dense_scan_is_thinned_once_and_gives_the_sparse_scan_s_model():
+    # A terrestrial-like density (a hundred times the points) of the same house: the same faces
+    # and volume, in projected coordinates, and the thinning is a timed step of its own.
+    truth = synthetic.make_building("gable", seed=1, offset=(538000.0, 6584000.0, 30.0))
+    sparse = ob.reconstruct(synthetic.sample_surface(truth, 15000, seed=1, noise=0.02).points, return_result=True)
+    dense = ob.reconstruct(synthetic.sample_surface(truth, 1_500_000, seed=1, noise=0.02).points, return_result=True)
+    for result in (sparse, dense):
+        assert result.watertight and len(result.polygons) == truth.n_polygons
+        assert result.volume == pytest.approx(truth.volume, rel=0.01)
+    assert "thin" in dense.timings
+    # The later stages see a cloud of the sparse scan's order, not 1.5 M points.
+    assert dense.n_points < 3 * sparse.n_points
+
+
+def test_city3d_large_block_with_its_footprint_is_closed_and_fits():
+    # The real block (57 k AHN points, neighbours included) with City3D's own footprint: only the
+    # points over it are modelled. Without the crop the model was closed with RMS 14 m.
+    from .conftest import shared_folder
+
+    folder = shared_folder("city3d_large")
+    points = np.asarray(ob.read_point_cloud(folder / "001.ply").points)
+    result = ob.reconstruct(points, return_result=True, footprint=folder / "001_footprint.obj")
+    assert result.watertight and not result.flags
+    assert result.fit.rms <= 0.5 and result.fit.within >= 0.9
+    # Within the footprint's area and the points' heights.
+    assert 993 * 5 < result.volume < 993 * 20
+    # Without it, the block (several buildings) is closed but flagged, never a plain success.
+    alone = ob.reconstruct(points, return_result=True)
+    assert alone.flags or not alone.watertight
+
+
+def test_a_footprint_in_another_frame_is_a_typed_error():
+    truth = synthetic.make_building("gable", seed=1, offset=(538000.0, 6584000.0, 30.0))
+    points = synthetic.sample_surface(truth, 5000, seed=1, noise=0.02).points
+    far = np.array([[0, 0], [10, 0], [10, 10], [0, 10.0]])
+    with pytest.raises(EmptyInputError, match="coordinate reference system"):
+        ob.reconstruct(points, footprint=far)
+
+
 def test_polyfit_energy_without_geometry_term_also_closes():
     truth = synthetic.make_building("hip", seed=1)
     scan = synthetic.sample_surface(truth, 15000, seed=1, noise=0.02)
