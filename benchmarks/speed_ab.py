@@ -44,7 +44,10 @@ def _git(*args) -> str:
 
 def load_base(commit: str, folder: Path):
     """Import ``o3d_building`` as it is at ``commit``, under the name ``o3d_building_base``."""
-    archive = subprocess.run(["git", "archive", commit, "o3d_building"], cwd=ROOT, check=True, capture_output=True).stdout
+    # models/ comes too: the runtime looks for the bundled generator beside the package, and a
+    # base without it would skip the completion that ``complete="auto"`` runs.
+    paths = [p for p in ("o3d_building", "models") if _git("ls-tree", commit, p)]
+    archive = subprocess.run(["git", "archive", commit, *paths], cwd=ROOT, check=True, capture_output=True).stdout
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
         tar.extractall(folder, filter="data")
     (folder / "o3d_building").rename(folder / "o3d_building_base")

@@ -14,6 +14,12 @@ import numpy as np
 
 __all__ = ["OptimizeConfig", "optimize_cloud", "point_spacing", "thin_cloud", "working_spacing"]
 
+# The first thinning's spacing against the spacing at which max_points points cover the bounding
+# box's surface: two thirds of the down-sampling's voxel (half that spacing), so that it still
+# decides the density. Measured on a gable house at 1.7 M points (benchmarks/scaling.py):
+# 1/4 gave 5.7x the time of 17 k points, 1/3 4.8x, 1/2 3.3x but moved the volume by -0.33%.
+_THIN_FACTOR = 1.0 / 3.0
+
 
 @dataclass(frozen=True)
 class OptimizeConfig:
@@ -58,10 +64,10 @@ def _box_area(points: np.ndarray) -> float:
 def working_spacing(points: np.ndarray, config: OptimizeConfig = OptimizeConfig(), seed: int = 0) -> float:
     """Spacing (metres) the first thinning keeps: ``config.thin_spacing``, or from the extent.
 
-    Half the voxel the later down-sampling (`optimize_cloud`) picks at the least, so that it
-    still decides the density: a quarter of the spacing at which ``max_points`` points cover
-    the bounding box's surface. The thinned cloud then has at most ``16 * max_points`` points
-    over a bounding box's worth of surface, whatever the scanner's density. The box is the
+    Two thirds of the voxel the later down-sampling (`optimize_cloud`) picks at the least, so
+    that it still decides the density: a third of the spacing at which ``max_points`` points
+    cover the bounding box's surface. The thinned cloud then has at most ``9 * max_points``
+    points over a bounding box's worth of surface, whatever the scanner's density. The box is the
     0.1-99.9 percentile range of a sample, so that a few far strays cannot widen the spacing.
     """
     if config.thin_spacing is not None:
@@ -69,7 +75,7 @@ def working_spacing(points: np.ndarray, config: OptimizeConfig = OptimizeConfig(
     rng = np.random.default_rng(seed)
     sample = points if len(points) <= 100_000 else points[rng.choice(len(points), 100_000, replace=False)]
     low, high = np.quantile(sample, [0.001, 0.999], axis=0)
-    return 0.25 * float(np.sqrt(_box_area(np.stack([low, high])) / max(config.max_points, 1)))
+    return _THIN_FACTOR * float(np.sqrt(_box_area(np.stack([low, high])) / max(config.max_points, 1)))
 
 
 def thin_cloud(points: np.ndarray, config: OptimizeConfig = OptimizeConfig(), seed: int = 0) -> np.ndarray:

@@ -136,11 +136,29 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     integrality[: n_faces + n_multi] = 1
     lower = np.zeros(n_vars)
     upper = np.ones(n_vars)
-    # A face with an edge no other face meets can never be in a closed model.
-    upper[flat[seg_start[sizes == 1]]] = 0.0
+    upper[:n_faces] = _closable(flat, np.repeat(np.arange(len(sizes)), sizes), n_faces)
     row_lo = np.concatenate([np.zeros(n_multi), np.full(n_pairs, -1.0)])
     row_hi = np.concatenate([np.zeros(n_multi), np.full(n_pairs, np.inf)])
     return c, integrality, lower, upper, matrix, row_lo, row_hi, n_faces
+
+
+def _closable(flat: np.ndarray, segment_of: np.ndarray, n_faces: int) -> np.ndarray:
+    """Faces that may be in a closed model: 1.0, the others 0.0.
+
+    A face with an edge that no other face meets can never be kept (the edge would be open),
+    and once it is out, a neighbour may be left alone on one of its edges: the rule is applied
+    until nothing changes. ``flat`` lists the faces of every segment one after another,
+    ``segment_of`` the segment of each entry.
+    """
+    alive = np.ones(n_faces, dtype=bool)
+    n_segments = int(segment_of.max()) + 1 if len(segment_of) else 0
+    while True:
+        live_entry = alive[flat]
+        count = np.bincount(segment_of, weights=live_entry, minlength=n_segments)
+        lonely = flat[live_entry & (count[segment_of] == 1)]
+        if not len(lonely):
+            return alive.astype(np.float64)
+        alive[lonely] = False
 
 
 def select_faces(

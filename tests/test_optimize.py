@@ -28,7 +28,7 @@ def test_dense_cloud_thinned_to_working_spacing(dense_gable):
     assert len(thinned) < len(points) / 2
     cells = np.unique(np.floor((thinned - thinned.min(axis=0)) / spacing).astype(np.int64), axis=0)
     assert len(thinned) <= 8 * len(cells)
-    assert len(thinned) <= 16 * config.max_points * 1.05
+    assert len(thinned) <= 9 * config.max_points * 1.05
     # The extent is kept: the thinning moves points by at most a cell's diagonal.
     np.testing.assert_allclose(np.ptp(thinned, axis=0), np.ptp(points, axis=0), atol=2 * np.sqrt(3) * spacing)
 

@@ -78,8 +78,16 @@ def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
         want[n_faces + len(multi) + var] = 1.0
         assert np.array_equal(row, want)
     assert np.all(lo[len(multi):] == -1) and np.all(np.isinf(hi[len(multi):]))
-    lonely = {fs[0] for fs in candidates.segment_faces if len(fs) == 1}
-    assert set(np.flatnonzero(upper[:n_faces] == 0)) == lonely
+    # Faces fixed out: those alone on an edge, then (repeatedly) those left alone once they are
+    # out; written here as the plain loop over segments.
+    out = set()
+    while True:
+        more = {live[0] for fs in candidates.segment_faces if len(live := [f for f in fs if f not in out]) == 1}
+        if not more:
+            break
+        out |= more
+    assert out >= {fs[0] for fs in candidates.segment_faces if len(fs) == 1}
+    assert set(np.flatnonzero(upper[:n_faces] == 0)) == out
 
 
 def test_time_limit_is_honoured_on_a_large_problem():
