@@ -15,6 +15,7 @@ from .errors import (
     PointCloudReadError,
     PredictedPointsError,
     ReconstructionFailed,
+    SeveralBuildingsError,
     UpAxisError,
 )
 from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
@@ -30,12 +31,18 @@ from .predicted import PredictedConfig
 from .roof import RoofConfig
 from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
 from .select import SelectConfig
+from .split import SplitConfig, split_buildings
+from .tile import TileConfig, reconstruct_tile
 from .walls import WallConfig
 
 __version__ = "0.1.0"
 
 __all__ = [
     "reconstruct",
+    "split_buildings",
+    "SplitConfig",
+    "reconstruct_tile",
+    "TileConfig",
     "complete",
     "CompletionModel",
     "ReconstructionConfig",
@@ -66,6 +73,7 @@ __all__ = [
     "ModelFileError",
     "PredictedPointsError",
     "UpAxisError",
+    "SeveralBuildingsError",
     "DoubtfulModelWarning",
     "RoofConfig",
     "PredictedConfig",

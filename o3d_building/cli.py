@@ -84,6 +84,22 @@ def _cmd_batch(args) -> int:
     return 0 if failed == 0 else 1
 
 
+def _cmd_tile(args) -> int:
+    from .tile import TileConfig, reconstruct_tile
+
+    if not args.output.endswith(".jsonl"):
+        raise BuildingError(f"{args.output}: a tile is written as CityJSONSeq, name it .city.jsonl")
+    config = TileConfig(classes=tuple(args.classes) if args.classes else None, ground_classes=tuple(args.ground_classes),
+                        buffer=args.buffer, workers=args.workers)
+    buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg)
+    counts = {status: sum(b.status == status for b in buildings) for status in ("ok", "doubtful", "not closed", "failed")}
+    for building in buildings:
+        if building.status != "ok":
+            print(f"{building.id}: {building.status}: {building.error or 'see its attributes'}", file=sys.stderr)
+    print(f"{len(buildings)} footprints -> {args.output}: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
+    return 0 if counts["ok"] + counts["doubtful"] == len(buildings) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="o3d-building",
@@ -121,6 +137,17 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--engine", choices=["process", "dask"], default="process")
     batch.add_argument("--epsg", type=int, default=None, help="EPSG code recorded in CityJSON output")
     batch.set_defaults(func=_cmd_batch)
+    tile = sub.add_parser("tile", help="reconstruct every footprint of a LiDAR tile into one CityJSONSeq")
+    tile.add_argument("tile", help="point cloud tile (.las .laz, classified; or .ply, all points building points)")
+    tile.add_argument("--footprints", required=True, help="footprints (.geojson, .gpkg, .shp, or City3D's .obj)")
+    tile.add_argument("-o", "--output", required=True, help="CityJSONSeq to write (.city.jsonl)")
+    tile.add_argument("--id-field", default=None, help="footprint property holding the building id (default: numbered)")
+    tile.add_argument("--classes", type=int, nargs="*", default=[6], help="LAS classes of building points (default: 6)")
+    tile.add_argument("--ground-classes", type=int, nargs="*", default=[2], help="LAS classes of ground points (default: 2)")
+    tile.add_argument("--buffer", type=float, default=0.5, help="metres a footprint is grown by for its points (default 0.5)")
+    tile.add_argument("--workers", type=int, default=1, help="parallel processes")
+    tile.add_argument("--epsg", type=int, default=None, help="the tile's EPSG code (default: from the LAS header's WKT)")
+    tile.set_defaults(func=_cmd_tile)
     return parser
 
 

@@ -18,6 +18,7 @@ __all__ = [
     "ModelFileError",
     "PredictedPointsError",
     "UpAxisError",
+    "SeveralBuildingsError",
     "DoubtfulModelWarning",
 ]
 
@@ -66,6 +67,11 @@ class PredictedPointsError(BuildingError, ValueError):
 class UpAxisError(BuildingError, ValueError):
     """A cloud's up axis could not be decided (``ReconstructionConfig.up="auto"``); the message
     names the parameter to set."""
+
+
+class SeveralBuildingsError(BuildingError, ValueError):
+    """A cloud given to `reconstruct` clearly holds several buildings apart in plan; the message
+    names `split_buildings`."""
 
 
 class DoubtfulModelWarning(UserWarning):

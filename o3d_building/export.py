@@ -1,4 +1,5 @@
-"""Stage 8, export: a reconstructed model as CityJSON 2.0 (a Building with an LoD-2 Solid).
+"""Stage 8, export: a reconstructed model as CityJSON 2.0 (a Building with an LoD-2 Solid),
+one file, or one line of a CityJSONSeq (``.city.jsonl``: a header, then one feature a line).
 
 The model's merged planar polygons become the Solid's surfaces, with their holes, and carry
 CityJSON semantics (RoofSurface, WallSurface, GroundSurface). Rings keep the model's
@@ -17,7 +18,8 @@ import numpy as np
 
 from .errors import MeshWriteError
 
-__all__ = ["to_cityjson", "write_cityjson"]
+__all__ = ["to_cityjson", "write_cityjson", "model_attributes", "building_object", "footprint_object",
+           "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq"]
 
 _SEMANTICS = {"roof": "RoofSurface", "wall": "WallSurface", "ground": "GroundSurface"}
 
@@ -39,7 +41,8 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
     scale : float
         Vertex quantum (metres). Vertices closer than this merge.
     attributes : dict, optional
-        Extra Building attributes (JSON-serialisable).
+        Extra Building attributes (JSON-serialisable). A result's own (`model_attributes`:
+        RMS, points, faces, status, roof heights, ...) are always written.
 
     Returns
     -------
@@ -54,12 +57,119 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
     polygons = list(getattr(model, "polygons", model))
     if not polygons:
         raise ValueError("the model has no polygons to export")
-    rings = [[p.outer] + list(p.holes) for p in polygons]
-    all_points = np.concatenate([r for face in rings for r in face])
+    all_points = np.concatenate([r for p in polygons for r in [p.outer, *p.holes]])
     translate = np.floor(all_points.min(axis=0) / scale) * scale
-    quantised = np.round((all_points - translate) / scale).astype(np.int64)
+    building, vertices = building_object(model, translate, scale, attributes)
+    extent = building["geographicalExtent"]
+    metadata = {"geographicalExtent": extent}
+    if epsg is not None:
+        metadata["referenceSystem"] = _crs(epsg)
+    return {
+        "type": "CityJSON",
+        "version": "2.0",
+        "transform": {"scale": [scale] * 3, "translate": translate.tolist()},
+        "metadata": metadata,
+        "CityObjects": {object_id: building},
+        "vertices": vertices,
+    }
+
+
+def _crs(epsg: int) -> str:
+    return f"https://www.opengis.net/def/crs/EPSG/0/{int(epsg)}"
+
+
+def _quantised(points: np.ndarray, translate: np.ndarray, scale: float):
+    """Integer vertices of ``points`` under the transform, merged, and each point's vertex id."""
+    quantised = np.round((points - translate) / scale).astype(np.int64)
     unique, index = np.unique(quantised, axis=0, return_inverse=True)
-    index = index.reshape(-1)
+    return unique, index.reshape(-1)
+
+
+def _extent(unique: np.ndarray, translate: np.ndarray, scale: float) -> list:
+    return (unique.min(axis=0) * scale + translate).tolist() + (unique.max(axis=0) * scale + translate).tolist()
+
+
+def model_attributes(model, seconds: float | None = None) -> dict:
+    """Attributes of a result in the manner of 3DBAG's, for a Building.
+
+    ``rmse`` (metres, the observed points to the model), ``points`` (observed, after thinning),
+    ``faces``, ``status`` (``"ok"``, ``"doubtful"`` when `policy.QualityGate` flags it, or
+    ``"not closed"``), ``seconds`` (given, or the sum of the stage timings), the roof's
+    heights ``b3_h_dak_min`` / ``_50p`` / ``_70p`` / ``_max`` (area-weighted over the roof
+    faces, metres in the input's vertical frame, after 3DBAG's ``b3_h_dak_50p`` /
+    ``b3_h_dak_70p``), ``b3_h_maaiveld`` (the model's ground height), and the share of faces
+    inferred rather than seen (``o3d_building_inferred_share``: faces resting mainly on
+    virtual or predicted support, or on none).
+    """
+    fit = getattr(model, "fit", None)
+    flags = list(getattr(model, "flags", []) or [])
+    closed = bool(getattr(model, "watertight", True))
+    attributes = {
+        "rmse": None if fit is None or not np.isfinite(fit.rms) else round(float(fit.rms), 4),
+        "points": int(getattr(model, "n_points", 0)),
+        "faces": len(model.polygons),
+        "status": "not closed" if not closed else ("doubtful" if flags else "ok"),
+        "seconds": round(float(seconds if seconds is not None else sum(getattr(model, "timings", {}).values())), 3),
+    }
+    heights = _roof_heights(model.polygons)
+    if heights is not None:
+        attributes.update({f"b3_h_dak_{k}": round(v, 3) for k, v in heights.items()})
+    grounds = [p.outer[:, 2].mean() for p in model.polygons if p.label == "ground"]
+    if grounds:
+        attributes["b3_h_maaiveld"] = round(float(min(grounds)), 3)
+    inferred = np.asarray(getattr(model, "inferred_share", []), dtype=float)
+    if len(inferred) == len(model.polygons) and len(inferred):
+        attributes["o3d_building_inferred_share"] = round(float(np.mean(inferred > 0.5)), 3)
+    if flags:
+        attributes["o3d_building_flags"] = flags
+    return attributes
+
+
+def _roof_heights(polygons, n_samples: int = 4000) -> dict | None:
+    """Minimum, 50th, 70th percentile and maximum height of the roof faces, area-weighted
+    (a fixed-seed sample of their surface), metres; None without a roof face."""
+    from .polygons import sample_triangles, triangulate_polygon
+
+    vertices, triangles, base = [], [], 0
+    for polygon in polygons:
+        if polygon.label != "roof":
+            continue
+        v, t = triangulate_polygon(polygon.outer, polygon.holes, polygon.normal)
+        vertices.append(v)
+        triangles.append(t + base)
+        base += len(v)
+    if not vertices:
+        return None
+    vertices, triangles = np.concatenate(vertices), np.concatenate(triangles)
+    z = sample_triangles(vertices, triangles, n_samples, np.random.default_rng(0))[0][:, 2]
+    return {"min": float(vertices[:, 2].min()), "50p": float(np.quantile(z, 0.5)), "70p": float(np.quantile(z, 0.7)),
+            "max": float(vertices[:, 2].max())}
+
+
+def building_object(model, translate: np.ndarray, scale: float = 0.001, attributes: dict | None = None):
+    """One Building (LoD 2.2 Solid) and its integer vertices under a given transform.
+
+    Parameters
+    ----------
+    model : ReconstructionResult or list of Polygon
+    translate : (3,) float64
+        The transform's translation (metres, input frame); vertices are stored as
+        ``round((x - translate) / scale)``.
+    scale : float
+    attributes : dict, optional
+        Added to the result's own (`model_attributes`).
+
+    Returns
+    -------
+    building : dict
+        The ``CityObjects`` entry; its vertex ids index ``vertices``.
+    vertices : list of [int, int, int]
+    """
+    polygons = list(getattr(model, "polygons", model))
+    if not polygons:
+        raise ValueError("the model has no polygons to export")
+    rings = [[p.outer] + list(p.holes) for p in polygons]
+    unique, index = _quantised(np.concatenate([r for face in rings for r in face]), np.asarray(translate, dtype=float), scale)
 
     surfaces, values, cursor = [], [], 0
     for polygon, face in zip(polygons, rings):
@@ -86,38 +196,94 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
         semantics = {"surfaces": [{"type": _SEMANTICS[p.label], "o3d_building_predicted_share": round(float(x), 3)}
                                   for p, x in zip(polygons, shares)],
                      "values": [list(range(len(polygons)))]}
-    geometry = {
-        "type": "Solid",
-        "lod": "2.2",
-        "boundaries": [surfaces],
-        "semantics": semantics,
-    }
-    lo = (unique.min(axis=0) * scale + translate).tolist()
-    hi = (unique.max(axis=0) * scale + translate).tolist()
-    building = {"type": "Building", "geographicalExtent": lo + hi, "geometry": [geometry]}
-    extra = dict(attributes or {})
+    geometry = {"type": "Solid", "lod": "2.2", "boundaries": [surfaces], "semantics": semantics}
+    building = {"type": "Building", "geographicalExtent": _extent(unique, translate, scale), "geometry": [geometry]}
+    extra = model_attributes(model) if hasattr(model, "polygons") else {}
+    extra.update(attributes or {})
     if hasattr(model, "volume"):
         extra.setdefault("o3d_building_volume_m3", round(float(model.volume), 3))
     if getattr(model, "n_predicted", 0):
         extra.setdefault("o3d_building_predicted_faces", int(model.predicted_faces))
-    if getattr(model, "flags", None):
-        extra.setdefault("o3d_building_flags", list(model.flags))
     roof = getattr(model, "roof", None)
     if roof is not None and roof.lacks_roof:
         extra.setdefault("o3d_building_roof_inferred", roof.from_walls or "none")
     if extra:
         building["attributes"] = extra
-    metadata = {"geographicalExtent": lo + hi}
+    return building, unique.tolist()
+
+
+def footprint_object(footprint, ground_z: float, translate: np.ndarray, scale: float = 0.001,
+                     attributes: dict | None = None):
+    """A Building with its footprint alone (LoD 0 MultiSurface at ``ground_z``): the stand-in
+    for a building that could not be modelled, its ``attributes`` saying why.
+
+    Parameters
+    ----------
+    footprint : shapely Polygon
+        In the input's frame (metres); holes kept.
+    ground_z : float
+        Height of the surface (metres, input frame).
+
+    Returns
+    -------
+    building : dict
+    vertices : list of [int, int, int]
+    """
+    import shapely
+
+    polygon = shapely.geometry.polygon.orient(footprint, sign=1.0)  # outer ring counter-clockwise
+    rings = [np.asarray(polygon.exterior.coords)[:-1]] + [np.asarray(r.coords)[:-1] for r in polygon.interiors]
+    rings = [np.column_stack([r[:, :2], np.full(len(r), float(ground_z))]) for r in rings]
+    unique, index = _quantised(np.concatenate(rings), np.asarray(translate, dtype=float), scale)
+    surface, cursor = [], 0
+    for ring in rings:
+        ids = index[cursor:cursor + len(ring)]
+        cursor += len(ring)
+        ids = ids[ids != np.roll(ids, 1)]
+        if len(ids) >= 3:
+            surface.append(ids.tolist())
+    if not surface:
+        raise ValueError("the footprint collapses below three vertices at this scale")
+    geometry = {"type": "MultiSurface", "lod": "0", "boundaries": [surface]}
+    building = {"type": "Building", "geographicalExtent": _extent(unique, translate, scale), "geometry": [geometry]}
+    if attributes:
+        building["attributes"] = dict(attributes)
+    return building, unique.tolist()
+
+
+def cityjsonseq_header(translate, scale: float = 0.001, epsg: int | None = None) -> dict:
+    """The first line of a CityJSONSeq: a ``CityJSON`` object with the shared ``transform``,
+    no objects and no vertices (CityJSON 2.0, section 9)."""
+    header = {"type": "CityJSON", "version": "2.0",
+              "transform": {"scale": [scale] * 3, "translate": [float(t) for t in translate]},
+              "CityObjects": {}, "vertices": []}
     if epsg is not None:
-        metadata["referenceSystem"] = f"https://www.opengis.net/def/crs/EPSG/0/{int(epsg)}"
-    return {
-        "type": "CityJSON",
-        "version": "2.0",
-        "transform": {"scale": [scale] * 3, "translate": translate.tolist()},
-        "metadata": metadata,
-        "CityObjects": {object_id: building},
-        "vertices": unique.tolist(),
-    }
+        header["metadata"] = {"referenceSystem": _crs(epsg)}
+    return header
+
+
+def cityjson_feature(object_id: str, building: dict, vertices: list) -> dict:
+    """One ``CityJSONFeature`` line: the Building and its own vertices (ids from 0)."""
+    return {"type": "CityJSONFeature", "id": object_id, "CityObjects": {object_id: building}, "vertices": vertices}
+
+
+def write_cityjsonseq(features, path, translate, scale: float = 0.001, epsg: int | None = None) -> Path:
+    """Write a CityJSONSeq (``.city.jsonl``): `cityjsonseq_header`, then one feature a line.
+
+    Parameters
+    ----------
+    features : iterable of dict
+        `cityjson_feature` objects whose vertices use the same ``translate`` and ``scale``.
+    """
+    path = Path(os.fspath(path))
+    try:
+        with open(path, "w", encoding="utf-8") as handle:
+            handle.write(json.dumps(cityjsonseq_header(translate, scale, epsg), separators=(",", ":")) + "\n")
+            for feature in features:
+                handle.write(json.dumps(feature, separators=(",", ":")) + "\n")
+    except OSError as exc:
+        raise MeshWriteError(f"{path}: {exc}") from exc
+    return path
 
 
 def write_cityjson(model, path, **kwargs) -> Path:

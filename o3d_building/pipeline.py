@@ -23,6 +23,7 @@ from .policy import CompletionPolicy, FitReport, QualityGate, model_fit
 from .predicted import PredictedConfig, check_predicted, join_predicted, predicted_share, predicted_support
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
+from .split import SplitConfig, check_one_building
 from .walls import WallConfig, WallReport, infer_walls
 
 __all__ = ["ReconstructionConfig", "ReconstructionResult", "reconstruct"]
@@ -121,6 +122,10 @@ class ReconstructionConfig:
         points is not accepted at once: the arrangement is widened (such a part may only be
         closable with cuts the restricted arrangement lacks) and, of the closed models found,
         the one that explains most support is kept.
+    split : SplitConfig
+        Without a footprint, a cloud that clearly holds several buildings apart in plan is
+        refused with `SeveralBuildingsError` (`split.check_one_building`): reconstruct each of
+        `split_buildings` instead. One model of several buildings would be closed and wrong.
     footprint_buffer : float
         With a footprint, only the points over it grown by this (metres) are reconstructed: a
         cloud cut from a tile holds its neighbours' roofs, whose planes would enter the
@@ -146,6 +151,7 @@ class ReconstructionConfig:
     completion_model: str | None = None
     predicted: PredictedConfig = field(default_factory=PredictedConfig)
     footprint_buffer: float = 0.5
+    split: SplitConfig = field(default_factory=SplitConfig)
 
     def __post_init__(self):
         weights = self.roof_only_weights
@@ -199,6 +205,10 @@ class ReconstructionResult:
     predicted_share : (F,) float64
         Per polygon, the share of its supporting points that are predicted rather than
         observed; a face above 0.5 rests mainly on the completion.
+    inferred_share : (F,) float64
+        Per polygon, the share of its support that was not scanned (predicted points, or the
+        virtual points of inferred walls and roofs); 1 for a face that no point supports (a
+        seen plane extended across a hole). A face above 0.5 was inferred rather than seen.
     fit : FitReport
         How well the model explains the observed points (RMS, share within two spacings).
     flags : list[str]
@@ -229,6 +239,7 @@ class ReconstructionResult:
     predictions_kept: int = 0
     predictions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    inferred_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fit: FitReport = field(default_factory=FitReport)
     flags: list = field(default_factory=list)
     completion: str = ""
@@ -293,6 +304,9 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         Bad input.
     PredictedPointsError
         ``predicted`` is not an (M, 3) array or lies in another frame than the cloud.
+    SeveralBuildingsError
+        No footprint, and the cloud clearly holds several buildings apart in plan
+        (`split_buildings` cuts it).
     NotEnoughPlanesError
         Fewer than four planes found (one wall, a line of points, ...).
     ReconstructionFailed
@@ -317,6 +331,8 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             if footprint is not None:
                 raise ReconstructionFailed(f"a footprint is given in plan (x, y), but the cloud's up axis is {up}: "
                                            "pass a Z-up cloud with it, or ReconstructionConfig(up='z')")
+        if footprint is None:
+            check_one_building(world, config.split)
         if config.complete == "auto" and predicted is None:
             out = _reconstruct_auto(world, config, return_result, footprint)
         else:
@@ -601,4 +617,6 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         predictions=kept_predictions,
         predicted_share=(predicted_share(model.polygons, points[:n_scanned], np.arange(n_scanned) >= n_observed,
                                          config.planes.distance * 2) if n_scanned > n_observed else np.zeros(len(model.polygons))),
+        inferred_share=predicted_share(model.polygons, points, np.arange(len(points)) >= n_observed,
+                                       config.planes.distance * 2, unsupported=1.0),
     )

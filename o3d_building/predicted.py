@@ -345,12 +345,14 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
             n_observed)
 
 
-def predicted_share(polygons: list, points: np.ndarray, predicted: np.ndarray, distance: float) -> np.ndarray:
+def predicted_share(polygons: list, points: np.ndarray, predicted: np.ndarray, distance: float,
+                    unsupported: float = 0.0) -> np.ndarray:
     """Per model polygon, the share of its supporting points that are predicted.
 
     A point supports the polygon it lies nearest to, within ``distance`` (metres) of its plane
     and inside it in the plane's frame. ``points`` (N, 3) and ``polygons`` share one frame;
-    ``predicted`` (N,) bool marks predicted points. A polygon with no support gets 0.
+    ``predicted`` (N,) bool marks predicted points (or any other kind not observed). A polygon
+    with no support gets ``unsupported``.
 
     Returns
     -------
@@ -360,7 +362,7 @@ def predicted_share(polygons: list, points: np.ndarray, predicted: np.ndarray, d
 
     from .polygons import _plane_basis
 
-    shares = np.zeros(len(polygons))
+    shares = np.full(len(polygons), float(unsupported))
     for f, polygon in enumerate(polygons):
         dist = np.abs(points @ polygon.normal + polygon.offset)
         near = np.flatnonzero(dist <= distance)

@@ -35,6 +35,8 @@ __all__ = [
     "crop_band",
     "crop_pattern",
     "PATTERNS",
+    "Tile",
+    "make_tile",
 ]
 
 ROOF_TYPES = ("flat", "shed", "gable", "hip", "pyramid")
@@ -631,3 +633,92 @@ def crop_pattern(scan: Scan, building: SyntheticBuilding, pattern: str, seed: in
         removed_labels = np.array([p.label for p in building.polygons])[np.maximum(removed.polygon_ids, 0)]
         return kept, removed.subset(removed_labels == "roof")
     raise ValueError(f"unknown pattern {pattern!r}; one of {PATTERNS}")
+
+
+@dataclass
+class Tile:
+    """A synthetic classified tile: airborne-like buildings on scanned ground, with footprints.
+
+    Attributes
+    ----------
+    points : (N, 3) float64
+        Building and ground points (metres, the tile's frame).
+    classes : (N,) uint8
+        ASPRS classes: 6 building, 2 ground.
+    buildings : list[SyntheticBuilding]
+    footprints : list of shapely Polygon
+        Each building's exact footprint, in the tile's frame.
+    """
+
+    points: np.ndarray
+    classes: np.ndarray
+    buildings: list
+    footprints: list
+
+    def write_las(self, path, epsg: int | None = None):
+        """The tile as LAS/LAZ (laspy; the ``las`` extra), millimetre scale, its CRS in the header."""
+        from .errors import require
+
+        laspy = require("laspy", "las", "writing LAS/LAZ tiles")
+        header = laspy.LasHeader(point_format=6, version="1.4")
+        header.scales = [0.001] * 3
+        header.offsets = np.floor(self.points.min(axis=0))
+        if epsg is not None:
+            # A WKT 1 string whose outermost authority is the code; enough for readers of the
+            # header's CRS (`tile._las_epsg`), without pyproj.
+            wkt = f'PROJCS["EPSG {int(epsg)}",UNIT["metre",1],AUTHORITY["EPSG","{int(epsg)}"]]'
+            header.global_encoding.wkt = True
+            header.vlrs.append(laspy.vlrs.known.WktCoordinateSystemVlr(wkt))
+        data = laspy.LasData(header)
+        data.x, data.y, data.z = self.points[:, 0], self.points[:, 1], self.points[:, 2]
+        data.classification = self.classes
+        data.write(str(path))
+        return path
+
+    def write_footprints(self, path, id_field: str = "identificatie"):
+        """The footprints as a GeoJSON FeatureCollection, each with its id in ``id_field``."""
+        import json
+
+        import shapely
+
+        features = [{"type": "Feature", "properties": {id_field: f"building-{k}"},
+                     "geometry": shapely.geometry.mapping(polygon)} for k, polygon in enumerate(self.footprints)]
+        with open(path, "w") as handle:
+            json.dump({"type": "FeatureCollection", "features": features}, handle)
+        return path
+
+
+def make_tile(kinds=("gable", "hip", "flat"), spacing: float = 35.0, offset=(85000.0, 446000.0, 0.0),
+              points_per_building: int = 6000, ground_spacing: float = 1.0, seed: int = 0) -> Tile:
+    """A row of synthetic buildings, airborne-scanned, on a scanned ground plane.
+
+    Parameters
+    ----------
+    kinds : sequence of str
+        One building a kind, ``spacing`` metres apart along x.
+    offset : (3,) float
+        The tile's origin (metres): projected coordinates, as a real tile has.
+    ground_spacing : float
+        Grid step of the ground points (metres) around and between the buildings.
+    """
+    import shapely
+
+    rng = np.random.default_rng(seed)
+    buildings, clouds, footprints = [], [], []
+    for k, kind in enumerate(kinds):
+        building = make_building(kind, seed=seed + k, offset=(offset[0] + k * spacing, offset[1], offset[2]))
+        buildings.append(building)
+        clouds.append(scan_airborne(building, points_per_building, seed=seed + k).points)
+        ground = [p for p in building.polygons if p.label == "ground"][0]
+        footprints.append(shapely.Polygon(ground.outer[:, :2], [h[:, :2] for h in ground.holes]).normalize())
+    building_points = np.concatenate(clouds)
+    lo = building_points.min(axis=0)[:2] - 10.0
+    hi = building_points.max(axis=0)[:2] + 10.0
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], ground_spacing), np.arange(lo[1], hi[1], ground_spacing))
+    ground = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, float(offset[2]))])
+    union = shapely.union_all(footprints)
+    ground = ground[~shapely.contains_xy(union, ground[:, 0], ground[:, 1])]
+    ground[:, 2] += rng.normal(0.0, 0.03, len(ground))
+    points = np.concatenate([building_points, ground])
+    classes = np.concatenate([np.full(len(building_points), 6, np.uint8), np.full(len(ground), 2, np.uint8)])
+    return Tile(points, classes, buildings, footprints)

@@ -1,0 +1,127 @@
+"""Before the stages: a cloud that holds several buildings, cut into one cloud a building.
+
+Buildings are connected parts in plan: the points' (x, y) fall on a grid of ``gap``-metre cells,
+and occupied cells that touch (8-connectivity, `scipy.ndimage.label`) are one part. Points
+closer than ``gap`` in plan are always in one part; parts more than ``2 * sqrt(2) * gap`` apart
+are always separate. Parts too small to be a building (a tree, a car, stray returns) are left
+out. Coordinates are recentred before the grid is built, so projected coordinates are fine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SeveralBuildingsError
+from .frame import as_points
+
+__all__ = ["SplitConfig", "split_buildings", "building_parts", "check_one_building"]
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """Parameters of the split.
+
+    Attributes
+    ----------
+    gap : float
+        Plan distance (metres) that parts closer than are one building (the grid's cell).
+    min_points : int
+        A part with fewer points is no building.
+    min_area : float
+        A part whose occupied cells cover less plan area (m^2) is no building.
+    several_share : float
+        `reconstruct` refuses a cloud whose second-largest part holds at least this share of
+        the points (and is a building by the two bounds above): it clearly holds several.
+    """
+
+    gap: float = 1.0
+    min_points: int = 50
+    min_area: float = 10.0
+    several_share: float = 0.1
+
+
+def building_parts(points: np.ndarray, config: SplitConfig = SplitConfig()) -> list[np.ndarray]:
+    """Indices of each building's points, the largest part first.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Any frame in metres, Z up.
+
+    Returns
+    -------
+    list of (K,) int64
+        One index array a part that passes ``min_points`` and ``min_area``.
+    """
+    from scipy import ndimage
+
+    if len(points) == 0:
+        return []
+    xy = points[:, :2] - points[:, :2].min(axis=0)
+    cells = np.floor(xy / config.gap).astype(np.int64)
+    shape = tuple(cells.max(axis=0) + 1)
+    if shape[0] * shape[1] > 50_000_000:
+        raise ValueError(f"the cloud spans {shape[0]} x {shape[1]} cells of {config.gap} m: split it in tiles first, "
+                         "or raise SplitConfig.gap")
+    occupied = np.zeros(shape, dtype=bool)
+    occupied[cells[:, 0], cells[:, 1]] = True
+    labels, _ = ndimage.label(occupied, structure=np.ones((3, 3), dtype=bool))
+    part = labels[cells[:, 0], cells[:, 1]] - 1
+    cell_area = config.gap ** 2
+    counts = np.bincount(part)
+    areas = np.bincount(labels[occupied] - 1) * cell_area
+    keep = np.flatnonzero((counts >= config.min_points) & (areas >= config.min_area))
+    keep = keep[np.argsort(-counts[keep], kind="stable")]
+    order = np.argsort(part, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    return [order[starts[k]:starts[k + 1]] for k in keep]
+
+
+def split_buildings(cloud, config: SplitConfig = SplitConfig()):
+    """The buildings of one cloud, one cloud each, the largest first.
+
+    Parameters
+    ----------
+    cloud : o3d.geometry.PointCloud, o3d.t.geometry.PointCloud or (N, 3) array
+        Several buildings' points in metres, Z up (a tile, or a scan of a street).
+    config : SplitConfig
+
+    Returns
+    -------
+    list of o3d.geometry.PointCloud, or of (K, 3) arrays when ``cloud`` is an array
+        Colours and normals of an Open3D cloud are kept. Parts too small to be a building
+        are left out.
+    """
+    points = as_points(cloud, name="cloud")
+    parts = building_parts(points, config)
+    if isinstance(cloud, np.ndarray):
+        return [points[index] for index in parts]
+    import open3d as o3d
+
+    legacy = cloud.to_legacy() if isinstance(cloud, o3d.t.geometry.PointCloud) else cloud
+    if isinstance(legacy, o3d.geometry.PointCloud):
+        return [legacy.select_by_index(index.tolist()) for index in parts]
+    return [o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[index])) for index in parts]
+
+
+def check_one_building(points: np.ndarray, config: SplitConfig = SplitConfig()) -> None:
+    """Raise `SeveralBuildingsError` when the cloud clearly holds more than one building.
+
+    Clearly: a second part that is a building by ``min_points`` and ``min_area`` and holds at
+    least ``several_share`` of the points. A detached chimney, a tree or a few stray returns
+    beside one building pass.
+    """
+    if len(points) < 2 * SplitConfig.min_points:
+        return
+    try:
+        parts = building_parts(points, config)
+    except ValueError:
+        return  # too wide for a grid in memory: no part test, the quality gate still judges the model
+    if len(parts) >= 2 and len(parts[1]) >= config.several_share * len(points):
+        sizes = ", ".join(str(len(p)) for p in parts[:5])
+        raise SeveralBuildingsError(
+            f"the cloud holds {len(parts)} separate buildings in plan (points: {sizes}{', ...' if len(parts) > 5 else ''}), "
+            f"more than {config.gap} m apart: reconstruct each of ob.split_buildings(cloud), or pass a footprint"
+        )

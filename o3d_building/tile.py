@@ -1,0 +1,309 @@
+"""A city tile: a LiDAR tile and a footprint layer in, one CityJSONSeq feature a footprint out.
+
+The way roofer and geoflow (3DBAG's tools) work: the tile's points are cut by footprint (a grid
+index of the points, then shapely's vectorised point-in-polygon for the cells a footprint's
+box covers), each building is reconstructed with its footprint as the outline and its ground
+from nearby ground-class points, and every footprint gets a feature: its LoD 2.2 model, or,
+when it fails, its LoD 0 footprint with attributes that say why. Coordinates stay in the
+tile's frame; the CityJSONSeq's transform is shared by all lines.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import BuildingError, PointCloudReadError, require
+
+__all__ = ["TileConfig", "TileBuilding", "read_footprints", "points_by_footprint", "reconstruct_tile"]
+
+
+@dataclass(frozen=True)
+class TileConfig:
+    """Parameters of a tile run.
+
+    Attributes
+    ----------
+    classes : tuple of int or None
+        LAS classes of building points (ASPRS 6); None keeps every point (a PLY tile).
+    ground_classes : tuple of int
+        LAS classes of ground points (ASPRS 2), for each building's ground height.
+    buffer : float
+        Metres a footprint is grown by when its points are taken (roof overhangs).
+    ground_ring : float
+        Ground points within this many metres of the footprint give its ground height (their
+        median).
+    min_points : int
+        A footprint over fewer building points is not reconstructed (its feature says so).
+    scale : float
+        Vertex quantum of the CityJSONSeq (metres).
+    workers : int
+        Parallel processes; 1 runs in this process.
+    """
+
+    classes: tuple | None = (6,)
+    ground_classes: tuple = (2,)
+    buffer: float = 0.5
+    ground_ring: float = 5.0
+    min_points: int = 30
+    scale: float = 0.001
+    workers: int = 1
+
+
+@dataclass
+class TileBuilding:
+    """One footprint's outcome.
+
+    Attributes
+    ----------
+    id : str
+    status : str
+        ``"ok"``, ``"doubtful"`` (closed but flagged), ``"not closed"`` or ``"failed"``.
+    feature : dict
+        Its ``CityJSONFeature``.
+    error : str
+        Why it failed ("" otherwise).
+    seconds : float
+    """
+
+    id: str
+    status: str
+    feature: dict
+    error: str = ""
+    seconds: float = 0.0
+
+
+def read_footprints(path, id_field: str | None = None) -> list:
+    """Footprints as ``(id, shapely Polygon)`` pairs in the file's frame.
+
+    Parameters
+    ----------
+    path : str or Path
+        GeoJSON (``.geojson`` / ``.json``: Polygon and MultiPolygon features, holes kept; a
+        MultiPolygon gives one footprint a part), GeoPackage or Shapefile (``.gpkg``, ``.shp``,
+        through pyogrio: the ``gis`` extra), or an OBJ of one footprint (City3D's).
+    id_field : str, optional
+        Property holding each footprint's id; None numbers them (``"0"``, ``"1"``, ...).
+    """
+    import shapely
+
+    path = Path(os.fspath(path))
+    if not path.is_file():
+        raise PointCloudReadError(f"{path}: footprint file not found")
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        from .outline import footprint_polygon
+
+        return [(path.stem if id_field is None else path.stem, footprint_polygon(path, np.zeros(3)))]
+    if suffix in (".geojson", ".json"):
+        try:
+            document = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise PointCloudReadError(f"{path}: not a GeoJSON file: {exc}") from exc
+        features = document.get("features", [document]) if document.get("type") == "FeatureCollection" else [document]
+        records = [(f.get("properties") or {}, f.get("geometry", f)) for f in features]
+        geometries = [shapely.geometry.shape(g) if g else None for _, g in records]
+        properties = [p for p, _ in records]
+    elif suffix in (".gpkg", ".shp"):
+        require("pyogrio", "gis", "reading GeoPackage and Shapefile footprints")
+        from pyogrio.raw import read
+
+        try:
+            meta, _, wkb, fields = read(path)
+        except Exception as exc:  # GDAL's errors come as several types
+            raise PointCloudReadError(f"{path}: cannot be read: {exc}") from exc
+        geometries = list(shapely.from_wkb(wkb))
+        names = list(meta["fields"])
+        properties = [{n: (v.item() if hasattr(v, "item") else v) for n, v in zip(names, row)} for row in zip(*fields)] \
+            if names else [{} for _ in geometries]
+    else:
+        raise PointCloudReadError(f"{path}: footprints must be .geojson, .gpkg, .shp or .obj, not {suffix!r}")
+    out = []
+    for number, (geometry, props) in enumerate(zip(geometries, properties)):
+        if geometry is None or geometry.is_empty or geometry.geom_type not in ("Polygon", "MultiPolygon"):
+            continue
+        if id_field is not None and id_field not in props:
+            raise BuildingError(f"{path}: footprint {number} has no field {id_field!r} (fields: {sorted(props)})")
+        name = str(props[id_field]) if id_field is not None else str(number)
+        parts = list(geometry.geoms) if geometry.geom_type == "MultiPolygon" else [geometry]
+        for k, part in enumerate(parts):
+            out.append((name if len(parts) == 1 else f"{name}-{k}", part))
+    return out
+
+
+def points_by_footprint(xy: np.ndarray, footprints: list, buffer: float, cell: float = 10.0) -> list[np.ndarray]:
+    """Indices of the points over each footprint (grown by ``buffer`` metres).
+
+    A grid of ``cell``-metre cells indexes the points once (one sort); each footprint tests only
+    the points of the cells its box covers, with shapely's vectorised ``contains_xy``. Cost
+    grows with the points near footprints, not with points times footprints.
+
+    Parameters
+    ----------
+    xy : (N, 2) float64
+    footprints : list of shapely Polygon
+    """
+    import shapely
+
+    if len(xy) == 0:
+        return [np.zeros(0, dtype=np.int64) for _ in footprints]
+    origin = xy.min(axis=0)
+    cells = np.floor((xy - origin) / cell).astype(np.int64)
+    n_rows = int(cells[:, 1].max()) + 1
+    key = cells[:, 0] * n_rows + cells[:, 1]
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    out = []
+    for polygon in footprints:
+        grown = polygon.buffer(buffer) if buffer > 0 else polygon
+        x0, y0, x1, y1 = grown.bounds
+        c0 = np.floor((np.array([x0, y0]) - origin) / cell).astype(np.int64)
+        c1 = np.floor((np.array([x1, y1]) - origin) / cell).astype(np.int64)
+        columns = np.arange(max(c0[0], 0), c1[0] + 1)
+        low, high = max(c0[1], 0), min(c1[1], n_rows - 1)
+        if len(columns) == 0 or low > high:
+            out.append(np.zeros(0, dtype=np.int64))
+            continue
+        starts = np.searchsorted(sorted_key, columns * n_rows + low, side="left")
+        ends = np.searchsorted(sorted_key, columns * n_rows + high, side="right")
+        near = np.concatenate([order[a:b] for a, b in zip(starts, ends)]) if len(columns) else np.zeros(0, np.int64)
+        inside = shapely.contains_xy(grown, xy[near, 0], xy[near, 1])
+        out.append(np.sort(near[inside]))
+    return out
+
+
+def _las_epsg(header) -> int | None:
+    """The EPSG code of a LAS header's WKT coordinate system VLR, or None.
+
+    Read from the WKT itself (the outermost ``AUTHORITY["EPSG", "N"]`` of WKT 1, or ``ID["EPSG", N]``
+    of WKT 2, which close the string), so that pyproj is not needed.
+    """
+    import re
+
+    for vlr in list(getattr(header, "vlrs", [])) + list(getattr(header, "evlrs", None) or []):
+        text = getattr(vlr, "string", None)
+        if not text:
+            continue
+        codes = re.findall(r'(?:AUTHORITY|ID)\[\s*"EPSG"\s*,\s*"?(\d+)"?\s*\]', text)
+        if codes:
+            return int(codes[-1])
+    return None
+
+
+def _read_tile(path: Path, config: TileConfig):
+    """Building points and ground points of a tile, and its CRS as EPSG code or WKT (or None)."""
+    suffix = path.suffix.lower()
+    if suffix in (".las", ".laz"):
+        laspy = require("laspy", "las", "reading LAS/LAZ tiles")
+        try:
+            data = laspy.read(str(path))
+        except Exception as exc:  # laspy raises several unrelated types on corrupt files
+            raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
+        points = np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)]).astype(np.float64)
+        classes = np.asarray(data.classification)
+        building = points if config.classes is None else points[np.isin(classes, list(config.classes))]
+        ground = points[np.isin(classes, list(config.ground_classes))]
+        return building, ground, _las_epsg(data.header)
+    from .io import read_point_cloud
+
+    return np.asarray(read_point_cloud(path).points), np.zeros((0, 3)), None
+
+
+def _building(job) -> TileBuilding:
+    """One footprint's feature: its model, or its footprint with why; never raises."""
+    from .export import building_object, cityjson_feature, footprint_object, model_attributes
+    from .pipeline import reconstruct
+
+    name, points, footprint, ground_z, reconstruction, translate, config = job
+    start = time.perf_counter()
+    result, status, error = None, "failed", ""
+    if len(points) < config.min_points:
+        error = f"{len(points)} building points over the footprint (at least {config.min_points} needed)"
+    else:
+        if ground_z is not None:
+            reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(ground_z)))
+        try:
+            result = reconstruct(points, reconstruction, return_result=True, footprint=footprint)
+            status = "not closed" if not result.watertight else ("doubtful" if result.flags else "ok")
+        except BuildingError as exc:
+            error = f"{type(exc).__name__}: {exc}"
+        except Exception as exc:  # one building's unforeseen failure must not stop the tile
+            error = f"unexpected {type(exc).__name__}: {exc}"
+    seconds = time.perf_counter() - start
+    try:
+        if result is not None and result.watertight:
+            building, vertices = building_object(result, translate, config.scale,
+                                                 {**model_attributes(result, seconds), "status": status})
+        else:
+            error = error or f"no closed model: {result.summary()}"
+            z = ground_z if ground_z is not None else (float(points[:, 2].min()) if len(points) else float(translate[2]))
+            building, vertices = footprint_object(footprint, z, translate, config.scale,
+                                                  {"status": status, "o3d_building_error": error,
+                                                   "points": int(len(points)), "seconds": round(seconds, 3)})
+    except ValueError as exc:  # a model or footprint that collapses at the vertex scale
+        error = f"cannot be written at scale {config.scale} m: {exc}"
+        status = "failed"
+        building, vertices = {"type": "Building", "attributes": {"status": status, "o3d_building_error": error}}, []
+    return TileBuilding(name, status, cityjson_feature(name, building, vertices), error, seconds)
+
+
+def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None, config: TileConfig = TileConfig(),
+                     reconstruction=None, epsg: int | None = None) -> list[TileBuilding]:
+    """Reconstruct every footprint of a tile; optionally write the CityJSONSeq.
+
+    Parameters
+    ----------
+    tile : str or Path, or (N, 3) array
+        ``.las`` / ``.laz`` (classified: ``config.classes`` are building points,
+        ``config.ground_classes`` ground), or any cloud `read_point_cloud` reads (all points
+        are building points, no ground), or the building points themselves.
+    footprints : str or Path, or list of (id, shapely Polygon)
+        See `read_footprints`; same frame as the tile.
+    output : str or Path, optional
+        ``.city.jsonl`` to write: a header line with ``transform`` and ``referenceSystem``,
+        then one ``CityJSONFeature`` a footprint, in the footprints' order.
+    reconstruction : ReconstructionConfig, optional
+    epsg : int, optional
+        The tile's CRS; by default the LAS header's (when pyproj can read it).
+
+    Returns
+    -------
+    list[TileBuilding]
+        One a footprint, in order. A failed building's feature is its LoD 0 footprint.
+    """
+    from .export import write_cityjsonseq
+    from .pipeline import ReconstructionConfig
+
+    reconstruction = reconstruction or ReconstructionConfig()
+    if isinstance(tile, (str, Path)):
+        building_points, ground_points, crs = _read_tile(Path(os.fspath(tile)), config)
+    else:
+        building_points, ground_points, crs = np.asarray(tile, dtype=np.float64), np.zeros((0, 3)), None
+    epsg = epsg if epsg is not None else crs
+    named = read_footprints(footprints, id_field) if isinstance(footprints, (str, Path)) else list(footprints)
+    polygons = [polygon for _, polygon in named]
+    index = points_by_footprint(building_points[:, :2], polygons, config.buffer)
+    rings = points_by_footprint(ground_points[:, :2], polygons, config.ground_ring) if len(ground_points) else None
+    low = building_points.min(axis=0) if len(building_points) else np.zeros(3)
+    translate = np.floor(low / config.scale) * config.scale
+    # A tile is Z-up; reconstruct crops to the footprint (grown by the tile's buffer) itself.
+    per_building = replace(reconstruction, footprint_buffer=config.buffer,
+                           up="z" if reconstruction.up == "auto" else reconstruction.up)
+    jobs = []
+    for k, (name, polygon) in enumerate(named):
+        ground_z = float(np.median(ground_points[rings[k], 2])) if rings is not None and len(rings[k]) else None
+        jobs.append((name, building_points[index[k]], polygon, ground_z, per_building, translate, config))
+    if config.workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=config.workers) as pool:
+            buildings = list(pool.map(_building, jobs, chunksize=1))
+    else:
+        buildings = [_building(job) for job in jobs]
+    if output is not None:
+        write_cityjsonseq([b.feature for b in buildings], output, translate, config.scale, epsg)
+    return buildings

@@ -1,0 +1,134 @@
+"""A tile and footprints in, CityJSONSeq out."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from o3d_building import synthetic
+from o3d_building.cli import main
+from o3d_building.tile import TileConfig, points_by_footprint, read_footprints, reconstruct_tile
+
+SCHEMAS = Path(__file__).resolve().parents[2] / "shared" / "schemas" / "cityjson-2.0"
+
+
+@pytest.fixture(scope="module")
+def tile_files(tmp_path_factory):
+    pytest.importorskip("laspy", reason="the las extra (laspy, lazrs) is not installed")
+    folder = tmp_path_factory.mktemp("tile")
+    tile = synthetic.make_tile(seed=0)
+    las = tile.write_las(folder / "tile.laz", epsg=28992)
+    footprints = tile.write_footprints(folder / "footprints.geojson")
+    # A footprint over no building points: it must still get its feature.
+    document = json.loads(footprints.read_text())
+    document["features"].append({"type": "Feature", "properties": {"identificatie": "empty-lot"},
+                                 "geometry": {"type": "Polygon", "coordinates": [[[85100, 446100], [85110, 446100],
+                                                                                  [85110, 446110], [85100, 446110],
+                                                                                  [85100, 446100]]]}})
+    footprints.write_text(json.dumps(document))
+    return tile, las, footprints, folder
+
+
+def _validators():
+    jsonschema = pytest.importorskip("jsonschema", reason="the test extra (jsonschema) is not installed")
+    if not SCHEMAS.is_dir():
+        pytest.skip(f"CityJSON schemas {SCHEMAS} are absent (they live beside the project, not in it)")
+    load = lambda name: jsonschema.Draft7Validator(json.loads((SCHEMAS / name).read_text()))  # noqa: E731
+    return load("cityjson.min.schema.json"), load("cityjsonfeature.min.schema.json")
+
+
+def test_tile_to_cityjsonseq_one_valid_feature_a_footprint(tile_files):
+    tile, las, footprints, folder = tile_files
+    out = folder / "tile.city.jsonl"
+    buildings = reconstruct_tile(las, footprints, out, id_field="identificatie")
+    assert [b.id for b in buildings] == [f"building-{k}" for k in range(3)] + ["empty-lot"]
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    header, features = lines[0], lines[1:]
+    file_schema, feature_schema = _validators()
+    file_schema.validate(header)
+    for feature in features:
+        feature_schema.validate(feature)
+    assert header["metadata"]["referenceSystem"].endswith("/28992")  # from the LAS header's WKT
+    assert [f["id"] for f in features] == [b.id for b in buildings]
+    scale, translate = np.array(header["transform"]["scale"]), np.array(header["transform"]["translate"])
+    for building, truth, feature in zip(buildings, tile.buildings, features):
+        assert building.status == "ok"
+        city_object = feature["CityObjects"][building.id]
+        attributes = city_object["attributes"]
+        assert attributes["faces"] == truth.n_polygons
+        assert attributes["o3d_building_volume_m3"] == pytest.approx(truth.volume, rel=0.02)
+        # The ground came from the ground-class points around (z = 0 in the tile).
+        assert abs(attributes["b3_h_maaiveld"]) < 0.1
+        assert attributes["rmse"] < 0.1 and attributes["points"] > 1000
+        assert attributes["b3_h_dak_min"] <= attributes["b3_h_dak_50p"] <= attributes["b3_h_dak_70p"] <= attributes["b3_h_dak_max"]
+        assert attributes["b3_h_dak_max"] == pytest.approx(truth.vertices[:, 2].max(), abs=0.1)
+        # Vertices decode into the tile's frame under the shared transform.
+        decoded = np.array(feature["vertices"]) * scale + translate
+        np.testing.assert_allclose(decoded.min(axis=0)[:2], truth.vertices.min(axis=0)[:2], atol=0.15)
+    empty = features[-1]["CityObjects"]["empty-lot"]
+    assert buildings[-1].status == "failed" and "building points" in empty["attributes"]["o3d_building_error"]
+    assert empty["geometry"][0]["lod"] == "0" and empty["geometry"][0]["type"] == "MultiSurface"
+
+
+def test_tile_command_and_exit_code(tile_files, capsys):
+    _, las, footprints, folder = tile_files
+    out = folder / "cli.city.jsonl"
+    code = main(["tile", str(las), "--footprints", str(footprints), "-o", str(out), "--id-field", "identificatie", "--epsg", "7415"])
+    assert code == 1  # the empty lot failed
+    assert "empty-lot: failed" in capsys.readouterr().err
+    header = json.loads(out.read_text().splitlines()[0])
+    assert header["metadata"]["referenceSystem"].endswith("/7415")  # --epsg wins over the header
+    assert len(out.read_text().splitlines()) == 5
+
+
+def test_two_workers_give_the_same_features(tile_files):
+    _, las, footprints, folder = tile_files
+    one = reconstruct_tile(las, footprints, id_field="identificatie")
+    two = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(workers=2))
+    for a, b in zip(one, two):
+        assert a.feature["vertices"] == b.feature["vertices"]
+        assert a.feature["CityObjects"][a.id]["geometry"] == b.feature["CityObjects"][b.id]["geometry"]
+
+
+def test_points_by_footprint_matches_a_plain_test():
+    import shapely
+
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 200, size=(50000, 2))
+    squares = [shapely.box(x, y, x + 15, y + 10) for x, y in rng.uniform(0, 180, size=(20, 2))]
+    fast = points_by_footprint(xy, squares, buffer=0.5)
+    for square, got in zip(squares, fast):
+        want = np.flatnonzero(shapely.contains_xy(square.buffer(0.5), xy[:, 0], xy[:, 1]))
+        assert np.array_equal(got, want)
+
+
+def test_footprints_from_geojson_multipolygon_with_holes(tmp_path):
+    ring = [[0, 0], [20, 0], [20, 20], [0, 20], [0, 0]]
+    hole = [[5, 5], [5, 10], [10, 10], [10, 5], [5, 5]]
+    other = [[30, 0], [40, 0], [40, 10], [30, 10], [30, 0]]
+    path = tmp_path / "fp.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"id": "a"}, "geometry": {"type": "MultiPolygon", "coordinates": [[ring, hole], [other]]}}]}))
+    footprints = read_footprints(path, id_field="id")
+    assert [name for name, _ in footprints] == ["a-0", "a-1"]
+    assert footprints[0][1].area == pytest.approx(400 - 25)
+    from o3d_building.errors import BuildingError
+
+    with pytest.raises(BuildingError, match="no field"):
+        read_footprints(path, id_field="fid")
+
+
+@pytest.mark.parametrize("suffix", [".gpkg", ".shp"])
+def test_footprints_from_geopackage_and_shapefile(tmp_path, suffix):
+    pytest.importorskip("pyogrio", reason="the gis extra (pyogrio) is not installed")
+    import shapely
+    from pyogrio.raw import write
+
+    polygons = [shapely.box(0, 0, 10, 8), shapely.box(20, 0, 32, 9).difference(shapely.box(24, 3, 27, 6))]
+    path = tmp_path / f"footprints{suffix}"
+    write(path, geometry=shapely.to_wkb(polygons), field_data=[np.array(["x1", "x2"])], fields=["bag_id"],
+                  geometry_type="Polygon", crs="EPSG:28992")
+    footprints = read_footprints(path, id_field="bag_id")
+    assert [name for name, _ in footprints] == ["x1", "x2"]
+    assert [p.area for _, p in footprints] == pytest.approx([80.0, 108.0 - 9.0])
