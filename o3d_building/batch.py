@@ -1,24 +1,31 @@
 """Batch runs: reconstruct many building files, one model file each, in parallel processes.
 
 Each file is read, reconstructed and written by one worker; a file that fails (bad input, no
-closed model) is reported, not raised, so one bad building does not stop a city. Workers are
-processes from the standard library, or a dask cluster with ``engine="dask"`` (the ``dask``
-extra), for runs beyond one machine.
+closed model, a crash inside a dependency) is reported, not raised, so one bad building does
+not stop a city. Each building has a wall-clock limit: a worker stuck past it is stopped, the
+building reported, and the worker replaced. ``summary.csv`` lists every building, also after
+Ctrl-C (what had finished). Workers are processes of our own pool, or a dask cluster with
+``engine="dask"`` (the ``dask`` extra), for runs beyond one machine.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from .errors import BuildingError, require
 
-__all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS"]
+__all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS", "SEQUENCE_NAME"]
 
-_FORMATS = (".obj", ".ply", ".city.json")
+_FORMATS = (".obj", ".ply", ".city.json", ".city.jsonl")
+#: The one CityJSONSeq a batch with ``fmt=".city.jsonl"`` writes in its output folder.
+SEQUENCE_NAME = "buildings.city.jsonl"
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,9 @@ class BatchItem:
         The model's polygons, volume (m^3) and RMS of its points to it (m); 0 / NaN on failure.
     flags : str
         Its quality flags (`policy.QualityGate`), ";"-joined; "" when it passes them.
+    status : str
+        ``"ok"``, ``"failed"``, ``"timeout"`` (stopped at the time limit), ``"crashed"`` (its
+        worker died) or ``"resumed"`` (a valid output from an earlier run was kept).
     """
 
     source: str
@@ -51,6 +61,11 @@ class BatchItem:
     volume: float = float("nan")
     rms: float = float("nan")
     flags: str = ""
+    status: str = ""
+
+    def __post_init__(self):
+        if not self.status:
+            object.__setattr__(self, "status", "ok" if self.ok else "failed")
 
 
 #: Columns of the ``summary.csv`` a batch run writes beside its models.
@@ -58,8 +73,8 @@ SUMMARY_COLUMNS = ("source", "status", "error", "seconds", "faces", "volume", "r
 
 
 def write_summary(items: list, path) -> Path:
-    """One row a building (`SUMMARY_COLUMNS`): status ``ok`` or ``failed``, the error for a
-    failed one."""
+    """One row a building (`SUMMARY_COLUMNS`): its status (`BatchItem.status`), the error for one
+    that did not succeed."""
     import csv
 
     path = Path(os.fspath(path))
@@ -67,21 +82,34 @@ def write_summary(items: list, path) -> Path:
         writer = csv.writer(handle)
         writer.writerow(SUMMARY_COLUMNS)
         for item in items:
-            writer.writerow([item.source, "ok" if item.ok else "failed", "" if item.ok else item.message, f"{item.seconds:.3f}",
+            writer.writerow([item.source, item.status, "" if item.ok else item.message, f"{item.seconds:.3f}",
                              item.faces, f"{item.volume:.3f}", f"{item.rms:.4f}", item.flags, item.output or ""])
     return path
 
 
-def _one(source: str, output: str, config, epsg) -> BatchItem:
+def _one(job) -> BatchItem:
+    """Read, reconstruct and write one building; never raises."""
     from .io import read_point_cloud, write_mesh
     from .pipeline import reconstruct
 
+    source, output, config, epsg, reader = job
     start = time.perf_counter()
     try:
-        result = reconstruct(read_point_cloud(source), config, return_result=True)
+        cloud = (reader or read_point_cloud)(source)
+        result = reconstruct(cloud, config, return_result=True)
         if not result.watertight:
             return BatchItem(source, None, False, f"no closed model: {result.summary()}", time.perf_counter() - start)
-        if output.endswith(".json"):
+        seconds = time.perf_counter() - start
+        if output.endswith(".jsonl"):
+            # One line of the folder's CityJSONSeq, in this building's own transform; the parent
+            # re-bases it onto the sequence's (`_write_sequence`).
+            from .export import building_object, model_attributes
+
+            translate = np.floor(np.concatenate([p.outer for p in result.polygons]).min(axis=0) / 0.001) * 0.001
+            building, vertices = building_object(result, translate, 0.001, model_attributes(result, seconds))
+            output = json.dumps({"id": Path(source).stem, "translate": translate.tolist(), "building": building,
+                                 "vertices": vertices})
+        elif output.endswith(".json"):
             from .export import write_cityjson
 
             write_cityjson(result, output, epsg=epsg, object_id=Path(source).stem)
@@ -95,8 +123,170 @@ def _one(source: str, output: str, config, epsg) -> BatchItem:
         return BatchItem(source, None, False, f"unexpected {type(exc).__name__}: {exc}", time.perf_counter() - start)
 
 
+def _worker(tasks, results) -> None:
+    """A pool process: one job at a time from its own queue, until None. The heavy imports come
+    first, so that a building's clock (from its "start") does not pay for them."""
+    import open3d  # noqa: F401
+
+    from . import pipeline  # noqa: F401
+
+    while True:
+        job = tasks.get()
+        if job is None:
+            return
+        index, payload = job
+        results.put(("start", index, None))
+        results.put(("done", index, _one(payload)))
+
+
+class _Pool:
+    """Worker processes that each run one building at a time, and are replaced when one runs
+    past the time limit or dies; ``spawn``ed, since the parent may hold threads (Open3D, HiGHS)
+    that a fork would copy mid-lock."""
+
+    def __init__(self, workers: int, time_limit: float | None):
+        import multiprocessing
+
+        self._context = multiprocessing.get_context("spawn")
+        self._results = self._context.Queue()
+        self._time_limit = time_limit
+        self._slots = [self._start() for _ in range(workers)]
+
+    def _start(self) -> dict:
+        tasks = self._context.Queue()
+        process = self._context.Process(target=_worker, args=(tasks, self._results), daemon=True)
+        process.start()
+        return {"process": process, "tasks": tasks, "job": None, "since": None}
+
+    def run(self, jobs: list, on_done) -> None:
+        """Run ``jobs`` ((index, payload) pairs); ``on_done(index, item)`` as each ends."""
+        import queue
+
+        pending = list(reversed(jobs))
+        busy = 0
+        while pending or busy:
+            for slot in self._slots:
+                if slot["job"] is None and pending:
+                    slot["job"], slot["since"] = pending.pop(), None
+                    slot["tasks"].put(slot["job"])
+                    busy += 1
+            try:
+                kind, index, item = self._results.get(timeout=0.2)
+            except queue.Empty:
+                kind = None
+            for slot in self._slots:
+                if kind is not None and slot["job"] is not None and slot["job"][0] == index:
+                    if kind == "start":
+                        slot["since"] = time.monotonic()
+                    else:
+                        slot["job"] = None
+                        busy -= 1
+            if kind == "done":
+                on_done(index, item)
+            now = time.monotonic()
+            for k, slot in enumerate(self._slots):
+                if slot["job"] is None:
+                    continue
+                started = slot["since"] if slot["since"] is not None else now
+                over = self._time_limit is not None and now - started > self._time_limit
+                dead = not slot["process"].is_alive()
+                if not (over or dead):
+                    continue
+                index, payload = slot["job"]
+                code = slot["process"].exitcode
+                self._stop(slot)
+                self._slots[k] = self._start()
+                busy -= 1
+                if over:
+                    item = BatchItem(payload[0], None, False, f"stopped at the time limit of {self._time_limit:g} s "
+                                     "(raise it with time_limit / --time-limit)", now - started, status="timeout")
+                else:
+                    item = BatchItem(payload[0], None, False, f"its worker process died (exit code {code})",
+                                     now - started, status="crashed")
+                on_done(index, item)
+
+    @staticmethod
+    def _stop(slot: dict) -> None:
+        slot["process"].terminate()
+        slot["process"].join(5)
+        if slot["process"].is_alive():
+            slot["process"].kill()
+            slot["process"].join()
+
+    def close(self) -> None:
+        for slot in self._slots:
+            if slot["job"] is None and slot["process"].is_alive():
+                slot["tasks"].put(None)
+        for slot in self._slots:
+            slot["process"].join(2)
+            if slot["process"].is_alive():
+                self._stop(slot)
+
+
+def _valid_output(path: Path) -> bool:
+    """An output an earlier run left complete: a mesh that reads with triangles, or a CityJSON
+    document with a Building."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return False
+    try:
+        if path.name.endswith(".json"):
+            document = json.loads(path.read_text())
+            return document.get("type") == "CityJSON" and bool(document.get("CityObjects"))
+        from .io import read_mesh
+
+        return len(read_mesh(path).triangles) > 0
+    except (BuildingError, OSError, ValueError):
+        return False
+
+
+def _earlier_rows(folder: Path) -> dict:
+    import csv
+
+    summary = folder / "summary.csv"
+    if not summary.is_file():
+        return {}
+    with open(summary, newline="") as handle:
+        return {row["source"]: row for row in csv.DictReader(handle)}
+
+
+def _resumed(source: str, output: str, row: dict | None) -> BatchItem:
+    def number(key, kind, empty):
+        try:
+            return kind(row[key]) if row and row.get(key) not in (None, "") else empty
+        except ValueError:
+            return empty
+
+    return BatchItem(source, output, True, "resumed: the output of an earlier run is valid", number("seconds", float, 0.0),
+                     number("faces", int, 0), number("volume", float, float("nan")), number("rms", float, float("nan")),
+                     (row or {}).get("flags", ""), status="resumed")
+
+
+def _write_sequence(items: list, lines: dict, folder: Path, epsg) -> Path | None:
+    """The folder's CityJSONSeq from the workers' lines (``lines[index]``), re-based onto one
+    transform; the items written get its path as their output."""
+    from dataclasses import replace
+
+    from .export import cityjson_feature, write_cityjsonseq
+
+    if not lines:
+        return None
+    parsed = {k: json.loads(line) for k, line in sorted(lines.items())}
+    translate = np.min([line["translate"] for line in parsed.values()], axis=0)
+    features = []
+    for line in parsed.values():
+        # Both translations are multiples of the 1 mm quantum: the shift is a whole number of them.
+        shift = np.round((np.asarray(line["translate"]) - translate) / 0.001).astype(np.int64)
+        vertices = (np.asarray(line["vertices"], dtype=np.int64).reshape(-1, 3) + shift).tolist()
+        features.append(cityjson_feature(line["id"], line["building"], vertices))
+    path = write_cityjsonseq(features, folder / SEQUENCE_NAME, translate, 0.001, epsg)
+    for k in parsed:
+        items[k] = replace(items[k], output=str(path))
+    return path
+
+
 def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers: int = 1,
-                      engine: str = "process", epsg: int | None = None) -> list[BatchItem]:
+                      engine: str = "process", epsg: int | None = None, time_limit: float | None = 600.0,
+                      resume: bool = False, progress: bool = False, reader=None) -> list[BatchItem]:
     """Reconstruct each point cloud file into ``output_dir/<stem><fmt>``.
 
     Parameters
@@ -107,46 +297,96 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
         Created if missing.
     config : ReconstructionConfig, optional
     fmt : str
-        ``".obj"``, ``".ply"`` or ``".city.json"`` (CityJSON 2.0, one Building a file).
+        ``".obj"``, ``".ply"``, ``".city.json"`` (CityJSON 2.0, one Building a file) or
+        ``".city.jsonl"`` (one CityJSONSeq for the folder, `SEQUENCE_NAME`, a feature a building).
     workers : int
-        Parallel processes (``engine="process"``); 1 runs in this process.
+        Parallel processes (``engine="process"``).
     engine : str
-        ``"process"`` (standard library) or ``"dask"`` (the current ``dask.distributed``
-        client if one is running, else dask's local process scheduler).
+        ``"process"`` (our pool) or ``"dask"`` (the current ``dask.distributed`` client if one
+        is running, else dask's local process scheduler; no time limit there).
     epsg : int, optional
         Recorded in CityJSON output.
+    time_limit : float or None
+        Wall-clock seconds a building may take (read, reconstruct, write): past it, its worker is
+        stopped and replaced and the building reported as ``"timeout"``. None with
+        ``workers=1`` runs in this process.
+    resume : bool
+        Skip buildings whose output exists and is valid (their summary row is kept from the
+        earlier run's ``summary.csv`` where it has one).
+    progress : bool
+        A tqdm progress bar with ETA on stderr.
+    reader : callable, optional
+        ``reader(path) -> cloud`` in place of `read_point_cloud` (it must be importable by
+        the worker processes: a module-level function).
 
     Returns
     -------
     list[BatchItem]
         In the order of ``paths``. ``output_dir/summary.csv`` holds one row each
-        (`SUMMARY_COLUMNS`), failed buildings included.
+        (`SUMMARY_COLUMNS`), failed buildings included; after Ctrl-C it holds those that had
+        finished, and the KeyboardInterrupt goes on to the caller.
     """
     if fmt not in _FORMATS:
         raise ValueError(f"fmt must be one of {_FORMATS}, not {fmt!r}")
     if engine not in ("process", "dask"):
         raise ValueError(f"engine must be 'process' or 'dask', not {engine!r}")
+    if time_limit is not None and not time_limit > 0:
+        raise ValueError(f"time_limit must be a positive number of seconds or None, not {time_limit!r}")
     sources = [os.fspath(p) for p in paths]
     out = Path(os.fspath(output_dir))
     out.mkdir(parents=True, exist_ok=True)
     outputs = [str(out / (Path(s).stem + fmt)) for s in sources]
-    jobs = list(zip(sources, outputs))
-    if engine == "dask":
-        dask = require("dask", "dask", "a dask batch run")
-        tasks = [dask.delayed(_one)(s, o, config, epsg) for s, o in jobs]
-        try:
-            from distributed import default_client
+    items: list = [None] * len(sources)
+    if resume and fmt != ".city.jsonl":
+        earlier = _earlier_rows(out)
+        for k, (source, output) in enumerate(zip(sources, outputs)):
+            if _valid_output(Path(output)):
+                items[k] = _resumed(source, output, earlier.get(source))
+    jobs = [(k, (s, o, config, epsg, reader)) for k, (s, o) in enumerate(zip(sources, outputs)) if items[k] is None]
+    bar = None
+    if progress:
+        from tqdm import tqdm
 
-            default_client()
-            options = {}  # a running client schedules the tasks
-        except (ImportError, ValueError):
-            options = {"scheduler": "processes", "num_workers": max(workers, 1)}
-        items = list(dask.compute(*tasks, **options))
-    elif workers <= 1:
-        items = [_one(s, o, config, epsg) for s, o in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_one, s, o, config, epsg) for s, o in jobs]
-            items = [f.result() for f in futures]
-    write_summary(items, out / "summary.csv")
+        bar = tqdm(total=len(sources), initial=len(sources) - len(jobs), unit="building", file=sys.stderr)
+
+    lines: dict = {}  # index -> the building's CityJSONSeq line, with fmt=".city.jsonl"
+
+    def done(index: int, item: BatchItem) -> None:
+        if fmt == ".city.jsonl" and item.ok:
+            from dataclasses import replace
+
+            lines[index], item = item.output, replace(item, output=None)
+        items[index] = item
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        if engine == "dask":
+            dask = require("dask", "dask", "a dask batch run")
+            tasks = [dask.delayed(_one)(payload) for _, payload in jobs]
+            try:
+                from distributed import default_client
+
+                default_client()
+                options = {}  # a running client schedules the tasks
+            except (ImportError, ValueError):
+                options = {"scheduler": "processes", "num_workers": max(workers, 1)}
+            for (index, _), item in zip(jobs, dask.compute(*tasks, **options)):
+                done(index, item)
+        elif workers <= 1 and time_limit is None:
+            for index, payload in jobs:
+                done(index, _one(payload))
+        elif jobs:
+            pool = _Pool(min(max(workers, 1), len(jobs)), time_limit)
+            try:
+                pool.run(jobs, done)
+            finally:
+                pool.close()
+        if fmt == ".city.jsonl":
+            _write_sequence(items, lines, out, epsg)
+    finally:
+        if bar is not None:
+            bar.close()
+        # Always a summary: after an interruption, of the buildings that finished.
+        write_summary([item for item in items if item is not None], out / "summary.csv")
     return items

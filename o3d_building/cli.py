@@ -76,11 +76,18 @@ def _cmd_batch(args) -> int:
     for item in args.inputs:
         item = Path(item)
         paths += sorted(p for p in item.iterdir() if p.suffix.lower() in POINT_FORMATS) if item.is_dir() else [item]
-    items = reconstruct_files(paths, args.output_dir, fmt=args.format, workers=args.workers, engine=args.engine, epsg=args.epsg)
+    try:
+        items = reconstruct_files(paths, args.output_dir, fmt=args.format, workers=args.workers, engine=args.engine,
+                                  epsg=args.epsg, time_limit=args.time_limit if args.time_limit > 0 else None,
+                                  resume=args.resume, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"o3d-building: interrupted; {Path(args.output_dir) / 'summary.csv'} lists the buildings that finished",
+              file=sys.stderr)
+        return 130
     for item in items:
-        print(f"{item.source}: {'ok' if item.ok else 'FAILED'} {item.seconds:.2f} s: {item.message}")
+        print(f"{item.source}: {'ok' if item.ok else item.status.upper()} {item.seconds:.2f} s: {item.message}")
     failed = sum(not item.ok for item in items)
-    print(f"{len(items) - failed}/{len(items)} buildings reconstructed into {args.output_dir}")
+    print(f"{len(items) - failed}/{len(items)} buildings reconstructed into {args.output_dir} (summary.csv lists each)")
     return 0 if failed == 0 else 1
 
 
@@ -132,7 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
     batch = sub.add_parser("batch", help="reconstruct many files (or folders of them), one model each")
     batch.add_argument("inputs", nargs="+", help="point cloud files or folders")
     batch.add_argument("-o", "--output-dir", required=True, help="folder for the models")
-    batch.add_argument("--format", choices=[".obj", ".ply", ".city.json"], default=".obj")
+    batch.add_argument("--format", choices=[".obj", ".ply", ".city.json", ".city.jsonl"], default=".obj",
+                       help="one model file a building, or .city.jsonl: one CityJSONSeq for the folder")
+    batch.add_argument("--time-limit", type=float, default=600.0,
+                       help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
+    batch.add_argument("--resume", action="store_true", help="skip buildings whose output exists and is valid")
+    batch.add_argument("--quiet", action="store_true", help="no progress bar")
     batch.add_argument("--workers", type=int, default=1, help="parallel processes")
     batch.add_argument("--engine", choices=["process", "dask"], default="process")
     batch.add_argument("--epsg", type=int, default=None, help="EPSG code recorded in CityJSON output")

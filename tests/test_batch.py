@@ -67,18 +67,88 @@ def test_summary_csv_lists_every_building_failed_ones_with_their_error(inputs, t
     assert int(rows[0]["faces"]) >= 5 and float(rows[0]["volume"]) > 0 and float(rows[0]["rms"]) < 0.2
 
 
-def test_an_unexpected_error_inside_one_building_is_isolated(inputs, tmp_path, monkeypatch):
-    """A stand-in that raises from inside the reader for one file (not our error type)."""
-    import o3d_building.io as io_module
+def flaky_reader(path):
+    """A stand-in reader (module-level, so that the worker processes can import it): it raises
+    from inside for the hip, dies for "crash", hangs for "hang"."""
+    import os
+    import time
 
-    real = io_module.read_point_cloud
+    from o3d_building.io import read_point_cloud
 
-    def flaky(path, *args, **kwargs):
-        if "hip" in str(path):
-            raise RuntimeError("simulated crash inside a dependency")
-        return real(path, *args, **kwargs)
+    name = str(path)
+    if "hip" in name:
+        raise RuntimeError("simulated crash inside a dependency")
+    if "crash" in name:
+        os._exit(3)  # the worker process dies, as from a segfault in a C extension
+    if "hang" in name:
+        time.sleep(3600)
+    return read_point_cloud(path)
 
-    monkeypatch.setattr(io_module, "read_point_cloud", flaky)
-    items = reconstruct_files(inputs, tmp_path / "out")
+
+def interrupted_reader(path):
+    from o3d_building.io import read_point_cloud
+
+    if "hip" in str(path):
+        raise KeyboardInterrupt
+    return read_point_cloud(path)
+
+
+def test_an_unexpected_error_inside_one_building_is_isolated(inputs, tmp_path):
+    items = reconstruct_files(inputs, tmp_path / "out", reader=flaky_reader)
     assert [item.ok for item in items] == [True, False, False]
     assert "unexpected RuntimeError" in items[1].message
+
+
+def test_a_hanging_and_a_dying_building_are_stopped_reported_and_replaced(inputs, tmp_path, capsys):
+    import csv
+
+    folder = inputs[0].parent
+    hang, crash = tmp_path / "hang.ply", tmp_path / "crash.ply"
+    for path in (hang, crash):
+        path.write_bytes(samples.path("gable").read_bytes())
+    sources = [hang, inputs[0], crash, inputs[1], samples.path("L")]
+    items = reconstruct_files(sources, tmp_path / "out", workers=2, time_limit=6, reader=flaky_reader, progress=True)
+    assert [item.status for item in items] == ["timeout", "ok", "crashed", "failed", "ok"]
+    assert "time limit of 6 s" in items[0].message and "exit code 3" in items[2].message
+    rows = list(csv.DictReader(open(tmp_path / "out" / "summary.csv")))
+    assert [r["status"] for r in rows] == ["timeout", "ok", "crashed", "failed", "ok"]
+    assert "building" in capsys.readouterr().err  # the progress bar
+    assert folder.exists()
+
+
+def test_summary_after_ctrl_c_holds_what_finished(inputs, tmp_path):
+    import csv
+
+    with pytest.raises(KeyboardInterrupt):
+        reconstruct_files(inputs, tmp_path / "out", time_limit=None, reader=interrupted_reader)
+    rows = list(csv.DictReader(open(tmp_path / "out" / "summary.csv")))
+    assert [r["status"] for r in rows] == ["ok"]
+
+
+def test_resume_keeps_valid_outputs_and_redoes_broken_ones(inputs, tmp_path):
+    out = tmp_path / "out"
+    first = reconstruct_files(inputs[:2], out, time_limit=None)
+    broken = out / (samples.path("hip").stem + ".obj")
+    broken.write_text("not a mesh\n")
+    again = reconstruct_files(inputs[:2], out, resume=True, time_limit=None)
+    assert [item.status for item in again] == ["resumed", "ok"]
+    assert again[0].faces == first[0].faces  # from the earlier summary.csv
+    assert broken.stat().st_size > 100
+
+
+def test_cityjsonseq_batch_one_valid_file_for_the_folder(inputs, tmp_path):
+    from pathlib import Path as _Path
+
+    jsonschema = pytest.importorskip("jsonschema", reason="the test extra (jsonschema) is not installed")
+    schemas = _Path(__file__).resolve().parents[2] / "shared" / "schemas" / "cityjson-2.0"
+    if not schemas.is_dir():
+        pytest.skip(f"CityJSON schemas {schemas} are absent (they live beside the project, not in it)")
+    items = reconstruct_files(inputs, tmp_path / "seq", fmt=".city.jsonl", epsg=7415, time_limit=None)
+    path = tmp_path / "seq" / "buildings.city.jsonl"
+    assert [item.output for item in items] == [str(path), str(path), None]
+    lines = [json.loads(line) for line in path.read_text().splitlines()]
+    jsonschema.Draft7Validator(json.loads((schemas / "cityjson.min.schema.json").read_text())).validate(lines[0])
+    feature_schema = jsonschema.Draft7Validator(json.loads((schemas / "cityjsonfeature.min.schema.json").read_text()))
+    for line in lines[1:]:
+        feature_schema.validate(line)
+    assert [line["id"] for line in lines[1:]] == [samples.path("gable").stem, samples.path("hip").stem]
