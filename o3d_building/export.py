@@ -25,7 +25,7 @@ _SEMANTICS = {"roof": "RoofSurface", "wall": "WallSurface", "ground": "GroundSur
 
 
 def to_cityjson(model, object_id: str = "building", epsg: int | None = None, scale: float = 0.001,
-                attributes: dict | None = None) -> dict:
+                attributes: dict | None = None, timed: bool = True) -> dict:
     """A CityJSON 2.0 document holding one Building.
 
     Parameters
@@ -43,6 +43,8 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
     attributes : dict, optional
         Extra Building attributes (JSON-serialisable). A result's own (`model_attributes`:
         RMS, points, faces, status, roof heights, ...) are always written.
+    timed : bool
+        Write the ``seconds`` attribute; False for files that are byte-identical run to run.
 
     Returns
     -------
@@ -59,7 +61,7 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
         raise ValueError("the model has no polygons to export")
     all_points = np.concatenate([r for p in polygons for r in [p.outer, *p.holes]])
     translate = np.floor(all_points.min(axis=0) / scale) * scale
-    building, vertices = building_object(model, translate, scale, attributes)
+    building, vertices = building_object(model, translate, scale, attributes, timed=timed)
     extent = building["geographicalExtent"]
     metadata = {"geographicalExtent": extent}
     if epsg is not None:
@@ -89,7 +91,7 @@ def _extent(unique: np.ndarray, translate: np.ndarray, scale: float) -> list:
     return (unique.min(axis=0) * scale + translate).tolist() + (unique.max(axis=0) * scale + translate).tolist()
 
 
-def model_attributes(model, seconds: float | None = None) -> dict:
+def model_attributes(model, seconds: float | None = None, timed: bool = True) -> dict:
     """Attributes of a result in the manner of 3DBAG's, for a Building.
 
     ``rmse`` (metres, the observed points to the model), ``points`` (observed, after thinning),
@@ -99,7 +101,9 @@ def model_attributes(model, seconds: float | None = None) -> dict:
     faces, metres in the input's vertical frame, after 3DBAG's ``b3_h_dak_50p`` /
     ``b3_h_dak_70p``), ``b3_h_maaiveld`` (the model's ground height), and the share of faces
     inferred rather than seen (``o3d_building_inferred_share``: faces resting mainly on
-    virtual or predicted support, or on none).
+    virtual or predicted support, or on none). ``timed=False`` leaves ``seconds`` out: the one
+    attribute that differs between two runs of the same input, so that their files are
+    byte-identical.
     """
     fit = getattr(model, "fit", None)
     flags = list(getattr(model, "flags", []) or [])
@@ -109,8 +113,9 @@ def model_attributes(model, seconds: float | None = None) -> dict:
         "points": int(getattr(model, "n_points", 0)),
         "faces": len(model.polygons),
         "status": "not closed" if not closed else ("doubtful" if flags else "ok"),
-        "seconds": round(float(seconds if seconds is not None else sum(getattr(model, "timings", {}).values())), 3),
     }
+    if timed:
+        attributes["seconds"] = round(float(seconds if seconds is not None else sum(getattr(model, "timings", {}).values())), 3)
     heights = _roof_heights(model.polygons)
     if heights is not None:
         attributes.update({f"b3_h_dak_{k}": round(v, 3) for k, v in heights.items()})
@@ -146,7 +151,8 @@ def _roof_heights(polygons, n_samples: int = 4000) -> dict | None:
             "max": float(vertices[:, 2].max())}
 
 
-def building_object(model, translate: np.ndarray, scale: float = 0.001, attributes: dict | None = None):
+def building_object(model, translate: np.ndarray, scale: float = 0.001, attributes: dict | None = None,
+                    timed: bool = True):
     """One Building (LoD 2.2 Solid) and its integer vertices under a given transform.
 
     Parameters
@@ -198,7 +204,7 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
                      "values": [list(range(len(polygons)))]}
     geometry = {"type": "Solid", "lod": "2.2", "boundaries": [surfaces], "semantics": semantics}
     building = {"type": "Building", "geographicalExtent": _extent(unique, translate, scale), "geometry": [geometry]}
-    extra = model_attributes(model) if hasattr(model, "polygons") else {}
+    extra = model_attributes(model, timed=timed) if hasattr(model, "polygons") else {}
     extra.update(attributes or {})
     if hasattr(model, "volume"):
         extra.setdefault("o3d_building_volume_m3", round(float(model.volume), 3))

@@ -99,3 +99,31 @@ def test_cityjson_says_which_faces_rest_on_predicted_points_and_validates(tmp_pa
     assert max(shares) > 0.5 and min(shares) < 0.5
     assert building_json["attributes"]["o3d_building_predicted_faces"] == result.predicted_faces >= 1
     jsonschema.Draft7Validator(json.loads(SCHEMA.read_text())).validate(document)
+
+
+def test_two_processes_write_byte_identical_files(tmp_path):
+    # Same input and seed in two fresh interpreters (different hash seeds): the same OBJ and
+    # CityJSON bytes. `timed=False` leaves out the one attribute that is a measurement.
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = (
+        "import sys, numpy as np, o3d_building as ob\n"
+        "out = sys.argv[1]\n"
+        "cloud = np.asarray(ob.samples.load('airborne_gable').points) + [85000.0, 446000.0, 0.0]\n"
+        "result = ob.reconstruct(cloud, return_result=True)\n"
+        "ob.write_mesh(result.mesh, out + '/model.obj')\n"
+        "ob.write_cityjson(result, out + '/model.city.json', epsg=7415, timed=False)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    outputs = []
+    for run, hash_seed in enumerate(("1", "2")):
+        folder = tmp_path / f"run{run}"
+        folder.mkdir()
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        subprocess.run([sys.executable, "-c", script, str(folder)], check=True, cwd=root, env=env, timeout=300)
+        outputs.append({name: (folder / name).read_bytes() for name in ("model.obj", "model.city.json")})
+    assert outputs[0] == outputs[1]
+    assert b'"seconds"' not in outputs[0]["model.city.json"]
