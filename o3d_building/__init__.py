@@ -33,6 +33,7 @@ from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
 from .select import SelectConfig
 from .split import SplitConfig, split_buildings
 from .tile import TileConfig, reconstruct_tile
+from .render import render
 from .walls import WallConfig
 
 __version__ = "0.1.0"
@@ -43,6 +44,7 @@ __all__ = [
     "SplitConfig",
     "reconstruct_tile",
     "TileConfig",
+    "render",
     "complete",
     "CompletionModel",
     "ReconstructionConfig",

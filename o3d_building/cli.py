@@ -107,6 +107,15 @@ def _cmd_tile(args) -> int:
     return 0 if counts["ok"] + counts["doubtful"] == len(buildings) else 1
 
 
+def _cmd_render(args) -> int:
+    from .render import render
+
+    path = render(args.model, args.output, points=args.points, size=(args.width, args.height), azimuth=args.azimuth,
+                  elevation=args.elevation, backend=args.backend, title=args.title or "")
+    print(f"{args.model} -> {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="o3d-building",
@@ -160,6 +169,17 @@ def build_parser() -> argparse.ArgumentParser:
     tile.add_argument("--workers", type=int, default=1, help="parallel processes")
     tile.add_argument("--epsg", type=int, default=None, help="the tile's EPSG code (default: from the LAS header's WKT)")
     tile.set_defaults(func=_cmd_tile)
+    view = sub.add_parser("render", help="draw a model (faces coloured roof / wall / ground) and its points to a PNG")
+    view.add_argument("model", help="model file (.obj, .ply, or .city.json with semantics)")
+    view.add_argument("--points", default=None, help="point cloud file drawn over the faces")
+    view.add_argument("-o", "--output", required=True, help="PNG to write")
+    view.add_argument("--width", type=int, default=800)
+    view.add_argument("--height", type=int, default=600)
+    view.add_argument("--azimuth", type=float, default=-60.0, help="degrees about +z from +x")
+    view.add_argument("--elevation", type=float, default=30.0, help="degrees above the horizon")
+    view.add_argument("--backend", choices=["auto", "open3d", "matplotlib"], default="auto")
+    view.add_argument("--title", default=None)
+    view.set_defaults(func=_cmd_render)
     return parser
 
 

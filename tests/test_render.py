@@ -1,0 +1,81 @@
+"""Pictures of models, headless."""
+
+import numpy as np
+import pytest
+
+import o3d_building as ob
+from o3d_building.render import GROUND_COLOUR, ROOF_COLOUR, WALL_COLOUR, _labelled_triangles
+
+pytest.importorskip("matplotlib", reason="the render extra (matplotlib) is not installed")
+
+
+@pytest.fixture(scope="module")
+def gable():
+    cloud = ob.samples.load("gable")
+    return cloud, ob.reconstruct(cloud, return_result=True)
+
+
+def _image(path):
+    import matplotlib.image
+
+    return matplotlib.image.imread(str(path))[..., :3]
+
+
+def _share_near(image, colour, tolerance=0.12):
+    # Shading scales a face's colour by 0.55-1: a pixel of that face lies on the ray to it.
+    rgb = image.reshape(-1, 3)
+    target = np.asarray(colour)
+    scale = (rgb @ target) / (target @ target)
+    on_ray = (scale > 0.5) & (scale < 1.05)  # white, the background, lies on the ray of any grey beyond 1
+    return float(np.mean(on_ray & (np.linalg.norm(rgb - scale[:, None] * target, axis=1) < tolerance)))
+
+
+def test_result_drawn_with_roof_and_wall_colours_and_points(gable, tmp_path):
+    cloud, result = gable
+    path = ob.render(result, tmp_path / "view.png", points=cloud, backend="matplotlib", size=(400, 300))
+    image = _image(path)
+    assert image.shape[:2] == (300, 400)
+    assert _share_near(image, ROOF_COLOUR) > 0.02 and _share_near(image, WALL_COLOUR) > 0.02
+    bare = _image(ob.render(result, tmp_path / "bare.png", backend="matplotlib", size=(400, 300)))
+    assert not np.allclose(bare, image)  # the points are drawn over the faces
+
+
+def test_files_are_labelled_by_semantics_or_normals(gable, tmp_path):
+    _, result = gable
+    ob.write_cityjson(result, tmp_path / "g.city.json")
+    ob.write_mesh(result.mesh, tmp_path / "g.obj")
+    for model in (result, tmp_path / "g.city.json", tmp_path / "g.obj"):
+        vertices, triangles, labels = _labelled_triangles(model)
+        assert set(labels) == {"roof", "wall", "ground"}
+        # The labelled areas agree with the result's polygons, whichever way they were read.
+        area = 0.5 * np.linalg.norm(np.cross(vertices[triangles[:, 1]] - vertices[triangles[:, 0]],
+                                             vertices[triangles[:, 2]] - vertices[triangles[:, 0]]), axis=1)
+        roof = area[labels == "roof"].sum()
+        from o3d_building.polygons import triangulate_polygon
+
+        want = sum(0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum()
+                   for p in result.polygons if p.label == "roof" for v, t in [triangulate_polygon(p.outer, p.holes, p.normal)])
+        assert roof == pytest.approx(want, rel=1e-3)
+    ob.render(tmp_path / "g.city.json", tmp_path / "cj.png", backend="matplotlib")
+    assert (tmp_path / "cj.png").stat().st_size > 1000
+
+
+def test_render_command(gable, tmp_path):
+    from o3d_building.cli import main
+
+    _, result = gable
+    ob.write_mesh(result.mesh, tmp_path / "g.ply")
+    assert main(["render", str(tmp_path / "g.ply"), "--points", str(ob.samples.path("gable")), "-o", str(tmp_path / "v.png"),
+                 "--backend", "matplotlib"]) == 0
+    assert _share_near(_image(tmp_path / "v.png"), GROUND_COLOUR) < 0.5
+
+
+def test_auto_backend_falls_back_headless(gable, tmp_path):
+    _, result = gable
+    path = ob.render(result, tmp_path / "auto.png")  # Open3D where it runs, else matplotlib: a picture either way
+    assert path.stat().st_size > 1000
+
+
+def test_bad_backend_is_refused(gable, tmp_path):
+    with pytest.raises(ValueError, match="backend"):
+        ob.render(gable[1], tmp_path / "x.png", backend="vtk")
