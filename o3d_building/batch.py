@@ -284,9 +284,37 @@ def _write_sequence(items: list, lines: dict, folder: Path, epsg) -> Path | None
     return path
 
 
+def _run_dask(jobs: list, workers: int, scheduler: str | None):
+    """(index, item) of each job on a dask.distributed cluster: the one at ``scheduler``, the
+    client already running in this process, or a LocalCluster of ``workers`` processes."""
+    require("dask", "dask", "a dask batch run")
+    distributed = require("distributed", "dask", "a dask batch run")
+    own = None
+    if scheduler is not None:
+        client = own = distributed.Client(scheduler)
+    else:
+        try:
+            client = distributed.default_client()
+        except ValueError:
+            cluster = distributed.LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+                                               dashboard_address=None)
+            client = own = distributed.Client(cluster)
+    try:
+        futures = client.map(_one, [payload for _, payload in jobs], pure=False)
+        for (index, _), future in zip(jobs, futures):
+            yield index, future.result()
+    finally:
+        if own is not None:
+            cluster = own.cluster
+            own.close()
+            if cluster is not None and scheduler is None:
+                cluster.close()
+
+
 def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers: int = 1,
                       engine: str = "process", epsg: int | None = None, time_limit: float | None = 600.0,
-                      resume: bool = False, progress: bool = False, reader=None) -> list[BatchItem]:
+                      resume: bool = False, progress: bool = False, reader=None,
+                      scheduler: str | None = None) -> list[BatchItem]:
     """Reconstruct each point cloud file into ``output_dir/<stem><fmt>``.
 
     Parameters
@@ -302,8 +330,8 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
     workers : int
         Parallel processes (``engine="process"``).
     engine : str
-        ``"process"`` (our pool) or ``"dask"`` (the current ``dask.distributed`` client if one
-        is running, else dask's local process scheduler; no time limit there).
+        ``"process"`` (our pool) or ``"dask"`` (a ``dask.distributed`` cluster: see
+        ``scheduler``; no per-building time limit there).
     epsg : int, optional
         Recorded in CityJSON output.
     time_limit : float or None
@@ -318,6 +346,10 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
     reader : callable, optional
         ``reader(path) -> cloud`` in place of `read_point_cloud` (it must be importable by
         the worker processes: a module-level function).
+    scheduler : str, optional
+        With ``engine="dask"``: the address of a running scheduler (``"tcp://host:8786"``). None
+        uses the client already running in this process, or starts a LocalCluster of
+        ``workers`` processes for the run.
 
     Returns
     -------
@@ -362,16 +394,7 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
 
     try:
         if engine == "dask":
-            dask = require("dask", "dask", "a dask batch run")
-            tasks = [dask.delayed(_one)(payload) for _, payload in jobs]
-            try:
-                from distributed import default_client
-
-                default_client()
-                options = {}  # a running client schedules the tasks
-            except (ImportError, ValueError):
-                options = {"scheduler": "processes", "num_workers": max(workers, 1)}
-            for (index, _), item in zip(jobs, dask.compute(*tasks, **options)):
+            for index, item in _run_dask(jobs, workers, scheduler):
                 done(index, item)
         elif workers <= 1 and time_limit is None:
             for index, payload in jobs:

@@ -79,7 +79,7 @@ def _cmd_batch(args) -> int:
     try:
         items = reconstruct_files(paths, args.output_dir, fmt=args.format, workers=args.workers, engine=args.engine,
                                   epsg=args.epsg, time_limit=args.time_limit if args.time_limit > 0 else None,
-                                  resume=args.resume, progress=not args.quiet)
+                                  resume=args.resume, progress=not args.quiet, scheduler=args.scheduler)
     except KeyboardInterrupt:
         print(f"o3d-building: interrupted; {Path(args.output_dir) / 'summary.csv'} lists the buildings that finished",
               file=sys.stderr)
@@ -156,6 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--quiet", action="store_true", help="no progress bar")
     batch.add_argument("--workers", type=int, default=1, help="parallel processes")
     batch.add_argument("--engine", choices=["process", "dask"], default="process")
+    batch.add_argument("--scheduler", default=None,
+                       help="with --engine dask: a running scheduler's address (default: a LocalCluster of --workers)")
     batch.add_argument("--epsg", type=int, default=None, help="EPSG code recorded in CityJSON output")
     batch.set_defaults(func=_cmd_batch)
     tile = sub.add_parser("tile", help="reconstruct every footprint of a LiDAR tile into one CityJSONSeq")

@@ -32,13 +32,16 @@ def test_cityjson_batch_names_each_building_by_its_file(inputs, tmp_path):
     assert list(document["CityObjects"]) == [samples.path("hip").stem]
 
 
-def test_dask_engine_runs_or_names_its_extra(inputs, tmp_path):
-    if importlib.util.find_spec("dask") is None:
+def test_dask_local_cluster_gives_the_process_engine_s_files(inputs, tmp_path):
+    if importlib.util.find_spec("distributed") is None:
         with pytest.raises(MissingDependencyError, match=r"o3d_building\[dask\]"):
             reconstruct_files(inputs[:1], tmp_path / "d", engine="dask")
-    else:
-        items = reconstruct_files(inputs[:2], tmp_path / "d", engine="dask", workers=2)
-        assert all(item.ok for item in items)
+        return
+    dask_items = reconstruct_files(inputs, tmp_path / "dask", engine="dask", workers=2)
+    process_items = reconstruct_files(inputs, tmp_path / "process", workers=2)
+    assert [i.status for i in dask_items] == [i.status for i in process_items] == ["ok", "ok", "failed"]
+    for a, b in zip(dask_items[:2], process_items[:2]):
+        assert open(a.output, "rb").read() == open(b.output, "rb").read()
 
 
 def test_bad_format_is_a_clear_error(tmp_path):
