@@ -35,14 +35,6 @@ class _Hang(Exception):
     pass
 
 
-def _rotation(angles) -> np.ndarray:
-    a, b, c = angles
-    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
-    rz = np.array([[np.cos(c), -np.sin(c), 0], [np.sin(c), np.cos(c), 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
 def make_case(case: int) -> tuple[np.ndarray, str]:
     """The points of case ``case`` and a short description of how they were made."""
     from o3d_building import synthetic
@@ -74,7 +66,7 @@ def make_case(case: int) -> tuple[np.ndarray, str]:
         points = np.concatenate([points, synthetic.sample_surface(other, max(len(points) // 2, 1), seed=seed + 1).points + [60.0, 0, 0]])
         notes.append("two buildings")
     if rng.random() < 0.5:
-        points = points @ _rotation(rng.uniform(-np.pi, np.pi, 3)).T
+        points = points @ synthetic.rotation_matrix(rng.uniform(-np.pi, np.pi, 3)).T
         notes.append("any rotation")
     elif rng.random() < 0.5:
         points = points @ UP_AXES["y"]

@@ -201,8 +201,8 @@ def _render_matplotlib(vertices, triangles, labels, points, path, size, azimuth,
     axes.view_init(elev=elevation, azim=azimuth)
     axes.set_axis_off()
     if title:
-        axes.set_title(title, fontsize=9)
-    figure.subplots_adjust(0, 0, 1, 0.95 if title else 1)
+        figure.suptitle(title, fontsize=9, y=0.97)
+    figure.subplots_adjust(0, 0, 1, 0.93 if title else 1)
     figure.savefig(path)
     plt.close(figure)
 

@@ -37,6 +37,7 @@ __all__ = [
     "PATTERNS",
     "Tile",
     "make_tile",
+    "rotation_matrix",
 ]
 
 ROOF_TYPES = ("flat", "shed", "gable", "hip", "pyramid")
@@ -722,3 +723,12 @@ def make_tile(kinds=("gable", "hip", "flat"), spacing: float = 35.0, offset=(850
     points = np.concatenate([building_points, ground])
     classes = np.concatenate([np.full(len(building_points), 6, np.uint8), np.full(len(ground), 2, np.uint8)])
     return Tile(points, classes, buildings, footprints)
+
+
+def rotation_matrix(angles) -> np.ndarray:
+    """(3, 3) rotation by ``angles`` = (about x, about y, about z) radians, applied in that order."""
+    a, b, c = angles
+    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
+    rz = np.array([[np.cos(c), -np.sin(c), 0], [np.sin(c), np.cos(c), 0], [0, 0, 1]])
+    return rz @ ry @ rx

@@ -22,14 +22,6 @@ from o3d_building import synthetic  # noqa: E402
 _HANG_SECONDS = 120.0
 
 
-def _rotation(angles) -> np.ndarray:
-    a, b, c = angles
-    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
-    rz = np.array([[np.cos(c), -np.sin(c), 0], [np.sin(c), np.cos(c), 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
 @st.composite
 def scans(draw):
     kind = draw(st.sampled_from(synthetic.KINDS))
@@ -56,7 +48,7 @@ def scans(draw):
                                          max(len(points) // 2, 1), seed=seed + 1).points
         points = np.concatenate([points, other + [60.0, 0.0, 0.0]])
     if draw(st.booleans()):
-        points = points @ _rotation(draw(st.tuples(*[st.floats(-np.pi, np.pi)] * 3))).T
+        points = points @ synthetic.rotation_matrix(draw(st.tuples(*[st.floats(-np.pi, np.pi)] * 3))).T
     elif draw(st.booleans()):
         points = points @ synthetic_y_up()
     scale = draw(st.sampled_from([1e-3, 1.0, 1.0, 1e3]))
