@@ -226,6 +226,23 @@ def _split(i, j, ring, edge_planes, positions, verts: _Vertices, allowed, line_p
     return _half(pos_ring, i, j, edge_planes, count, verts), _half(neg_ring, i, j, edge_planes, count, verts)
 
 
+# A plane's cells are tested against the other planes through their bounding spheres (numpy, all
+# at once) from this many on; below it, `_split`'s own test in plain floats is the cheaper.
+_MANY_CELLS = 24
+
+
+def _sphere(positions) -> tuple:
+    """(x, y, z, r): a sphere holding every vertex of a cell (its centroid, the largest distance
+    to it, grown by more than `_split`'s 1e-9 side tolerance, so that it skips only cells
+    `_split` would leave whole)."""
+    n = len(positions)
+    cx = sum(p[0] for p in positions) / n
+    cy = sum(p[1] for p in positions) / n
+    cz = sum(p[2] for p in positions) / n
+    radius = max(((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2) ** 0.5 for x, y, z in positions)
+    return (cx, cy, cz, radius * (1 + 1e-12) + 1e-8)
+
+
 def _half(entries, i, j, old_planes, old_count, verts: _Vertices):
     """(ring, edge planes, positions) of one half of a split cell. An edge between the old
     ring's k-th and next vertex keeps its plane; a new edge takes the plane its two vertices
@@ -331,18 +348,37 @@ def generate_candidates(
         if clipped is None:
             continue
         cells = [(*clipped, [verts.coords[v] for v in clipped[0]])]
+        spheres = None  # (len(cells), 4) once the plane has many cells
         for j in range(n_planes):
             line = lines.get((min(i, j), max(i, j)))
             if line is None:
                 continue
             line_point, direction, allowed = line
+            if spheres is None and len(cells) >= _MANY_CELLS:
+                spheres = np.array([_sphere(cell[2]) for cell in cells])
+            if spheres is None:
+                near = range(len(cells))
+            else:
+                # A cell whose bounding sphere lies wholly on one side of plane j cannot be split
+                # by it (`_split` would say so vertex by vertex): one numpy test for all cells
+                # leaves `_split` only the cells the plane passes through.
+                near = np.flatnonzero(np.abs(spheres[:, :3] @ all_normals[j] + all_offsets[j]) <= spheres[:, 3]).tolist()
+            halves = {}
+            for k in near:
+                split = _split(i, j, *cells[k], verts, allowed, line_point, direction)
+                if split is not None:
+                    halves[k] = split
+            if not halves:
+                continue
+            # The cells in the same order as splitting them one after another would leave them.
             next_cells = []
-            for cell in cells:
-                split = _split(i, j, *cell, verts, allowed, line_point, direction)
-                if split is None:
-                    next_cells.append(cell)
-                else:
-                    next_cells.extend(split)
+            for k, cell in enumerate(cells):
+                next_cells.extend(halves[k]) if k in halves else next_cells.append(cell)
+            if spheres is not None:
+                rows = []
+                for k in range(len(cells)):
+                    rows.extend([_sphere(half[2]) for half in halves[k]] if k in halves else [spheres[k]])
+                spheres = np.array(rows)
             cells = next_cells
         faces_raw.extend((i, ring, planes) for ring, planes, _ in cells)
 
