@@ -42,8 +42,10 @@ _MARGIN_RETRIES = (1.0, 2.0, 1e6)
 _MIN_EXPLAINED = 0.45
 # Seconds the solver may spend on a restricted arrangement before the next, wider one is
 # tried: a restricted one that is hard to solve seldom holds the building (City3D #58 spent
-# 3.6 s proving a sliver optimal that explained 14% of the points).
-_EARLY_ATTEMPT_SECONDS = 1.0
+# 3.6 s proving a sliver optimal that explained 14% of the points). Not less: City3D's large
+# block (with its footprint, 6400 variables) solves to optimality in 0.8-1.9 s here, and at a
+# 1 s limit its model (60 or 68 faces) hung on the machine's speed.
+_EARLY_ATTEMPT_SECONDS = 3.0
 # Seconds a wider arrangement may take once a closed model is in hand: it can only improve on
 # that model (Building3D #1: the full arrangement took 4.5 s to gain 2 cm of RMS).
 _IMPROVE_SECONDS = 2.0
