@@ -21,11 +21,13 @@ import numpy as np
 
 from .errors import BuildingError, require
 
-__all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS", "SEQUENCE_NAME"]
+__all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS", "SEQUENCE_NAME", "MERGED_NAME"]
 
 _FORMATS = (".obj", ".ply", ".city.json", ".city.jsonl")
 #: The one CityJSONSeq a batch with ``fmt=".city.jsonl"`` writes in its output folder.
 SEQUENCE_NAME = "buildings.city.jsonl"
+#: The one CityJSON file a batch with ``fmt=".city.json", merge=True`` writes there.
+MERGED_NAME = "buildings.city.json"
 
 
 @dataclass(frozen=True)
@@ -261,12 +263,12 @@ def _resumed(source: str, output: str, row: dict | None) -> BatchItem:
                      (row or {}).get("flags", ""), status="resumed")
 
 
-def _write_sequence(items: list, lines: dict, folder: Path, epsg) -> Path | None:
-    """The folder's CityJSONSeq from the workers' lines (``lines[index]``), re-based onto one
-    transform; the items written get its path as their output."""
+def _write_collected(items: list, lines: dict, folder: Path, epsg, merged: bool) -> Path | None:
+    """The folder's CityJSONSeq (or, ``merged``, one CityJSON file) from the workers' lines
+    (``lines[index]``), re-based onto one transform; the items written get its path as output."""
     from dataclasses import replace
 
-    from .export import cityjson_feature, write_cityjsonseq
+    from .export import cityjson_feature, merge_features, write_cityjsonseq
 
     if not lines:
         return None
@@ -278,7 +280,16 @@ def _write_sequence(items: list, lines: dict, folder: Path, epsg) -> Path | None
         shift = np.round((np.asarray(line["translate"]) - translate) / 0.001).astype(np.int64)
         vertices = (np.asarray(line["vertices"], dtype=np.int64).reshape(-1, 3) + shift).tolist()
         features.append(cityjson_feature(line["id"], line["building"], vertices))
-    path = write_cityjsonseq(features, folder / SEQUENCE_NAME, translate, 0.001, epsg)
+    if merged:
+        path = folder / MERGED_NAME
+        try:
+            path.write_text(json.dumps(merge_features(features, translate, 0.001, epsg), separators=(",", ":")) + "\n")
+        except OSError as exc:
+            from .errors import MeshWriteError
+
+            raise MeshWriteError(f"{path}: {exc}") from exc
+    else:
+        path = write_cityjsonseq(features, folder / SEQUENCE_NAME, translate, 0.001, epsg)
     for k in parsed:
         items[k] = replace(items[k], output=str(path))
     return path
@@ -314,7 +325,7 @@ def _run_dask(jobs: list, workers: int, scheduler: str | None):
 def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers: int = 1,
                       engine: str = "process", epsg: int | None = None, time_limit: float | None = 600.0,
                       resume: bool = False, progress: bool = False, reader=None,
-                      scheduler: str | None = None) -> list[BatchItem]:
+                      scheduler: str | None = None, merge: bool = False) -> list[BatchItem]:
     """Reconstruct each point cloud file into ``output_dir/<stem><fmt>``.
 
     Parameters
@@ -346,6 +357,9 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
     reader : callable, optional
         ``reader(path) -> cloud`` in place of `read_point_cloud` (it must be importable by
         the worker processes: a module-level function).
+    merge : bool
+        With ``fmt=".city.json"``: one CityJSON file for the folder (`MERGED_NAME`) holding every
+        building, instead of a file each.
     scheduler : str, optional
         With ``engine="dask"``: the address of a running scheduler (``"tcp://host:8786"``). None
         uses the client already running in this process, or starts a LocalCluster of
@@ -367,9 +381,12 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
     sources = [os.fspath(p) for p in paths]
     out = Path(os.fspath(output_dir))
     out.mkdir(parents=True, exist_ok=True)
-    outputs = [str(out / (Path(s).stem + fmt)) for s in sources]
+    collect = fmt == ".city.jsonl" or (fmt == ".city.json" and merge)
+    # A collected building comes back as its CityJSONSeq line (the ".jsonl" ending tells the
+    # worker so); the parent writes the one file.
+    outputs = [str(out / (Path(s).stem + (".city.jsonl" if collect else fmt))) for s in sources]
     items: list = [None] * len(sources)
-    if resume and fmt != ".city.jsonl":
+    if resume and not collect:
         earlier = _earlier_rows(out)
         for k, (source, output) in enumerate(zip(sources, outputs)):
             if _valid_output(Path(output)):
@@ -381,10 +398,10 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
 
         bar = tqdm(total=len(sources), initial=len(sources) - len(jobs), unit="building", file=sys.stderr)
 
-    lines: dict = {}  # index -> the building's CityJSONSeq line, with fmt=".city.jsonl"
+    lines: dict = {}  # index -> the building's CityJSONSeq line, when collected into one file
 
     def done(index: int, item: BatchItem) -> None:
-        if fmt == ".city.jsonl" and item.ok:
+        if collect and item.ok:
             from dataclasses import replace
 
             lines[index], item = item.output, replace(item, output=None)
@@ -405,8 +422,8 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
                 pool.run(jobs, done)
             finally:
                 pool.close()
-        if fmt == ".city.jsonl":
-            _write_sequence(items, lines, out, epsg)
+        if collect:
+            _write_collected(items, lines, out, epsg, merged=fmt == ".city.json")
     finally:
         if bar is not None:
             bar.close()

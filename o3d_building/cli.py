@@ -79,7 +79,8 @@ def _cmd_batch(args) -> int:
     try:
         items = reconstruct_files(paths, args.output_dir, fmt=args.format, workers=args.workers, engine=args.engine,
                                   epsg=args.epsg, time_limit=args.time_limit if args.time_limit > 0 else None,
-                                  resume=args.resume, progress=not args.quiet, scheduler=args.scheduler)
+                                  resume=args.resume, progress=not args.quiet, scheduler=args.scheduler,
+                                  merge=args.merge)
     except KeyboardInterrupt:
         print(f"o3d-building: interrupted; {Path(args.output_dir) / 'summary.csv'} lists the buildings that finished",
               file=sys.stderr)
@@ -152,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="one model file a building, or .city.jsonl: one CityJSONSeq for the folder")
     batch.add_argument("--time-limit", type=float, default=600.0,
                        help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
+    batch.add_argument("--merge", action="store_true", help="with --format .city.json: one CityJSON file for the folder")
     batch.add_argument("--resume", action="store_true", help="skip buildings whose output exists and is valid")
     batch.add_argument("--quiet", action="store_true", help="no progress bar")
     batch.add_argument("--workers", type=int, default=1, help="parallel processes")

@@ -19,7 +19,7 @@ import numpy as np
 from .errors import MeshWriteError
 
 __all__ = ["to_cityjson", "write_cityjson", "model_attributes", "building_object", "footprint_object",
-           "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq"]
+           "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features"]
 
 _SEMANTICS = {"roof": "RoofSurface", "wall": "WallSurface", "ground": "GroundSurface"}
 
@@ -271,6 +271,37 @@ def cityjsonseq_header(translate, scale: float = 0.001, epsg: int | None = None)
 def cityjson_feature(object_id: str, building: dict, vertices: list) -> dict:
     """One ``CityJSONFeature`` line: the Building and its own vertices (ids from 0)."""
     return {"type": "CityJSONFeature", "id": object_id, "CityObjects": {object_id: building}, "vertices": vertices}
+
+
+def _shifted(boundaries, offset: int):
+    """Nested boundary lists with every vertex id moved by ``offset``."""
+    if isinstance(boundaries, list):
+        return [_shifted(b, offset) for b in boundaries]
+    return boundaries + offset
+
+
+def merge_features(features, translate, scale: float = 0.001, epsg: int | None = None) -> dict:
+    """One CityJSON 2.0 document holding the Buildings of several `cityjson_feature` objects
+    that share a transform (``translate``, ``scale``): their vertex lists concatenated, each
+    geometry's ids moved to its building's place in the list."""
+    city_objects, vertices = {}, []
+    for feature in features:
+        offset = len(vertices)
+        for name, city_object in feature["CityObjects"].items():
+            city_object = dict(city_object)
+            city_object["geometry"] = [{**g, "boundaries": _shifted(g["boundaries"], offset)}
+                                       for g in city_object.get("geometry", [])]
+            city_objects[name] = city_object
+        vertices.extend(feature["vertices"])
+    document = {"type": "CityJSON", "version": "2.0",
+                "transform": {"scale": [scale] * 3, "translate": [float(t) for t in translate]},
+                "CityObjects": city_objects, "vertices": vertices}
+    if vertices:
+        ints = np.asarray(vertices, dtype=np.int64)
+        document["metadata"] = {"geographicalExtent": _extent(ints, np.asarray(translate, dtype=float), scale)}
+    if epsg is not None:
+        document.setdefault("metadata", {})["referenceSystem"] = _crs(epsg)
+    return document
 
 
 def write_cityjsonseq(features, path, translate, scale: float = 0.001, epsg: int | None = None) -> Path:

@@ -240,9 +240,10 @@ def footprint_polygon(footprint, offset: np.ndarray):
 
     Parameters
     ----------
-    footprint : (K, 2) or (K, 3) array, shapely Polygon, GeoJSON dict / path, or OBJ path
-        Ring(s) in the input's frame (metres). An OBJ's vertices in order form the ring;
-        a GeoJSON Polygon / Feature / FeatureCollection takes its first polygon.
+    footprint : (K, 2) or (K, 3) array, shapely Polygon, GeoJSON dict / path, OBJ, GPKG or SHP path
+        Ring(s) in the input's frame (metres). An OBJ's faces (or its vertices in order) form the
+        ring; a GeoJSON Polygon / Feature / FeatureCollection, a GeoPackage or a Shapefile
+        (the ``gis`` extra) takes its first polygon, holes kept (a MultiPolygon its largest part).
     offset : (3,) float64
         The local frame's origin (`frame.Recentred.offset`).
     """
@@ -256,6 +257,13 @@ def footprint_polygon(footprint, offset: np.ndarray):
             raise BuildingError(f"{path}: footprint file not found")
         if path.suffix.lower() == ".obj":
             footprint = _obj_footprint(path)
+        elif path.suffix.lower() in (".gpkg", ".shp"):
+            from .tile import read_footprints
+
+            layer = read_footprints(path)
+            if not layer:
+                raise BuildingError(f"{path}: holds no polygon")
+            footprint = layer[0][1]
         else:
             footprint = json.loads(path.read_text())
     if isinstance(footprint, dict):

@@ -155,3 +155,30 @@ def test_cityjsonseq_batch_one_valid_file_for_the_folder(inputs, tmp_path):
     for line in lines[1:]:
         feature_schema.validate(line)
     assert [line["id"] for line in lines[1:]] == [samples.path("gable").stem, samples.path("hip").stem]
+
+
+def test_merged_cityjson_one_valid_file_holding_every_building(inputs, tmp_path):
+    from pathlib import Path as _Path
+
+    jsonschema = pytest.importorskip("jsonschema", reason="the test extra (jsonschema) is not installed")
+    schema = _Path(__file__).resolve().parents[2] / "shared" / "schemas" / "cityjson-2.0" / "cityjson.min.schema.json"
+    if not schema.exists():
+        pytest.skip(f"CityJSON schema {schema} is absent (it lives beside the project, not in it)")
+    items = reconstruct_files(inputs, tmp_path / "m", fmt=".city.json", merge=True, epsg=7415, time_limit=None)
+    document = json.loads((tmp_path / "m" / "buildings.city.json").read_text())
+    jsonschema.Draft7Validator(json.loads(schema.read_text())).validate(document)
+    assert sorted(document["CityObjects"]) == sorted([samples.path("gable").stem, samples.path("hip").stem])
+    # Each building's ids point into its own part of the shared vertex list: both solids are
+    # as large as when written alone.
+    single = reconstruct_files(inputs[:2], tmp_path / "s", fmt=".city.json", time_limit=None)
+    for item in single:
+        alone = json.loads(open(item.output).read())
+        name = next(iter(alone["CityObjects"]))
+        ids = {i for shell in alone["CityObjects"][name]["geometry"][0]["boundaries"] for face in shell for ring in face for i in ring}
+        merged_ids = {i for shell in document["CityObjects"][name]["geometry"][0]["boundaries"]
+                      for face in shell for ring in face for i in ring}
+        assert len(ids) == len(merged_ids)
+        decode = lambda d, used: sorted(tuple(round(float(v) * d["transform"]["scale"][k] + d["transform"]["translate"][k], 3)  # noqa: E731
+                                              for k, v in enumerate(d["vertices"][i])) for i in used)
+        assert decode(alone, ids) == decode(document, merged_ids)
+    assert items[2].status == "failed"

@@ -132,3 +132,6 @@ def test_footprints_from_geopackage_and_shapefile(tmp_path, suffix):
     footprints = read_footprints(path, id_field="bag_id")
     assert [name for name, _ in footprints] == ["x1", "x2"]
     assert [p.area for _, p in footprints] == pytest.approx([80.0, 108.0 - 9.0])
+    from o3d_building.outline import footprint_polygon
+
+    assert footprint_polygon(path, np.zeros(3)).area == pytest.approx(80.0)  # reconstruct(footprint=path)
