@@ -120,6 +120,7 @@ def main(argv=None) -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cap", type=float, default=120.0, help="seconds a case may take before it counts as a hang")
     parser.add_argument("--case", type=int, default=None, help="run one case here and print its outcome")
+    parser.add_argument("--append", action="store_true", help="add this run's section to fuzz.md instead of replacing it")
     args = parser.parse_args(argv)
     if args.case is not None:
         print(make_case(args.case)[1])
@@ -142,7 +143,9 @@ def main(argv=None) -> None:
                 print(f"{k} cases, {time.perf_counter() - start:.0f} s: {dict(counts)}", file=sys.stderr, flush=True)
     total = time.perf_counter() - start
     seconds = np.array(seconds)
-    lines = ["# Fuzz at scale (benchmarks/fuzz.py)", "",
+    out = RESULTS / "fuzz.md"
+    lines = [] if args.append and out.exists() else ["# Fuzz at scale (benchmarks/fuzz.py)"]
+    lines += ["", f"## Cases {args.first} to {args.first + args.cases - 1}", "",
              f"{time.strftime('%Y-%m-%d %H:%M')}, `python benchmarks/fuzz.py --cases {args.cases} --first {args.first} "
              f"--workers {args.workers}`: {args.cases} cases in {total / 60:.1f} min; per case median {np.median(seconds):.2f} s, "
              f"max {seconds.max():.1f} s (hang cap {args.cap:g} s). Each case is re-run alone with `--case N`.", "",
@@ -158,7 +161,8 @@ def main(argv=None) -> None:
     lines += ["", "Slowest cases: " + ", ".join(f"{case} ({took:.1f} s, {outcome})" for took, case, outcome in slowest) + "."]
     text = "\n".join(lines) + "\n"
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "fuzz.md").write_text(text)
+    with open(out, "a" if args.append and out.exists() else "w") as handle:
+        handle.write(text)
     print(text)
 
 
