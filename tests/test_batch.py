@@ -182,3 +182,34 @@ def test_merged_cityjson_one_valid_file_holding_every_building(inputs, tmp_path)
                                               for k, v in enumerate(d["vertices"][i])) for i in used)
         assert decode(alone, ids) == decode(document, merged_ids)
     assert items[2].status == "failed"
+
+
+def test_cjio_reads_the_merged_file(inputs, tmp_path):
+    import shutil
+    import subprocess
+
+    if shutil.which("cjio") is None:
+        pytest.skip("cjio (the test extra) is not installed")
+    reconstruct_files(inputs[:2], tmp_path / "m", fmt=".city.json", merge=True, epsg=7415, time_limit=None)
+    done = subprocess.run(["cjio", str(tmp_path / "m" / "buildings.city.json"), "info"], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "Building (2)" in done.stdout and "7415" in done.stdout
+
+
+def test_the_50_city3d_buildings_and_a_resume_that_redoes_none(tmp_path):
+    import csv
+
+    from .conftest import shared_folder
+
+    files = sorted(shared_folder("city3d").glob("*.ply"))
+    out = tmp_path / "city3d"
+    first = reconstruct_files(files, out, fmt=".city.json", workers=2, epsg=7415)
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert len(rows) == len(files) == 50
+    assert sum(item.ok for item in first) >= 48
+    again = reconstruct_files(files, out, fmt=".city.json", workers=2, epsg=7415, resume=True)
+    ok = [item for item in first if item.ok]
+    assert all(item.status == "resumed" for item, earlier in zip(again, first) if earlier.ok)
+    assert sum(item.status == "resumed" for item in again) == len(ok)
+    assert len(list(csv.DictReader(open(out / "summary.csv")))) == 50

@@ -135,3 +135,17 @@ def test_footprints_from_geopackage_and_shapefile(tmp_path, suffix):
     from o3d_building.outline import footprint_polygon
 
     assert footprint_polygon(path, np.zeros(3)).area == pytest.approx(80.0)  # reconstruct(footprint=path)
+
+
+def test_six_houses_on_ground_every_one_closed_within_ten_percent(tmp_path):
+    pytest.importorskip("laspy", reason="the las extra (laspy, lazrs) is not installed")
+    tile = synthetic.make_tile(("gable", "hip", "flat", "shed", "pyramid", "L"), seed=3)
+    las = tile.write_las(tmp_path / "six.laz", epsg=28992)
+    footprints = tile.write_footprints(tmp_path / "six.geojson")
+    buildings = reconstruct_tile(las, footprints, tmp_path / "six.city.jsonl", id_field="identificatie",
+                                 config=TileConfig(workers=2))
+    assert len(buildings) == 6
+    for building, truth in zip(buildings, tile.buildings):
+        attributes = building.feature["CityObjects"][building.id]["attributes"]
+        assert building.status == "ok", building.error
+        assert attributes["o3d_building_volume_m3"] == pytest.approx(truth.volume, rel=0.10)
