@@ -64,10 +64,26 @@ def farthest_point_sample(points: np.ndarray, n: int, seed: int = 0) -> np.ndarr
         return np.concatenate([np.arange(count), extra]).astype(np.int64)
     chosen = np.empty(n, dtype=np.int64)
     chosen[0] = rng.integers(count)
-    nearest = np.linalg.norm(points - points[chosen[0]], axis=1)
-    for i in range(1, n):
-        chosen[i] = int(np.argmax(nearest))
-        nearest = np.minimum(nearest, np.linalg.norm(points - points[chosen[i]], axis=1))
+    # One contiguous array a coordinate and preallocated buffers: the distances are computed as
+    # np.linalg.norm(points - p, axis=1) computes them ((dx^2 + dy^2) + dz^2, then the root),
+    # to the bit, without an (N, 3) temporary a step.
+    x, y, z = (np.ascontiguousarray(points[:, k], dtype=np.float64) for k in range(3))
+    nearest = np.full(count, np.inf)
+    distance, buffer = np.empty(count), np.empty(count)
+    for i in range(n):
+        if i:
+            chosen[i] = int(np.argmax(nearest))
+        px, py, pz = x[chosen[i]], y[chosen[i]], z[chosen[i]]
+        np.subtract(x, px, out=distance)
+        np.multiply(distance, distance, out=distance)
+        np.subtract(y, py, out=buffer)
+        np.multiply(buffer, buffer, out=buffer)
+        np.add(distance, buffer, out=distance)
+        np.subtract(z, pz, out=buffer)
+        np.multiply(buffer, buffer, out=buffer)
+        np.add(distance, buffer, out=distance)
+        np.sqrt(distance, out=distance)
+        np.minimum(nearest, distance, out=nearest)
     return chosen
 
 

@@ -189,7 +189,8 @@ def predicted_support(
                              n_given=len(predicted))
     if len(predicted) == 0 or len(observed) == 0:
         return empty
-    near, _ = cKDTree(observed).query(predicted, k=1)
+    observed_tree = cKDTree(observed)
+    near, _ = observed_tree.query(predicted, k=1)
     kept = predicted[near > config.keep_out * spacing]
     if len(kept) == 0:
         return empty
@@ -251,7 +252,7 @@ def predicted_support(
     # Patches tile the predicted region without overlap: a patch point belongs to the prediction
     # nearest it (a Voronoi cell); and a patch must not spill onto observed surfaces.
     _, nearest = tree.query(points, k=1)
-    near, _ = cKDTree(observed).query(points, k=1)
+    near, _ = observed_tree.query(points, k=1)
     off_seen = (near > 0.5 * config.keep_out * spacing) & (np.atleast_1d(nearest) == owner)
     # ... nor reach past the points it comes from: a patch at a wall's foot or a roof's edge
     # would otherwise hang half a patch below the ground or beyond the eave (a lower ground, a
