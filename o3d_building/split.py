@@ -3,8 +3,9 @@
 Buildings are connected parts in plan: the points' (x, y) fall on a grid of ``gap``-metre cells,
 and occupied cells that touch (8-connectivity, `scipy.ndimage.label`) are one part. Points
 closer than ``gap`` in plan are always in one part; parts more than ``2 * sqrt(2) * gap`` apart
-are always separate. Parts too small to be a building (a tree, a car, stray returns) are left
-out. Coordinates are recentred before the grid is built, so projected coordinates are fine.
+are separate, unless their plan convex hulls overlap (a roof-less scan's courtyard walls stand
+apart from its outer walls, inside them). Parts too small to be a building (a tree, a car,
+stray returns) are left out. Coordinates are recentred before the grid is built, so projected coordinates are fine.
 """
 
 from __future__ import annotations
@@ -73,10 +74,35 @@ def building_parts(points: np.ndarray, config: SplitConfig = SplitConfig()) -> l
     counts = np.bincount(part)
     areas = np.bincount(labels[occupied] - 1) * cell_area
     keep = np.flatnonzero((counts >= config.min_points) & (areas >= config.min_area))
-    keep = keep[np.argsort(-counts[keep], kind="stable")]
     order = np.argsort(part, kind="stable")
     starts = np.concatenate([[0], np.cumsum(counts)])
-    return [order[starts[k]:starts[k + 1]] for k in keep]
+    groups = _nested_groups(labels, occupied, keep, config.gap)
+    parts = [np.sort(np.concatenate([order[starts[k]:starts[k + 1]] for k in group])) for group in groups]
+    return sorted(parts, key=len, reverse=True)
+
+
+def _nested_groups(labels: np.ndarray, occupied: np.ndarray, keep: np.ndarray, cell: float) -> list[list[int]]:
+    """The kept parts grouped where their plan convex hulls overlap: the walls around a courtyard
+    and the outer walls of a roof-less scan are apart in plan, yet one building."""
+    import shapely
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(keep) <= 1:
+        return [[int(k)] for k in keep]
+    ij = np.argwhere(occupied)
+    owner = labels[occupied] - 1
+    hulls = []
+    for k in keep:
+        cells = ij[owner == k]
+        # The cells' corners, so that a one-cell-wide part still has an area.
+        corners = np.concatenate([cells + offset for offset in ((0, 0), (1, 0), (0, 1), (1, 1))]) * cell
+        hulls.append(shapely.convex_hull(shapely.multipoints(corners)))
+    tree = shapely.STRtree(hulls)
+    first, second = tree.query(hulls, predicate="intersects")
+    graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(len(hulls), len(hulls)))
+    _, group_of = connected_components(graph, directed=False)
+    return [[int(keep[m]) for m in np.flatnonzero(group_of == g)] for g in range(group_of.max() + 1)]
 
 
 def split_buildings(cloud, config: SplitConfig = SplitConfig()):

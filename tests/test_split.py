@@ -69,3 +69,13 @@ def test_empty_and_tiny_clouds():
     with pytest.raises(ob.EmptyInputError):
         ob.split_buildings(np.zeros((0, 3)))
     assert ob.split_buildings(np.random.default_rng(0).normal(size=(10, 3))) == []
+
+
+def test_a_roofless_courtyard_building_is_one_building():
+    # Walls only (a terrestrial scan): the courtyard's walls stand metres apart from the outer
+    # ones in plan, inside them. One building, not two.
+    truth = synthetic.make_building("courtyard", seed=3_000_800)
+    scan = synthetic.sample_surface(truth, 12000, seed=1, noise=0.02, include_ground=False)
+    walls, _ = synthetic.crop_roof(scan, truth)
+    assert len(building_parts(walls.points)) == 1
+    ob.reconstruct(walls.points, return_result=True)  # not refused as several buildings
