@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SeveralBuildingsError
+from .errors import BuildingError, SeveralBuildingsError
 from .frame import as_points
 
 __all__ = ["SplitConfig", "split_buildings", "building_parts", "check_one_building"]
@@ -64,8 +64,8 @@ def building_parts(points: np.ndarray, config: SplitConfig = SplitConfig()) -> l
     cells = np.floor(xy / config.gap).astype(np.int64)
     shape = tuple(cells.max(axis=0) + 1)
     if shape[0] * shape[1] > 50_000_000:
-        raise ValueError(f"the cloud spans {shape[0]} x {shape[1]} cells of {config.gap} m: split it in tiles first, "
-                         "or raise SplitConfig.gap")
+        raise BuildingError(f"the cloud spans {shape[0]} x {shape[1]} cells of {config.gap} m: split it in tiles first, "
+                            "or raise SplitConfig.gap")
     occupied = np.zeros(shape, dtype=bool)
     occupied[cells[:, 0], cells[:, 1]] = True
     labels, _ = ndimage.label(occupied, structure=np.ones((3, 3), dtype=bool))
@@ -143,7 +143,7 @@ def check_one_building(points: np.ndarray, config: SplitConfig = SplitConfig()) 
         return
     try:
         parts = building_parts(points, config)
-    except ValueError:
+    except BuildingError:
         return  # too wide for a grid in memory: no part test, the quality gate still judges the model
     if len(parts) >= 2 and len(parts[1]) >= config.several_share * len(points):
         sizes = ", ".join(str(len(p)) for p in parts[:5])

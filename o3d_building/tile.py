@@ -100,7 +100,7 @@ def read_footprints(path, id_field: str | None = None) -> list:
     if suffix == ".obj":
         from .outline import footprint_polygon
 
-        return [(path.stem if id_field is None else path.stem, footprint_polygon(path, np.zeros(3)))]
+        return [(path.stem, footprint_polygon(path, np.zeros(3)))]
     if suffix in (".geojson", ".json"):
         try:
             document = json.loads(path.read_text())
@@ -253,6 +253,17 @@ def _building(job) -> TileBuilding:
     return TileBuilding(name, status, cityjson_feature(name, building, vertices), error, seconds)
 
 
+def _unique_ids(named: list) -> list:
+    """The footprints with ids made unique (a repeated id gets ``-2``, ``-3``, ...): a CityJSONSeq
+    feature's id names its object, and two features must not share one."""
+    seen: dict = {}
+    out = []
+    for name, polygon in named:
+        seen[name] = seen.get(name, 0) + 1
+        out.append((name if seen[name] == 1 else f"{name}-{seen[name]}", polygon))
+    return out
+
+
 def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None, config: TileConfig = TileConfig(),
                      reconstruction=None, epsg: int | None = None) -> list[TileBuilding]:
     """Reconstruct every footprint of a tile; optionally write the CityJSONSeq.
@@ -287,6 +298,7 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
         building_points, ground_points, crs = np.asarray(tile, dtype=np.float64), np.zeros((0, 3)), None
     epsg = epsg if epsg is not None else crs
     named = read_footprints(footprints, id_field) if isinstance(footprints, (str, Path)) else list(footprints)
+    named = _unique_ids(named)
     polygons = [polygon for _, polygon in named]
     index = points_by_footprint(building_points[:, :2], polygons, config.buffer)
     rings = points_by_footprint(ground_points[:, :2], polygons, config.ground_ring) if len(ground_points) else None

@@ -79,3 +79,9 @@ def test_a_roofless_courtyard_building_is_one_building():
     walls, _ = synthetic.crop_roof(scan, truth)
     assert len(building_parts(walls.points)) == 1
     ob.reconstruct(walls.points, return_result=True)  # not refused as several buildings
+
+
+def test_a_cloud_too_wide_for_the_grid_is_a_typed_error():
+    wide = np.array([[0.0, 0.0, 0.0], [30_000.0, 30_000.0, 0.0]] * 60)
+    with pytest.raises(ob.BuildingError, match="tiles"):
+        ob.split_buildings(wide)

@@ -149,3 +149,12 @@ def test_six_houses_on_ground_every_one_closed_within_ten_percent(tmp_path):
         attributes = building.feature["CityObjects"][building.id]["attributes"]
         assert building.status == "ok", building.error
         assert attributes["o3d_building_volume_m3"] == pytest.approx(truth.volume, rel=0.10)
+
+
+def test_repeated_footprint_ids_are_made_unique():
+    import shapely
+
+    from o3d_building.tile import _unique_ids
+
+    square = shapely.box(0, 0, 1, 1)
+    assert [n for n, _ in _unique_ids([("a", square), ("b", square), ("a", square), ("a", square)])] == ["a", "b", "a-2", "a-3"]
