@@ -28,6 +28,8 @@ _FORMATS = (".obj", ".ply", ".city.json", ".city.jsonl")
 SEQUENCE_NAME = "buildings.city.jsonl"
 #: The one CityJSON file a batch with ``fmt=".city.json", merge=True`` writes there.
 MERGED_NAME = "buildings.city.json"
+# Vertex quantum (metres) of the CityJSON a batch writes, one file a building or collected.
+_SCALE = 0.001
 
 
 @dataclass(frozen=True)
@@ -103,12 +105,12 @@ def _one(job) -> BatchItem:
             return BatchItem(source, None, False, f"no closed model: {result.summary()}", time.perf_counter() - start)
         seconds = time.perf_counter() - start
         if output.endswith(".jsonl"):
-            # One line of the folder's CityJSONSeq, in this building's own transform; the parent
-            # re-bases it onto the sequence's (`_write_sequence`).
-            from .export import building_object, model_attributes
+            # One line of the folder's file, in this building's own transform; the parent re-bases
+            # it onto the file's (`_write_collected`).
+            from .export import building_object, model_attributes, model_translate
 
-            translate = np.floor(np.concatenate([p.outer for p in result.polygons]).min(axis=0) / 0.001) * 0.001
-            building, vertices = building_object(result, translate, 0.001, model_attributes(result, seconds))
+            translate = model_translate(result.polygons, _SCALE)
+            building, vertices = building_object(result, translate, _SCALE, model_attributes(result, seconds))
             output = json.dumps({"id": Path(source).stem, "translate": translate.tolist(), "building": building,
                                  "vertices": vertices})
         elif output.endswith(".json"):
@@ -165,13 +167,11 @@ class _Pool:
         import queue
 
         pending = list(reversed(jobs))
-        busy = 0
-        while pending or busy:
+        while pending or any(slot["job"] is not None for slot in self._slots):
             for slot in self._slots:
                 if slot["job"] is None and pending:
                     slot["job"], slot["since"] = pending.pop(), None
                     slot["tasks"].put(slot["job"])
-                    busy += 1
             try:
                 kind, index, item = self._results.get(timeout=0.2)
             except queue.Empty:
@@ -182,7 +182,6 @@ class _Pool:
                         slot["since"] = time.monotonic()
                     else:
                         slot["job"] = None
-                        busy -= 1
             if kind == "done":
                 on_done(index, item)
             now = time.monotonic()
@@ -198,7 +197,6 @@ class _Pool:
                 code = slot["process"].exitcode
                 self._stop(slot)
                 self._slots[k] = self._start()
-                busy -= 1
                 if over:
                     item = BatchItem(payload[0], None, False, f"stopped at the time limit of {self._time_limit:g} s "
                                      "(raise it with time_limit / --time-limit)", now - started, status="timeout")
@@ -268,7 +266,7 @@ def _write_collected(items: list, lines: dict, folder: Path, epsg, merged: bool)
     (``lines[index]``), re-based onto one transform; the items written get its path as output."""
     from dataclasses import replace
 
-    from .export import cityjson_feature, merge_features, write_cityjsonseq
+    from .export import cityjson_feature, merge_features, write_cityjsonseq, write_document
 
     if not lines:
         return None
@@ -276,20 +274,14 @@ def _write_collected(items: list, lines: dict, folder: Path, epsg, merged: bool)
     translate = np.min([line["translate"] for line in parsed.values()], axis=0)
     features = []
     for line in parsed.values():
-        # Both translations are multiples of the 1 mm quantum: the shift is a whole number of them.
-        shift = np.round((np.asarray(line["translate"]) - translate) / 0.001).astype(np.int64)
+        # Both translations are multiples of the quantum: the shift is a whole number of them.
+        shift = np.round((np.asarray(line["translate"]) - translate) / _SCALE).astype(np.int64)
         vertices = (np.asarray(line["vertices"], dtype=np.int64).reshape(-1, 3) + shift).tolist()
         features.append(cityjson_feature(line["id"], line["building"], vertices))
     if merged:
-        path = folder / MERGED_NAME
-        try:
-            path.write_text(json.dumps(merge_features(features, translate, 0.001, epsg), separators=(",", ":")) + "\n")
-        except OSError as exc:
-            from .errors import MeshWriteError
-
-            raise MeshWriteError(f"{path}: {exc}") from exc
+        path = write_document(merge_features(features, translate, _SCALE, epsg), folder / MERGED_NAME)
     else:
-        path = write_cityjsonseq(features, folder / SEQUENCE_NAME, translate, 0.001, epsg)
+        path = write_cityjsonseq(features, folder / SEQUENCE_NAME, translate, _SCALE, epsg)
     for k in parsed:
         items[k] = replace(items[k], output=str(path))
     return path

@@ -371,15 +371,15 @@ def generate_candidates(
             if not halves:
                 continue
             # The cells in the same order as splitting them one after another would leave them.
-            next_cells = []
+            next_cells, next_spheres = [], []
             for k, cell in enumerate(cells):
-                next_cells.extend(halves[k]) if k in halves else next_cells.append(cell)
-            if spheres is not None:
-                rows = []
-                for k in range(len(cells)):
-                    rows.extend([_sphere(half[2]) for half in halves[k]] if k in halves else [spheres[k]])
-                spheres = np.array(rows)
+                pieces = halves.get(k, (cell,))
+                next_cells.extend(pieces)
+                if spheres is not None:
+                    next_spheres.extend([_sphere(piece[2]) for piece in pieces] if k in halves else [spheres[k]])
             cells = next_cells
+            if spheres is not None:
+                spheres = np.array(next_spheres)
         faces_raw.extend((i, ring, planes) for ring, planes, _ in cells)
 
     return _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config)

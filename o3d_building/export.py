@@ -19,7 +19,8 @@ import numpy as np
 from .errors import MeshWriteError
 
 __all__ = ["to_cityjson", "write_cityjson", "model_attributes", "building_object", "footprint_object",
-           "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features"]
+           "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features", "write_document",
+           "model_translate"]
 
 _SEMANTICS = {"roof": "RoofSurface", "wall": "WallSurface", "ground": "GroundSurface"}
 
@@ -59,21 +60,31 @@ def to_cityjson(model, object_id: str = "building", epsg: int | None = None, sca
     polygons = list(getattr(model, "polygons", model))
     if not polygons:
         raise ValueError("the model has no polygons to export")
-    all_points = np.concatenate([r for p in polygons for r in [p.outer, *p.holes]])
-    translate = np.floor(all_points.min(axis=0) / scale) * scale
+    translate = model_translate(polygons, scale)
     building, vertices = building_object(model, translate, scale, attributes, timed=timed)
     extent = building["geographicalExtent"]
     metadata = {"geographicalExtent": extent}
     if epsg is not None:
         metadata["referenceSystem"] = _crs(epsg)
-    return {
-        "type": "CityJSON",
-        "version": "2.0",
-        "transform": {"scale": [scale] * 3, "translate": translate.tolist()},
-        "metadata": metadata,
-        "CityObjects": {object_id: building},
-        "vertices": vertices,
-    }
+    return {**_document(translate, scale, {object_id: building}, vertices), "metadata": metadata}
+
+
+def model_translate(polygons, scale: float) -> np.ndarray:
+    """(3,) the transform's translation for polygons: their lowest corner, floored to the scale
+    (so that translations of several models differ by whole quanta)."""
+    return np.floor(np.concatenate([r for p in polygons for r in [p.outer, *p.holes]]).min(axis=0) / scale) * scale
+
+
+def _document(translate, scale: float, city_objects: dict, vertices: list) -> dict:
+    """A CityJSON 2.0 object with its transform, objects and vertices (no metadata)."""
+    return {"type": "CityJSON", "version": "2.0",
+            "transform": {"scale": [scale] * 3, "translate": [float(t) for t in translate]},
+            "CityObjects": city_objects, "vertices": vertices}
+
+
+def _ring_ids(ids: np.ndarray) -> np.ndarray:
+    """A ring's vertex ids without the repeats that vertices merging at the scale leave."""
+    return ids[ids != np.roll(ids, 1)]
 
 
 def _crs(epsg: int) -> str:
@@ -133,19 +144,12 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
 def _roof_heights(polygons, n_samples: int = 4000) -> dict | None:
     """Minimum, 50th, 70th percentile and maximum height of the roof faces, area-weighted
     (a fixed-seed sample of their surface), metres; None without a roof face."""
-    from .polygons import sample_triangles, triangulate_polygon
+    from .polygons import polygons_to_mesh, sample_triangles
 
-    vertices, triangles, base = [], [], 0
-    for polygon in polygons:
-        if polygon.label != "roof":
-            continue
-        v, t = triangulate_polygon(polygon.outer, polygon.holes, polygon.normal)
-        vertices.append(v)
-        triangles.append(t + base)
-        base += len(v)
-    if not vertices:
+    roofs = [p for p in polygons if p.label == "roof"]
+    if not roofs:
         return None
-    vertices, triangles = np.concatenate(vertices), np.concatenate(triangles)
+    vertices, triangles, _ = polygons_to_mesh(roofs)
     z = sample_triangles(vertices, triangles, n_samples, np.random.default_rng(0))[0][:, 2]
     return {"min": float(vertices[:, 2].min()), "50p": float(np.quantile(z, 0.5)), "70p": float(np.quantile(z, 0.7)),
             "max": float(vertices[:, 2].max())}
@@ -183,9 +187,7 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
         for ring_number, ring in enumerate(face):
             ids = index[cursor:cursor + len(ring)]
             cursor += len(ring)
-            # Vertices that merge at this scale leave repeated ids; a ring must not repeat one.
-            keep = ids != np.roll(ids, 1)
-            ids = ids[keep] if keep.any() else ids[:1]
+            ids = _ring_ids(ids)
             if len(ids) < 3:
                 if ring_number == 0:
                     raise ValueError(f"a {polygon.label} polygon collapses below three vertices at scale {scale} m")
@@ -243,9 +245,8 @@ def footprint_object(footprint, ground_z: float, translate: np.ndarray, scale: f
     unique, index = _quantised(np.concatenate(rings), np.asarray(translate, dtype=float), scale)
     surface, cursor = [], 0
     for ring in rings:
-        ids = index[cursor:cursor + len(ring)]
+        ids = _ring_ids(index[cursor:cursor + len(ring)])
         cursor += len(ring)
-        ids = ids[ids != np.roll(ids, 1)]
         if len(ids) >= 3:
             surface.append(ids.tolist())
     if not surface:
@@ -260,9 +261,7 @@ def footprint_object(footprint, ground_z: float, translate: np.ndarray, scale: f
 def cityjsonseq_header(translate, scale: float = 0.001, epsg: int | None = None) -> dict:
     """The first line of a CityJSONSeq: a ``CityJSON`` object with the shared ``transform``,
     no objects and no vertices (CityJSON 2.0, section 9)."""
-    header = {"type": "CityJSON", "version": "2.0",
-              "transform": {"scale": [scale] * 3, "translate": [float(t) for t in translate]},
-              "CityObjects": {}, "vertices": []}
+    header = _document(translate, scale, {}, [])
     if epsg is not None:
         header["metadata"] = {"referenceSystem": _crs(epsg)}
     return header
@@ -293,9 +292,7 @@ def merge_features(features, translate, scale: float = 0.001, epsg: int | None =
                                        for g in city_object.get("geometry", [])]
             city_objects[name] = city_object
         vertices.extend(feature["vertices"])
-    document = {"type": "CityJSON", "version": "2.0",
-                "transform": {"scale": [scale] * 3, "translate": [float(t) for t in translate]},
-                "CityObjects": city_objects, "vertices": vertices}
+    document = _document(translate, scale, city_objects, vertices)
     if vertices:
         ints = np.asarray(vertices, dtype=np.int64)
         document["metadata"] = {"geographicalExtent": _extent(ints, np.asarray(translate, dtype=float), scale)}
@@ -325,8 +322,12 @@ def write_cityjsonseq(features, path, translate, scale: float = 0.001, epsg: int
 
 def write_cityjson(model, path, **kwargs) -> Path:
     """Write `to_cityjson` (same keywords) to ``path`` (``.json``, conventionally ``.city.json``)."""
+    return write_document(to_cityjson(model, **kwargs), path)
+
+
+def write_document(document: dict, path) -> Path:
+    """Write a CityJSON document (compact JSON, one line) to ``path``; `MeshWriteError` on failure."""
     path = Path(os.fspath(path))
-    document = to_cityjson(model, **kwargs)
     try:
         path.write_text(json.dumps(document, separators=(",", ":")) + "\n", encoding="utf-8")
     except OSError as exc:

@@ -118,13 +118,24 @@ def _read_text(path: Path) -> np.ndarray:
         raise PointCloudReadError(f"{path}: x y z must be numbers ({exc})") from exc
 
 
-def _read_las(path: Path, classes) -> np.ndarray:
+def read_las_data(path: Path):
+    """A LAS/LAZ file as laspy's ``LasData`` (the ``las`` extra); `PointCloudReadError` when it is
+    not one."""
     laspy = require("laspy", "las", "reading LAS/LAZ files")
     try:
-        data = laspy.read(str(path))
+        return laspy.read(str(path))
     except Exception as exc:  # laspy raises several unrelated types on corrupt files
         raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
-    points = np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)]).astype(np.float64)
+
+
+def las_points(data) -> np.ndarray:
+    """(N, 3) float64 x y z of a ``LasData``, its scale and offset applied (metres)."""
+    return np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)]).astype(np.float64)
+
+
+def _read_las(path: Path, classes) -> np.ndarray:
+    data = read_las_data(path)
+    points = las_points(data)
     if classes is not None:
         points = points[np.isin(np.asarray(data.classification), np.asarray(list(classes)))]
     return points

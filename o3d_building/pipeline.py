@@ -20,7 +20,7 @@ from .optimize import OptimizeConfig, optimize_cloud, thin_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
 from .policy import CompletionPolicy, FitReport, QualityGate, model_fit
-from .predicted import PredictedConfig, check_predicted, join_predicted, predicted_share, predicted_support
+from .predicted import PredictedConfig, check_predicted, join_predicted, polygon_support, predicted_support, support_share
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
 from .split import SplitConfig, check_one_building
@@ -360,7 +360,7 @@ def _thinned(world: np.ndarray, config: ReconstructionConfig) -> np.ndarray:
     this cloud, so a dense scan costs little more than a sparse one of the same building.
     """
     if len(world) <= config.optimize.thin_above:
-        return world
+        return world  # as given, to the bit: the round trip through the local frame is not exact
     frame = Recentred.around(world)
     return frame.to_world(thin_cloud(frame.to_local(world), config.optimize, seed=config.seed))
 
@@ -598,6 +598,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     if not return_result:
         _warn_if_doubtful(flags, fit)
         return mesh
+    # Each face's supporting points, once, for both its predicted and its inferred share.
+    support = polygon_support(model.polygons, points, config.planes.distance * 2)
     return ReconstructionResult(
         mesh=mesh,
         polygons=[p.translated(frame.offset) for p in model.polygons],
@@ -617,8 +619,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         n_predicted=n_scanned - n_observed,
         predictions_kept=predictions_kept,
         predictions=kept_predictions,
-        predicted_share=(predicted_share(model.polygons, points[:n_scanned], np.arange(n_scanned) >= n_observed,
-                                         config.planes.distance * 2) if n_scanned > n_observed else np.zeros(len(model.polygons))),
-        inferred_share=predicted_share(model.polygons, points, np.arange(len(points)) >= n_observed,
-                                       config.planes.distance * 2, unsupported=1.0),
+        predicted_share=(support_share([s[s < n_scanned] for s in support], np.arange(n_scanned) >= n_observed)
+                         if n_scanned > n_observed else np.zeros(len(model.polygons))),
+        inferred_share=support_share(support, np.arange(len(points)) >= n_observed, unsupported=1.0),
     )

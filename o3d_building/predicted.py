@@ -346,34 +346,42 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
             n_observed)
 
 
-def predicted_share(polygons: list, points: np.ndarray, predicted: np.ndarray, distance: float,
-                    unsupported: float = 0.0) -> np.ndarray:
-    """Per model polygon, the share of its supporting points that are predicted.
-
-    A point supports the polygon it lies nearest to, within ``distance`` (metres) of its plane
-    and inside it in the plane's frame. ``points`` (N, 3) and ``polygons`` share one frame;
-    ``predicted`` (N,) bool marks predicted points (or any other kind not observed). A polygon
-    with no support gets ``unsupported``.
-
-    Returns
-    -------
-    (F,) float64 in [0, 1]
-    """
+def polygon_support(polygons: list, points: np.ndarray, distance: float) -> list[np.ndarray]:
+    """Per model polygon, the indices of the points that support it: within ``distance``
+    (metres) of its plane and inside it in the plane's frame. ``points`` (N, 3) and
+    ``polygons`` share one frame."""
     import shapely
 
     from .polygons import _plane_basis
 
-    shares = np.full(len(polygons), float(unsupported))
-    for f, polygon in enumerate(polygons):
+    support = []
+    for polygon in polygons:
         dist = np.abs(points @ polygon.normal + polygon.offset)
         near = np.flatnonzero(dist <= distance)
         if len(near) == 0:
+            support.append(near)
             continue
         basis = _plane_basis(polygon.normal)
         origin = polygon.outer[0]
         ring = shapely.Polygon((polygon.outer - origin) @ basis.T, [(h - origin) @ basis.T for h in polygon.holes])
         uv = (points[near] - origin) @ basis.T
-        inside = near[shapely.contains_xy(ring.buffer(distance), uv[:, 0], uv[:, 1])]
-        if len(inside):
-            shares[f] = float(predicted[inside].mean())
-    return shares
+        support.append(near[shapely.contains_xy(ring.buffer(distance), uv[:, 0], uv[:, 1])])
+    return support
+
+
+def support_share(support: list, marked: np.ndarray, unsupported: float = 0.0) -> np.ndarray:
+    """Per polygon, the share of its supporting points (`polygon_support`) that ``marked``
+    ((N,) bool: predicted, or any other kind not observed) marks; ``unsupported`` for a polygon
+    with no support."""
+    return np.array([float(marked[index].mean()) if len(index) else float(unsupported) for index in support])
+
+
+def predicted_share(polygons: list, points: np.ndarray, predicted: np.ndarray, distance: float) -> np.ndarray:
+    """Per model polygon, the share of its supporting points (`polygon_support`) that are
+    predicted (``predicted`` (N,) bool); a polygon with no support gets 0.
+
+    Returns
+    -------
+    (F,) float64 in [0, 1]
+    """
+    return support_share(polygon_support(polygons, points, distance), predicted)

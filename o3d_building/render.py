@@ -30,37 +30,35 @@ _OPEN3D_RUNS: bool | None = None
 
 def _labelled_triangles(model):
     """(vertices (V, 3), triangles (T, 3), labels (T,) str) of a result, mesh, or model file."""
-    from .polygons import triangulate_polygon
+    from .polygons import label_for_normal, polygons_to_mesh
 
+    polygons = None
     if isinstance(model, (str, Path)):
         path = Path(os.fspath(model))
         if path.name.endswith(".json"):
-            return _cityjson_triangles(path)
-        from .io import read_mesh
+            polygons = _cityjson_polygons(path)
+        else:
+            from .io import read_mesh
 
-        model = read_mesh(path)
-    polygons = getattr(model, "polygons", None)
+            model = read_mesh(path)
+    polygons = polygons or getattr(model, "polygons", None)
     if polygons:
-        vertices, triangles, labels, base = [], [], [], 0
-        for polygon in polygons:
-            v, t = triangulate_polygon(polygon.outer, polygon.holes, polygon.normal)
-            vertices.append(v)
-            triangles.append(t + base)
-            labels += [polygon.label] * len(t)
-            base += len(v)
-        return np.concatenate(vertices), np.concatenate(triangles), np.array(labels)
+        vertices, triangles, owner = polygons_to_mesh(polygons)
+        return vertices, triangles, np.array([p.label for p in polygons])[owner]
     vertices, triangles = np.asarray(model.vertices, dtype=float), np.asarray(model.triangles, dtype=np.int64)
     if len(triangles) == 0:
         raise BuildingError("the model has no triangles to draw")
-    # A mesh without semantics: its faces labelled by their normals, as CityJSON's would be.
+    # A mesh without semantics: its faces labelled by their normals, by the rule the models' own
+    # faces are labelled with.
     normal = np.cross(vertices[triangles[:, 1]] - vertices[triangles[:, 0]], vertices[triangles[:, 2]] - vertices[triangles[:, 0]])
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    labels = np.where(normal[:, 2] > 0.3, "roof", np.where(normal[:, 2] < -0.9, "ground", "wall"))
-    return vertices, triangles, labels
+    return vertices, triangles, label_for_normal(normal).astype(str)
 
 
-def _cityjson_triangles(path: Path):
-    from .polygons import triangulate_polygon
+def _cityjson_polygons(path: Path) -> list:
+    """The surfaces of a CityJSON file as `polygons.Polygon` (input frame), labelled by their
+    semantic surfaces (by their normals where a surface has none)."""
+    from .polygons import Polygon, label_for_normal
 
     try:
         document = json.loads(path.read_text())
@@ -69,7 +67,7 @@ def _cityjson_triangles(path: Path):
         points = np.asarray(document["vertices"], dtype=float) * scale + translate
     except (OSError, ValueError, KeyError) as exc:
         raise BuildingError(f"{path}: not a CityJSON file with a transform: {exc}") from exc
-    vertices, triangles, labels, base = [], [], [], 0
+    polygons = []
     for city_object in document.get("CityObjects", {}).values():
         for geometry in city_object.get("geometry", []):
             shells = geometry["boundaries"] if geometry["type"] == "Solid" else [geometry["boundaries"]]
@@ -83,16 +81,13 @@ def _cityjson_triangles(path: Path):
                     if np.linalg.norm(normal) < 1e-12:
                         continue
                     normal = normal / np.linalg.norm(normal)
-                    v, t = triangulate_polygon(outer, rings[1:], normal)
                     index = values[s][f] if values and geometry["type"] == "Solid" else (values[f] if values else None)
                     kind = surfaces[index]["type"] if index is not None and index < len(surfaces) else ""
-                    vertices.append(v)
-                    triangles.append(t + base)
-                    labels += [_SEMANTIC_LABELS.get(kind, "wall" if abs(normal[2]) < 0.3 else "roof")] * len(t)
-                    base += len(v)
-    if not vertices:
+                    label = _SEMANTIC_LABELS.get(kind) or str(label_for_normal(normal)[0])
+                    polygons.append(Polygon(outer, rings[1:], normal, label))
+    if not polygons:
         raise BuildingError(f"{path}: holds no surfaces to draw")
-    return np.concatenate(vertices), np.concatenate(triangles), np.array(labels)
+    return polygons
 
 
 def _open3d_runs() -> bool:

@@ -92,9 +92,12 @@ def _nested_groups(labels: np.ndarray, occupied: np.ndarray, keep: np.ndarray, c
         return [[int(k)] for k in keep]
     ij = np.argwhere(occupied)
     owner = labels[occupied] - 1
+    # The occupied cells grouped by part once (one sort), not a mask over all cells a part.
+    order = np.argsort(owner, kind="stable")
+    starts = np.searchsorted(owner[order], np.arange(owner.max() + 2))
     hulls = []
     for k in keep:
-        cells = ij[owner == k]
+        cells = ij[order[starts[k]:starts[k + 1]]]
         # The cells' corners, so that a one-cell-wide part still has an area.
         corners = np.concatenate([cells + offset for offset in ((0, 0), (1, 0), (0, 1), (1, 1))]) * cell
         hulls.append(shapely.convex_hull(shapely.multipoints(corners)))

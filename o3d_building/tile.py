@@ -197,15 +197,13 @@ def _las_epsg(header) -> int | None:
 
 
 def _read_tile(path: Path, config: TileConfig):
-    """Building points and ground points of a tile, and its CRS as EPSG code or WKT (or None)."""
+    """Building points and ground points of a tile, and its CRS's EPSG code (or None)."""
+    from .io import las_points, read_las_data
+
     suffix = path.suffix.lower()
     if suffix in (".las", ".laz"):
-        laspy = require("laspy", "las", "reading LAS/LAZ tiles")
-        try:
-            data = laspy.read(str(path))
-        except Exception as exc:  # laspy raises several unrelated types on corrupt files
-            raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
-        points = np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)]).astype(np.float64)
+        data = read_las_data(path)
+        points = las_points(data)
         classes = np.asarray(data.classification)
         building = points if config.classes is None else points[np.isin(classes, list(config.classes))]
         ground = points[np.isin(classes, list(config.ground_classes))]
