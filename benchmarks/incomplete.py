@@ -197,7 +197,7 @@ def main(argv=None) -> None:
     parser.add_argument("--out", default="incomplete")
     parser.add_argument("--rows", nargs="*", default=None, help="run only these rows (default: all)")
     parser.add_argument("--append", action="store_true",
-                        help="keep the other rows of an existing <out>.csv (the same cases) and rewrite the table")
+                        help="keep the other (case, row) pairs of an existing <out>.csv and rewrite the table")
     args = parser.parse_args(argv)
     models = _models()
     rows = []
@@ -218,8 +218,10 @@ def main(argv=None) -> None:
               flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
     if args.append and (RESULTS / f"{args.out}.csv").exists():
-        done = {r["row"] for r in rows}
-        old = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv")) if r["row"] not in done]
+        # A re-run replaces its own (case, row) pairs; every other row of the file stays.
+        case_row = lambda r: (r["set"], r["pattern"], r["kind"], str(r["seed"]), r["row"])  # noqa: E731
+        done = {case_row(r) for r in rows}
+        old = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv")) if case_row(r) not in done]
         rows = old + rows
     keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
             "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "error"]
@@ -230,7 +232,7 @@ def main(argv=None) -> None:
     summary = summarise(rows)
     lines = [f"# Incomplete scans end to end ({time.strftime('%Y-%m-%d')})", "",
              f"Command: `python benchmarks/incomplete.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
-             f"{len(cases)} scans; rows: {', '.join(sorted({r['row'] for r in rows}))}. "
+             f"{len({(r['set'], r['pattern'], r['kind'], str(r['seed'])) for r in rows})} scans; rows: {', '.join(sorted({r['row'] for r in rows}))}. "
              "Synthetic scans: test seeds from 3 000 000 (never in training). Real: 25% viewpoint crops of "
              "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
              "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",

@@ -9,7 +9,10 @@ counted exactly as scanned ones, and the energy needs no special case.
 
 Only what is missing is inferred: an outline segment that a detected vertical plane already
 covers along at least ``observed_share`` of its length is left to the points, and a ground
-plane is added only when no detected horizontal plane covers the bottom.
+plane is added only when no detected horizontal plane covers the bottom. Height jumps inside
+the roof are sought in every scan: in a walled one (the one wall a viewpoint missed may be the
+step between two roof heights) a jump between two roof planes that no detected wall stands on
+gets its wall.
 All coordinates are in the recentred local frame (metres).
 """
 
@@ -216,7 +219,8 @@ def _coverage_along(points: np.ndarray, plane: Plane, segment: Segment, bin_size
     return float(hit.mean())
 
 
-def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], cell: float, config: WallConfig, seed: int):
+def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], cell: float, config: WallConfig, seed: int,
+                   planes_only: bool = False):
     """Plan segments where the roof height jumps by more than ``step_min``, with low/high z.
 
     ``labels``: each point's roof plane, -1 for a roof point on no plane, below -1 to leave
@@ -224,7 +228,8 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
     different non-vertical planes whose heights at the cells' common edge differ by
     ``step_min`` (a steep roof makes large height differences between neighbouring cells of
     one plane), or between a plane's cell and a cell of unassigned points whose top lies
-    ``step_min`` off that plane.
+    ``step_min`` off that plane. ``planes_only`` counts jumps between two planes alone: in a
+    walled scan, the points on no plane are mostly wall edges and corners, not roof.
     """
     keep = labels >= -1
     points, labels = points[keep], labels[keep]
@@ -256,7 +261,7 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
         # Two planes meet, or a plane meets points that no plane took (a roof part too small
         # or too rough for RANSAC: without this its step wall is missing and the part cannot
         # be closed).
-        pair = (a >= -1) & (b >= -1) & (a != b) & ((a >= 0) | (b >= 0))
+        pair = (a >= -1) & (b >= -1) & (a != b) & (((a >= 0) & (b >= 0)) if planes_only else ((a >= 0) | (b >= 0)))
         idx = np.argwhere(pair)
         if len(idx) == 0:
             continue
@@ -264,9 +269,14 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
         centre = lo + (idx + 0.5) * cell
         centre[:, axis] += 0.5 * cell
         za, zb = top_a[idx[:, 0], idx[:, 1]], top_b[idx[:, 0], idx[:, 1]]
+        # Between two planes the points' own tops must jump too: a plane the arrangement
+        # does not need (a sliver, a wall's top edge) can extrapolate far off its points.
+        seen_jump = np.abs(za - zb) > config.step_min
         za[la >= 0] = plane_height(la[la >= 0], centre[la >= 0])
         zb[lb >= 0] = plane_height(lb[lb >= 0], centre[lb >= 0])
         jump = np.abs(za - zb) > config.step_min
+        if planes_only:
+            jump &= seen_jump
         mids.append(centre[jump])
         lows.append(np.minimum(za, zb)[jump])
         highs.append(np.maximum(za, zb)[jump])
@@ -305,6 +315,22 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
             found.append((Segment(centre + t.min() * d, centre + t.max() * d), float(np.median(lows[inl])), float(np.median(highs[inl]))))
         remaining = np.setdiff1d(remaining, inl)
     return found
+
+
+def _seen_wall(points: np.ndarray, planes: list, vertical: list, segment: Segment, config: WallConfig) -> bool:
+    """Whether a detected vertical plane stands on a plan segment (within ``match_angle_deg`` and
+    ``match_distance`` of its midpoint) with scanned inliers along ``observed_share`` of it."""
+    normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
+    mid = (segment.start + segment.end) / 2.0
+    for k in vertical:
+        plane = planes[k]
+        if abs(plane.normal @ normal3) < np.cos(np.radians(config.match_angle_deg)):
+            continue
+        if abs(plane.normal[:2] @ mid + plane.offset) > config.match_distance:
+            continue
+        if _coverage_along(points, plane, segment, 1.0) >= config.observed_share:
+            return True
+    return False
 
 
 def _hole_edge(points: np.ndarray, planes: list, vertical: list, segment: Segment, config: WallConfig, polygon) -> bool:
@@ -461,26 +487,30 @@ def infer_walls(
             planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
         report.inferred_walls += 1
 
-    if report.lacks_walls or config.mode == "always":
-        cell = config.step_cell if config.step_cell is not None else max(2.0 * spacing, 0.4)
-        # Roof points carry their plane's index, roof points on no plane -1; wall and ground
-        # points (-3) take no part.
-        labels = np.full(n_base, -1)
-        for k, plane in enumerate(planes):
-            real = plane.inliers[plane.inliers < n_base]
-            if plane.kind == "detected" and abs(plane.normal[2]) > 0.3:
-                labels[real] = k
-            elif abs(plane.normal[2]) <= 0.3:
-                labels[real] = -3
-        labels[points[:, 2] <= ground_z + 0.5 * config.ground_gap] = -3
-        for segment, low, high in _step_segments(points, labels, planes, cell, config, seed):
-            normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
-            strip = _grid_on_segment(segment, lambda u, h=high: np.full(len(u), h), low, step)
-            if len(strip) == 0:
-                continue
-            offset_d = -float(normal3 @ np.array([*segment.start, 0.0]))
-            planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
-            report.step_walls += 1
+    # A walled scan can miss a step wall too (the one wall a viewpoint did not see): steps are
+    # sought in every scan, and in a walled one a step a detected wall covers is left to it.
+    cell = config.step_cell if config.step_cell is not None else max(2.0 * spacing, 0.4)
+    # Roof points carry their plane's index, roof points on no plane -1; wall and ground
+    # points (-3) take no part.
+    labels = np.full(n_base, -1)
+    for k, plane in enumerate(planes):
+        real = plane.inliers[plane.inliers < n_base]
+        if plane.kind == "detected" and abs(plane.normal[2]) > 0.3:
+            labels[real] = k
+        elif abs(plane.normal[2]) <= 0.3:
+            labels[real] = -3
+    labels[points[:, 2] <= ground_z + 0.5 * config.ground_gap] = -3
+    walled = config.mode == "auto" and not report.lacks_walls
+    for segment, low, high in _step_segments(points, labels, planes, cell, config, seed, planes_only=walled):
+        normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
+        if walled and _seen_wall(points, planes, vertical, segment, config):
+            continue
+        strip = _grid_on_segment(segment, lambda u, h=high: np.full(len(u), h), low, step)
+        if len(strip) == 0:
+            continue
+        offset_d = -float(normal3 @ np.array([*segment.start, 0.0]))
+        planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
+        report.step_walls += 1
 
     # Scanned ground: a horizontal detected plane at the ground height.
     bottom = [p for p in planes if p.kind == "detected" and abs(p.normal[2]) > 0.99 and abs(-p.offset / p.normal[2] - ground_z) < 0.5]

@@ -45,6 +45,28 @@ def test_one_occluded_wall_is_inferred():
     assert result.watertight and len(result.polygons) == truth.n_polygons
 
 
+@pytest.mark.parametrize("seed", [3000900, 3000902])
+def test_unseen_step_wall_of_a_walled_scan_is_inferred(seed):
+    # A two-height building whose one unseen wall is the step between its parts: the outline is
+    # whole, so only the step search inside the roof finds it (without it 8% and 22% too large).
+    truth = synthetic.make_building("multi", seed=seed, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(truth, 15000, seed=seed, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_walls(scan, truth, 1, seed=seed)
+    assert {truth.polygons[i].label for i in np.unique(removed.polygon_ids)} == {"wall"}
+    result = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert not result.walls.lacks_walls and result.walls.step_walls == 1
+    assert result.watertight and len(result.polygons) == truth.n_polygons
+    assert result.volume == pytest.approx(truth.volume, rel=0.03)
+
+
+def test_complete_walled_steps_are_left_to_the_scan():
+    # The step search runs on walled scans too; a step wall the scan saw is not inferred again.
+    truth = synthetic.make_building("multi", seed=3000900)
+    result = ob.reconstruct(synthetic.sample_surface(truth, 15000, seed=1, noise=0.02).points,
+                            ob.ReconstructionConfig(complete=False), return_result=True)
+    assert result.walls.step_walls == 0 and result.watertight and len(result.polygons) == truth.n_polygons
+
+
 def test_given_ground_height_and_footprint_are_used():
     offset = (538000.0, 6584000.0, 20.0)
     truth = synthetic.make_building("hip", seed=3, offset=offset)
