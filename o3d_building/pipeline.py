@@ -513,7 +513,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         import shapely.affinity
 
         footprint = shapely.affinity.translate(roof_report.outline, *frame.offset[:2])
-    points, planes, wall_report = infer_walls(points, planes, spacing, frame.offset, config.walls, footprint, config.seed, raw=local)
+    points, planes, wall_report = infer_walls(points, planes, spacing, frame.offset, config.walls, footprint, config.seed, raw=local,
+                                              n_observed=n_observed)
     timings["walls"] = time.perf_counter() - t
     if len(planes) < _MIN_PLANES:
         raise NotEnoughPlanesError(

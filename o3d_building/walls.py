@@ -381,6 +381,7 @@ def infer_walls(
     footprint=None,
     seed: int = 0,
     raw: np.ndarray | None = None,
+    n_observed: int | None = None,
 ):
     """Add inferred walls and ground, with virtual support points, where the scan lacks them.
 
@@ -398,6 +399,9 @@ def infer_walls(
         A user footprint (see `outline.footprint_polygon`); replaces the roof outline.
     raw : (R, 3) float64, optional
         The recentred cloud before optimisation, for the ground estimate.
+    n_observed : int, optional
+        ``points[n_observed:]`` were not scanned (a completion's predictions, inferred roof
+        points); a walled scan's steps are sought in the scanned points alone.
 
     Returns
     -------
@@ -501,6 +505,9 @@ def infer_walls(
             labels[real] = -3
     labels[points[:, 2] <= ground_z + 0.5 * config.ground_gap] = -3
     walled = config.mode == "auto" and not report.lacks_walls
+    if walled and n_observed is not None:
+        # A completion's roof next to a scanned one differs by its error, not by a step.
+        labels[n_observed:] = -3
     for segment, low, high in _step_segments(points, labels, planes, cell, config, seed, planes_only=walled):
         normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
         if walled and _seen_wall(points, planes, vertical, segment, config):
