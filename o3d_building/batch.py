@@ -127,100 +127,9 @@ def _one(job) -> BatchItem:
         return BatchItem(source, None, False, f"unexpected {type(exc).__name__}: {exc}", time.perf_counter() - start)
 
 
-def _worker(tasks, results) -> None:
-    """A pool process: one job at a time from its own queue, until None. The heavy imports come
-    first, so that a building's clock (from its "start") does not pay for them."""
-    import open3d  # noqa: F401
-
-    from . import pipeline  # noqa: F401
-
-    while True:
-        job = tasks.get()
-        if job is None:
-            return
-        index, payload = job
-        results.put(("start", index, None))
-        results.put(("done", index, _one(payload)))
-
-
-class _Pool:
-    """Worker processes that each run one building at a time, and are replaced when one runs
-    past the time limit or dies; ``spawn``ed, since the parent may hold threads (Open3D, HiGHS)
-    that a fork would copy mid-lock."""
-
-    def __init__(self, workers: int, time_limit: float | None):
-        import multiprocessing
-
-        self._context = multiprocessing.get_context("spawn")
-        self._results = self._context.Queue()
-        self._time_limit = time_limit
-        self._slots = [self._start() for _ in range(workers)]
-
-    def _start(self) -> dict:
-        tasks = self._context.Queue()
-        process = self._context.Process(target=_worker, args=(tasks, self._results), daemon=True)
-        process.start()
-        return {"process": process, "tasks": tasks, "job": None, "since": None}
-
-    def run(self, jobs: list, on_done) -> None:
-        """Run ``jobs`` ((index, payload) pairs); ``on_done(index, item)`` as each ends."""
-        import queue
-
-        pending = list(reversed(jobs))
-        while pending or any(slot["job"] is not None for slot in self._slots):
-            for slot in self._slots:
-                if slot["job"] is None and pending:
-                    slot["job"], slot["since"] = pending.pop(), None
-                    slot["tasks"].put(slot["job"])
-            try:
-                kind, index, item = self._results.get(timeout=0.2)
-            except queue.Empty:
-                kind = None
-            for slot in self._slots:
-                if kind is not None and slot["job"] is not None and slot["job"][0] == index:
-                    if kind == "start":
-                        slot["since"] = time.monotonic()
-                    else:
-                        slot["job"] = None
-            if kind == "done":
-                on_done(index, item)
-            now = time.monotonic()
-            for k, slot in enumerate(self._slots):
-                if slot["job"] is None:
-                    continue
-                started = slot["since"] if slot["since"] is not None else now
-                over = self._time_limit is not None and now - started > self._time_limit
-                dead = not slot["process"].is_alive()
-                if not (over or dead):
-                    continue
-                index, payload = slot["job"]
-                code = slot["process"].exitcode
-                self._stop(slot)
-                self._slots[k] = self._start()
-                if over:
-                    item = BatchItem(payload[0], None, False, f"stopped at the time limit of {self._time_limit:g} s "
-                                     "(raise it with time_limit / --time-limit)", now - started, status="timeout")
-                else:
-                    item = BatchItem(payload[0], None, False, f"its worker process died (exit code {code})",
-                                     now - started, status="crashed")
-                on_done(index, item)
-
-    @staticmethod
-    def _stop(slot: dict) -> None:
-        slot["process"].terminate()
-        slot["process"].join(5)
-        if slot["process"].is_alive():
-            slot["process"].kill()
-            slot["process"].join()
-
-    def close(self) -> None:
-        for slot in self._slots:
-            if slot["job"] is None and slot["process"].is_alive():
-                slot["tasks"].put(None)
-        for slot in self._slots:
-            slot["process"].join(2)
-            if slot["process"].is_alive():
-                self._stop(slot)
+def _lost(payload, status: str, message: str, seconds: float) -> BatchItem:
+    """The item of a building whose worker was stopped at the time limit or died."""
+    return BatchItem(payload[0], None, False, message, seconds, status=status)
 
 
 def _valid_output(path: Path) -> bool:
@@ -409,11 +318,10 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
             for index, payload in jobs:
                 done(index, _one(payload))
         elif jobs:
-            pool = _Pool(min(max(workers, 1), len(jobs)), time_limit)
-            try:
+            from .workers import WorkerPool
+
+            with WorkerPool(min(max(workers, 1), len(jobs)), time_limit, _one, _lost) as pool:
                 pool.run(jobs, done)
-            finally:
-                pool.close()
         if collect:
             _write_collected(items, lines, out, epsg, merged=fmt == ".city.json")
     finally:

@@ -98,9 +98,10 @@ def _cmd_tile(args) -> int:
     if not args.output.endswith(".jsonl"):
         raise BuildingError(f"{args.output}: a tile is written as CityJSONSeq, name it .city.jsonl")
     config = TileConfig(classes=tuple(args.classes) if args.classes else None, ground_classes=tuple(args.ground_classes),
-                        buffer=args.buffer, workers=args.workers)
+                        buffer=args.buffer, workers=args.workers, time_limit=args.time_limit if args.time_limit > 0 else None)
     buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg)
-    counts = {status: sum(b.status == status for b in buildings) for status in ("ok", "doubtful", "not closed", "failed")}
+    counts = {status: sum(b.status == status for b in buildings)
+              for status in ("ok", "doubtful", "not closed", "failed", "timeout", "crashed")}
     for building in buildings:
         if building.status != "ok":
             print(f"{building.id}: {building.status}: {building.error or 'see its attributes'}", file=sys.stderr)
@@ -171,6 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
     tile.add_argument("--ground-classes", type=int, nargs="*", default=[2], help="LAS classes of ground points (default: 2)")
     tile.add_argument("--buffer", type=float, default=0.5, help="metres a footprint is grown by for its points (default 0.5)")
     tile.add_argument("--workers", type=int, default=1, help="parallel processes")
+    tile.add_argument("--time-limit", type=float, default=600.0,
+                      help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
     tile.add_argument("--epsg", type=int, default=None, help="the tile's EPSG code (default: from the LAS header's WKT)")
     tile.set_defaults(func=_cmd_tile)
     view = sub.add_parser("render", help="draw a model (faces coloured roof / wall / ground) and its points to a PNG")

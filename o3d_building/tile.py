@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -44,7 +43,11 @@ class TileConfig:
     scale : float
         Vertex quantum of the CityJSONSeq (metres).
     workers : int
-        Parallel processes; 1 runs in this process.
+        Parallel processes.
+    time_limit : float or None
+        Seconds one building may take (in a worker process): past it the building is stopped,
+        its feature is its footprint with ``status`` ``"timeout"``, and the worker is replaced.
+        None with ``workers=1`` runs in this process, with no limit.
     """
 
     classes: tuple | None = (6,)
@@ -54,6 +57,7 @@ class TileConfig:
     min_points: int = 30
     scale: float = 0.001
     workers: int = 1
+    time_limit: float | None = 600.0
 
 
 @dataclass
@@ -64,7 +68,8 @@ class TileBuilding:
     ----------
     id : str
     status : str
-        ``"ok"``, ``"doubtful"`` (closed but flagged), ``"not closed"`` or ``"failed"``.
+        ``"ok"``, ``"doubtful"`` (closed but flagged), ``"not closed"``, ``"failed"``, or
+        ``"timeout"`` / ``"crashed"`` (its worker was stopped at the time limit, or died).
     feature : dict
         Its ``CityJSONFeature``.
     error : str
@@ -215,7 +220,7 @@ def _read_tile(path: Path, config: TileConfig):
 
 def _building(job) -> TileBuilding:
     """One footprint's feature: its model, or its footprint with why; never raises."""
-    from .export import building_object, cityjson_feature, footprint_object, model_attributes
+    from .export import building_object, cityjson_feature, model_attributes
     from .pipeline import reconstruct
 
     name, points, footprint, ground_z, reconstruction, translate, config = job
@@ -234,21 +239,44 @@ def _building(job) -> TileBuilding:
         except Exception as exc:  # one building's unforeseen failure must not stop the tile
             error = f"unexpected {type(exc).__name__}: {exc}"
     seconds = time.perf_counter() - start
+    if result is None or not result.watertight:
+        return _footprint_only(job, status, error or f"no closed model: {result.summary()}", seconds)
     try:
-        if result is not None and result.watertight:
-            building, vertices = building_object(result, translate, config.scale,
-                                                 {**model_attributes(result, seconds), "status": status})
-        else:
-            error = error or f"no closed model: {result.summary()}"
-            z = ground_z if ground_z is not None else (float(points[:, 2].min()) if len(points) else float(translate[2]))
-            building, vertices = footprint_object(footprint, z, translate, config.scale,
-                                                  {"status": status, "o3d_building_error": error,
-                                                   "points": int(len(points)), "seconds": round(seconds, 3)})
-    except ValueError as exc:  # a model or footprint that collapses at the vertex scale
-        error = f"cannot be written at scale {config.scale} m: {exc}"
-        status = "failed"
+        building, vertices = building_object(result, translate, config.scale,
+                                             {**model_attributes(result, seconds), "status": status})
+    except ValueError as exc:  # a model that collapses at the vertex scale
+        return _footprint_only(job, "failed", f"cannot be written at scale {config.scale} m: {exc}", seconds)
+    return TileBuilding(name, status, cityjson_feature(name, building, vertices), "", seconds)
+
+
+def _footprint_only(job, status: str, error: str, seconds: float) -> TileBuilding:
+    """A footprint's feature without a model: its LoD 0 footprint at the ground, and why
+    (also for a building whose worker was stopped at the time limit or died)."""
+    from .export import cityjson_feature, footprint_object
+
+    name, points, footprint, ground_z, _, translate, config = job
+    z = ground_z if ground_z is not None else (float(points[:, 2].min()) if len(points) else float(translate[2]))
+    try:
+        building, vertices = footprint_object(footprint, z, translate, config.scale,
+                                              {"status": status, "o3d_building_error": error,
+                                               "points": int(len(points)), "seconds": round(seconds, 3)})
+    except ValueError as exc:  # a footprint that collapses at the vertex scale
+        error = f"{error}; the footprint cannot be written at scale {config.scale} m: {exc}"
         building, vertices = {"type": "Building", "attributes": {"status": status, "o3d_building_error": error}}, []
     return TileBuilding(name, status, cityjson_feature(name, building, vertices), error, seconds)
+
+
+def _run(jobs: list, config: TileConfig) -> list[TileBuilding]:
+    """Every footprint's `TileBuilding`, in order: in this process when there is no time limit
+    and one worker, else in a `workers.WorkerPool` that stops a building at the limit."""
+    if config.time_limit is None and config.workers <= 1 or not jobs:
+        return [_building(job) for job in jobs]
+    from .workers import WorkerPool
+
+    done: list = [None] * len(jobs)
+    with WorkerPool(min(max(config.workers, 1), len(jobs)), config.time_limit, _building, _footprint_only) as pool:
+        pool.run(list(enumerate(jobs)), done.__setitem__)
+    return done
 
 
 def _unique_ids(named: list) -> list:
@@ -309,11 +337,7 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
     for k, (name, polygon) in enumerate(named):
         ground_z = float(np.median(ground_points[rings[k], 2])) if rings is not None and len(rings[k]) else None
         jobs.append((name, building_points[index[k]], polygon, ground_z, per_building, translate, config))
-    if config.workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=config.workers) as pool:
-            buildings = list(pool.map(_building, jobs, chunksize=1))
-    else:
-        buildings = [_building(job) for job in jobs]
+    buildings = _run(jobs, config)
     if output is not None:
         write_cityjsonseq([b.feature for b in buildings], output, translate, config.scale, epsg)
     return buildings

@@ -158,3 +158,24 @@ def test_repeated_footprint_ids_are_made_unique():
 
     square = shapely.box(0, 0, 1, 1)
     assert [n for n, _ in _unique_ids([("a", square), ("b", square), ("a", square), ("a", square)])] == ["a", "b", "a-2", "a-3"]
+
+
+def test_a_building_past_the_time_limit_keeps_its_footprint_feature(tile_files):
+    from o3d_building.tile import _footprint_only
+
+    _, las, footprints, _ = tile_files
+    limited = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(time_limit=600.0))
+    plain = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(time_limit=None))
+    # In a worker with a limit, or in this process without: the same models (the attributes
+    # differ by the seconds each took).
+    for a, b in zip(limited, plain):
+        assert a.status == b.status and a.feature["vertices"] == b.feature["vertices"]
+        assert a.feature["CityObjects"][a.id]["geometry"] == b.feature["CityObjects"][b.id]["geometry"]
+    # What the pool writes for a building it stopped (the pool itself: tests/test_workers.py).
+    name, polygon = read_footprints(footprints, "identificatie")[0]
+    job = (name, np.zeros((0, 3)), polygon, 0.0, None, np.zeros(3), TileConfig())
+    stopped = _footprint_only(job, "timeout", "stopped at the time limit of 600 s", 600.0)
+    attributes = stopped.feature["CityObjects"][name]["attributes"]
+    assert stopped.status == "timeout" and attributes["status"] == "timeout"
+    assert "time limit" in attributes["o3d_building_error"]
+    assert stopped.feature["CityObjects"][name]["geometry"][0]["lod"] == "0"

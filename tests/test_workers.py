@@ -1,0 +1,37 @@
+import os
+import time
+
+from o3d_building.workers import WorkerPool
+
+
+def square_or_stall(payload):
+    """A stand-in job (module-level, so that the spawned workers can import it)."""
+    if payload == "hang":
+        time.sleep(3600)
+    if payload == "crash":
+        os._exit(3)  # the process dies, as from a segfault in a C extension
+    return payload * payload
+
+
+def lost(payload, status, message, seconds):
+    return (status, message, seconds)
+
+
+def test_a_stuck_and_a_dead_job_are_reported_and_their_workers_replaced():
+    done = {}
+    start = time.monotonic()
+    with WorkerPool(2, 3.0, square_or_stall, lost) as pool:
+        pool.run(list(enumerate([2, "hang", 3, "crash", 4, 5])), done.__setitem__)
+    assert time.monotonic() - start < 60
+    assert [done[k] for k in (0, 2, 4, 5)] == [4, 9, 16, 25]  # the others ran on replaced workers
+    status, message, seconds = done[1]
+    assert status == "timeout" and "time limit of 3 s" in message and seconds >= 3.0
+    status, message, _ = done[3]
+    assert status == "crashed" and "exit code 3" in message
+
+
+def test_no_limit_runs_every_job():
+    done = {}
+    with WorkerPool(1, None, square_or_stall, lost) as pool:
+        pool.run(list(enumerate(range(5))), done.__setitem__)
+    assert done == {k: k * k for k in range(5)}
