@@ -13,8 +13,8 @@ a viewpoint crop of 25%; their truth is the model of the uncropped scan (skipped
 Rows: ``plain`` (no completion), each completion model found in ``models/`` through the
 ``predicted=`` door, always (``ours`` = ``cpu_mix.onnx``, trained on these patterns;
 ``ours_no_attention``, ``ours_no_geometric_loss``, ``ours_pfnet_like`` = its ablation rows;
-``cpu_2025`` = the earlier ``cpu.onnx``), ``ours_auto`` (``complete="auto"`` with ``ours``:
-completed only when the plain model shows a hole), ``oracle256`` (the true missing points at the
+``cpu_2025`` = the earlier ``cpu.onnx``), ``<row>_auto`` (``complete="auto"`` with that row's
+model: completed only when the plain model shows a hole; ``ours_auto`` is the default path), ``oracle256`` (the true missing points at the
 generator's output size, through ``predicted=``) and ``oracle_dense`` (all of them).
 
 Columns: closed (watertight), within 3% / 5% of the true volume, polygons equal to the truth's,
@@ -169,7 +169,9 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-ROW_ORDER = ("plain", "ours_auto", "ours", "ours_seed1", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
+ROW_ORDER = ("plain", "ours_auto", "ours_seed1_auto", "ours_no_attention_auto", "ours_no_geometric_loss_auto",
+             "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
+             "ours", "ours_seed1", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
              "ours_pfnet_like_seed1", "cpu_2025", "oracle256", "oracle_dense")
 
 
@@ -207,7 +209,8 @@ def main(argv=None) -> None:
     for case in cases:
         set_, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
         runs = {"plain": {}, **{name: {"model": model} for name, model in models.items()},
-                **({"ours_auto": {"auto": models["ours"]}} if "ours" in models else {}),
+                # complete="auto" (the default path) with each model: what a user of each gets.
+                **{f"{name}_auto": {"auto": model} for name, model in models.items()},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}
