@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ReconstructionFailed
 from .polygons import _plane_basis, neighbour_components
 
 __all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates"]
@@ -38,11 +39,22 @@ class CandidateConfig:
         Support rectangles are enlarged by this (metres) before testing where lines cut.
     weld_tolerance : float
         Vertices closer than this (metres) are one vertex.
+    max_faces : int
+        Most candidate faces an arrangement may have: past it the arrangement is given up
+        (`ArrangementTooLarge`). 20 000: the real sets' largest has 1 526, City3D's large
+        block about 3 000; a face-selection MILP of 20 000 faces does not solve in seconds, and
+        the arrangement alone takes a minute to build (many planes of a noisy, cluttered cloud,
+        all cut by all: its cost grows with planes cubed).
     """
 
     box_padding: float = 0.05
     margin: float = 1.0
     weld_tolerance: float = 0.02
+    max_faces: int = 20_000
+
+
+class ArrangementTooLarge(ReconstructionFailed):
+    """An arrangement past `CandidateConfig.max_faces` candidate faces."""
 
 
 @dataclass
@@ -380,6 +392,10 @@ def generate_candidates(
             cells = next_cells
             if spheres is not None:
                 spheres = np.array(next_spheres)
+            if len(faces_raw) + len(cells) > config.max_faces:
+                raise ArrangementTooLarge(
+                    f"the arrangement of {n_planes} planes has more than {config.max_faces} candidate faces "
+                    "(raise CandidateConfig.max_faces, or PlaneConfig.min_support / distance for fewer planes)")
         faces_raw.extend((i, ring, planes) for ring, planes, _ in cells)
 
     return _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config)

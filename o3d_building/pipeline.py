@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .candidates import CandidateConfig, generate_candidates
+from .candidates import ArrangementTooLarge, CandidateConfig, generate_candidates
 from .energy import EnergyConfig, compute_energy
 from .errors import BuildingError, DoubtfulModelWarning, EmptyInputError, ModelFileError, NotEnoughPlanesError, ReconstructionFailed
 from .frame import UP_AXES, Recentred, as_points, detect_up
@@ -540,10 +540,19 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     best = None  # (explained share, model, selection, report, candidates) of the best closed model
     plane_samples: dict = {}  # each plane's samples for the energy, shared by the arrangements
     for attempt, factor in enumerate(_MARGIN_RETRIES):
+        last = attempt == len(_MARGIN_RETRIES) - 1
         t = time.perf_counter()
         candidate_config = replace(config.candidates, margin=margin * factor)
-        candidates = generate_candidates(normals_p, offsets_p, support, box, candidate_config)
-        timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t
+        try:
+            candidates = generate_candidates(normals_p, offsets_p, support, box, candidate_config)
+        except ArrangementTooLarge:
+            # A wider arrangement only grows: keep the closed model in hand, or fail.
+            if best is None:
+                raise
+            model, selected, report, candidates = best[1:]
+            break
+        finally:
+            timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t
 
         t = time.perf_counter()
         energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, weights,
@@ -556,7 +565,6 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _EARLY_ATTEMPT_SECONDS))
         elif best is not None:
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _IMPROVE_SECONDS))
-        last = attempt == len(_MARGIN_RETRIES) - 1
         try:
             selected, report = select_faces(candidates, energy, weights, select_config)
         except ReconstructionFailed:

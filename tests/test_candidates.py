@@ -41,3 +41,26 @@ def test_planes_that_miss_the_box_give_no_candidates():
     support = [np.zeros((0, 3))] * 4
     result = generate_candidates(normals, offsets, support, np.array([[0.0, 0.0, 0.0], [10.0, 8.0, 6.0]]))
     assert len(result) == 0 and result.segments.shape == (0, 2)
+
+
+def test_an_arrangement_past_max_faces_is_given_up_typed():
+    import pytest
+
+    from o3d_building.candidates import ArrangementTooLarge, CandidateConfig, generate_candidates
+    from o3d_building.errors import ReconstructionFailed
+
+    # Twelve planes in general position over a box: all cut by all, far more than 40 faces.
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(12, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.uniform(-1, 1, 12)
+    support = [np.zeros((1, 3))] * 12
+    box = np.array([[-3.0, -3, -3], [3, 3, 3]])
+    full = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=100.0))
+    assert len(full.faces) > 40
+    with pytest.raises(ArrangementTooLarge, match="more than 40 candidate faces") as caught:
+        generate_candidates(normals, offsets, support, box, CandidateConfig(margin=100.0, max_faces=40))
+    assert isinstance(caught.value, ReconstructionFailed)
+    # Room enough: the same arrangement.
+    roomy = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=100.0, max_faces=2 * len(full.faces)))
+    assert len(roomy.faces) == len(full.faces)

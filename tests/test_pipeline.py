@@ -175,3 +175,21 @@ def test_a_dependency_error_inside_a_stage_leaves_as_a_typed_error_naming_the_st
     cloud = ob.samples.load("gable")
     with pytest.raises(ob.ReconstructionFailed, match="internal error in the energy stage: IndexError"):
         ob.reconstruct(cloud)
+
+
+def test_an_oversized_arrangement_fails_typed_or_keeps_the_closed_model_in_hand(monkeypatch):
+    from o3d_building import pipeline
+    from o3d_building.candidates import ArrangementTooLarge, CandidateConfig
+
+    truth = synthetic.make_building("L", seed=3)
+    cloud = synthetic.sample_surface(truth, 8000, seed=3, noise=0.02).points
+    with pytest.raises(ArrangementTooLarge):
+        ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False, candidates=CandidateConfig(max_faces=10)))
+    # Every arrangement widened (no model explains enough): the restricted ones have 96 faces,
+    # PolyFit's full one 133. With room for the first two only, their closed model is kept.
+    monkeypatch.setattr(pipeline, "_MIN_EXPLAINED", 1.01)
+    full = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False), return_result=True)
+    kept = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False, candidates=CandidateConfig(max_faces=110)),
+                          return_result=True)
+    assert full.n_candidates == 133 and kept.n_candidates == 96
+    assert kept.watertight and len(kept.polygons) == truth.n_polygons
