@@ -144,10 +144,19 @@ def main(argv=None) -> None:
     total = time.perf_counter() - start
     seconds = np.array(seconds)
     out = RESULTS / "fuzz.md"
+    import subprocess
+
+    try:  # the code the cases ran on
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                                timeout=10).stdout.strip() or "unknown"
+        commit += "" if not subprocess.run(["git", "status", "--porcelain", "o3d_building"], cwd=ROOT, capture_output=True,
+                                           text=True, timeout=10).stdout.strip() else " with local changes"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
     lines = [] if args.append and out.exists() else ["# Fuzz at scale (benchmarks/fuzz.py)"]
     lines += ["", f"## Cases {args.first} to {args.first + args.cases - 1}", "",
              f"{time.strftime('%Y-%m-%d %H:%M')}, `python benchmarks/fuzz.py --cases {args.cases} --first {args.first} "
-             f"--workers {args.workers}`: {args.cases} cases in {total / 60:.1f} min; per case median {np.median(seconds):.2f} s, "
+             f"--workers {args.workers}` at commit {commit}: {args.cases} cases in {total / 60:.1f} min; per case median {np.median(seconds):.2f} s, "
              f"max {seconds.max():.1f} s (hang cap {args.cap:g} s). Each case is re-run alone with `--case N`.", "",
              "| outcome | cases | share |", "|---|---|---|"]
     for outcome, count in sorted(counts.items(), key=lambda kv: -kv[1]):
