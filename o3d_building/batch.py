@@ -196,6 +196,47 @@ def _write_collected(items: list, lines: dict, folder: Path, epsg, merged: bool)
     return path
 
 
+def _earlier_lines(folder: Path, merged: bool) -> dict:
+    """Building id -> its line (as the workers send them) from the folder's CityJSONSeq (or
+    merged CityJSON file) of an earlier run; {} when there is none or it does not read."""
+    from .export import _shifted
+
+    path = folder / (MERGED_NAME if merged else SEQUENCE_NAME)
+    try:
+        text = path.read_text()
+        if merged:
+            document = json.loads(text)
+            translate, vertices = document["transform"]["translate"], document["vertices"]
+            # merge_features put each building's vertices in one block: cut it back out.
+            out = {}
+            for name, city_object in document["CityObjects"].items():
+                geometry = city_object.get("geometry", [])
+                ids = np.concatenate([np.ravel(np.asarray(_flat(g["boundaries"]), dtype=np.int64)) for g in geometry] or [np.zeros(0, np.int64)])
+                if not len(ids):
+                    continue
+                first, last = int(ids.min()), int(ids.max())
+                building = {**city_object, "geometry": [{**g, "boundaries": _shifted(g["boundaries"], -first)} for g in geometry]}
+                out[name] = {"id": name, "translate": translate, "building": building, "vertices": vertices[first:last + 1]}
+            return out
+        lines = text.splitlines()
+        translate = json.loads(lines[0])["transform"]["translate"]
+        out = {}
+        for line in lines[1:]:
+            feature = json.loads(line)
+            out[feature["id"]] = {"id": feature["id"], "translate": translate, "building": feature["CityObjects"][feature["id"]],
+                                  "vertices": feature["vertices"]}
+        return out
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        return {}
+
+
+def _flat(boundaries) -> list:
+    """Every vertex id of nested boundary lists."""
+    if isinstance(boundaries, list):
+        return [v for b in boundaries for v in _flat(b)]
+    return [boundaries]
+
+
 def _run_dask(jobs: list, workers: int, scheduler: str | None):
     """(index, item) of each job on a dask.distributed cluster: the one at ``scheduler``, the
     client already running in this process, or a LocalCluster of ``workers`` processes."""
@@ -252,7 +293,9 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
         ``workers=1`` runs in this process.
     resume : bool
         Skip buildings whose output exists and is valid (their summary row is kept from the
-        earlier run's ``summary.csv`` where it has one).
+        earlier run's ``summary.csv`` where it has one). With one file for the folder
+        (``.city.jsonl``, or ``merge``), the buildings the earlier run's summary lists as done
+        and its file holds are kept, and the file is written anew with them and the rest.
     progress : bool
         A tqdm progress bar with ETA on stderr.
     reader : callable, optional
@@ -287,19 +330,29 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
     # worker so); the parent writes the one file.
     outputs = [str(out / (Path(s).stem + (".city.jsonl" if collect else fmt))) for s in sources]
     items: list = [None] * len(sources)
-    if resume and not collect:
+    lines: dict = {}  # index -> the building's CityJSONSeq line, when collected into one file
+    if resume:
         earlier = _earlier_rows(out)
-        for k, (source, output) in enumerate(zip(sources, outputs)):
-            if _valid_output(Path(output)):
-                items[k] = _resumed(source, output, earlier.get(source))
+        if collect:
+            # A building the earlier run wrote into the folder's one file (its summary row says
+            # so) keeps its feature; the file is written anew with every building's.
+            merged_file = fmt == ".city.json"
+            written = _earlier_lines(out, merged_file)
+            for k, source in enumerate(sources):
+                row = earlier.get(source)
+                if row and row.get("status") in ("ok", "resumed") and Path(source).stem in written:
+                    lines[k] = json.dumps(written[Path(source).stem])
+                    items[k] = _resumed(source, str(out / (MERGED_NAME if merged_file else SEQUENCE_NAME)), row)
+        else:
+            for k, (source, output) in enumerate(zip(sources, outputs)):
+                if _valid_output(Path(output)):
+                    items[k] = _resumed(source, output, earlier.get(source))
     jobs = [(k, (s, o, config, epsg, reader)) for k, (s, o) in enumerate(zip(sources, outputs)) if items[k] is None]
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(sources), initial=len(sources) - len(jobs), unit="building", file=sys.stderr)
-
-    lines: dict = {}  # index -> the building's CityJSONSeq line, when collected into one file
 
     def done(index: int, item: BatchItem) -> None:
         if collect and item.ok:

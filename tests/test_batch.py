@@ -139,6 +139,44 @@ def test_resume_keeps_valid_outputs_and_redoes_broken_ones(inputs, tmp_path):
     assert broken.stat().st_size > 100
 
 
+@pytest.mark.parametrize("fmt, merge, name", [(".city.jsonl", False, "buildings.city.jsonl"),
+                                               (".city.json", True, "buildings.city.json")])
+def test_resume_of_one_file_for_the_folder_keeps_the_buildings_written(inputs, tmp_path, fmt, merge, name):
+    import numpy as np
+
+    def building_vertices(path, building):
+        """The named building's vertices in metres, from the folder's one file."""
+        text = path.read_text()
+        if fmt == ".city.jsonl":
+            transform = json.loads(text.splitlines()[0])["transform"]
+            feature = next(json.loads(line) for line in text.splitlines()[1:] if json.loads(line)["id"] == building)
+            ints = feature["vertices"]
+        else:
+            document = json.loads(text)
+            transform = document["transform"]
+            boundaries = document["CityObjects"][building]["geometry"][0]["boundaries"]
+            ids = sorted({v for shell in boundaries for face in shell for ring in face for v in ring})
+            ints = [document["vertices"][v] for v in ids]
+        return np.asarray(ints) * transform["scale"] + transform["translate"]
+
+    out = tmp_path / "out"
+    gable = samples.path("gable").stem
+    first = reconstruct_files(inputs[:1], out, fmt=fmt, merge=merge, time_limit=None)
+    assert [item.status for item in first] == ["ok"]
+    before = building_vertices(out / name, gable)
+    # The hip is new, the broken file fails again; the gable is not reconstructed again.
+    again = reconstruct_files(inputs, out, fmt=fmt, merge=merge, resume=True, time_limit=None)
+    assert [item.status for item in again] == ["resumed", "ok", "failed"]
+    assert again[0].faces == first[0].faces and again[0].output.endswith(name)
+    text = (out / name).read_text()
+    ids = ([json.loads(line)["id"] for line in text.splitlines()[1:]] if fmt == ".city.jsonl"
+           else sorted(json.loads(text)["CityObjects"]))
+    assert sorted(ids) == sorted([gable, samples.path("hip").stem])
+    # The gable's solid, re-based onto the file's new transform, lies where it did.
+    after = building_vertices(out / name, gable)
+    np.testing.assert_allclose(np.sort(after, axis=0), np.sort(before, axis=0), atol=1e-6)
+
+
 def test_cityjsonseq_batch_one_valid_file_for_the_folder(inputs, tmp_path):
     from pathlib import Path as _Path
 
