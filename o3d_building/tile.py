@@ -201,21 +201,42 @@ def _las_epsg(header) -> int | None:
     return None
 
 
+# Points a LAS/LAZ tile is read in at a time: only the building and ground classes of each
+# chunk are kept, so a tile costs the memory of those points, not of every point and dimension.
+_LAS_CHUNK = 2_000_000
+
+
 def _read_tile(path: Path, config: TileConfig):
     """Building points and ground points of a tile, and its CRS's EPSG code (or None)."""
-    from .io import las_points, read_las_data
-
     suffix = path.suffix.lower()
     if suffix in (".las", ".laz"):
-        data = read_las_data(path)
-        points = las_points(data)
-        classes = np.asarray(data.classification)
-        building = points if config.classes is None else points[np.isin(classes, list(config.classes))]
-        ground = points[np.isin(classes, list(config.ground_classes))]
-        return building, ground, _las_epsg(data.header)
+        return _read_las_tile(path, config)
     from .io import read_point_cloud
 
     return np.asarray(read_point_cloud(path).points), np.zeros((0, 3)), None
+
+
+def _read_las_tile(path: Path, config: TileConfig):
+    """`_read_tile` of a LAS/LAZ file, in chunks of `_LAS_CHUNK` points."""
+    from .io import las_points
+
+    laspy = require("laspy", "las", "reading LAS/LAZ tiles")
+    building, ground = [], []
+    try:
+        with laspy.open(str(path)) as reader:
+            epsg = _las_epsg(reader.header)
+            for chunk in reader.chunk_iterator(_LAS_CHUNK):
+                classes = np.asarray(chunk.classification)
+                wanted = np.ones(len(classes), dtype=bool) if config.classes is None else np.isin(classes, list(config.classes))
+                on_ground = np.isin(classes, list(config.ground_classes))
+                points = las_points(chunk[wanted | on_ground])
+                kept = (wanted | on_ground)
+                building.append(points[wanted[kept]])
+                ground.append(points[on_ground[kept]])
+    except Exception as exc:  # laspy raises several unrelated types on corrupt files
+        raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
+    return (np.concatenate(building) if building else np.zeros((0, 3)),
+            np.concatenate(ground) if ground else np.zeros((0, 3)), epsg)
 
 
 def _building(job) -> TileBuilding:

@@ -179,3 +179,32 @@ def test_a_building_past_the_time_limit_keeps_its_footprint_feature(tile_files):
     assert stopped.status == "timeout" and attributes["status"] == "timeout"
     assert "time limit" in attributes["o3d_building_error"]
     assert stopped.feature["CityObjects"][name]["geometry"][0]["lod"] == "0"
+
+
+def test_a_las_tile_read_in_chunks_keeps_exactly_the_classes_asked_for(tile_files, monkeypatch):
+    import laspy
+
+    from o3d_building import tile as tile_module
+
+    _, las, _, _ = tile_files
+    whole = laspy.read(str(las))
+    classes = np.asarray(whole.classification)
+    xyz = np.column_stack([whole.x, whole.y, whole.z])
+    monkeypatch.setattr(tile_module, "_LAS_CHUNK", 997)  # many chunks, the last one partial
+    building, ground, epsg = tile_module._read_tile(las, TileConfig())
+    np.testing.assert_array_equal(building, xyz[classes == 6])
+    np.testing.assert_array_equal(ground, xyz[classes == 2])
+    assert len(xyz) > 5 * 997 and epsg == tile_module._las_epsg(whole.header)
+    everything, _, _ = tile_module._read_tile(las, TileConfig(classes=None))
+    np.testing.assert_array_equal(everything, xyz)
+
+
+def test_a_corrupt_las_tile_is_a_typed_read_error(tmp_path):
+    import shapely
+
+    from o3d_building.errors import PointCloudReadError
+
+    bad = tmp_path / "bad.laz"
+    bad.write_bytes(b"LASF" + bytes(300))
+    with pytest.raises(PointCloudReadError, match="cannot be read as LAS/LAZ"):
+        reconstruct_tile(bad, [("a", shapely.box(0, 0, 10, 10))])
