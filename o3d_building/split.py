@@ -3,8 +3,8 @@
 Buildings are connected parts in plan: the points' (x, y) fall on a grid of ``gap``-metre cells,
 and occupied cells that touch (8-connectivity, `scipy.ndimage.label`) are one part. Points
 closer than ``gap`` in plan are always in one part; parts more than ``2 * sqrt(2) * gap`` apart
-are separate, unless their plan convex hulls overlap (a roof-less scan's courtyard walls stand
-apart from its outer walls, inside them). Parts too small to be a building (a tree, a car,
+are separate, unless their plan convex hulls overlap and one is hollow (a roof-less scan's
+courtyard walls stand apart from its outer walls, inside them). Parts too small to be a building (a tree, a car,
 stray returns) are left out. Coordinates are recentred before the grid is built, so projected coordinates are fine.
 """
 
@@ -35,12 +35,19 @@ class SplitConfig:
     several_share : float
         `reconstruct` refuses a cloud whose second-largest part holds at least this share of
         the points (and is a building by the two bounds above): it clearly holds several.
+    hollow_fill : float
+        Parts whose plan convex hulls overlap are one building when one of them is hollow: its
+        occupied cells cover less than this share of its hull (walls without their roof, the
+        ring around a courtyard). Two roofed parts stay two buildings (a neighbour in an
+        L-house's corner). The synthetic L, T, U, courtyard and multi kinds fill 0.75-0.9 of
+        their hulls scanned complete or airborne, 0.18-0.28 with the roof not scanned.
     """
 
     gap: float = 1.0
     min_points: int = 50
     min_area: float = 10.0
     several_share: float = 0.1
+    hollow_fill: float = 0.4
 
 
 def building_parts(points: np.ndarray, config: SplitConfig = SplitConfig()) -> list[np.ndarray]:
@@ -76,14 +83,16 @@ def building_parts(points: np.ndarray, config: SplitConfig = SplitConfig()) -> l
     keep = np.flatnonzero((counts >= config.min_points) & (areas >= config.min_area))
     order = np.argsort(part, kind="stable")
     starts = np.concatenate([[0], np.cumsum(counts)])
-    groups = _nested_groups(labels, occupied, keep, config.gap)
+    groups = _nested_groups(labels, occupied, keep, config.gap, config.hollow_fill)
     parts = [np.sort(np.concatenate([order[starts[k]:starts[k + 1]] for k in group])) for group in groups]
     return sorted(parts, key=len, reverse=True)
 
 
-def _nested_groups(labels: np.ndarray, occupied: np.ndarray, keep: np.ndarray, cell: float) -> list[list[int]]:
-    """The kept parts grouped where their plan convex hulls overlap: the walls around a courtyard
-    and the outer walls of a roof-less scan are apart in plan, yet one building."""
+def _nested_groups(labels: np.ndarray, occupied: np.ndarray, keep: np.ndarray, cell: float,
+                   hollow_fill: float) -> list[list[int]]:
+    """The kept parts grouped where their plan convex hulls overlap and one of the two is hollow
+    (`SplitConfig.hollow_fill`): the walls around a courtyard and the outer walls of a roof-less
+    scan are apart in plan, yet one building."""
     import shapely
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -95,14 +104,18 @@ def _nested_groups(labels: np.ndarray, occupied: np.ndarray, keep: np.ndarray, c
     # The occupied cells grouped by part once (one sort), not a mask over all cells a part.
     order = np.argsort(owner, kind="stable")
     starts = np.searchsorted(owner[order], np.arange(owner.max() + 2))
-    hulls = []
+    hulls, fill = [], []
     for k in keep:
         cells = ij[order[starts[k]:starts[k + 1]]]
         # The cells' corners, so that a one-cell-wide part still has an area.
         corners = np.concatenate([cells + offset for offset in ((0, 0), (1, 0), (0, 1), (1, 1))]) * cell
         hulls.append(shapely.convex_hull(shapely.multipoints(corners)))
+        fill.append(len(cells) * cell**2 / max(hulls[-1].area, cell**2))
     tree = shapely.STRtree(hulls)
     first, second = tree.query(hulls, predicate="intersects")
+    hollow = np.asarray(fill) < hollow_fill
+    joined = (first == second) | hollow[first] | hollow[second]
+    first, second = first[joined], second[joined]
     graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(len(hulls), len(hulls)))
     _, group_of = connected_components(graph, directed=False)
     return [[int(keep[m]) for m in np.flatnonzero(group_of == g)] for g in range(group_of.max() + 1)]

@@ -5,7 +5,8 @@ import pytest
 
 import o3d_building as ob
 from o3d_building import synthetic
-from o3d_building.split import SplitConfig, building_parts
+from o3d_building.errors import SeveralBuildingsError
+from o3d_building.split import SplitConfig, building_parts, check_one_building
 
 
 def _street(offsets, n=6000, seed=0):
@@ -85,3 +86,20 @@ def test_a_cloud_too_wide_for_the_grid_is_a_typed_error():
     wide = np.array([[0.0, 0.0, 0.0], [30_000.0, 30_000.0, 0.0]] * 60)
     with pytest.raises(ob.BuildingError, match="tiles"):
         ob.split_buildings(wide)
+
+
+def test_a_roofed_neighbour_in_an_l_houses_corner_is_a_building_of_its_own():
+    # Airborne roofs: an L (two slabs) and a square in its corner, 5 m from both legs: inside the
+    # L's convex hull, yet two buildings (only a hollow part, walls without their roof, joins a
+    # part whose hull it overlaps).
+    rng = np.random.default_rng(0)
+
+    def slab(x0, x1, y0, y1, z, n):
+        return np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), np.full(n, z) + rng.normal(0, 0.02, n)])
+
+    house = np.concatenate([slab(0, 30, 0, 10, 6.0, 1200), slab(0, 10, 10, 30, 6.0, 800)])
+    neighbour = slab(15, 25, 15, 25, 5.0, 400)
+    parts = building_parts(np.concatenate([house, neighbour]))
+    assert [len(p) for p in parts] == [2000, 400]
+    with pytest.raises(SeveralBuildingsError):
+        check_one_building(np.concatenate([house, neighbour]))
