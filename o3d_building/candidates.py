@@ -41,16 +41,16 @@ class CandidateConfig:
         Vertices closer than this (metres) are one vertex.
     max_faces : int
         Most candidate faces an arrangement may have: past it the arrangement is given up
-        (`ArrangementTooLarge`). 20 000: the real sets' largest has 1 526, City3D's large
-        block about 3 000; a face-selection MILP of 20 000 faces does not solve in seconds, and
-        the arrangement alone takes a minute to build (many planes of a noisy, cluttered cloud,
-        all cut by all: its cost grows with planes cubed).
+        (`ArrangementTooLarge`). 10 000: the real sets' largest has 1 526, City3D's large
+        block 1 722; a face-selection MILP of 10 000 faces does not solve in seconds, and an
+        arrangement past it can take a minute to build (many planes of a noisy, cluttered
+        cloud, all cut by all: its cost grows with planes cubed).
     """
 
     box_padding: float = 0.05
     margin: float = 1.0
     weld_tolerance: float = 0.02
-    max_faces: int = 20_000
+    max_faces: int = 10_000
 
 
 class ArrangementTooLarge(ReconstructionFailed):

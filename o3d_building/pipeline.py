@@ -399,6 +399,8 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
     plain_error = None
     try:
         plain = _reconstruct(cloud, replace(config, complete=False), True, footprint, None)
+    except ArrangementTooLarge:
+        raise  # predicted points only add planes: the completed arrangement is larger still
     except (NotEnoughPlanesError, ReconstructionFailed) as error:
         plain, plain_error = None, error
     reason = policy.reason(plain)

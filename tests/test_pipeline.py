@@ -185,6 +185,16 @@ def test_an_oversized_arrangement_fails_typed_or_keeps_the_closed_model_in_hand(
     cloud = synthetic.sample_surface(truth, 8000, seed=3, noise=0.02).points
     with pytest.raises(ArrangementTooLarge):
         ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False, candidates=CandidateConfig(max_faces=10)))
+
+    # complete="auto" does not try a completion: predicted points would only add planes.
+    def no_completion(*args, **kwargs):
+        raise AssertionError("completed an arrangement already too large")
+
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("o3d_building.complete"), "predict_missing", no_completion)
+    with pytest.raises(ArrangementTooLarge):
+        ob.reconstruct(cloud, ob.ReconstructionConfig(complete="auto", candidates=CandidateConfig(max_faces=10)))
     # Every arrangement widened (no model explains enough): the restricted ones have 96 faces,
     # PolyFit's full one 133. With room for the first two only, their closed model is kept.
     monkeypatch.setattr(pipeline, "_MIN_EXPLAINED", 1.01)
