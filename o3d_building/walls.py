@@ -505,9 +505,13 @@ def infer_walls(
             labels[real] = -3
     labels[points[:, 2] <= ground_z + 0.5 * config.ground_gap] = -3
     walled = config.mode == "auto" and not report.lacks_walls
-    if walled and n_observed is not None:
-        # A completion's roof next to a scanned one differs by its error, not by a step.
-        labels[n_observed:] = -3
+    if walled:
+        scanned = n_observed if n_observed is not None else n_base
+        # A completion's roof next to a scanned one differs by its error, not by a step; and a
+        # scanned floor is no roof, wherever predictions below it put the ground estimate.
+        labels[scanned:] = -3
+        if scanned:
+            labels[points[:n_base, 2] <= points[:scanned, 2].min() + 0.5 * config.ground_gap] = -3
     for segment, low, high in _step_segments(points, labels, planes, cell, config, seed, planes_only=walled):
         normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
         if walled and _seen_wall(points, planes, vertical, segment, config):

@@ -180,3 +180,14 @@ def test_roof_only_weights_apply_only_where_walls_are_inferred(monkeypatch):
     seen.clear()
     ob.reconstruct(synthetic.scan_airborne(truth, 8000, seed=0, noise=0.03, wall_density=0.02).points, config)
     assert seen and set(seen) == {(0.6, 0.3, 0.1)}
+
+
+def test_a_completions_points_below_the_floor_make_no_step_walls():
+    # Predictions below a complete scan's floor pull the ground estimate down; the scanned floor
+    # must not then count as a roof beside the real one (the bundled completion did this to this
+    # L: 10 spurious step walls, 663 candidates instead of 138, the MILP at its time limit).
+    truth = synthetic.make_building("L", seed=0)
+    cloud = synthetic.sample_surface(truth, 20000, seed=0, noise=0.02).points
+    below = cloud[:200] - np.array([0.0, 0.0, 4.0])
+    result = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False), return_result=True, predicted=below)
+    assert result.walls.step_walls == 0 and result.watertight
