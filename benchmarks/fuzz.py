@@ -113,6 +113,20 @@ def run_case(job) -> tuple:
     return case, outcome, detail, time.perf_counter() - start
 
 
+def _commit() -> str:
+    """The commit the cases ran on (short hash; "with local changes" when the library differs)."""
+    import subprocess
+
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                                timeout=10).stdout.strip() or "unknown"
+        changed = subprocess.run(["git", "status", "--porcelain", "o3d_building"], cwd=ROOT, capture_output=True,
+                                 text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return commit + (" with local changes" if changed else "")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cases", type=int, default=20000)
@@ -144,15 +158,7 @@ def main(argv=None) -> None:
     total = time.perf_counter() - start
     seconds = np.array(seconds)
     out = RESULTS / "fuzz.md"
-    import subprocess
-
-    try:  # the code the cases ran on
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                                timeout=10).stdout.strip() or "unknown"
-        commit += "" if not subprocess.run(["git", "status", "--porcelain", "o3d_building"], cwd=ROOT, capture_output=True,
-                                           text=True, timeout=10).stdout.strip() else " with local changes"
-    except (OSError, subprocess.SubprocessError):
-        commit = "unknown"
+    commit = _commit()
     lines = [] if args.append and out.exists() else ["# Fuzz at scale (benchmarks/fuzz.py)"]
     lines += ["", f"## Cases {args.first} to {args.first + args.cases - 1}", "",
              f"{time.strftime('%Y-%m-%d %H:%M')}, `python benchmarks/fuzz.py --cases {args.cases} --first {args.first} "

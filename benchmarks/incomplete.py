@@ -14,8 +14,9 @@ Rows: ``plain`` (no completion), each completion model found in ``models/`` thro
 ``predicted=`` door, always (``ours`` = ``cpu_mix.onnx``, trained on these patterns;
 ``ours_no_attention``, ``ours_no_geometric_loss``, ``ours_pfnet_like`` = its ablation rows;
 ``cpu_2025`` = the earlier ``cpu.onnx``), ``<row>_auto`` (``complete="auto"`` with that row's
-model: completed only when the plain model shows a hole; ``ours_auto`` is the default path), ``oracle256`` (the true missing points at the
-generator's output size, through ``predicted=``) and ``oracle_dense`` (all of them).
+model: completed only when the plain model shows a hole; ``ours_auto`` is the default path),
+``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
+and ``oracle_dense`` (all of them).
 
 Columns: closed (watertight), within 3% / 5% of the true volume, polygons equal to the truth's,
 mean |volume error|, median symmetric Hausdorff distance over the truth's diagonal, median
@@ -129,6 +130,11 @@ def real_cases(seeds_per_set: int):
         yield (label, "crop25", path.stem, 0, kept.points, removed.points, truth_mesh, truth.volume, len(truth.polygons))
 
 
+def _case(row: dict) -> tuple:
+    """A result row's scan: (set, pattern, kind, seed), the seed as text (as the CSV holds it)."""
+    return row["set"], row["pattern"], row["kind"], str(row["seed"])
+
+
 def _typed(row: dict) -> dict:
     """A CSV row back to the types `summarise` reads."""
     out = dict(row)
@@ -222,9 +228,8 @@ def main(argv=None) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     if args.append and (RESULTS / f"{args.out}.csv").exists():
         # A re-run replaces its own (case, row) pairs; every other row of the file stays.
-        case_row = lambda r: (r["set"], r["pattern"], r["kind"], str(r["seed"]), r["row"])  # noqa: E731
-        done = {case_row(r) for r in rows}
-        old = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv")) if case_row(r) not in done]
+        done = {(*_case(r), r["row"]) for r in rows}
+        old = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv")) if (*_case(r), r["row"]) not in done]
         rows = old + rows
     keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
             "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "error"]
@@ -235,7 +240,7 @@ def main(argv=None) -> None:
     summary = summarise(rows)
     lines = [f"# Incomplete scans end to end ({time.strftime('%Y-%m-%d')})", "",
              f"Command: `python benchmarks/incomplete.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
-             f"{len({(r['set'], r['pattern'], r['kind'], str(r['seed'])) for r in rows})} scans; rows: {', '.join(sorted({r['row'] for r in rows}))}. "
+             f"{len({_case(r) for r in rows})} scans; rows: {', '.join(sorted({r['row'] for r in rows}))}. "
              "Synthetic scans: test seeds from 3 000 000 (never in training). Real: 25% viewpoint crops of "
              "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
              "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",

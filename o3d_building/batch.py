@@ -188,12 +188,17 @@ def _write_collected(items: list, lines: dict, folder: Path, epsg, merged: bool)
         vertices = (np.asarray(line["vertices"], dtype=np.int64).reshape(-1, 3) + shift).tolist()
         features.append(cityjson_feature(line["id"], line["building"], vertices))
     if merged:
-        path = write_document(merge_features(features, translate, _SCALE, epsg), folder / MERGED_NAME)
+        path = write_document(merge_features(features, translate, _SCALE, epsg), _collected_path(folder, merged))
     else:
-        path = write_cityjsonseq(features, folder / SEQUENCE_NAME, translate, _SCALE, epsg)
+        path = write_cityjsonseq(features, _collected_path(folder, merged), translate, _SCALE, epsg)
     for k in parsed:
         items[k] = replace(items[k], output=str(path))
     return path
+
+
+def _collected_path(folder: Path, merged: bool) -> Path:
+    """The folder's one file: `MERGED_NAME` (merged CityJSON) or `SEQUENCE_NAME` (CityJSONSeq)."""
+    return folder / (MERGED_NAME if merged else SEQUENCE_NAME)
 
 
 def _earlier_lines(folder: Path, merged: bool) -> dict:
@@ -201,9 +206,8 @@ def _earlier_lines(folder: Path, merged: bool) -> dict:
     merged CityJSON file) of an earlier run; {} when there is none or it does not read."""
     from .export import _shifted
 
-    path = folder / (MERGED_NAME if merged else SEQUENCE_NAME)
     try:
-        text = path.read_text()
+        text = _collected_path(folder, merged).read_text()
         if merged:
             document = json.loads(text)
             translate, vertices = document["transform"]["translate"], document["vertices"]
@@ -211,10 +215,10 @@ def _earlier_lines(folder: Path, merged: bool) -> dict:
             out = {}
             for name, city_object in document["CityObjects"].items():
                 geometry = city_object.get("geometry", [])
-                ids = np.concatenate([np.ravel(np.asarray(_flat(g["boundaries"]), dtype=np.int64)) for g in geometry] or [np.zeros(0, np.int64)])
-                if not len(ids):
+                ids = [v for g in geometry for v in _flat(g["boundaries"])]
+                if not ids:
                     continue
-                first, last = int(ids.min()), int(ids.max())
+                first, last = min(ids), max(ids)
                 building = {**city_object, "geometry": [{**g, "boundaries": _shifted(g["boundaries"], -first)} for g in geometry]}
                 out[name] = {"id": name, "translate": translate, "building": building, "vertices": vertices[first:last + 1]}
             return out
@@ -326,6 +330,7 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
     out = Path(os.fspath(output_dir))
     out.mkdir(parents=True, exist_ok=True)
     collect = fmt == ".city.jsonl" or (fmt == ".city.json" and merge)
+    merged = collect and fmt == ".city.json"
     # A collected building comes back as its CityJSONSeq line (the ".jsonl" ending tells the
     # worker so); the parent writes the one file.
     outputs = [str(out / (Path(s).stem + (".city.jsonl" if collect else fmt))) for s in sources]
@@ -336,13 +341,12 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
         if collect:
             # A building the earlier run wrote into the folder's one file (its summary row says
             # so) keeps its feature; the file is written anew with every building's.
-            merged_file = fmt == ".city.json"
-            written = _earlier_lines(out, merged_file)
+            written = _earlier_lines(out, merged)
             for k, source in enumerate(sources):
                 row = earlier.get(source)
                 if row and row.get("status") in ("ok", "resumed") and Path(source).stem in written:
                     lines[k] = json.dumps(written[Path(source).stem])
-                    items[k] = _resumed(source, str(out / (MERGED_NAME if merged_file else SEQUENCE_NAME)), row)
+                    items[k] = _resumed(source, str(_collected_path(out, merged)), row)
         else:
             for k, (source, output) in enumerate(zip(sources, outputs)):
                 if _valid_output(Path(output)):
@@ -376,7 +380,7 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
             with WorkerPool(min(max(workers, 1), len(jobs)), time_limit, _one, _lost) as pool:
                 pool.run(jobs, done)
         if collect:
-            _write_collected(items, lines, out, epsg, merged=fmt == ".city.json")
+            _write_collected(items, lines, out, epsg, merged=merged)
     finally:
         if bar is not None:
             bar.close()

@@ -4,8 +4,9 @@ Buildings are connected parts in plan: the points' (x, y) fall on a grid of ``ga
 and occupied cells that touch (8-connectivity, `scipy.ndimage.label`) are one part. Points
 closer than ``gap`` in plan are always in one part; parts more than ``2 * sqrt(2) * gap`` apart
 are separate, unless their plan convex hulls overlap and one is hollow (a roof-less scan's
-courtyard walls stand apart from its outer walls, inside them). Parts too small to be a building (a tree, a car,
-stray returns) are left out. Coordinates are recentred before the grid is built, so projected coordinates are fine.
+courtyard walls stand apart from its outer walls, inside them). Parts too small to be a
+building (a tree, a car, stray returns) are left out. Coordinates are recentred before the grid
+is built, so projected coordinates are fine.
 """
 
 from __future__ import annotations
@@ -114,7 +115,8 @@ def _nested_groups(labels: np.ndarray, occupied: np.ndarray, keep: np.ndarray, c
     tree = shapely.STRtree(hulls)
     first, second = tree.query(hulls, predicate="intersects")
     hollow = np.asarray(fill) < hollow_fill
-    joined = (first == second) | hollow[first] | hollow[second]
+    # A part no edge keeps is still a component of its own (the graph has every node).
+    joined = hollow[first] | hollow[second]
     first, second = first[joined], second[joined]
     graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(len(hulls), len(hulls)))
     _, group_of = connected_components(graph, directed=False)

@@ -229,8 +229,8 @@ def _read_las_tile(path: Path, config: TileConfig):
                 classes = np.asarray(chunk.classification)
                 wanted = np.ones(len(classes), dtype=bool) if config.classes is None else np.isin(classes, list(config.classes))
                 on_ground = np.isin(classes, list(config.ground_classes))
-                points = las_points(chunk[wanted | on_ground])
-                kept = (wanted | on_ground)
+                kept = wanted | on_ground
+                points = las_points(chunk[kept])
                 building.append(points[wanted[kept]])
                 ground.append(points[on_ground[kept]])
     except Exception as exc:  # laspy raises several unrelated types on corrupt files
@@ -290,7 +290,7 @@ def _footprint_only(job, status: str, error: str, seconds: float) -> TileBuildin
 def _run(jobs: list, config: TileConfig) -> list[TileBuilding]:
     """Every footprint's `TileBuilding`, in order: in this process when there is no time limit
     and one worker, else in a `workers.WorkerPool` that stops a building at the limit."""
-    if config.time_limit is None and config.workers <= 1 or not jobs:
+    if not jobs or (config.time_limit is None and config.workers <= 1):
         return [_building(job) for job in jobs]
     from .workers import WorkerPool
 

@@ -317,20 +317,21 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
     return found
 
 
-def _seen_wall(points: np.ndarray, planes: list, vertical: list, segment: Segment, config: WallConfig) -> bool:
-    """Whether a detected vertical plane stands on a plan segment (within ``match_angle_deg`` and
-    ``match_distance`` of its midpoint) with scanned inliers along ``observed_share`` of it."""
+def _walls_on(planes: list, vertical: list, segment: Segment, config: WallConfig) -> list:
+    """The vertical planes (indices from ``vertical``, in order) that stand on a plan segment:
+    within ``match_angle_deg`` of its direction and ``match_distance`` of its midpoint."""
     normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
     mid = (segment.start + segment.end) / 2.0
-    for k in vertical:
-        plane = planes[k]
-        if abs(plane.normal @ normal3) < np.cos(np.radians(config.match_angle_deg)):
-            continue
-        if abs(plane.normal[:2] @ mid + plane.offset) > config.match_distance:
-            continue
-        if _coverage_along(points, plane, segment, 1.0) >= config.observed_share:
-            return True
-    return False
+    cos_match = np.cos(np.radians(config.match_angle_deg))
+    return [k for k in vertical
+            if abs(planes[k].normal @ normal3) >= cos_match and abs(planes[k].normal[:2] @ mid + planes[k].offset) <= config.match_distance]
+
+
+def _seen_wall(points: np.ndarray, planes: list, vertical: list, segment: Segment, config: WallConfig) -> bool:
+    """Whether a detected vertical plane stands on a plan segment (`_walls_on`) with scanned
+    inliers along ``observed_share`` of it."""
+    return any(_coverage_along(points, planes[k], segment, 1.0) >= config.observed_share
+               for k in _walls_on(planes, vertical, segment, config))
 
 
 def _hole_edge(points: np.ndarray, planes: list, vertical: list, segment: Segment, config: WallConfig, polygon) -> bool:
@@ -455,16 +456,7 @@ def infer_walls(
 
     matches, seens = [], []
     for segment in segments:
-        normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
-        match = None
-        for k in vertical:
-            plane = planes[k]
-            if abs(plane.normal @ normal3) < np.cos(np.radians(config.match_angle_deg)):
-                continue
-            mid = (segment.start + segment.end) / 2.0
-            if abs(plane.normal[:2] @ mid + plane.offset) <= config.match_distance:
-                match = k
-                break
+        match = next(iter(_walls_on(planes, vertical, segment, config)), None)
         matches.append(match)
         seens.append(_coverage_along(points, planes[match], segment, 1.0) if match is not None else 0.0)
         covered_length += seens[-1] * segment.length
