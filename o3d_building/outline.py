@@ -95,8 +95,12 @@ class Segment:
         return np.array([d[1], -d[0]])
 
 
-def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig()):
-    """Concave hull (shapely Polygon, holes allowed) of (N, 2) plan points, simplified."""
+def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig(), fill_holes: bool = False):
+    """Concave hull (shapely Polygon, holes allowed) of (N, 2) plan points, simplified.
+
+    ``fill_holes``: the points ring an interior (walls seen from outside), so every hole is
+    filled before the closing; a thin ring of a low wing's sparse wall points would vanish in
+    the closing and take the wing with it."""
     import shapely
     import shapely.affinity
     import shapely.geometry
@@ -106,6 +110,8 @@ def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig()):
         hull = max(hull.geoms, key=lambda g: g.area)
     if hull.geom_type != "Polygon" or hull.area <= 0:
         raise BuildingError("the points' plan outline has no area: they may lie on a line")
+    if fill_holes:
+        hull = shapely.Polygon(hull.exterior)
     if config.closing > 0:
         closed = hull.buffer(config.closing, join_style="mitre").buffer(-config.closing, join_style="mitre")
         if closed.geom_type == "MultiPolygon":

@@ -2,12 +2,16 @@
 
 When no plane above the walls' mid-height carries points, the roof is inferred from what the
 walls show: the top edge of each wall (the highest point in each bin along it) lies on the roof.
-Gable ends and a shed's sloped sides give sloped top edges, eaves give level ones. Planes are
-hypothesised through the top-edge points of at least two walls (seeded RANSAC in numpy), and
-the set of at most ``max_planes`` of them whose lower envelope best matches every wall's top
-edge is the roof (the lower envelope: a gable is the lower of its two planes everywhere). Where
-the walls show no slope (all tops level: a flat, hip or pyramid roof), that set is one level
-plane, which caps the walls flat.
+Gable ends and a shed's sloped sides give sloped top edges, eaves give level ones.
+
+The tops fall into height tiers, one a part of the building: tops next to each other join when
+the edge between them rises no steeper than a roof, so a low wing's tops form a tier apart from
+the main part's. In each tier, planes are hypothesised through the top-edge points of at least
+two walls (seeded RANSAC in numpy), and the set of at most ``max_planes`` of them whose lower
+envelope best matches the tier's top edges is that part's roof (a gable is the lower of its two
+planes everywhere). Each plane covers the plan its top-edge points span (their convex hull), so
+a wing's cap does not reach over the taller main part. Where the walls show no slope (all tops
+level: a flat, hip or pyramid roof), a tier's roof is one level plane, which caps its walls flat.
 
 The roof planes enter the selection with virtual support (like `walls`): points on a grid of
 the walls' plan outline, at the envelope's height, each given to the plane that forms the
@@ -44,7 +48,7 @@ class RoofConfig:
     tolerance : float
         A top-edge point lies on a roof plane within this distance (metres).
     max_planes : int
-        Most roof planes inferred.
+        Most roof planes inferred a height tier (a part of the building at its own height).
     min_tilt_z : float
         A roof plane's normal has at least this vertical component (|n_z|; 0.34: no steeper
         than 70 degrees).
@@ -126,11 +130,40 @@ def _top_edges(points: np.ndarray, walls: list, bin_size: float):
     return np.concatenate(tops), np.concatenate(owner)
 
 
-def _envelope(normals: np.ndarray, offsets: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lower envelope of non-vertical planes over (M, 2) plan points: heights and plane index."""
+def _envelope(normals: np.ndarray, offsets: np.ndarray, xy: np.ndarray, regions: list | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Roof heights over (M, 2) plan points, and the plane giving each: the lower envelope of the
+    non-vertical planes whose plan region (``regions``, `_region` half-planes) holds the point,
+    or of all of them where none does (or without regions)."""
     heights = -(xy @ normals[:, :2].T + offsets[None, :]) / normals[None, :, 2]
+    if regions is not None:
+        inside = np.column_stack([_inside(region, xy) for region in regions])
+        heights = np.where(inside | ~inside.any(axis=1, keepdims=True), heights, np.inf)
     which = np.argmin(heights, axis=1)
     return heights[np.arange(len(xy)), which], which
+
+
+def _region(xy: np.ndarray, margin: float) -> np.ndarray:
+    """A plane's plan region: the convex hull of its top-edge points (K, 2) grown by ``margin``
+    metres, as (H, 3) half-planes ``a x + b y + c <= 0``; all of plan for too few points or a
+    hull without area (then nothing restricts the plane)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(xy) < 3:
+        return np.zeros((0, 3))
+    try:
+        hull = ConvexHull(xy)
+    except QhullError:
+        return np.zeros((0, 3))
+    equations = hull.equations.copy()  # unit outward normals: a x + b y + c <= 0 inside
+    equations[:, 2] -= margin
+    return equations
+
+
+def _inside(region: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(M,) whether plan points lie in a `_region`."""
+    if len(region) == 0:
+        return np.ones(len(xy), dtype=bool)
+    return np.all(xy @ region[:, :2].T + region[:, 2] <= 0.0, axis=1)
 
 
 def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) -> list[tuple[np.ndarray, float]]:
@@ -165,6 +198,55 @@ def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) ->
             found.append((n, d))
         remaining = np.setdiff1d(remaining, inliers)
     return found
+
+
+def _height_tiers(tops: np.ndarray, config: RoofConfig, link: float) -> np.ndarray:
+    """(T,) tier of each top-edge point: tops whose heights are joined by a roof's slope.
+
+    Two tops closer than ``link`` metres in plan (along a wall or round a corner) join the
+    heights between them when the top edge rises between them no steeper than a roof can
+    (``min_tilt_z``); a steeper jump is a step between parts. The tiers are the runs of heights
+    so joined (within ``tolerance``).
+    """
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(tops[:, :2]).query_pairs(link, output_type="ndarray")
+    rise = np.abs(tops[pairs[:, 0], 2] - tops[pairs[:, 1], 2])
+    run = np.linalg.norm(tops[pairs[:, 0], :2] - tops[pairs[:, 1], :2], axis=1)
+    max_slope = np.sqrt(1.0 - config.min_tilt_z**2) / config.min_tilt_z
+    pairs = pairs[rise <= max_slope * run]
+    lows = np.concatenate([tops[:, 2], np.minimum(tops[pairs[:, 0], 2], tops[pairs[:, 1], 2])])
+    highs = np.concatenate([tops[:, 2], np.maximum(tops[pairs[:, 0], 2], tops[pairs[:, 1], 2])])
+    order = np.argsort(lows, kind="stable")
+    reach = np.maximum.accumulate(highs[order])
+    starts = np.r_[True, lows[order][1:] > reach[:-1] + config.tolerance]
+    tier_of_interval = np.empty(len(lows), dtype=np.int64)
+    tier_of_interval[order] = np.cumsum(starts) - 1
+    return tier_of_interval[: len(tops)]
+
+
+def _fit_tier(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng, bin_size: float):
+    """Roof planes of one height tier: normals (K, 3), offsets (K,) and each plane's plan region
+    (`_region`): the subset of `_hypotheses` whose lower envelope follows the tier's tops best."""
+    candidates = _hypotheses(tops, owner, config, rng)
+    normals = np.array([n for n, _ in candidates])
+    offsets = np.array([d for _, d in candidates])
+    # Each plane covers the plan its top-edge points span: a lower wing's level cap does not
+    # reach over the taller main part, whose walls stand above it.
+    near = np.abs(tops @ normals.T + offsets[None, :]) <= config.tolerance
+    regions = [_region(tops[near[:, k], :2], 2.0 * bin_size) for k in range(len(candidates))]
+    # The subset whose lower envelope follows the walls' top edges best; a plane more must lower
+    # the median misfit by a tolerance's worth, so a level cap stays one plane.
+    best = None
+    for size in range(1, min(config.max_planes, len(candidates)) + 1):
+        for subset in combinations(range(len(candidates)), size):
+            heights, _ = _envelope(normals[list(subset)], offsets[list(subset)], tops[:, :2], [regions[k] for k in subset])
+            misfit = float(np.median(np.abs(heights - tops[:, 2]))) + float(np.mean(np.abs(heights - tops[:, 2]) > 2 * config.tolerance))
+            cost = misfit + 0.5 * config.tolerance * size
+            if best is None or cost < best[0]:
+                best = (cost, subset)
+    subset = list(best[1])
+    return normals[subset], offsets[subset], [regions[k] for k in subset]
 
 
 def infer_roof(
@@ -209,29 +291,24 @@ def infer_roof(
     if len(tops) < 6:
         return points, planes, report
     rng = np.random.default_rng(seed)
-    candidates = _hypotheses(tops, owner, config, rng)
-    normals = np.array([n for n, _ in candidates])
-    offsets = np.array([d for _, d in candidates])
-
-    # The subset whose lower envelope follows the walls' top edges best; a plane more must lower
-    # the median misfit by a tolerance's worth, so a level cap stays one plane.
-    best = None
-    for size in range(1, min(config.max_planes, len(candidates)) + 1):
-        for subset in combinations(range(len(candidates)), size):
-            heights, _ = _envelope(normals[list(subset)], offsets[list(subset)], tops[:, :2])
-            misfit = float(np.median(np.abs(heights - tops[:, 2]))) + float(np.mean(np.abs(heights - tops[:, 2]) > 2 * config.tolerance))
-            cost = misfit + 0.5 * config.tolerance * size
-            if best is None or cost < best[0]:
-                best = (cost, subset, float(np.median(np.abs(heights - tops[:, 2]))))
-    subset = list(best[1])
-    normals, offsets = normals[subset], offsets[subset]
-    report.top_residual = best[2]
+    # Parts at different heights (a low wing beside the main part) are fitted apart: a plane
+    # hypothesised through one part's eave and another's fits many tops and no roof.
+    tier = _height_tiers(tops, config, link=2.5 * bin_size)
+    fitted = [_fit_tier(tops[tier == t], owner[tier == t], config, rng, bin_size) for t in range(int(tier.max()) + 1)
+              if np.sum(tier == t) >= 6]
+    if not fitted:
+        return points, planes, report
+    normals = np.concatenate([n for n, _, _ in fitted])
+    offsets = np.concatenate([d for _, d, _ in fitted])
+    regions = [region for _, _, part in fitted for region in part]
+    heights, _ = _envelope(normals, offsets, tops[:, :2], regions)
+    report.top_residual = float(np.median(np.abs(heights - tops[:, 2])))
 
     wall_xy = np.concatenate([points[p.inliers, :2] for p in walls])
     if len(wall_xy) > 3000:
         wall_xy = wall_xy[rng.choice(len(wall_xy), 3000, replace=False)]
     # Wall points in plan ring an interior no one scanned: the outline's holes are filled.
-    polygon = shapely.Polygon(roof_outline(wall_xy, outline_config or OutlineConfig()).exterior)
+    polygon = shapely.Polygon(roof_outline(wall_xy, outline_config or OutlineConfig(), fill_holes=True).exterior)
     report.outline = polygon
     step = max(float(np.sqrt(polygon.area / max(len(points), 1))), spacing)
     lo, hi = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
@@ -241,7 +318,7 @@ def infer_roof(
     xy = np.column_stack([gx[inside], gy[inside]])
     if len(xy) == 0:
         return points, planes, report
-    z, which = _envelope(normals, offsets, xy)
+    z, which = _envelope(normals, offsets, xy, regions)
     virtual = np.column_stack([xy, z])
     start = len(points)
     planes = list(planes)

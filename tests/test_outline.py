@@ -69,3 +69,22 @@ def test_crop_to_footprint_keeps_the_points_over_it_and_its_overhang():
     assert len(inside) == pytest.approx(len(points) * 100 / 1600, rel=0.1)
     grown = crop_to_footprint(points, square, buffer=1.0)
     assert np.abs(grown[:, :2]).max() > 5.5 and np.all(np.abs(grown[:, :2]) <= 6.0)
+
+
+def test_a_ring_of_wall_points_fills_to_the_whole_outline():
+    """Walls seen from outside ring the interior: with ``fill_holes`` it is filled before the
+    closing (a low wing's thin ring could vanish in it: see test_roof's T-shaped building),
+    without it the interiors stay holes."""
+    rng = np.random.default_rng(0)
+
+    def ring(x0, y0, x1, y1, n):
+        t = rng.uniform(0, 1, n)
+        side = rng.integers(0, 4, n)
+        x = np.where(side == 0, x0 + t * (x1 - x0), np.where(side == 1, x1, np.where(side == 2, x1 - t * (x1 - x0), x0)))
+        y = np.where(side == 0, y0, np.where(side == 1, y0 + t * (y1 - y0), np.where(side == 2, y1, y1 - t * (y1 - y0))))
+        return np.column_stack([x, y]) + rng.normal(0, 0.02, (n, 2))
+
+    walls = np.concatenate([ring(0, 0, 27, 9.5, 2400), ring(8.5, 9.5, 18.5, 21.5, 600)])
+    filled = roof_outline(walls, fill_holes=True)
+    assert len(filled.interiors) == 0 and filled.area == pytest.approx(27 * 9.5 + 10 * 12, rel=0.05)
+    assert roof_outline(walls).area < 0.2 * filled.area

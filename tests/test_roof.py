@@ -6,7 +6,7 @@ import pytest
 import o3d_building as ob
 from o3d_building import synthetic
 from o3d_building.planes import Plane
-from o3d_building.roof import RoofConfig, infer_roof, lacks_roof
+from o3d_building.roof import RoofConfig, _height_tiers, infer_roof, lacks_roof
 
 
 def _roofless(kind, seed):
@@ -27,6 +27,32 @@ def test_a_roofless_scan_gets_its_roof_from_the_walls(kind, seed):
     assert abs(result.volume / building.volume - 1) < 0.05
     assert len(result.polygons) == building.n_polygons
     assert "roof not seen" in result.summary()
+
+
+# Tuning seeds of the incomplete benchmark (its test seeds end in 0-2): a flat main part with a
+# low shed wing, a gable main part with a flat wing, and two flat parts.
+@pytest.mark.parametrize("kind,seed", [("L", 3_000_552), ("L", 3_000_554), ("T", 3_000_654)])
+def test_a_roofless_building_of_parts_at_two_heights_gets_each_parts_roof(kind, seed):
+    """The low wing's walls show its own roof: it is not capped at the main part's height, nor
+    the main part at the wing's."""
+    building, points = _roofless(kind, seed)
+    assert len({round(part.eave, 1) for part in building.parts}) == 2
+    result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert result.watertight and result.roof.lacks_roof and result.roof.inferred_planes >= 2
+    assert abs(result.volume / building.volume - 1) < 0.05
+    assert len(result.polygons) == building.n_polygons
+
+
+def test_height_tiers_part_a_step_and_keep_a_gable_whole():
+    step = 0.5
+    along = np.arange(0.0, 10.0, step)
+    # A gable end: its tops rise 0.3 m a bin (31 degrees); one tier.
+    gable = np.column_stack([np.zeros_like(along), along, 3.0 + 0.6 * np.minimum(along, 10.0 - along)])
+    assert len(np.unique(_height_tiers(gable, RoofConfig(), link=2.5 * step))) == 1
+    # The same wall line, its tops at 8 m for a main part and then 3 m for a wing: two tiers.
+    stepped = np.column_stack([along, np.zeros_like(along), np.where(along < 5.0, 8.0, 3.0)])
+    tiers = _height_tiers(stepped, RoofConfig(), link=2.5 * step)
+    assert len(np.unique(tiers)) == 2 and len(np.unique(tiers[along < 5.0])) == 1
 
 
 def test_a_hip_roof_the_walls_cannot_show_is_capped_flat_and_closed():
