@@ -109,8 +109,10 @@ def lacks_roof(points: np.ndarray, planes: list, config: RoofConfig = RoofConfig
 
 
 def _top_edges(points: np.ndarray, walls: list, bin_size: float):
-    """The highest inlier in each bin along each wall: (T, 3) points and (T,) wall index."""
-    tops, owner = [], []
+    """The highest inlier in each bin along each wall, in order along it: (T, 3) points, (T,)
+    wall index, and (T,) whether the bin is not at the wall's end (the bins at a wall's two ends
+    hold its corner, where a neighbour's top may be lower)."""
+    tops, owner, inner = [], [], []
     for w, plane in enumerate(walls):
         pts = points[plane.inliers]
         if len(pts) < 3:
@@ -122,48 +124,53 @@ def _top_edges(points: np.ndarray, walls: list, bin_size: float):
         order = np.lexsort((pts[:, 2], index))
         last = np.r_[index[order][1:] != index[order][:-1], True]
         top = pts[order[last]]
-        # The bins at a wall's two ends hold its corner, where a neighbour's top may be lower.
-        tops.append(top[1:-1] if len(top) > 4 else top)
-        owner.append(np.full(len(tops[-1]), w))
+        tops.append(top)
+        owner.append(np.full(len(top), w))
+        inner.append(np.r_[False, np.ones(len(top) - 2, dtype=bool), False] if len(top) > 4 else np.ones(len(top), dtype=bool))
     if not tops:
-        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-    return np.concatenate(tops), np.concatenate(owner)
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+    return np.concatenate(tops), np.concatenate(owner), np.concatenate(inner)
 
 
 def _envelope(normals: np.ndarray, offsets: np.ndarray, xy: np.ndarray, regions: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Roof heights over (M, 2) plan points, and the plane giving each: the lower envelope of the
     non-vertical planes whose plan region (``regions``, `_region` half-planes) holds the point,
-    or of all of them where none does (or without regions)."""
+    where none does of those whose region is nearest (a plane extended far from the tops it
+    rests on can reach any height), and without regions of all of them."""
     heights = -(xy @ normals[:, :2].T + offsets[None, :]) / normals[None, :, 2]
     if regions is not None:
-        inside = np.column_stack([_inside(region, xy) for region in regions])
-        heights = np.where(inside | ~inside.any(axis=1, keepdims=True), heights, np.inf)
+        outside = np.column_stack([_outside(region, xy) for region in regions])  # (M, P) metres
+        nearest = outside <= outside.min(axis=1, keepdims=True) + 1e-9
+        heights = np.where((outside <= 0.0) | (nearest & (outside.min(axis=1, keepdims=True) > 0.0)), heights, np.inf)
     which = np.argmin(heights, axis=1)
     return heights[np.arange(len(xy)), which], which
 
 
 def _region(xy: np.ndarray, margin: float) -> np.ndarray:
     """A plane's plan region: the convex hull of its top-edge points (K, 2) grown by ``margin``
-    metres, as (H, 3) half-planes ``a x + b y + c <= 0``; all of plan for too few points or a
-    hull without area (then nothing restricts the plane)."""
+    metres, as (H, 3) half-planes ``a x + b y + c <= 0``; all of plan without points."""
     from scipy.spatial import ConvexHull, QhullError
 
-    if len(xy) < 3:
+    if len(xy) == 0:
         return np.zeros((0, 3))
     try:
-        hull = ConvexHull(xy)
-    except QhullError:
-        return np.zeros((0, 3))
-    equations = hull.equations.copy()  # unit outward normals: a x + b y + c <= 0 inside
+        equations = ConvexHull(xy).equations.copy()  # unit outward normals: a x + b y + c <= 0 inside
+    except (QhullError, ValueError):
+        # Tops along one line (or too few for a hull): the rectangle round them in their own axes.
+        centre = xy.mean(axis=0)
+        axes = np.linalg.svd(xy - centre, full_matrices=True)[2] if len(xy) > 1 else np.eye(2)
+        extent = np.abs((xy - centre) @ axes.T).max(axis=0)
+        normals = np.concatenate([axes, -axes])
+        equations = np.column_stack([normals, -(normals @ centre) - np.concatenate([extent, extent])])
     equations[:, 2] -= margin
     return equations
 
 
-def _inside(region: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(M,) whether plan points lie in a `_region`."""
+def _outside(region: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(M,) how far (metres, at least) plan points lie outside a `_region`; 0 or less inside."""
     if len(region) == 0:
-        return np.ones(len(xy), dtype=bool)
-    return np.all(xy @ region[:, :2].T + region[:, 2] <= 0.0, axis=1)
+        return np.zeros(len(xy))
+    return np.max(xy @ region[:, :2].T + region[:, 2], axis=1)
 
 
 def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) -> list[tuple[np.ndarray, float]]:
@@ -200,29 +207,42 @@ def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) ->
     return found
 
 
-def _height_tiers(tops: np.ndarray, config: RoofConfig, link: float) -> np.ndarray:
-    """(T,) tier of each top-edge point: tops whose heights are joined by a roof's slope.
+def _height_tiers(tops: np.ndarray, owner: np.ndarray, config: RoofConfig) -> np.ndarray:
+    """(T,) tier of each top-edge point (`_top_edges`, in order along each wall): tops whose
+    heights a roof's slope joins.
 
-    Two tops closer than ``link`` metres in plan (along a wall or round a corner) join the
-    heights between them when the top edge rises between them no steeper than a roof can
-    (``min_tilt_z``); a steeper jump is a step between parts. The tiers are the runs of heights
-    so joined (within ``tolerance``).
+    Two neighbouring tops of one wall join the heights between them when the edge rises between
+    them no steeper than a roof can (``min_tilt_z``); a steeper jump is a step between parts (a
+    wall shared by a tall part and a low wing). A wall's end bins join it to its neighbours at
+    the corners. The tiers are the runs of heights so joined (within twice ``tolerance``); a
+    run held by one wall alone (a gable end whose corners did not join it to its eaves) is no
+    part and joins the run nearest in height.
     """
-    from scipy.spatial import cKDTree
-
-    pairs = cKDTree(tops[:, :2]).query_pairs(link, output_type="ndarray")
-    rise = np.abs(tops[pairs[:, 0], 2] - tops[pairs[:, 1], 2])
-    run = np.linalg.norm(tops[pairs[:, 0], :2] - tops[pairs[:, 1], :2], axis=1)
+    same_wall = owner[1:] == owner[:-1]
+    rise = np.abs(np.diff(tops[:, 2]))
+    run = np.linalg.norm(np.diff(tops[:, :2], axis=0), axis=1)
     max_slope = np.sqrt(1.0 - config.min_tilt_z**2) / config.min_tilt_z
-    pairs = pairs[rise <= max_slope * run]
-    lows = np.concatenate([tops[:, 2], np.minimum(tops[pairs[:, 0], 2], tops[pairs[:, 1], 2])])
-    highs = np.concatenate([tops[:, 2], np.maximum(tops[pairs[:, 0], 2], tops[pairs[:, 1], 2])])
+    pairs = np.flatnonzero(same_wall & (rise <= max_slope * run))
+    lows = np.concatenate([tops[:, 2], np.minimum(tops[pairs, 2], tops[pairs + 1, 2])])
+    highs = np.concatenate([tops[:, 2], np.maximum(tops[pairs, 2], tops[pairs + 1, 2])])
     order = np.argsort(lows, kind="stable")
     reach = np.maximum.accumulate(highs[order])
-    starts = np.r_[True, lows[order][1:] > reach[:-1] + config.tolerance]
+    starts = np.r_[True, lows[order][1:] > reach[:-1] + 2.0 * config.tolerance]
     tier_of_interval = np.empty(len(lows), dtype=np.int64)
     tier_of_interval[order] = np.cumsum(starts) - 1
-    return tier_of_interval[: len(tops)]
+    tier = tier_of_interval[: len(tops)]
+    # Tiers are numbered upwards; a one-wall tier goes to the neighbour across the smaller gap.
+    while tier.max() > 0:
+        walls = np.array([len(np.unique(owner[tier == t])) for t in range(tier.max() + 1)])
+        lonely = np.flatnonzero(walls < 2)
+        if not len(lonely):
+            break
+        t = int(lonely[0])
+        below = tops[tier == t, 2].min() - tops[tier == t - 1, 2].max() if t > 0 else np.inf
+        above = tops[tier == t + 1, 2].min() - tops[tier == t, 2].max() if t < tier.max() else np.inf
+        tier[tier == t] = t - 1 if below <= above else t + 1
+        tier = np.unique(tier, return_inverse=True)[1].reshape(-1)
+    return tier
 
 
 def _fit_tier(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng, bin_size: float):
@@ -287,13 +307,14 @@ def infer_roof(
     report.lacks_roof = True
     walls = [p for p in planes if abs(p.normal[2]) < 0.1 and len(p.inliers) >= 3]
     bin_size = config.bin_size if config.bin_size is not None else max(3.0 * spacing, 0.25)
-    tops, owner = _top_edges(points, walls, bin_size)
-    if len(tops) < 6:
+    tops, owner, inner = _top_edges(points, walls, bin_size)
+    if inner.sum() < 6:
         return points, planes, report
     rng = np.random.default_rng(seed)
     # Parts at different heights (a low wing beside the main part) are fitted apart: a plane
     # hypothesised through one part's eave and another's fits many tops and no roof.
-    tier = _height_tiers(tops, config, link=2.5 * bin_size)
+    tier = _height_tiers(tops, owner, config)[inner]
+    tops, owner = tops[inner], owner[inner]
     fitted = [_fit_tier(tops[tier == t], owner[tier == t], config, rng, bin_size) for t in range(int(tier.max()) + 1)
               if np.sum(tier == t) >= 6]
     if not fitted:

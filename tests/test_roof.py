@@ -44,15 +44,24 @@ def test_a_roofless_building_of_parts_at_two_heights_gets_each_parts_roof(kind, 
 
 
 def test_height_tiers_part_a_step_and_keep_a_gable_whole():
-    step = 0.5
-    along = np.arange(0.0, 10.0, step)
+    along = np.arange(0.0, 10.0, 0.5)
+    one_wall = np.zeros(len(along), dtype=np.int64)
     # A gable end: its tops rise 0.3 m a bin (31 degrees); one tier.
     gable = np.column_stack([np.zeros_like(along), along, 3.0 + 0.6 * np.minimum(along, 10.0 - along)])
-    assert len(np.unique(_height_tiers(gable, RoofConfig(), link=2.5 * step))) == 1
-    # The same wall line, its tops at 8 m for a main part and then 3 m for a wing: two tiers.
+    assert len(np.unique(_height_tiers(gable, one_wall, RoofConfig()))) == 1
+    # A wall shared by a main part and a wing, its tops at 8 m and then 3 m, and a wall of each
+    # part beside it: two tiers.
     stepped = np.column_stack([along, np.zeros_like(along), np.where(along < 5.0, 8.0, 3.0)])
-    tiers = _height_tiers(stepped, RoofConfig(), link=2.5 * step)
-    assert len(np.unique(tiers)) == 2 and len(np.unique(tiers[along < 5.0])) == 1
+    main = np.column_stack([np.zeros_like(along), along, np.full(len(along), 8.0)])
+    wing = np.column_stack([np.full(len(along), 10.0), along, np.full(len(along), 3.0)])
+    tops = np.concatenate([stepped, main, wing])
+    owner = np.repeat([0, 1, 2], len(along))
+    tiers = _height_tiers(tops, owner, RoofConfig())
+    assert len(np.unique(tiers)) == 2
+    assert len(np.unique(tiers[tops[:, 2] > 5.0])) == 1 and len(np.unique(tiers[tops[:, 2] < 5.0])) == 1
+    # A one-wall run (a gable end whose corners did not join its eaves) is no part of its own.
+    lone = np.concatenate([main, gable + [5.0, 0.0, 6.0]])
+    assert len(np.unique(_height_tiers(lone, np.repeat([1, 3], len(along)), RoofConfig()))) == 1
 
 
 def test_a_hip_roof_the_walls_cannot_show_is_capped_flat_and_closed():
