@@ -3,7 +3,10 @@
 A job that runs past the limit is stopped with its process, a process that dies (a crash
 inside a dependency) is noticed, and either way the job is reported and its process replaced,
 so that one building never stops a city. Processes are ``spawn``ed: the parent may hold
-threads (Open3D, HiGHS) that a fork would copy mid-lock.
+threads (Open3D, HiGHS) that a fork would copy mid-lock. Each process sends its results down a
+pipe of its own, written in the worker's own thread: a process stopped or dead in the middle of
+a message then spoils only its own pipe, which goes with it (on one shared queue, a message cut
+short left the parent waiting forever for its end).
 """
 
 from __future__ import annotations
@@ -25,8 +28,8 @@ def _worker(function, tasks, results) -> None:
         if job is None:
             return
         index, payload = job
-        results.put(("start", index, None))
-        results.put(("done", index, function(payload)))
+        results.send(("start", index, None))
+        results.send(("done", index, function(payload)))
 
 
 class WorkerPool:
@@ -48,20 +51,21 @@ class WorkerPool:
         import multiprocessing
 
         self._context = multiprocessing.get_context("spawn")
-        self._results = self._context.Queue()
         self._time_limit = time_limit
         self._function, self._lost = function, lost
         self._slots = [self._start() for _ in range(workers)]
 
     def _start(self) -> dict:
         tasks = self._context.Queue()
-        process = self._context.Process(target=_worker, args=(self._function, tasks, self._results), daemon=True)
+        results, sender = self._context.Pipe(duplex=False)
+        process = self._context.Process(target=_worker, args=(self._function, tasks, sender), daemon=True)
         process.start()
-        return {"process": process, "tasks": tasks, "job": None, "since": None}
+        sender.close()  # the child holds its end: the parent's read then ends when the child dies
+        return {"process": process, "tasks": tasks, "results": results, "job": None, "since": None}
 
     def run(self, jobs: list, on_done) -> None:
         """Run ``jobs`` ((index, payload) pairs); ``on_done(index, item)`` as each ends."""
-        import queue
+        from multiprocessing.connection import wait
 
         pending = list(reversed(jobs))
         while pending or any(slot["job"] is not None for slot in self._slots):
@@ -69,21 +73,27 @@ class WorkerPool:
                 if slot["job"] is None and pending:
                     slot["job"], slot["since"] = pending.pop(), None
                     slot["tasks"].put(slot["job"])
-            try:
-                kind, index, item = self._results.get(timeout=0.2)
-            except queue.Empty:
-                kind = None
+            ready = wait([slot["results"] for slot in self._slots], timeout=0.2)
             for slot in self._slots:
-                if kind is not None and slot["job"] is not None and slot["job"][0] == index:
-                    if kind == "start":
-                        slot["since"] = time.monotonic()
-                    else:
-                        slot["job"] = None
-            if kind == "done":
-                on_done(index, item)
+                if slot["results"] not in ready:
+                    continue
+                try:
+                    kind, index, item = slot["results"].recv()
+                except (EOFError, OSError):
+                    continue  # the process died: noticed below
+                if slot["job"] is None or slot["job"][0] != index:
+                    continue
+                if kind == "start":
+                    slot["since"] = time.monotonic()
+                else:
+                    slot["job"] = None
+                    on_done(index, item)
             now = time.monotonic()
             for k, slot in enumerate(self._slots):
                 if slot["job"] is None:
+                    if not slot["process"].is_alive():  # died idle: its pipe would wake every wait
+                        self._stop(slot)
+                        self._slots[k] = self._start()
                     continue
                 started = slot["since"] if slot["since"] is not None else now
                 over = self._time_limit is not None and now - started > self._time_limit
@@ -108,6 +118,7 @@ class WorkerPool:
         if slot["process"].is_alive():
             slot["process"].kill()
             slot["process"].join()
+        slot["results"].close()
 
     def close(self) -> None:
         for slot in self._slots:
@@ -115,8 +126,7 @@ class WorkerPool:
                 slot["tasks"].put(None)
         for slot in self._slots:
             slot["process"].join(2)
-            if slot["process"].is_alive():
-                self._stop(slot)
+            self._stop(slot)
 
     def __enter__(self):
         return self
