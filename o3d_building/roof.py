@@ -77,7 +77,8 @@ class RoofReport:
         Roof planes inferred from the walls' top edges (0 when the roof was seen).
     from_walls : str
         ``"sloped"`` (the walls' top edges gave sloped planes), ``"flat"`` (level tops: the
-        walls are capped flat) or ``""`` (nothing inferred).
+        walls, or those of one part at its own height, are capped flat, a guess at a hip or
+        pyramid roof) or ``""`` (nothing inferred).
     top_residual : float
         Median distance (metres) of the walls' top-edge points to the inferred roof.
     n_virtual : int
@@ -352,6 +353,6 @@ def infer_roof(
             n, d = -n, -d
         planes.append(Plane(n.copy(), float(d), start + members, kind="roof"))
         report.inferred_planes += 1
-    report.from_walls = "flat" if all(abs(n[2]) > 0.999 for n in normals) else "sloped"
+    report.from_walls = "flat" if any(all(abs(n[2]) > 0.999 for n in tier_normals) for tier_normals, _, _ in fitted) else "sloped"
     report.n_virtual = len(virtual)
     return np.concatenate([points, virtual]), planes, report

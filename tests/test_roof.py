@@ -43,6 +43,16 @@ def test_a_roofless_building_of_parts_at_two_heights_gets_each_parts_roof(kind, 
     assert len(result.polygons) == building.n_polygons
 
 
+def test_a_part_whose_walls_show_no_slope_makes_the_roof_a_guess():
+    """A hip main part (level tops, capped flat) beside a shed wing (sloped tops): the roof is
+    reported ``"flat"``, so ``complete="auto"`` tries a completion for it."""
+    building, points = _roofless("T", 3_000_653)
+    assert [part.roof for part in building.parts] == ["hip", "shed"]
+    result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert result.watertight and result.roof.inferred_planes >= 2 and result.roof.from_walls == "flat"
+    assert any(abs(p.normal[2]) < 0.999 for p in result.planes if p.kind == "roof")
+
+
 def test_height_tiers_part_a_step_and_keep_a_gable_whole():
     along = np.arange(0.0, 10.0, 0.5)
     one_wall = np.zeros(len(along), dtype=np.int64)
