@@ -118,27 +118,31 @@ def _read_text(path: Path) -> np.ndarray:
         raise PointCloudReadError(f"{path}: x y z must be numbers ({exc})") from exc
 
 
-def read_las_data(path: Path):
-    """A LAS/LAZ file as laspy's ``LasData`` (the ``las`` extra); `PointCloudReadError` when it is
-    not one."""
+def las_chunks(path: Path, chunk_points: int = 2_000_000):
+    """A LAS/LAZ file (the ``las`` extra) read ``chunk_points`` points at a time: yields
+    ``(header, chunk)`` pairs (laspy's header and ``ScaleAwarePointRecord``), so that a tile
+    costs the memory of what the caller keeps of it; `PointCloudReadError` when it is not one."""
     laspy = require("laspy", "las", "reading LAS/LAZ files")
     try:
-        return laspy.read(str(path))
+        with laspy.open(str(path)) as reader:
+            for chunk in reader.chunk_iterator(chunk_points):
+                yield reader.header, chunk
     except Exception as exc:  # laspy raises several unrelated types on corrupt files
         raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
 
 
 def las_points(data) -> np.ndarray:
-    """(N, 3) float64 x y z of a ``LasData``, its scale and offset applied (metres)."""
+    """(N, 3) float64 x y z of a ``LasData`` or point record, its scale and offset applied (metres)."""
     return np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)]).astype(np.float64)
 
 
 def _read_las(path: Path, classes) -> np.ndarray:
-    data = read_las_data(path)
-    points = las_points(data)
-    if classes is not None:
-        points = points[np.isin(np.asarray(data.classification), np.asarray(list(classes)))]
-    return points
+    kept = []
+    for _, chunk in las_chunks(path):
+        if classes is not None:
+            chunk = chunk[np.isin(np.asarray(chunk.classification), np.asarray(list(classes)))]
+        kept.append(las_points(chunk))
+    return np.concatenate(kept) if kept else np.zeros((0, 3))
 
 
 def write_point_cloud(cloud, path) -> Path:

@@ -218,23 +218,18 @@ def _read_tile(path: Path, config: TileConfig):
 
 def _read_las_tile(path: Path, config: TileConfig):
     """`_read_tile` of a LAS/LAZ file, in chunks of `_LAS_CHUNK` points."""
-    from .io import las_points
+    from .io import las_chunks, las_points
 
-    laspy = require("laspy", "las", "reading LAS/LAZ tiles")
-    building, ground = [], []
-    try:
-        with laspy.open(str(path)) as reader:
-            epsg = _las_epsg(reader.header)
-            for chunk in reader.chunk_iterator(_LAS_CHUNK):
-                classes = np.asarray(chunk.classification)
-                wanted = np.ones(len(classes), dtype=bool) if config.classes is None else np.isin(classes, list(config.classes))
-                on_ground = np.isin(classes, list(config.ground_classes))
-                kept = wanted | on_ground
-                points = las_points(chunk[kept])
-                building.append(points[wanted[kept]])
-                ground.append(points[on_ground[kept]])
-    except Exception as exc:  # laspy raises several unrelated types on corrupt files
-        raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
+    building, ground, epsg = [], [], None
+    for header, chunk in las_chunks(path, _LAS_CHUNK):
+        epsg = _las_epsg(header)
+        classes = np.asarray(chunk.classification)
+        wanted = np.ones(len(classes), dtype=bool) if config.classes is None else np.isin(classes, list(config.classes))
+        on_ground = np.isin(classes, list(config.ground_classes))
+        kept = wanted | on_ground
+        points = las_points(chunk[kept])
+        building.append(points[wanted[kept]])
+        ground.append(points[on_ground[kept]])
     return (np.concatenate(building) if building else np.zeros((0, 3)),
             np.concatenate(ground) if ground else np.zeros((0, 3)), epsg)
 
