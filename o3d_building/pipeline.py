@@ -68,6 +68,13 @@ def _dropped_roof_support(candidates, selected: np.ndarray, planes, n_scanned: i
     return dropped / max(n_scanned, 1)
 
 
+def _same_arrangement(candidates, previous) -> bool:
+    """Whether two arrangements hold the same vertices and faces (a widened margin that added no cut)."""
+    return (previous is not None and len(candidates.faces) == len(previous.faces)
+            and candidates.vertices.shape == previous.vertices.shape and len(candidates.segments) == len(previous.segments)
+            and bool(np.array_equal(candidates.vertices, previous.vertices)))
+
+
 def _explains_more(explained: float, report, best) -> bool:
     """Whether a closed model beats the best so far: it explains more support, or as much (to
     rounding: wider arrangements often keep the same faces) at a lower energy."""
@@ -541,6 +548,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         weights = replace(weights, fitting=fitting, coverage=coverage, complexity=complexity)
     best = None  # (explained share, model, selection, report, candidates) of the best closed model
     plane_samples: dict = {}  # each plane's samples for the energy, shared by the arrangements
+    previous = None  # the last arrangement whose selection was solved to optimality
     for attempt, factor in enumerate(_MARGIN_RETRIES):
         last = attempt == len(_MARGIN_RETRIES) - 1
         t = time.perf_counter()
@@ -555,6 +563,10 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
             break
         finally:
             timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t
+        if _same_arrangement(candidates, previous):
+            # A wider margin admitted no new cut (the planes already cut each other everywhere
+            # they meet): the optimal selection would be the one just made.
+            continue
 
         t = time.perf_counter()
         energy = compute_energy(candidates, points, [p.inliers for p in planes], coverage_spacing, config.planes.distance, weights,
@@ -586,6 +598,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         t = time.perf_counter()
         model = assemble_mesh(candidates, selected)
         timings["mesh"] = timings.get("mesh", 0.0) + time.perf_counter() - t
+        previous = candidates if report.status == "optimal" else None
         explained = float(energy.support[selected].sum() / energy.n_points)
         dropped = _dropped_roof_support(candidates, selected, planes, n_scanned) if config.widen_on_dropped_roof else 0.0
         if model.watertight and explained >= _MIN_EXPLAINED and dropped <= _DROPPED_OK:

@@ -203,3 +203,23 @@ def test_an_oversized_arrangement_fails_typed_or_keeps_the_closed_model_in_hand(
                           return_result=True)
     assert full.n_candidates == 133 and kept.n_candidates == 96
     assert kept.watertight and len(kept.polygons) == truth.n_polygons
+
+
+def test_a_widening_that_adds_no_cut_is_not_solved_again(monkeypatch):
+    """City3D #36: every plane already cuts every other where they meet, so the wider margins
+    give the same arrangement; its optimal selection (which drops a roof plane, so the margin is
+    widened) is made once, not three times, and the model is the same."""
+    from o3d_building import pipeline
+
+    from .conftest import shared_folder
+
+    path = shared_folder("city3d") / "36.ply"
+    if not path.exists():
+        pytest.skip(f"{path} is absent")
+    points = np.asarray(ob.read_point_cloud(path).points)
+    calls = []
+    solve = pipeline.select_faces
+    monkeypatch.setattr(pipeline, "select_faces", lambda *args: calls.append(1) or solve(*args))
+    result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert result.watertight and result.solver.attempts == 3 and len(result.polygons) == 7
+    assert len(calls) == 1
