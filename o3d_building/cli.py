@@ -99,7 +99,8 @@ def _cmd_tile(args) -> int:
         raise BuildingError(f"{args.output}: a tile is written as CityJSONSeq, name it .city.jsonl")
     config = TileConfig(classes=tuple(args.classes) if args.classes else None, ground_classes=tuple(args.ground_classes),
                         buffer=args.buffer, workers=args.workers, time_limit=args.time_limit if args.time_limit > 0 else None)
-    buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg)
+    buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg,
+                                 resume=args.resume)
     counts = {status: sum(b.status == status for b in buildings)
               for status in ("ok", "doubtful", "not closed", "failed", "timeout", "crashed")}
     for building in buildings:
@@ -175,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     tile.add_argument("--time-limit", type=float, default=600.0,
                       help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
     tile.add_argument("--epsg", type=int, default=None, help="the tile's EPSG code (default: from the LAS header's WKT)")
+    tile.add_argument("--resume", action="store_true",
+                      help="keep the buildings an earlier run to OUTPUT finished (also a stopped run's OUTPUT.part); "
+                           "run the rest, and those it stopped at the time limit")
     tile.set_defaults(func=_cmd_tile)
     view = sub.add_parser("render", help="draw a model (faces coloured roof / wall / ground) and its points to a PNG")
     view.add_argument("model", help="model file (.obj, .ply, or .city.json with semantics)")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BuildingError, PointCloudReadError, require
+from .errors import BuildingError, MeshWriteError, PointCloudReadError, require
 
 __all__ = ["TileConfig", "TileBuilding", "read_footprints", "points_by_footprint", "reconstruct_tile"]
 
@@ -282,17 +282,90 @@ def _footprint_only(job, status: str, error: str, seconds: float) -> TileBuildin
     return TileBuilding(name, status, cityjson_feature(name, building, vertices), error, seconds)
 
 
-def _run(jobs: list, config: TileConfig) -> list[TileBuilding]:
-    """Every footprint's `TileBuilding`, in order: in this process when there is no time limit
-    and one worker, else in a `workers.WorkerPool` that stops a building at the limit."""
+def _run(jobs: list, config: TileConfig, on_done) -> None:
+    """``on_done(k, TileBuilding)`` for every footprint's job as it ends: in this process when
+    there is no time limit and one worker, else in a `workers.WorkerPool` that stops a building
+    at the limit."""
     if not jobs or (config.time_limit is None and config.workers <= 1):
-        return [_building(job) for job in jobs]
+        for k, job in jobs:
+            on_done(k, _building(job))
+        return
     from .workers import WorkerPool
 
-    done: list = [None] * len(jobs)
     with WorkerPool(min(max(config.workers, 1), len(jobs)), config.time_limit, _building, _footprint_only) as pool:
-        pool.run(list(enumerate(jobs)), done.__setitem__)
-    return done
+        pool.run(jobs, on_done)
+
+
+# What a resumed tile runs again: the buildings whose worker was stopped or died.
+_RUN_AGAIN = ("timeout", "crashed")
+
+
+def _partial_paths(output: Path) -> tuple[Path, Path]:
+    """The CityJSONSeq a run writes as it goes (renamed to ``output`` when the tile is done), and
+    the one a resumed run writes while it reads the first."""
+    return output.with_name(output.name + ".part"), output.with_name(output.name + ".part.new")
+
+
+def _earlier_features(output: Path, translate: np.ndarray, scale: float) -> dict:
+    """Footprint id -> its feature, from the CityJSONSeq files an earlier run of this tile left
+    (finished, or stopped while it wrote). `BuildingError` when they were written with another
+    transform (another tile, or another scale): their vertices would land elsewhere."""
+    found: dict = {}
+    for path in (output, *_partial_paths(output)):
+        if not path.exists():
+            continue
+        lines = path.read_text(encoding="utf-8").splitlines()
+        if not lines:
+            continue
+        try:
+            transform = json.loads(lines[0])["transform"]
+        except (ValueError, KeyError) as exc:
+            raise BuildingError(f"{path}: not a CityJSONSeq this command wrote, cannot resume from it ({exc})") from exc
+        if not (np.allclose(transform["translate"], translate) and np.isclose(transform["scale"][0], scale)):
+            raise BuildingError(f"{path}: written with translate {transform['translate']} and scale {transform['scale'][0]}, "
+                                f"this tile needs {translate.tolist()} and {scale}: another tile? (move the file to start anew)")
+        for line in lines[1:]:
+            try:
+                feature = json.loads(line)
+            except ValueError:
+                break  # the last line of a run that was stopped while writing it
+            found[feature["id"]] = feature
+    return found
+
+
+def _resumed(feature: dict) -> TileBuilding:
+    attributes = feature["CityObjects"][feature["id"]].get("attributes", {})
+    return TileBuilding(feature["id"], attributes.get("status", "ok"), feature, attributes.get("o3d_building_error", ""),
+                        float(attributes.get("seconds", 0.0)))
+
+
+class _InOrder:
+    """Writes features to a CityJSONSeq in footprint order as they arrive in any order, each line
+    flushed: a tile stopped part-way leaves every building before the first unfinished one."""
+
+    def __init__(self, path: Path, header: dict, count: int):
+        self.path, self.done, self.next = path, [None] * count, 0
+        try:
+            self.handle = open(path, "w", encoding="utf-8")
+            self._line(header)
+        except OSError as exc:
+            raise MeshWriteError(f"{path}: {exc}") from exc
+
+    def _line(self, item: dict) -> None:
+        self.handle.write(json.dumps(item, separators=(",", ":")) + "\n")
+        self.handle.flush()
+
+    def __call__(self, k: int, building: TileBuilding) -> None:
+        self.done[k] = building
+        try:
+            while self.next < len(self.done) and self.done[self.next] is not None:
+                self._line(self.done[self.next].feature)
+                self.next += 1
+        except OSError as exc:
+            raise MeshWriteError(f"{self.path}: {exc}") from exc
+
+    def close(self) -> None:
+        self.handle.close()
 
 
 def _unique_ids(named: list) -> list:
@@ -307,7 +380,7 @@ def _unique_ids(named: list) -> list:
 
 
 def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None, config: TileConfig = TileConfig(),
-                     reconstruction=None, epsg: int | None = None) -> list[TileBuilding]:
+                     reconstruction=None, epsg: int | None = None, resume: bool = False) -> list[TileBuilding]:
     """Reconstruct every footprint of a tile; optionally write the CityJSONSeq.
 
     Parameters
@@ -320,7 +393,12 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
         See `read_footprints`; same frame as the tile.
     output : str or Path, optional
         ``.city.jsonl`` to write: a header line with ``transform`` and ``referenceSystem``,
-        then one ``CityJSONFeature`` a footprint, in the footprints' order.
+        then one ``CityJSONFeature`` a footprint, in the footprints' order. It is written as
+        the buildings finish, to ``<output>.part``, renamed to ``output`` at the end.
+    resume : bool
+        Keep the buildings that an earlier run of this tile to ``output`` finished (its
+        ``output``, or the ``.part`` a stopped run left), and reconstruct the others, and those
+        it stopped at the time limit or lost with their worker.
     reconstruction : ReconstructionConfig, optional
     epsg : int, optional
         The tile's CRS; by default the LAS header's (when pyproj can read it).
@@ -330,7 +408,7 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
     list[TileBuilding]
         One a footprint, in order. A failed building's feature is its LoD 0 footprint.
     """
-    from .export import write_cityjsonseq
+    from .export import cityjsonseq_header
     from .pipeline import ReconstructionConfig
 
     reconstruction = reconstruction or ReconstructionConfig()
@@ -349,11 +427,35 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
     # A tile is Z-up; reconstruct crops to the footprint (grown by the tile's buffer) itself.
     per_building = replace(reconstruction, footprint_buffer=config.buffer,
                            up="z" if reconstruction.up == "auto" else reconstruction.up)
+    output = Path(os.fspath(output)) if output is not None else None
+    earlier = _earlier_features(output, translate, config.scale) if resume and output is not None else {}
+    done: list = [None] * len(named)
+    writer = None
+    if output is not None:
+        partial, fresh = _partial_paths(output)
+        # A resumed run reads the files it was given before it writes a new one beside them.
+        writer = _InOrder(fresh if earlier else partial, cityjsonseq_header(translate, config.scale, epsg), len(named))
+
+    def finished(k: int, building: TileBuilding) -> None:
+        done[k] = building
+        if writer is not None:
+            writer(k, building)
+
     jobs = []
     for k, (name, polygon) in enumerate(named):
+        feature = earlier.get(name)
+        if feature is not None and _resumed(feature).status not in _RUN_AGAIN:
+            finished(k, _resumed(feature))
+            continue
         ground_z = float(np.median(ground_points[rings[k], 2])) if rings is not None and len(rings[k]) else None
-        jobs.append((name, building_points[index[k]], polygon, ground_z, per_building, translate, config))
-    buildings = _run(jobs, config)
-    if output is not None:
-        write_cityjsonseq([b.feature for b in buildings], output, translate, config.scale, epsg)
-    return buildings
+        jobs.append((k, (name, building_points[index[k]], polygon, ground_z, per_building, translate, config)))
+    try:
+        _run(jobs, config, finished)
+    finally:
+        if writer is not None:
+            writer.close()
+    if writer is not None:
+        writer.path.replace(output)
+        for path in _partial_paths(output):
+            path.unlink(missing_ok=True)
+    return done

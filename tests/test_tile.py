@@ -208,3 +208,45 @@ def test_a_corrupt_las_tile_is_a_typed_read_error(tmp_path):
     bad.write_bytes(b"LASF" + bytes(300))
     with pytest.raises(PointCloudReadError, match="cannot be read as LAS/LAZ"):
         reconstruct_tile(bad, [("a", shapely.box(0, 0, 10, 10))])
+
+
+def test_a_stopped_tile_resumes_where_it_stopped(tile_files, monkeypatch):
+    """A run writes each building as it finishes (to ``.part``); one stopped part-way, its last
+    line cut short, is resumed: only the unfinished buildings run again, and the tile comes out
+    as a whole run writes it."""
+    from o3d_building import tile as tile_module
+
+    _, las, footprints, folder = tile_files
+    config = TileConfig(time_limit=None)
+    whole = folder / "whole.city.jsonl"
+    reconstruct_tile(las, footprints, whole, id_field="identificatie", config=config)
+    lines = whole.read_text().splitlines()
+    assert not (folder / "whole.city.jsonl.part").exists()
+    out = folder / "stopped.city.jsonl"
+    Path(f"{out}.part").write_text("\n".join(lines[:3] + [lines[3][:40]]) + "\n")  # two buildings, then a cut line
+    ran = []
+    building = tile_module._building
+    monkeypatch.setattr(tile_module, "_building", lambda job: ran.append(job[0]) or building(job))
+    resumed = reconstruct_tile(las, footprints, out, id_field="identificatie", config=config, resume=True)
+    assert ran == ["building-2", "empty-lot"]
+    assert [b.status for b in resumed[:2]] == ["ok", "ok"] and resumed[0].feature == json.loads(lines[1])
+    assert out.read_text().splitlines()[:3] == lines[:3]  # the kept buildings, as they were written
+    assert [json.loads(line)["id"] for line in out.read_text().splitlines()[1:]] == [json.loads(line)["id"] for line in lines[1:]]
+    assert not Path(f"{out}.part").exists() and not Path(f"{out}.part.new").exists()
+    # A finished tile resumed runs again only what its time limit stopped.
+    stopped = json.loads(lines[2])
+    stopped["CityObjects"][stopped["id"]]["attributes"]["status"] = "timeout"
+    out.write_text("\n".join([lines[0], lines[1], json.dumps(stopped), *lines[3:]]) + "\n")
+    ran.clear()
+    reconstruct_tile(las, footprints, out, id_field="identificatie", config=config, resume=True)
+    assert ran == [stopped["id"]]
+
+
+def test_resuming_from_another_tiles_file_is_refused(tile_files, tmp_path):
+    from o3d_building.errors import BuildingError
+
+    _, las, footprints, _ = tile_files
+    out = tmp_path / "other.city.jsonl"
+    out.write_text(json.dumps({"type": "CityJSON", "transform": {"scale": [0.001] * 3, "translate": [1.0, 2.0, 3.0]}}) + "\n")
+    with pytest.raises(BuildingError, match="another tile"):
+        reconstruct_tile(las, footprints, out, id_field="identificatie", config=TileConfig(time_limit=None), resume=True)
