@@ -429,6 +429,9 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
             raise plain_error  # the completion did not rescue a scan that failed on its own
         if result is plain and plain is not None:
             plain.completion = f"{reason}; completion tried, not kept"
+        elif plain is not None and "roof_guessed" in plain.flags and result.watertight and "roof_guessed" not in result.flags:
+            # The completed roof stands on predictions where the scan saw none: as much a guess.
+            result.flags = ["roof_guessed", *result.flags]
     else:
         result = plain
     if return_result:
@@ -618,7 +621,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         )
     mesh = to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
     fit = model_fit(points[:n_observed], model.vertices, model.triangles, max(2.0 * spacing, 2.0 * config.planes.distance))
-    flags = config.quality.flags(fit, points[:n_observed], model.vertices) if model.watertight else []
+    flags = config.quality.flags(fit, points[:n_observed], model.vertices, roof_report) if model.watertight else []
     if not return_result:
         _warn_if_doubtful(flags, fit)
         return mesh

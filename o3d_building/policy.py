@@ -144,19 +144,28 @@ class QualityGate:
         plan hull area (a sliver, a part cut off).
     min_height : float
         ``"too_low"`` when the model's height is below this share of the points' height span.
+    flag_roof_guess : bool
+        ``"roof_guessed"`` when the scan showed no roof and walls with level tops were capped
+        flat (`roof.RoofReport`, ``from_walls="flat"``): right for a flat roof, 10-40% short of a
+        hip or pyramid one (the incomplete benchmark's roof-gone scans), and the points cannot
+        tell which. ``complete="auto"`` keeps the flag on a completed model that replaced such
+        a cap: its roof stands on predictions alone.
     """
 
     min_within: float = 0.8
     max_rms: float = 1.0
     min_footprint: float = 0.6
     min_height: float = 0.6
+    flag_roof_guess: bool = True
 
-    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray) -> list[str]:
+    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
-        one frame (metres)."""
+        one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one."""
         from scipy.spatial import ConvexHull, QhullError
 
         out = []
+        if self.flag_roof_guess and roof is not None and roof.lacks_roof and roof.from_walls == "flat":
+            out.append("roof_guessed")
         if np.isfinite(fit.within) and fit.within < self.min_within:
             out.append("misses_points")
         if np.isfinite(fit.rms) and fit.rms > self.max_rms:

@@ -24,6 +24,8 @@ def test_a_roofless_scan_gets_its_roof_from_the_walls(kind, seed):
     assert result.watertight
     assert result.roof.lacks_roof and result.roof.inferred_planes >= 1
     assert result.roof.from_walls == ("flat" if kind == "flat" else "sloped")
+    # A flat cap on level wall tops may be a hip roof's eaves: the model says so.
+    assert ("roof_guessed" in result.flags) == (kind == "flat")
     assert abs(result.volume / building.volume - 1) < 0.05
     assert len(result.polygons) == building.n_polygons
     assert "roof not seen" in result.summary()
@@ -77,7 +79,12 @@ def test_height_tiers_part_a_step_and_keep_a_gable_whole():
 def test_a_hip_roof_the_walls_cannot_show_is_capped_flat_and_closed():
     building, points = _roofless("hip", 3_000_001)
     result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
-    assert result.watertight and result.roof.from_walls == "flat"
+    assert result.watertight and result.roof.from_walls == "flat" and "roof_guessed" in result.flags
+    with pytest.warns(ob.DoubtfulModelWarning, match="roof_guessed"):
+        ob.reconstruct(points, ob.ReconstructionConfig(complete=False))
+    # complete="auto" completes it; the completed roof stands on predictions alone: still a guess.
+    auto = ob.reconstruct(points, return_result=True)
+    assert "the roof was not seen" in auto.completion and "roof_guessed" in auto.flags
     # The cap sits at the eaves: the model holds the walls' volume, less than the truth.
     assert result.volume < building.volume
 
