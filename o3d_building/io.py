@@ -118,7 +118,11 @@ def _read_text(path: Path) -> np.ndarray:
         raise PointCloudReadError(f"{path}: x y z must be numbers ({exc})") from exc
 
 
-def las_chunks(path: Path, chunk_points: int = 2_000_000):
+#: Points a LAS/LAZ file is read in at a time by `las_chunks`.
+LAS_CHUNK_POINTS = 2_000_000
+
+
+def las_chunks(path: Path, chunk_points: int = LAS_CHUNK_POINTS):
     """A LAS/LAZ file (the ``las`` extra) read ``chunk_points`` points at a time: yields
     ``(header, chunk)`` pairs (laspy's header and ``ScaleAwarePointRecord``), so that a tile
     costs the memory of what the caller keeps of it; `PointCloudReadError` when it is not one."""

@@ -71,8 +71,7 @@ def _dropped_roof_support(candidates, selected: np.ndarray, planes, n_scanned: i
 def _same_arrangement(candidates, previous) -> bool:
     """Whether two arrangements hold the same vertices and faces (a widened margin that added no cut)."""
     return (previous is not None and len(candidates.faces) == len(previous.faces)
-            and candidates.vertices.shape == previous.vertices.shape and len(candidates.segments) == len(previous.segments)
-            and bool(np.array_equal(candidates.vertices, previous.vertices)))
+            and len(candidates.segments) == len(previous.segments) and bool(np.array_equal(candidates.vertices, previous.vertices)))
 
 
 def _explains_more(explained: float, report, best) -> bool:

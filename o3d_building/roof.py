@@ -138,13 +138,24 @@ def _envelope(normals: np.ndarray, offsets: np.ndarray, xy: np.ndarray, regions:
     non-vertical planes whose plan region (``regions``, `_region` half-planes) holds the point,
     where none does of those whose region is nearest (a plane extended far from the tops it
     rests on can reach any height), and without regions of all of them."""
-    heights = -(xy @ normals[:, :2].T + offsets[None, :]) / normals[None, :, 2]
-    if regions is not None:
-        outside = np.column_stack([_outside(region, xy) for region in regions])  # (M, P) metres
-        nearest = outside <= outside.min(axis=1, keepdims=True) + 1e-9
-        heights = np.where((outside <= 0.0) | (nearest & (outside.min(axis=1, keepdims=True) > 0.0)), heights, np.inf)
+    outside = None if regions is None else np.column_stack([_outside(region, xy) for region in regions])
+    return _lowest(_plane_heights(normals, offsets, xy), outside)
+
+
+def _plane_heights(normals: np.ndarray, offsets: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(M, P) height of each non-vertical plane over each plan point (metres)."""
+    return -(xy @ normals[:, :2].T + offsets[None, :]) / normals[None, :, 2]
+
+
+def _lowest(heights: np.ndarray, outside: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """`_envelope` from (M, P) plane heights and (M, P) distances outside each plane's region
+    (metres; None: no regions): each point's lowest usable height and the plane giving it."""
+    if outside is not None:
+        nearest = outside.min(axis=1, keepdims=True)
+        usable = (outside <= 0.0) | ((outside <= nearest + 1e-9) & (nearest > 0.0))
+        heights = np.where(usable, heights, np.inf)
     which = np.argmin(heights, axis=1)
-    return heights[np.arange(len(xy)), which], which
+    return heights[np.arange(len(heights)), which], which
 
 
 def _region(xy: np.ndarray, margin: float) -> np.ndarray:
@@ -256,12 +267,15 @@ def _fit_tier(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng, bin_
     # reach over the taller main part, whose walls stand above it.
     near = np.abs(tops @ normals.T + offsets[None, :]) <= config.tolerance
     regions = [_region(tops[near[:, k], :2], 2.0 * bin_size) for k in range(len(candidates))]
+    # Every candidate's height and region distance at the tops, once; a subset takes its columns.
+    at_tops = _plane_heights(normals, offsets, tops[:, :2])
+    outside = np.column_stack([_outside(region, tops[:, :2]) for region in regions])
     # The subset whose lower envelope follows the walls' top edges best; a plane more must lower
     # the median misfit by a tolerance's worth, so a level cap stays one plane.
     best = None
     for size in range(1, min(config.max_planes, len(candidates)) + 1):
         for subset in combinations(range(len(candidates)), size):
-            heights, _ = _envelope(normals[list(subset)], offsets[list(subset)], tops[:, :2], [regions[k] for k in subset])
+            heights, _ = _lowest(at_tops[:, subset], outside[:, subset])
             misfit = float(np.median(np.abs(heights - tops[:, 2]))) + float(np.mean(np.abs(heights - tops[:, 2]) > 2 * config.tolerance))
             cost = misfit + 0.5 * config.tolerance * size
             if best is None or cost < best[0]:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import BuildingError, MeshWriteError, PointCloudReadError, require
+from .io import LAS_CHUNK_POINTS
 
 __all__ = ["TileConfig", "TileBuilding", "read_footprints", "points_by_footprint", "reconstruct_tile"]
 
@@ -201,9 +202,10 @@ def _las_epsg(header) -> int | None:
     return None
 
 
-# Points a LAS/LAZ tile is read in at a time: only the building and ground classes of each
-# chunk are kept, so a tile costs the memory of those points, not of every point and dimension.
-_LAS_CHUNK = 2_000_000
+# Points a LAS/LAZ tile is read in at a time (`io.LAS_CHUNK_POINTS`): only the building and
+# ground classes of each chunk are kept, so a tile costs the memory of those points, not of
+# every point and dimension.
+_LAS_CHUNK = LAS_CHUNK_POINTS
 
 
 def _read_tile(path: Path, config: TileConfig):
@@ -443,9 +445,9 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
 
     jobs = []
     for k, (name, polygon) in enumerate(named):
-        feature = earlier.get(name)
-        if feature is not None and _resumed(feature).status not in _RUN_AGAIN:
-            finished(k, _resumed(feature))
+        kept = _resumed(earlier[name]) if name in earlier else None
+        if kept is not None and kept.status not in _RUN_AGAIN:
+            finished(k, kept)
             continue
         ground_z = float(np.median(ground_points[rings[k], 2])) if rings is not None and len(rings[k]) else None
         jobs.append((k, (name, building_points[index[k]], polygon, ground_z, per_building, translate, config)))
