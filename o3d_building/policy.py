@@ -11,8 +11,15 @@ add planes the building does not have). The scan's model without completion says
 - the model misses its own points: fewer than ``min_within`` of the observed points lie within
   two spacings of it (a sliver, a part left out).
 
-Only then is the scan completed and reconstructed again; the completed model is kept when it is
-closed and explains the observed points about as well (``max_fit_loss``), else the first one.
+Only then is the scan completed and reconstructed again. Which model is kept depends on the hole:
+
+- where the outline shows it (a crop, an occlusion, points the model misses), the first model is
+  kept when it explains nearly all its observed points (``keep_explaining``): predictions can only
+  add surface there that no point asked for. Otherwise the completed model is kept when closed
+  and about as true to the observed points (``max_fit_loss``);
+- where the roof was not seen, the share says nothing (a flat cap explains every wall point, and
+  so does a hip roof): the completed model must also have its surface about as well supported by
+  points (observed and predicted) as the first (``max_support_loss``).
 """
 
 from __future__ import annotations
@@ -88,20 +95,30 @@ class CompletionPolicy:
         Chosen on the incomplete benchmark's first two test seeds a kind (crop 25/40%, wall and
         roof gone; the third seed is not used for it): mean |volume error| 0.126 at 0, 0.117 at
         0.05, 0.103 at 0.1, the wall-gone row unchanged (0.009); without the check a wrong
-        completion of a wall-gone L was kept (83% volume error).
+        completion of a wall-gone L was kept (83% volume error). Since ``keep_explaining``
+        came, the check applies only when the roof was not seen.
+    keep_explaining : float
+        A first model whose hole shows in the outline is kept when at least this share of its
+        observed points lie within two spacings of it. Chosen on tuning seeds 50-55 of the
+        incomplete benchmark's scans (crop 25/40%; 50-53 for wall, two walls, roof and band
+        gone), never on its test seeds: crops' mean |volume error| 0.087 -> 0.060 (0.98: 0.061,
+        0.995: 0.061), the other patterns 0.024 -> 0.023, no pattern worse. A crop's first
+        model that misses points is a sliver cut at the crop's edge, one that explains them
+        all is closed where the building is; the surface-support check had kept many slivers
+        (their inferred walls stand where the scan's points end).
     """
 
     min_within: float = 0.9
     max_fit_loss: float = 0.02
     support_factor: float = 2.0
     max_support_loss: float = 0.1
+    keep_explaining: float = 0.99
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
         if result is None or not result.watertight:
             return "no closed model"
-        if result.roof.lacks_roof and result.roof.from_walls != "sloped":
-            # Sloped wall tops (gable ends, a shed's sides) show the roof; level ones don't.
+        if _roof_unseen(result):
             return "the roof was not seen"
         if result.walls.hole_edges:
             return f"{result.walls.hole_edges} outline edge(s) of a hole"
@@ -110,23 +127,33 @@ class CompletionPolicy:
         return None
 
     def choose(self, plain, completed, observed: np.ndarray | None = None):
-        """The model to keep: the completed one when closed, about as true to the observed
-        points, and its surface at least as well supported by points (observed, and for the
-        completed model its kept predictions, ``completed.predictions``) as the first model's:
-        a completion that closes a hole puts points where the first model has only inferred
-        support, one that goes wrong builds surface that no point asked for."""
+        """The model to keep (see the module's docstring): the completed one when closed and
+        about as true to the observed points, and then, where the first model's hole shows in
+        its outline, when the first model misses some of its points; where the roof was not
+        seen, when its surface is at least as well supported by points (observed, and its kept
+        predictions, ``completed.predictions``) as the first model's: a completion that gives
+        the roof puts points where the first model has only a guessed cap, one that goes wrong
+        builds surface that no point asked for."""
         if completed is None or not completed.watertight:
             return plain if plain is not None else completed
         if plain is None or not plain.watertight:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
             return plain
+        if not _roof_unseen(plain):
+            return plain if plain.fit.within >= self.keep_explaining else completed
         if observed is not None:
             tolerance = self.support_factor * max(plain.fit.tolerance, completed.fit.tolerance)
             with_predictions = np.concatenate([observed, completed.predictions]) if len(completed.predictions) else observed
             if surface_support(completed.mesh, with_predictions, tolerance) < surface_support(plain.mesh, observed, tolerance) - self.max_support_loss:
                 return plain
         return completed
+
+
+def _roof_unseen(result) -> bool:
+    """The scan showed no roof and its walls' tops are level: the roof is a guess. Sloped tops
+    (gable ends, a shed's sides) show it."""
+    return result.roof.lacks_roof and result.roof.from_walls != "sloped"
 
 
 @dataclass(frozen=True)

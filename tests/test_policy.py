@@ -30,11 +30,19 @@ def test_policy_reasons_and_choice():
     assert policy.reason(_Result(lacks_roof=True, from_walls="flat")) == "the roof was not seen"
     assert policy.reason(_Result(lacks_roof=True, from_walls="sloped")) is None  # the walls showed it
     assert "misses 20%" in policy.reason(_Result(within=0.8))
-    plain, completed = _Result(within=0.99), _Result(within=0.98)
-    assert policy.choose(plain, completed) is completed
+    plain, completed = _Result(within=0.95, hole_edges=2), _Result(within=0.94)
+    assert policy.choose(plain, completed) is completed  # the first model misses points at the hole
     assert policy.choose(plain, _Result(within=0.9)) is plain  # completed explains the scan worse
     assert policy.choose(plain, _Result(watertight=False)) is plain
     assert policy.choose(None, completed) is completed
+    # A first model that explains its points is closed where the building is: it stays.
+    explaining = _Result(within=0.995, hole_edges=2)
+    assert policy.choose(explaining, _Result(within=1.0)) is explaining
+    # Where the roof was not seen, explaining the walls' points says nothing about the roof.
+    unseen = _Result(within=1.0, lacks_roof=True, from_walls="flat")
+    roofed = _Result(within=0.99)
+    assert policy.choose(unseen, roofed) is roofed
+    assert policy.choose(unseen, _Result(within=0.97)) is unseen  # within 0.98 of the first's 1.0: worse
 
 
 def test_model_fit_measures_points_against_the_surface():
