@@ -428,9 +428,8 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
             raise plain_error  # the completion did not rescue a scan that failed on its own
         if result is plain and plain is not None:
             plain.completion = f"{reason}; completion tried, not kept"
-        elif plain is not None and "roof_guessed" in plain.flags and result.watertight and "roof_guessed" not in result.flags:
-            # The completed roof stands on predictions where the scan saw none: as much a guess.
-            result.flags = ["roof_guessed", *result.flags]
+        else:
+            result.flags = [*policy.carried_flags(plain, result), *result.flags]
     else:
         result = plain
     if return_result:

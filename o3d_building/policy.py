@@ -150,6 +150,15 @@ class CompletionPolicy:
         return completed
 
 
+    def carried_flags(self, plain, kept) -> list[str]:
+        """The first model's quality flags that a closed completed model it gave way to takes
+        on: a completed roof that replaced a guessed cap (``"roof_guessed"``) stands on
+        predictions where the scan saw none, as much a guess."""
+        if plain is None or kept is plain or not kept.watertight:
+            return []
+        return [flag for flag in ("roof_guessed",) if flag in plain.flags and flag not in kept.flags]
+
+
 def _roof_unseen(result) -> bool:
     """The scan showed no roof and its walls' tops are level: the roof is a guess. Sloped tops
     (gable ends, a shed's sides) show it."""

@@ -45,6 +45,18 @@ def test_policy_reasons_and_choice():
     assert policy.choose(unseen, _Result(within=0.97)) is unseen  # within 0.98 of the first's 1.0: worse
 
 
+def test_a_completed_model_that_replaced_a_guessed_cap_keeps_the_flag():
+    policy = CompletionPolicy()
+    plain, completed = _Result(lacks_roof=True, from_walls="flat"), _Result()
+    plain.flags, completed.flags = ["roof_guessed"], []
+    assert policy.carried_flags(plain, completed) == ["roof_guessed"]
+    assert policy.carried_flags(plain, plain) == []
+    assert policy.carried_flags(None, completed) == []
+    assert policy.carried_flags(plain, _Result(watertight=False)) == []
+    plain.flags = ["misses_points"]  # only the roof guess passes on: the completed model was measured itself
+    assert policy.carried_flags(plain, completed) == []
+
+
 def test_model_fit_measures_points_against_the_surface():
     building = synthetic.make_building("gable", seed=3)
     scan = synthetic.sample_surface(building, 3000, seed=0)
