@@ -90,8 +90,11 @@ class CandidateSet:
     faces : list[Face]
     segments : (E, 2) int64
         Atomic edge segments (vertex ids, sorted pair).
-    segment_faces : list[list[int]]
-        Faces meeting at each segment.
+    segment_face_start : (E + 1,) int64
+        Segment e's faces are ``segment_face_ids[segment_face_start[e]:segment_face_start[e + 1]]``.
+    segment_face_ids : (K,) int64
+        The faces meeting at each segment, segment after segment, each segment's in ascending
+        order (`segment_faces` gives them as lists).
     normals : (P, 3) float64
         Plane normals, indexed by ``Face.plane``.
     offsets : (P,) float64
@@ -102,7 +105,8 @@ class CandidateSet:
     vertices: np.ndarray
     faces: list
     segments: np.ndarray
-    segment_faces: list
+    segment_face_start: np.ndarray
+    segment_face_ids: np.ndarray
     normals: np.ndarray
     offsets: np.ndarray
     box: np.ndarray
@@ -111,6 +115,17 @@ class CandidateSet:
 
     def __len__(self) -> int:
         return len(self.faces)
+
+    @property
+    def segment_faces(self) -> list:
+        """Faces meeting at each segment: E lists of face indices."""
+        ids, start = self.segment_face_ids.tolist(), self.segment_face_start.tolist()
+        return [ids[start[k]:start[k + 1]] for k in range(len(start) - 1)]
+
+    @property
+    def segment_of_entry(self) -> np.ndarray:
+        """(K,) the segment of each entry of ``segment_face_ids``."""
+        return np.repeat(np.arange(len(self.segment_face_start) - 1), np.diff(self.segment_face_start))
 
 
 class _Vertices:
@@ -271,20 +286,25 @@ def _half(entries, i, j, old_planes, old_count, verts: _Vertices):
     return ring, planes, [verts.coords[v] for v in ring]
 
 
-def _interval(point, direction, centre, basis, rect):
-    """Parameter interval of the line point + t*direction inside a rectangle of a plane."""
-    lo_t, hi_t = -np.inf, np.inf
+def _intervals(points, directions, centres, bases, rects):
+    """Parameter intervals (lo, hi), (L,) each, of L lines ``points + t * directions`` inside a
+    rectangle of a plane each (centres (L, 3), bases (L, 2, 3), rects (L, 2, 2): lo / hi per
+    basis axis); empty where lo > hi (a line parallel to an axis and outside the rectangle's
+    extent along it is empty)."""
+    lo_t = np.full(len(points), -np.inf)
+    hi_t = np.full(len(points), np.inf)
     for axis in range(2):
-        p = (point - centre) @ basis[axis]
-        q = direction @ basis[axis]
-        lo, hi = rect[axis]
-        if abs(q) < 1e-12:
-            if p < lo or p > hi:
-                return None
-            continue
-        t1, t2 = (lo - p) / q, (hi - p) / q
-        lo_t, hi_t = max(lo_t, min(t1, t2)), min(hi_t, max(t1, t2))
-    return (lo_t, hi_t) if lo_t <= hi_t else None
+        p = np.einsum("ij,ij->i", points - centres, bases[:, axis])
+        q = np.einsum("ij,ij->i", directions, bases[:, axis])
+        lo, hi = rects[:, axis, 0], rects[:, axis, 1]
+        parallel = np.abs(q) < 1e-12
+        safe = np.where(parallel, 1.0, q)
+        t1, t2 = (lo - p) / safe, (hi - p) / safe
+        outside = parallel & ((p < lo) | (p > hi))
+        lo_t = np.where(parallel, lo_t, np.maximum(lo_t, np.minimum(t1, t2)))
+        hi_t = np.where(parallel, hi_t, np.minimum(hi_t, np.maximum(t1, t2)))
+        lo_t, hi_t = np.where(outside, np.inf, lo_t), np.where(outside, -np.inf, hi_t)
+    return lo_t, hi_t
 
 
 def generate_candidates(
@@ -342,17 +362,17 @@ def generate_candidates(
     # planes (c = -d); in terms of the unit u = U / |U| that is a division by |U|.
     line_points = (-offsets[:, None, None] * np.cross(normals[None, :, :], units)
                    - offsets[None, :, None] * np.cross(units, normals[:, None, :])) / safe_lengths
-    lines = {}
-    for i in range(n_planes):
-        for j in range(i + 1, n_planes):
-            if lengths[i, j] < 1e-6:
-                continue
-            u, point = units[i, j], line_points[i, j]
-            a = _interval(point, u, centres[i], bases[i], rects[i])
-            b = _interval(point, u, centres[j], bases[j], rects[j])
-            if a is None or b is None or max(a[0], b[0]) > min(a[1], b[1]):
-                continue
-            lines[(i, j)] = (point.tolist(), u.tolist(), (max(a[0], b[0]), min(a[1], b[1])))
+    first, second = np.triu_indices(n_planes, 1)
+    crossing = lengths[first, second] >= 1e-6
+    first, second = first[crossing], second[crossing]
+    u, point = units[first, second], line_points[first, second]
+    lo_a, hi_a = _intervals(point, u, np.asarray(centres)[first], np.asarray(bases)[first], np.asarray(rects)[first])
+    lo_b, hi_b = _intervals(point, u, np.asarray(centres)[second], np.asarray(bases)[second], np.asarray(rects)[second])
+    lo_t, hi_t = np.maximum(lo_a, lo_b), np.minimum(hi_a, hi_b)
+    meets = lo_t <= hi_t
+    lines = {(i, j): (p, d, (lo, hi)) for i, j, p, d, lo, hi in zip(
+        first[meets].tolist(), second[meets].tolist(), point[meets].tolist(), u[meets].tolist(),
+        lo_t[meets].tolist(), hi_t[meets].tolist())}
 
     faces_raw = []
     for i in range(n_planes):
@@ -403,7 +423,8 @@ def generate_candidates(
 
 def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config):
     if not faces_raw:
-        return CandidateSet(vertices=np.zeros((0, 3)), faces=[], segments=np.zeros((0, 2), dtype=np.int64), segment_faces=[],
+        return CandidateSet(vertices=np.zeros((0, 3)), faces=[], segments=np.zeros((0, 2), dtype=np.int64),
+                            segment_face_start=np.zeros(1, dtype=np.int64), segment_face_ids=np.zeros(0, dtype=np.int64),
                             normals=all_normals[:n_planes], offsets=all_offsets[:n_planes], box=np.stack([lo, hi]))
     points = np.array(verts.coords)
     # Weld coincident vertices (four or more planes through one point).
@@ -535,8 +556,6 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     pairs = np.unique(seg_id * max(n_faces, 1) + seg_face)
     pair_seg, pair_face = pairs // max(n_faces, 1), pairs % max(n_faces, 1)
     bounds = np.searchsorted(pair_seg, np.arange(len(segments) + 1))
-    face_list = pair_face.tolist()
-    seg_faces = [face_list[bounds[k]:bounds[k + 1]] for k in range(len(segments))]
     # New rings: each face's edges in ring order, each contributing its chain but the end.
     ring_entries = ~last
     ring_edge = edge_order[chain_edge[ring_entries]]
@@ -552,7 +571,8 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
         vertices=welded,
         faces=faces,
         segments=segments,
-        segment_faces=seg_faces,
+        segment_face_start=bounds.astype(np.int64),
+        segment_face_ids=pair_face.astype(np.int64),
         normals=all_normals[:n_planes],
         offsets=all_offsets[:n_planes],
         box=np.stack([lo, hi]),

@@ -169,32 +169,61 @@ def _directed_edges(ring: np.ndarray) -> list:
     return list(zip(ring.tolist(), np.roll(ring, -1).tolist()))
 
 
-def _orient(candidates: CandidateSet, chosen: np.ndarray) -> np.ndarray:
-    """+1 / -1 per chosen face so that neighbours traverse shared segments oppositely."""
-    index = {int(f): k for k, f in enumerate(chosen)}
-    direction = [dict() for _ in chosen]
-    for k, f in enumerate(chosen):
-        for a, b in _directed_edges(candidates.faces[f].ring):
-            direction[k][(min(a, b), max(a, b))] = 1 if a < b else -1
+def _shared_segments(candidates: CandidateSet, chosen: np.ndarray):
+    """The segments where exactly two chosen faces meet, in segment order: their vertex pairs
+    (S, 2) and the two faces' positions in ``chosen`` (S,), (S,), the lower face first."""
+    n_faces = len(candidates.faces)
+    position = np.full(n_faces, -1, dtype=np.int64)
+    position[chosen] = np.arange(len(chosen))
+    ids = candidates.segment_face_ids
+    used = position[ids] >= 0
+    segment = candidates.segment_of_entry[used]
+    count = np.bincount(segment, minlength=len(candidates.segments))
+    pair = count[segment] == 2
+    local = position[ids[used][pair]].reshape(-1, 2)  # each segment's two entries are adjacent
+    shared = segment[pair][::2]
+    return candidates.segments[shared], local[:, 0], local[:, 1]
+
+
+def _orient(candidates: CandidateSet, chosen: np.ndarray, shared) -> np.ndarray:
+    """+1 / -1 per chosen face so that neighbours traverse shared segments oppositely.
+
+    ``shared``: `_shared_segments`. Each chosen face's ring runs each of its segments one way
+    (+1 from the lower vertex id to the higher); two neighbours agree when their ways at the
+    segment they share differ, so a neighbour's sign is the face's times minus the product of
+    the two ways. Propagated breadth-first from each still unsigned face, in order.
+    """
+    seg_vertices, face_a, face_b = shared
+    rings = [candidates.faces[f].ring for f in chosen]
+    lengths = np.array([len(r) for r in rings], dtype=np.int64)
+    start = np.concatenate(rings)
+    following = np.concatenate([np.roll(r, -1) for r in rings])
+    owner = np.repeat(np.arange(len(chosen)), lengths)
+    n_vertices = len(candidates.vertices)
+    # Each (face, segment) of the rings once, keyed, with the way the ring runs it.
+    key = owner * n_vertices * n_vertices + np.minimum(start, following) * n_vertices + np.maximum(start, following)
+    way = np.where(start < following, 1, -1)
+    order = np.argsort(key, kind="stable")
+    key, way = key[order], way[order]
+    seg_key = seg_vertices[:, 0] * n_vertices + seg_vertices[:, 1]
+    way_a = way[np.searchsorted(key, face_a * n_vertices * n_vertices + seg_key)]
+    way_b = way[np.searchsorted(key, face_b * n_vertices * n_vertices + seg_key)]
+    relation = (-way_a * way_b).tolist()
     neighbours = [[] for _ in chosen]
-    for seg, faces in zip(map(tuple, candidates.segments.tolist()), candidates.segment_faces):
-        used = [index[f] for f in faces if f in index]
-        if len(used) == 2:
-            a, b = used
-            neighbours[a].append((b, seg))
-            neighbours[b].append((a, seg))
+    for a, b, rel in zip(face_a.tolist(), face_b.tolist(), relation):
+        neighbours[a].append((b, rel))
+        neighbours[b].append((a, rel))
     sign = np.zeros(len(chosen), dtype=int)
-    for start in range(len(chosen)):
-        if sign[start]:
+    for first in range(len(chosen)):
+        if sign[first]:
             continue
-        sign[start] = 1
-        queue = deque([start])
+        sign[first] = 1
+        queue = deque([first])
         while queue:
             k = queue.popleft()
-            for other, seg in neighbours[k]:
-                wanted = -sign[k] * direction[k][seg] * direction[other][seg]
+            for other, rel in neighbours[k]:
                 if not sign[other]:
-                    sign[other] = wanted
+                    sign[other] = sign[k] * rel
                     queue.append(other)
     return sign
 
@@ -217,19 +246,14 @@ def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
     chosen = np.flatnonzero(selected)
     if len(chosen) == 0:
         return ModelMesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), [], np.zeros(0, dtype=np.int64), "Empty", 0.0)
-    sign = _orient(candidates, chosen)
-    index = {int(f): k for k, f in enumerate(chosen)}
+    shared = _shared_segments(candidates, chosen)
+    sign = _orient(candidates, chosen, shared)
 
     # Faces of one plane that share a segment form one polygon; components of the face graph
     # are closed shells, oriented outward one by one.
-    rows, cols, same_plane = [], [], []
-    for faces in candidates.segment_faces:
-        used = [index[f] for f in faces if f in index]
-        if len(used) == 2:
-            a, b = used
-            rows.append(a), cols.append(b)
-            same_plane.append(candidates.faces[chosen[a]].plane == candidates.faces[chosen[b]].plane)
-    rows, cols, same_plane = np.array(rows, dtype=int), np.array(cols, dtype=int), np.array(same_plane, dtype=bool)
+    _, rows, cols = shared
+    plane_of = np.array([candidates.faces[f].plane for f in chosen], dtype=np.int64)
+    same_plane = plane_of[rows] == plane_of[cols]
     n = len(chosen)
     _, shell = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)), directed=False)
     _, region = connected_components(

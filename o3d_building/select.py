@@ -88,10 +88,9 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
 
     n_faces = len(candidates.faces)
     plane_of = np.array([f.plane for f in candidates.faces], dtype=np.int64)
-    seg_faces = candidates.segment_faces
-    sizes = np.array([len(fs) for fs in seg_faces], dtype=np.int64)
-    flat = np.array([f for fs in seg_faces for f in fs], dtype=np.int64)
-    seg_start = np.cumsum(sizes) - sizes
+    sizes = np.diff(candidates.segment_face_start)
+    flat = candidates.segment_face_ids
+    seg_start = candidates.segment_face_start[:-1]
     multi = np.flatnonzero(sizes >= 2)
     n_multi = len(multi)
     # Every pair of faces at a multi segment, grouped by the segment's face count (each group
