@@ -126,7 +126,8 @@ def _plan_spacing(polygon, n_points: int, spacing: float) -> float:
     return max(float(np.sqrt(polygon.area / max(n_points, 1))), spacing)
 
 
-def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig, raw: np.ndarray | None = None) -> float:
+def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig, raw: np.ndarray | None = None,
+                    n_observed: int | None = None) -> float:
     """Ground height in the local frame (metres).
 
     A horizontal plane at the bottom that spans 70% of the footprint is the ground (a
@@ -136,10 +137,18 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
     low roof plane itself; else the scan is roof-only and the ground is put
     ``default_wall_height`` below the lowest point. The raw cloud is
     used because the outlier filter removes sparse wall points first.
+
+    What the scan saw decides it where it can: with ``n_observed``, the points from there on (a
+    completion's) do not lower the lowest point, and the lowest roof plane is sought among the
+    planes with scanned points (or inferred from them) first; planes of predictions alone count
+    only when there are none (the completion gave the roof the scan lacked). A network's
+    scatter at a wall's foot, taken for a low roof, had made a cropped block "roof-only" and
+    put its ground 3 m under the scanned one.
     """
     from scipy.spatial import cKDTree
 
-    z_min = float(points[:, 2].min())
+    observed = points if n_observed is None else points[:n_observed]
+    z_min = float(observed[:, 2].min())
     if raw is not None and len(raw) > 3:
         low = raw[np.argsort(raw[:, 2])[: max(50, len(raw) // 20)]]
         counts = cKDTree(raw).query_ball_point(low, 2.0, return_length=True)
@@ -147,6 +156,7 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
         if len(supported):
             z_min = min(z_min, float(supported[:, 2].min()))
     heights = [(float(np.median(points[p.inliers, 2])), p) for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
+    seen = [(h, p) for h, p in heights if n_observed is None or p.kind != "detected" or np.any(p.inliers < n_observed)]
     footprint = _hull_area(points[:, :2])
     for height, plane in heights:
         if abs(plane.normal[2]) > 0.99 and abs(height - z_min) <= 0.5:
@@ -159,7 +169,8 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
             if above >= 0.05 and _hull_area(points[plane.inliers, :2]) >= 0.7 * footprint:
                 return bottom
             return z_min - config.default_wall_height
-    lowest_roof = min((h for h, _ in heights if h > z_min + 0.5), default=z_min)
+    roofs = [h for h, _ in seen if h > z_min + 0.5] or [h for h, _ in heights if h > z_min + 0.5]
+    lowest_roof = min(roofs, default=z_min)
     if lowest_roof - z_min >= config.ground_gap:
         return z_min
     return z_min - config.default_wall_height
@@ -417,7 +428,7 @@ def infer_walls(
     report = WallReport()
     if config.mode == "never":
         return points, planes, report
-    ground_z = (config.ground_z - offset[2]) if config.ground_z is not None else estimate_ground(points, planes, config, raw)
+    ground_z = (config.ground_z - offset[2]) if config.ground_z is not None else estimate_ground(points, planes, config, raw, n_observed)
     report.ground_z = float(ground_z)
     above = points[points[:, 2] > ground_z + 0.5 * config.ground_gap] if config.ground_z is None else points
     if len(above) < 3:

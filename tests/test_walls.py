@@ -191,3 +191,34 @@ def test_a_completions_points_below_the_floor_make_no_step_walls():
     below = cloud[:200] - np.array([0.0, 0.0, 4.0])
     result = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False), return_result=True, predicted=below)
     assert result.walls.step_walls == 0 and result.watertight
+
+
+def test_a_plane_of_predictions_alone_does_not_move_the_ground():
+    from o3d_building.planes import Plane
+    from o3d_building.walls import estimate_ground
+
+    rng = np.random.default_rng(0)
+    # Four scanned walls, 0 to 6 m high, and a flat roof; then a completion's tilted patch 1 m up.
+    side = np.linspace(-5, 5, 40)
+    height = np.linspace(0, 6, 25)
+    s, h = (a.ravel() for a in np.meshgrid(side, height))
+    walls = [np.column_stack([np.full_like(s, x), s, h]) for x in (-5, 5)] + [np.column_stack([s, np.full_like(s, y), h]) for y in (-5, 5)]
+    gx, gy = (a.ravel() for a in np.meshgrid(side, side))
+    roof = np.column_stack([gx, gy, np.full_like(gx, 6.0)])
+    observed = np.concatenate(walls + [roof])
+    patch = np.column_stack([rng.uniform(-3, 3, 300), rng.uniform(-3, 3, 300), np.zeros(300)])
+    patch[:, 2] = 1.0 + 0.15 * patch[:, 0]
+    points = np.concatenate([observed, patch])
+    n_observed = len(observed)
+    planes = [Plane(np.array([1.0, 0.0, 0.0]), 5.0, np.arange(len(walls[0]))),
+              Plane(np.array([0.0, 0.0, 1.0]), -6.0, n_observed - len(roof) + np.arange(len(roof))),
+              Plane(np.array([-0.148, 0.0, 0.989]), -0.989, n_observed + np.arange(300))]
+    config = WallConfig()
+    # Taken for a low roof, the patch would make the scan roof-only and the ground sink.
+    assert estimate_ground(points, planes, config) == pytest.approx(-config.default_wall_height)
+    assert estimate_ground(points, planes, config, n_observed=n_observed) == pytest.approx(0.0)
+    # Without a scanned roof, a completion's roof is the roof: the walls were scanned to the ground.
+    walls_only = np.concatenate(walls)
+    predicted_roof = Plane(np.array([0.0, 0.0, 1.0]), -6.0, len(walls_only) + np.arange(len(roof)))
+    points = np.concatenate([walls_only, roof])
+    assert estimate_ground(points, [planes[0], predicted_roof], config, n_observed=len(walls_only)) == pytest.approx(0.0)
