@@ -6,9 +6,6 @@ the observed density. This stage makes them count, in numpy, in the recentred lo
 
 1. *Drop* predictions that lie on an observed surface (within ``keep_out`` spacings of an
    observed point): nothing is missing there, so the number kept follows the missing share.
-   Drop those below the lowest observed point too (by more than ``max_below``): a building
-   stands where its walls' feet were seen, and a plane through predictions under the ground
-   would carry the model down with it.
 2. *Snap* each remaining prediction onto the nearest observed plane extended into the hole,
    when within ``snap_distance`` (the paper's geometric constraint, carried into the runtime):
    a seen wall or roof face goes on across the hole rather than stopping at its edge.
@@ -54,12 +51,6 @@ class PredictedConfig:
     weight : float
         Density of the densified patches against the observed density (1: a predicted region
         weighs as an observed one of the same area).
-    max_below : float
-        Predictions more than this (metres) below the lowest observed point are dropped (0.5:
-        well above a scan's noise, so none at a wall's foot is lost). A network's scatter
-        would otherwise pull the ground down: on a 25%-cropped flat block of the incomplete
-        benchmark (test seed 3000001) predictions 1.3 m under the ground gave a model 4.3 m
-        deeper and 69% too large.
     max_frame_distance : float
         Predictions farther than this many building diagonals from the observed cloud's box are
         taken to be in another frame: `PredictedPointsError`.
@@ -82,7 +73,6 @@ class PredictedConfig:
     neighbours: int = 6
     max_patch: int = 400
     weight: float = 1.0
-    max_below: float = 0.5
     max_frame_distance: float = 1.0
     free_distance: float = 0.25
     min_free_predictions: int = 8
@@ -201,8 +191,7 @@ def predicted_support(
         return empty
     observed_tree = cKDTree(observed)
     near, _ = observed_tree.query(predicted, k=1)
-    under_ground = predicted[:, 2] < observed[:, 2].min() - config.max_below
-    kept = predicted[(near > config.keep_out * spacing) & ~under_ground]
+    kept = predicted[near > config.keep_out * spacing]
     if len(kept) == 0:
         return empty
 

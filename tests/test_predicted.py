@@ -36,22 +36,6 @@ def test_predictions_on_seen_surfaces_are_dropped_and_holes_are_densified():
     assert 0.6 * 5000 < len(support.points) < 1.4 * 5000
 
 
-def test_predictions_under_the_lowest_observed_point_are_dropped():
-    rng = np.random.default_rng(1)
-    # An observed wall x = 0 from z = 0 to 3 m (y < 0); predictions continue it (y > 0), half of
-    # them at the wall's height, half 1-3 m under the ground the scan reached.
-    gy, gz = np.meshgrid(np.arange(-5, 0, 0.1), np.arange(0, 3, 0.1))
-    observed = np.column_stack([np.zeros(gy.size), gy.ravel(), gz.ravel()])
-    wall = Plane(np.array([1.0, 0.0, 0.0]), 0.0, np.arange(len(observed)))
-    above = np.column_stack([np.zeros(100), rng.uniform(1, 5, 100), rng.uniform(0.2, 2.8, 100)])
-    under = np.column_stack([np.zeros(100), rng.uniform(1, 5, 100), rng.uniform(-3, -1, 100)])
-    support = predicted_support(np.concatenate([above, under]), observed, 0.1, [wall], PredictedConfig())
-    assert support.n_kept == 100
-    assert support.centres[:, 2].min() > 0.1
-    lenient = predicted_support(np.concatenate([above, under]), observed, 0.1, [wall], PredictedConfig(max_below=10.0))
-    assert lenient.n_kept == 200
-
-
 @pytest.mark.parametrize("kind,seed", [("flat", 3_000_001), ("L", 3_000_001), ("L", 3_000_002)])
 def test_true_missing_points_at_generator_size_close_a_cropped_corner(kind, seed):
     """PF-Net's 25% crop takes a roof edge with the walls' tops: these three come back 17-66%
