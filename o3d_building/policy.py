@@ -149,7 +149,6 @@ class CompletionPolicy:
                 return plain
         return completed
 
-
     def carried_flags(self, plain, kept) -> list[str]:
         """The first model's quality flags that a closed completed model it gave way to takes
         on: a completed roof that replaced a guessed cap (``"roof_guessed"``) stands on

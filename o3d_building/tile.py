@@ -222,9 +222,8 @@ def _read_las_tile(path: Path, config: TileConfig):
     """`_read_tile` of a LAS/LAZ file, in chunks of `_LAS_CHUNK` points."""
     from .io import las_chunks, las_points
 
-    building, ground, epsg = [], [], None
+    building, ground, header = [], [], None
     for header, chunk in las_chunks(path, _LAS_CHUNK):
-        epsg = _las_epsg(header)
         classes = np.asarray(chunk.classification)
         wanted = np.ones(len(classes), dtype=bool) if config.classes is None else np.isin(classes, list(config.classes))
         on_ground = np.isin(classes, list(config.ground_classes))
@@ -232,6 +231,8 @@ def _read_las_tile(path: Path, config: TileConfig):
         points = las_points(chunk[kept])
         building.append(points[wanted[kept]])
         ground.append(points[on_ground[kept]])
+    # One header a file: its coordinate system is read once, not once a chunk.
+    epsg = _las_epsg(header) if header is not None else None
     return (np.concatenate(building) if building else np.zeros((0, 3)),
             np.concatenate(ground) if ground else np.zeros((0, 3)), epsg)
 
