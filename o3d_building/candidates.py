@@ -432,9 +432,6 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     n_welded = int(weld.max()) + 1
     welded = np.zeros((n_welded, 3))
     welded[weld] = points
-    plane_sets = [set() for _ in range(n_welded)]
-    for old, new in enumerate(weld.tolist()):
-        plane_sets[new] |= verts.planes[old]
 
     # Every ring of every raw cell in one flat array (cell after cell), with the plane of the
     # edge that starts at each entry; the per-cell steps below are segment reductions on it.
@@ -494,42 +491,27 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     line_of_entry = rank[line_of_entry.reshape(-1)]
     keys = keys[np.argsort(first_entry, kind="stable")]
     # Vertices on each line: a welded vertex lies on every pair of the planes it was made from.
-    line_index = {int(k): n for n, k in enumerate(keys.tolist())}
-    on_line = [[] for _ in range(len(keys))]
-    for v, planes_of_v in enumerate(plane_sets):
-        members = sorted(int(p) for p in planes_of_v)
-        for p in range(len(members)):
-            for q in range(p + 1, len(members)):
-                found = line_index.get(members[p] * n_all + members[q])
-                if found is not None:
-                    on_line[found].append(v)
-    line_directions = np.cross(all_normals[:, None, :], all_normals[None, :, :])
+    entry_line, entry_vertex = _vertices_on_lines(verts, weld, n_welded, keys, n_all)
+    line_p, line_q = np.divmod(keys, n_all)
+    line_directions = np.cross(all_normals[line_p], all_normals[line_q])
+    line_directions /= np.linalg.norm(line_directions, axis=1)[:, None]
+    # Along each line, its vertices in order (ties by vertex id), line after line.
+    entry_t = np.einsum("ij,ij->i", welded[entry_vertex], line_directions[entry_line])
+    by_t = np.lexsort((entry_vertex, entry_t, entry_line))
+    entry_line, entry_vertex, entry_t = entry_line[by_t], entry_vertex[by_t], entry_t[by_t]
+    line_offset = np.searchsorted(entry_line, np.arange(len(keys)), "left")
     edge_order = np.argsort(line_of_entry, kind="stable")
     edge_start, edge_end = ring_flat[edge_order], ring_flat[following[edge_order]]
     edge_line = line_of_entry[edge_order]
-    line_first = np.searchsorted(edge_line, np.arange(len(keys)), "left")
-    line_stop = np.searchsorted(edge_line, np.arange(len(keys)), "right")
-    between_first = np.zeros(len(edge_order), dtype=np.int64)
-    between_count = np.zeros(len(edge_order), dtype=np.int64)
-    backwards = np.zeros(len(edge_order), dtype=bool)
-    sorted_vertices, offset = [], 0
-    for n, key in enumerate(keys.tolist()):
-        p, q = divmod(key, n_all)
-        direction = line_directions[p, q] / np.linalg.norm(line_directions[p, q])
-        cand = np.array(on_line[n], dtype=np.int64)
-        t_cand = welded[cand] @ direction
-        by_t = np.argsort(t_cand, kind="stable")
-        t_sorted = t_cand[by_t]
-        sorted_vertices.append(cand[by_t])
-        span = slice(line_first[n], line_stop[n])
-        t_start, t_end = welded[edge_start[span]] @ direction, welded[edge_end[span]] @ direction
-        first = np.searchsorted(t_sorted, np.minimum(t_start, t_end) + 1e-9, side="right")
-        stop = np.searchsorted(t_sorted, np.maximum(t_start, t_end) - 1e-9, side="left")
-        between_first[span] = first + offset
-        between_count[span] = np.maximum(stop - first, 0)
-        backwards[span] = t_end < t_start
-        offset += len(cand)
-    on_lines = np.concatenate(sorted_vertices) if sorted_vertices else np.zeros(0, dtype=np.int64)
+    t_start = np.einsum("ij,ij->i", welded[edge_start], line_directions[edge_line])
+    t_end = np.einsum("ij,ij->i", welded[edge_end], line_directions[edge_line])
+    # The vertices strictly inside each edge (past a 1e-9 m tolerance at both ends).
+    first = _count_on_line(entry_line, entry_t, edge_line, np.minimum(t_start, t_end) + 1e-9, inclusive=True)
+    stop = _count_on_line(entry_line, entry_t, edge_line, np.maximum(t_start, t_end) - 1e-9, inclusive=False)
+    between_first = first + line_offset[edge_line]
+    between_count = np.maximum(stop - first, 0)
+    backwards = t_end < t_start
+    on_lines = entry_vertex
     # Each edge's chain: its start, the vertices strictly between its ends (in its direction),
     # its end.
     chain_length = between_count + 2
@@ -579,3 +561,43 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
         n_pruned=n_pruned,
         segment_length=seg_lengths,
     )
+
+
+def _vertices_on_lines(verts: _Vertices, weld: np.ndarray, n_welded: int, keys: np.ndarray, n_all: int):
+    """(line, welded vertex) of every vertex on every line of ``keys`` (plane pairs ``p * n_all + q``,
+    p < q): a vertex lies on each pair of the planes it was made from, and a welded vertex on
+    each pair of its originals' planes together."""
+    triplets = np.array(list(verts.key_to_id), dtype=np.int64).reshape(-1, 3)  # sorted, in vertex-id order
+    pair_keys = np.concatenate([triplets[:, 0] * n_all + triplets[:, 1], triplets[:, 0] * n_all + triplets[:, 2],
+                                triplets[:, 1] * n_all + triplets[:, 2]])
+    pair_vertex = np.tile(weld, 3)
+    merged = np.flatnonzero(np.bincount(weld, minlength=n_welded) > 1)
+    if len(merged):
+        # Four or more planes through one point: pairs across its triplets too (rare, so in Python).
+        originals = {}
+        for old in np.flatnonzero(np.isin(weld, merged)).tolist():
+            originals.setdefault(int(weld[old]), set()).update(triplets[old].tolist())
+        extra = [(v, p * n_all + q) for v, planes in originals.items()
+                 for p in planes for q in planes if p < q]
+        pair_vertex = np.concatenate([pair_vertex, np.array([v for v, _ in extra], dtype=np.int64)])
+        pair_keys = np.concatenate([pair_keys, np.array([k for _, k in extra], dtype=np.int64)])
+    unique = np.unique(pair_vertex * (n_all * n_all) + pair_keys)
+    pair_vertex, pair_keys = np.divmod(unique, n_all * n_all)
+    key_order = np.argsort(keys)
+    position = np.clip(np.searchsorted(keys[key_order], pair_keys), 0, max(len(keys) - 1, 0))
+    found = keys[key_order][position] == pair_keys
+    return key_order[position[found]], pair_vertex[found]
+
+
+def _count_on_line(entry_line, entry_t, query_line, query_t, inclusive: bool) -> np.ndarray:
+    """For each query, how many entries on its line lie before it: ``t < query_t`` (``<=`` when
+    inclusive), as ``np.searchsorted`` on each line's own sorted entries would count."""
+    n = len(entry_t)
+    # A tie sorts the entry first when inclusive, the query first otherwise.
+    kind = np.concatenate([np.full(n, 0 if inclusive else 1), np.full(len(query_t), 1 if inclusive else 0)])
+    order = np.lexsort((kind, np.concatenate([entry_t, query_t]), np.concatenate([entry_line, query_line])))
+    is_entry = order < n
+    before = np.cumsum(is_entry) - is_entry
+    count = np.empty(len(query_t), dtype=np.int64)
+    count[order[~is_entry] - n] = before[~is_entry]
+    return count - np.searchsorted(entry_line, query_line, "left")
