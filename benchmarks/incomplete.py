@@ -20,7 +20,8 @@ and ``oracle_dense`` (all of them).
 
 Columns: closed (watertight), within 3% / 5% of the true volume, polygons equal to the truth's,
 mean |volume error|, median symmetric Hausdorff distance over the truth's diagonal, median
-seconds. Writes ``benchmarks/results/incomplete.md`` and ``incomplete.csv``.
+seconds; and what the user is told: the share of closed models more than 5% off with no quality
+flag (silently wrong) and the share flagged. Writes ``benchmarks/results/incomplete.md`` and ``incomplete.csv``.
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
     seconds = time.perf_counter() - start
     row = {"closed": bool(result.watertight), "seconds": seconds, "faces": len(result.polygons),
            "predicted_faces": result.predicted_faces, "predictions_kept": result.predictions_kept, "error": "", "completion": result.completion,
-           "fit_within": result.fit.within}
+           "fit_within": result.fit.within, "flags": ";".join(result.flags) or "none"}
     if result.watertight:
         row["volume_error"] = result.volume / truth_volume - 1.0
         row["faces_equal"] = len(result.polygons) == truth_faces
@@ -171,6 +172,12 @@ def summarise(rows: list[dict]) -> list[dict]:
             "median_hausdorff_over_diagonal": float(np.median([r["hausdorff"] for r in closed])) if closed else float("nan"),
             "median_seconds": float(np.median([r["seconds"] for r in items])),
             "mean_kept": float(np.mean([r.get("predictions_kept", 0) for r in items])),
+            # What a user is not told: a closed model more than 5% off the true volume with no
+            # quality flag. NaN where a row was run before flags were recorded.
+            "silently_wrong": (float(np.mean([r["closed"] and abs(r["volume_error"]) > 0.05 and r["flags"] == "none" for r in items]))
+                               if all(r.get("flags") for r in items) else float("nan")),
+            "flagged": (float(np.mean([r["closed"] and r["flags"] != "none" for r in items]))
+                        if all(r.get("flags") for r in items) else float("nan")),
         })
     return out
 
@@ -193,6 +200,22 @@ def headline(summary: list[dict]) -> list[str]:
         out.append(f"| {r} | " + " | ".join(
             f"{cell[(r, p)]['within_5pct']:.0%} / {cell[(r, p)]['mean_abs_volume_error_open_1']:.3f}" if (r, p) in cell else "-"
             for p in patterns) + " |")
+    return out
+
+
+def honesty(summary: list[dict]) -> list[str]:
+    """Synthetic scans, a row per method and a column per pattern: the share of closed models
+    more than 5% off the true volume that carry no quality flag / the share flagged."""
+    patterns = ["all"] + [p for p in PATTERNS if any(s["pattern"] == p for s in summary)]
+    cell = {(s["row"], s["pattern"]): s for s in summary if s["set"] == "synthetic"}
+    rows = [r for r in ROW_ORDER if (r, "all") in cell] + sorted({r for r, _ in cell} - set(ROW_ORDER))
+    out = ["Synthetic scans: closed, more than 5% off the true volume and not flagged (silently wrong) / flagged "
+           "(`result.flags`, any flag); `-` where the row was run before flags were recorded.", "",
+           "| row | " + " | ".join(patterns) + " |", "|---|" + "---|" * len(patterns)]
+    for r in rows:
+        out.append(f"| {r} | " + " | ".join(
+            f"{cell[(r, p)]['silently_wrong']:.0%} / {cell[(r, p)]['flagged']:.0%}"
+            if (r, p) in cell and np.isfinite(cell[(r, p)]["silently_wrong"]) else "-" for p in patterns) + " |")
     return out
 
 
@@ -232,7 +255,7 @@ def main(argv=None) -> None:
         old = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv")) if (*_case(r), r["row"]) not in done]
         rows = old + rows
     keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
-            "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "error"]
+            "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "flags", "error"]
     with open(RESULTS / f"{args.out}.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()
@@ -245,7 +268,7 @@ def main(argv=None) -> None:
              "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
              "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",
              ]
-    lines += headline(summary) + ["", "All rows:", "",
+    lines += headline(summary) + [""] + honesty(summary) + ["", "All rows:", "",
                                   "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | mean abs dV (open = 1) | Hausdorff / diag | s (median) | predictions kept (mean) |",
                                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     summary = sorted(summary, key=lambda s: (s["set"] != "synthetic", s["pattern"] != "all", s["set"], s["pattern"], s["row"]))

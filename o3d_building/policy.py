@@ -106,6 +106,13 @@ class CompletionPolicy:
         model that misses points is a sliver cut at the crop's edge, one that explains them
         all is closed where the building is; the surface-support check had kept many slivers
         (their inferred walls stand where the scan's points end).
+    flag_change : float
+        A kept completed model whose volume differs from the first model's by more than this
+        share (or that is the only closed one) is flagged ``"shape_from_completion"``: its
+        shape there rests on the network's points, where the scan had none. 0.05: on the
+        incomplete benchmark's tuning seeds 50-53 (all patterns), 26 of the 53 completed models
+        kept were more than 5% off the true volume, 13 of them with no flag; every kept
+        completion but 5 changed the volume by more than 5%, and 1 of those 5 was off.
     """
 
     min_within: float = 0.9
@@ -113,6 +120,7 @@ class CompletionPolicy:
     support_factor: float = 2.0
     max_support_loss: float = 0.1
     keep_explaining: float = 0.99
+    flag_change: float = 0.05
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -150,12 +158,21 @@ class CompletionPolicy:
         return completed
 
     def carried_flags(self, plain, kept) -> list[str]:
-        """The first model's quality flags that a closed completed model it gave way to takes
-        on: a completed roof that replaced a guessed cap (``"roof_guessed"``) stands on
-        predictions where the scan saw none, as much a guess."""
-        if plain is None or kept is plain or not kept.watertight:
+        """The flags a closed completed model that replaced the first model takes on.
+
+        - The first model's ``"roof_guessed"``: a completed roof that replaced a guessed cap
+          stands on predictions where the scan saw none, as much a guess.
+        - ``"shape_from_completion"`` when the completion changed the volume by more than
+          ``flag_change`` (or gave the only closed model): half the completions kept on the
+          benchmark's tuning scans were more than 5% off, so the shape there is a guess.
+        """
+        if kept is plain or kept is None or not kept.watertight:
             return []
-        return [flag for flag in ("roof_guessed",) if flag in plain.flags and flag not in kept.flags]
+        carried = [flag for flag in ("roof_guessed",) if plain is not None and flag in plain.flags and flag not in kept.flags]
+        if (plain is None or not plain.watertight or not plain.volume > 0
+                or abs(kept.volume / plain.volume - 1.0) > self.flag_change):
+            carried.append("shape_from_completion")
+        return carried
 
 
 def _roof_unseen(result) -> bool:

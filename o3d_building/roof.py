@@ -367,6 +367,8 @@ def infer_roof(
             n, d = -n, -d
         planes.append(Plane(n.copy(), float(d), start + members, kind="roof"))
         report.inferred_planes += 1
-    report.from_walls = "flat" if any(all(abs(n[2]) > 0.999 for n in tier_normals) for tier_normals, _, _ in fitted) else "sloped"
+    # A level plane over level tops is a guess wherever it lies: a part capped flat beside a
+    # sloped one (a hip part beside a shed wing, one height tier) is as unknown as a whole one.
+    report.from_walls = "flat" if any(abs(n[2]) > 0.999 for n in normals) else "sloped"
     report.n_virtual = len(virtual)
     return np.concatenate([points, virtual]), planes, report

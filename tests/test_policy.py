@@ -14,8 +14,10 @@ OFFSET = (5e5, 6.5e6, 30.0)
 
 
 class _Result:
-    def __init__(self, watertight=True, hole_edges=0, lacks_roof=False, from_walls="", within=1.0):
+    def __init__(self, watertight=True, hole_edges=0, lacks_roof=False, from_walls="", within=1.0, volume=100.0):
         self.watertight = watertight
+        self.volume = volume
+        self.flags = []
         self.walls = WallReport(hole_edges=hole_edges)
         self.roof = RoofReport(lacks_roof=lacks_roof, from_walls=from_walls)
         self.fit = FitReport(0.02, within, 0.4)
@@ -51,10 +53,21 @@ def test_a_completed_model_that_replaced_a_guessed_cap_keeps_the_flag():
     plain.flags, completed.flags = ["roof_guessed"], []
     assert policy.carried_flags(plain, completed) == ["roof_guessed"]
     assert policy.carried_flags(plain, plain) == []
-    assert policy.carried_flags(None, completed) == []
     assert policy.carried_flags(plain, _Result(watertight=False)) == []
     plain.flags = ["misses_points"]  # only the roof guess passes on: the completed model was measured itself
     assert policy.carried_flags(plain, completed) == []
+
+
+def test_a_completion_that_changed_the_shape_is_flagged():
+    policy = CompletionPolicy()
+    plain = _Result(volume=100.0)
+    plain.flags = []
+    assert policy.carried_flags(plain, _Result(volume=104.0)) == []  # the scan's own shape, nearly
+    assert policy.carried_flags(plain, _Result(volume=130.0)) == ["shape_from_completion"]
+    assert policy.carried_flags(plain, _Result(volume=80.0)) == ["shape_from_completion"]
+    # The only closed model is the completion's: all of its shape is in question.
+    assert policy.carried_flags(None, _Result()) == ["shape_from_completion"]
+    assert policy.carried_flags(_Result(watertight=False), _Result()) == ["shape_from_completion"]
 
 
 def test_model_fit_measures_points_against_the_surface():

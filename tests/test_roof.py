@@ -89,6 +89,18 @@ def test_a_hip_roof_the_walls_cannot_show_is_capped_flat_and_closed():
     assert result.volume < building.volume
 
 
+def test_a_part_capped_flat_beside_a_sloped_wing_is_a_guess_too():
+    """A hip main part beside a shed wing (a tuning seed of the incomplete benchmark): the
+    wing's sloped sides show its roof, the main part's level tops show none, and the two share
+    one height tier. The main part's flat cap is as much a guess as a whole building's."""
+    building, points = _roofless("multi", 3_000_951)
+    assert {part.roof for part in building.parts} == {"hip", "shed"}
+    result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert result.watertight and result.roof.inferred_planes >= 2
+    assert result.roof.from_walls == "flat" and "roof_guessed" in result.flags
+    assert result.volume < building.volume
+
+
 def test_a_scan_with_its_roof_infers_none():
     building = synthetic.make_building("gable", seed=3_000_001)
     scan = synthetic.sample_surface(building, 12000, seed=0, noise=0.02, include_ground=False)
