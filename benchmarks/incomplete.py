@@ -216,6 +216,15 @@ def honesty(summary: list[dict]) -> list[str]:
         out.append(f"| {r} | " + " | ".join(
             f"{cell[(r, p)]['silently_wrong']:.0%} / {cell[(r, p)]['flagged']:.0%}"
             if (r, p) in cell and np.isfinite(cell[(r, p)]["silently_wrong"]) else "-" for p in patterns) + " |")
+    real_sets = sorted({s["set"] for s in summary if s["set"] != "synthetic"})
+    if real_sets:
+        real = {(s["row"], s["set"]): s for s in summary if s["set"] != "synthetic"}
+        out += ["", "Real 25% crops, the same measure (truth: the uncropped scan's model):", "",
+                "| row | " + " | ".join(real_sets) + " |", "|---|" + "---|" * len(real_sets)]
+        for r in sorted({r for r, _ in real}, key=lambda r: (ROW_ORDER.index(r) if r in ROW_ORDER else len(ROW_ORDER), r)):
+            out.append(f"| {r} | " + " | ".join(
+                f"{real[(r, t)]['silently_wrong']:.0%} / {real[(r, t)]['flagged']:.0%}"
+                if (r, t) in real and np.isfinite(real[(r, t)]["silently_wrong"]) else "-" for t in real_sets) + " |")
     return out
 
 

@@ -223,8 +223,8 @@ def _split(i, j, ring, edge_planes, positions, verts: _Vertices, allowed, line_p
     if max(d) <= tol or min(d) >= -tol:
         return None
     side = [1 if v > tol else (-1 if v < -tol else 0) for v in d]
-    # Each half's vertices with where they came from: ("v", k) the ring's k-th vertex,
-    # ("c", k) the crossing on the ring's k-th edge.
+    # Each half's vertices with where they came from: k >= 0 the ring's k-th vertex, -k - 1 the
+    # crossing on the ring's k-th edge.
     pos_ring, neg_ring, chord = [], [], []
     count = len(ring)
     for k in range(count):
@@ -239,8 +239,8 @@ def _split(i, j, ring, edge_planes, positions, verts: _Vertices, allowed, line_p
         if s * s_next < 0:
             cross = verts.get(i, edge_planes[k], j)
             chord.append(cross)
-            pos_ring.append((cross, -1))
-            neg_ring.append((cross, -1))
+            pos_ring.append((cross, -k - 1))
+            neg_ring.append((cross, -k - 1))
     if len(chord) < 2:
         return None
     px, py, pz = line_point
@@ -276,10 +276,27 @@ def _half(entries, i, j, old_planes, old_count, verts: _Vertices):
     share (j for the chord)."""
     ring = [v for v, _ in entries]
     planes = []
-    for k in range(len(entries)):
-        (a, origin_a), (b, origin_b) = entries[k], entries[(k + 1) % len(entries)]
-        if origin_a >= 0 and origin_b == (origin_a + 1) % old_count:
-            planes.append(old_planes[origin_a])
+    count = len(entries)
+    for k in range(count):
+        (a, origin_a), (b, origin_b) = entries[k], entries[(k + 1) % count]
+        if origin_a >= 0:
+            if origin_b == (origin_a + 1) % old_count:
+                planes.append(old_planes[origin_a])
+                continue
+            if origin_b < 0:
+                # A vertex and a crossing (made of i, the crossed edge's plane e and j): the
+                # planes they share are those of {e, j} the vertex lies on, as below.
+                on = verts.planes[a]
+                e = old_planes[-origin_b - 1]
+                planes.append(e if e in on and j not in on else j)
+                continue
+        elif origin_b < 0:
+            planes.append(j)  # two crossings: the chord, on j
+            continue
+        else:
+            on = verts.planes[b]
+            e = old_planes[-origin_a - 1]
+            planes.append(e if e in on and j not in on else j)
             continue
         shared = (verts.planes[a] & verts.planes[b]) - {i}
         planes.append(j if j in shared or not shared else min(shared))
