@@ -598,7 +598,9 @@ def _vertices_on_lines(verts: _Vertices, weld: np.ndarray, n_welded: int, keys: 
                  for p in planes for q in planes if p < q]
         pair_vertex = np.concatenate([pair_vertex, np.array([v for v, _ in extra], dtype=np.int64)])
         pair_keys = np.concatenate([pair_keys, np.array([k for _, k in extra], dtype=np.int64)])
-    unique = np.unique(pair_vertex * (n_all * n_all) + pair_keys)
+    # A plane id of -1 (an edge whose plane `_clip_to_box` could not name) makes no line.
+    valid = pair_keys >= 0
+    unique = np.unique(pair_vertex[valid] * (n_all * n_all) + pair_keys[valid])
     pair_vertex, pair_keys = np.divmod(unique, n_all * n_all)
     key_order = np.argsort(keys)
     position = np.clip(np.searchsorted(keys[key_order], pair_keys), 0, max(len(keys) - 1, 0))

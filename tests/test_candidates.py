@@ -64,3 +64,20 @@ def test_an_arrangement_past_max_faces_is_given_up_typed():
     # Room enough: the same arrangement.
     roomy = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=100.0, max_faces=2 * len(full.faces)))
     assert len(roomy.faces) == len(full.faces)
+
+
+def test_counts_along_lines_match_a_search_on_each_line():
+    """`_count_on_line` counts, for all lines at once, what `np.searchsorted` counts on each
+    line's own sorted entries (ties included: side "right" inclusive, "left" not)."""
+    from o3d_building.candidates import _count_on_line
+
+    rng = np.random.default_rng(3)
+    line = np.sort(rng.integers(0, 6, 200))
+    t = np.round(rng.uniform(-5, 5, 200), 1)  # rounded: many ties
+    order = np.lexsort((t, line))
+    line, t = line[order], t[order]
+    query_line = rng.integers(0, 7, 300)  # line 6 has no entries
+    query_t = np.concatenate([rng.choice(t, 150), np.round(rng.uniform(-6, 6, 150), 1)])
+    for inclusive, side in ((True, "right"), (False, "left")):
+        expected = [np.searchsorted(t[line == q], x, side=side) for q, x in zip(query_line, query_t)]
+        assert _count_on_line(line, t, query_line, query_t, inclusive).tolist() == expected
