@@ -220,8 +220,10 @@ class ReconstructionResult:
     fit : FitReport
         How well the model explains the observed points (RMS, share within two spacings).
     flags : list[str]
-        The quality checks a closed model fails (`policy.QualityGate`): a doubtful model. Empty
-        for a model that passes them.
+        The quality checks a closed model fails (`policy.QualityGate`): a doubtful model. With
+        ``complete="auto"``, also ``"shape_from_completion"`` on a kept completion that changed
+        the volume by more than 5% (`policy.CompletionPolicy.carried_flags`). Empty for a model
+        that passes them.
     completion : str
         With ``complete="auto"``: why the scan was completed ("" when it was not).
     up : str
