@@ -159,6 +159,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     for (set_, pattern, name), items in sorted(table.items()):
         closed = [r for r in items if r["closed"]]
         errors = np.array([abs(r["volume_error"]) for r in closed]) if closed else np.zeros(0)
+        recorded = all(r.get("flags") for r in items)  # rows run before flags were recorded have none
         out.append({
             "set": set_, "pattern": pattern, "row": name, "n": len(items),
             "closed": len(closed) / len(items),
@@ -175,9 +176,8 @@ def summarise(rows: list[dict]) -> list[dict]:
             # What a user is not told: a closed model more than 5% off the true volume with no
             # quality flag. NaN where a row was run before flags were recorded.
             "silently_wrong": (float(np.mean([r["closed"] and abs(r["volume_error"]) > 0.05 and r["flags"] == "none" for r in items]))
-                               if all(r.get("flags") for r in items) else float("nan")),
-            "flagged": (float(np.mean([r["closed"] and r["flags"] != "none" for r in items]))
-                        if all(r.get("flags") for r in items) else float("nan")),
+                               if recorded else float("nan")),
+            "flagged": float(np.mean([r["closed"] and r["flags"] != "none" for r in items])) if recorded else float("nan"),
         })
     return out
 
@@ -188,43 +188,49 @@ ROW_ORDER = ("plain", "ours_auto", "ours_seed1_auto", "ours_no_attention_auto", 
              "ours_pfnet_like_seed1", "cpu_2025", "oracle256", "oracle_dense")
 
 
+def _grid(title: str, rows: list, columns: list, text) -> list[str]:
+    """A markdown table: a row per method, ``text(row, column)`` in each cell."""
+    out = [title, "", "| row | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    return out + [f"| {r} | " + " | ".join(text(r, c) for c in columns) + " |" for r in rows]
+
+
+def _synthetic_grid(summary: list[dict]):
+    """(rows, patterns, cells) of the synthetic scans: each method with an "all" cell in
+    `ROW_ORDER`, then the rest; "all" and the patterns present."""
+    patterns = ["all"] + [p for p in PATTERNS if any(s["pattern"] == p for s in summary)]
+    cell = {(s["row"], s["pattern"]): s for s in summary if s["set"] == "synthetic"}
+    rows = [r for r in ROW_ORDER if (r, "all") in cell] + sorted({r for r, _ in cell} - set(ROW_ORDER))
+    return rows, patterns, cell
+
+
+def _told(cell: dict, key) -> str:
+    """Silently wrong / flagged share of one summary cell; "-" where flags were not recorded."""
+    s = cell.get(key)
+    return f"{s['silently_wrong']:.0%} / {s['flagged']:.0%}" if s is not None and np.isfinite(s["silently_wrong"]) else "-"
+
+
 def headline(summary: list[dict]) -> list[str]:
     """Synthetic scans, a row per method and a column per pattern: share within 5% of the true
     volume / mean |volume error| with an open model counted as 1."""
-    patterns = ["all"] + [p for p in PATTERNS if any(s["pattern"] == p for s in summary)]
-    cell = {(s["row"], s["pattern"]): s for s in summary if s["set"] == "synthetic"}
-    rows = [r for r in ROW_ORDER if (r, "all") in cell] + sorted({r for r, _ in cell} - set(ROW_ORDER))
-    out = ["Synthetic scans: within 5% of the true volume / mean |volume error| (a model that is not closed counts as 1).", "",
-           "| row | " + " | ".join(patterns) + " |", "|---|" + "---|" * len(patterns)]
-    for r in rows:
-        out.append(f"| {r} | " + " | ".join(
-            f"{cell[(r, p)]['within_5pct']:.0%} / {cell[(r, p)]['mean_abs_volume_error_open_1']:.3f}" if (r, p) in cell else "-"
-            for p in patterns) + " |")
-    return out
+    rows, patterns, cell = _synthetic_grid(summary)
+    return _grid("Synthetic scans: within 5% of the true volume / mean |volume error| (a model that is not closed counts as 1).",
+                 rows, patterns, lambda r, p: f"{cell[(r, p)]['within_5pct']:.0%} / {cell[(r, p)]['mean_abs_volume_error_open_1']:.3f}"
+                 if (r, p) in cell else "-")
 
 
 def honesty(summary: list[dict]) -> list[str]:
-    """Synthetic scans, a row per method and a column per pattern: the share of closed models
-    more than 5% off the true volume that carry no quality flag / the share flagged."""
-    patterns = ["all"] + [p for p in PATTERNS if any(s["pattern"] == p for s in summary)]
-    cell = {(s["row"], s["pattern"]): s for s in summary if s["set"] == "synthetic"}
-    rows = [r for r in ROW_ORDER if (r, "all") in cell] + sorted({r for r, _ in cell} - set(ROW_ORDER))
-    out = ["Synthetic scans: closed, more than 5% off the true volume and not flagged (silently wrong) / flagged "
-           "(`result.flags`, any flag); `-` where the row was run before flags were recorded.", "",
-           "| row | " + " | ".join(patterns) + " |", "|---|" + "---|" * len(patterns)]
-    for r in rows:
-        out.append(f"| {r} | " + " | ".join(
-            f"{cell[(r, p)]['silently_wrong']:.0%} / {cell[(r, p)]['flagged']:.0%}"
-            if (r, p) in cell and np.isfinite(cell[(r, p)]["silently_wrong"]) else "-" for p in patterns) + " |")
+    """The share of closed models more than 5% off the true volume that carry no quality flag /
+    the share flagged: synthetic scans a column per pattern, then the real crops a column per set."""
+    rows, patterns, cell = _synthetic_grid(summary)
+    out = _grid("Synthetic scans: closed, more than 5% off the true volume and not flagged (silently wrong) / flagged "
+                "(`result.flags`, any flag); `-` where the row was run before flags were recorded.",
+                rows, patterns, lambda r, p: _told(cell, (r, p)))
     real_sets = sorted({s["set"] for s in summary if s["set"] != "synthetic"})
     if real_sets:
         real = {(s["row"], s["set"]): s for s in summary if s["set"] != "synthetic"}
-        out += ["", "Real 25% crops, the same measure (truth: the uncropped scan's model):", "",
-                "| row | " + " | ".join(real_sets) + " |", "|---|" + "---|" * len(real_sets)]
-        for r in sorted({r for r, _ in real}, key=lambda r: (ROW_ORDER.index(r) if r in ROW_ORDER else len(ROW_ORDER), r)):
-            out.append(f"| {r} | " + " | ".join(
-                f"{real[(r, t)]['silently_wrong']:.0%} / {real[(r, t)]['flagged']:.0%}"
-                if (r, t) in real and np.isfinite(real[(r, t)]["silently_wrong"]) else "-" for t in real_sets) + " |")
+        rows = sorted({r for r, _ in real}, key=lambda r: (ROW_ORDER.index(r) if r in ROW_ORDER else len(ROW_ORDER), r))
+        out += [""] + _grid("Real 25% crops, the same measure (truth: the uncropped scan's model):",
+                            rows, real_sets, lambda r, t: _told(real, (r, t)))
     return out
 
 

@@ -279,27 +279,19 @@ def _half(entries, i, j, old_planes, old_count, verts: _Vertices):
     count = len(entries)
     for k in range(count):
         (a, origin_a), (b, origin_b) = entries[k], entries[(k + 1) % count]
-        if origin_a >= 0:
-            if origin_b == (origin_a + 1) % old_count:
-                planes.append(old_planes[origin_a])
-                continue
-            if origin_b < 0:
-                # A vertex and a crossing (made of i, the crossed edge's plane e and j): the
-                # planes they share are those of {e, j} the vertex lies on, as below.
-                on = verts.planes[a]
-                e = old_planes[-origin_b - 1]
-                planes.append(e if e in on and j not in on else j)
-                continue
-        elif origin_b < 0:
+        if origin_a >= 0 and origin_b == (origin_a + 1) % old_count:
+            planes.append(old_planes[origin_a])
+        elif origin_a < 0 and origin_b < 0:
             planes.append(j)  # two crossings: the chord, on j
-            continue
-        else:
-            on = verts.planes[b]
-            e = old_planes[-origin_a - 1]
+        elif origin_a < 0 or origin_b < 0:
+            # A vertex and a crossing (made of i, the crossed edge's plane e and j): the planes
+            # they share are those of {e, j} the vertex lies on, decided as below.
+            vertex, crossing = (a, origin_b) if origin_b < 0 else (b, origin_a)
+            on, e = verts.planes[vertex], old_planes[-crossing - 1]
             planes.append(e if e in on and j not in on else j)
-            continue
-        shared = (verts.planes[a] & verts.planes[b]) - {i}
-        planes.append(j if j in shared or not shared else min(shared))
+        else:
+            shared = (verts.planes[a] & verts.planes[b]) - {i}
+            planes.append(j if j in shared or not shared else min(shared))
     return ring, planes, [verts.coords[v] for v in ring]
 
 

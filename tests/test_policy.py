@@ -61,7 +61,6 @@ def test_a_completed_model_that_replaced_a_guessed_cap_keeps_the_flag():
 def test_a_completion_that_changed_the_shape_is_flagged():
     policy = CompletionPolicy()
     plain = _Result(volume=100.0)
-    plain.flags = []
     assert policy.carried_flags(plain, _Result(volume=104.0)) == []  # the scan's own shape, nearly
     assert policy.carried_flags(plain, _Result(volume=130.0)) == ["shape_from_completion"]
     assert policy.carried_flags(plain, _Result(volume=80.0)) == ["shape_from_completion"]
