@@ -20,7 +20,7 @@ from .optimize import OptimizeConfig, optimize_cloud, thin_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
 from .policy import CompletionPolicy, FitReport, QualityGate, model_fit
-from .predicted import PredictedConfig, check_predicted, join_predicted, polygon_support, predicted_support, support_share
+from .predicted import PredictedConfig, check_predicted, height_over_roof, join_predicted, polygon_support, predicted_support, support_share
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
 from .split import SplitConfig, check_one_building
@@ -465,6 +465,34 @@ def _failing_stage(error: BaseException) -> str:
     return stage
 
 
+def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, spacing: float, roof_config: RoofConfig,
+                      config: ReconstructionConfig) -> tuple[np.ndarray, PredictedConfig, bool]:
+    """The predictions (local frame) that a roof shown by the scan's walls leaves in play, how
+    they may be used, and whether the walls' sloped tops were taken for a cut
+    (`roof.RoofReport.cut_top`).
+
+    A scan without its roof whose walls' top edges give sloped planes (gable ends, a shed's
+    sides) shows its roof, which is inferred from the walls as for a scan without predictions
+    (`roof.infer_roof`, after the predictions join). The predictions on that roof or above it
+    are dropped, and the others may only extend observed planes across holes (snapped), not
+    form planes of their own: a network's scatter would otherwise give planes the walls
+    contradict. Two exceptions keep all the predictions: walls with only level tops (a flat,
+    hip or pyramid roof: a guess), and predictions nearly all well above the walls' roof (the
+    walls' tops are then a crop's edge, not the roof: `PredictedConfig.cut_top_share`).
+    """
+    settings = config.predicted
+    if settings.shown_roof_band is None or len(predicted) == 0:
+        return predicted, settings, False
+    n_points = len(points)
+    roof_points, _, report = infer_roof(points, planes, spacing, roof_config, config.seed, config.walls.outline)
+    if report.from_walls != "sloped":
+        return predicted, settings, False
+    rise = height_over_roof(predicted, roof_points[n_points:])
+    if np.mean(rise > settings.cut_top_rise) > settings.cut_top_share:
+        return predicted, settings, True
+    return predicted[rise <= -settings.shown_roof_band], replace(settings, max_free_planes=0), False
+
+
 def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footprint, predicted):
     """`reconstruct`'s steps; `reconstruct` types what escapes them."""
     timings = {}
@@ -500,11 +528,15 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     n_observed = len(points)
     predictions_kept = 0
     kept_predictions = np.zeros((0, 3))
+    cut_top = False
+    # WallConfig(mode="never") is PolyFit's behaviour, nothing inferred: no roof either.
+    roof_config = config.roof if config.walls.mode != "never" else replace(config.roof, mode="never")
     if len(given):
         t = time.perf_counter()
-        support_p = predicted_support(frame.to_local(given), points, spacing, planes, config.predicted, seed=config.seed)
+        given_local, predicted_config, cut_top = _under_shown_roof(frame.to_local(given), points, planes, spacing, roof_config, config)
+        support_p = predicted_support(given_local, points, spacing, planes, predicted_config, seed=config.seed)
         points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes,
-                                                            seed=config.seed, config=config.predicted)
+                                                            seed=config.seed, config=predicted_config)
         timings["predicted"] = time.perf_counter() - t
         predictions_kept = support_p.n_kept
         kept_predictions = frame.to_world(support_p.centres)
@@ -516,9 +548,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         )
     t = time.perf_counter()
     n_scanned = len(points)
-    # WallConfig(mode="never") is PolyFit's behaviour, nothing inferred: no roof either.
-    roof_config = config.roof if config.walls.mode != "never" else replace(config.roof, mode="never")
     points, planes, roof_report = infer_roof(points, planes, spacing, roof_config, config.seed, config.walls.outline)
+    roof_report.cut_top = cut_top
     timings["roof"] = time.perf_counter() - t
     t = time.perf_counter()
     if footprint is None and roof_report.outline is not None:

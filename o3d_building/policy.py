@@ -9,7 +9,10 @@ add planes the building does not have). The scan's model without completion says
 - the walls stage left outline edges to close as a hole's edges (`walls.WallReport.hole_edges`):
   a crop or an occlusion cut the building there;
 - the model misses its own points: fewer than ``min_within`` of the observed points lie within
-  two spacings of it (a sliver, a part left out).
+  two spacings of it (a sliver, a part left out);
+- the roof was inferred from the walls' sloped tops: they show the roof, unless the scan was cut
+  off from above and its walls' tops are the cut's edge, which only the completion's points can
+  tell (`roof.RoofReport.cut_top`).
 
 Only then is the scan completed and reconstructed again. Which model is kept depends on the hole:
 
@@ -19,7 +22,9 @@ Only then is the scan completed and reconstructed again. Which model is kept dep
   and about as true to the observed points (``max_fit_loss``);
 - where the roof was not seen, the share says nothing (a flat cap explains every wall point, and
   so does a hip roof): the completed model must also have its surface about as well supported by
-  points (observed and predicted) as the first (``max_support_loss``).
+  points (observed and predicted) as the first (``max_support_loss``);
+- where the walls' sloped tops gave the roof, the first model is kept unless the completion
+  took the tops for a cut (`roof.RoofReport.cut_top`).
 """
 
 from __future__ import annotations
@@ -132,6 +137,8 @@ class CompletionPolicy:
             return f"{result.walls.hole_edges} outline edge(s) of a hole"
         if result.fit.within < self.min_within:
             return f"the model misses {1 - result.fit.within:.0%} of its points"
+        if result.roof.lacks_roof:
+            return "the roof was inferred from the walls' sloped tops"
         return None
 
     def choose(self, plain, completed, observed: np.ndarray | None = None):
@@ -148,6 +155,10 @@ class CompletionPolicy:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
             return plain
+        if _roof_shown(plain, self):
+            # The walls showed the roof: only a completion that found them cut off from above
+            # (its points nearly all well over the walls' tops) overturns it.
+            return completed if completed.roof.cut_top else plain
         if not _roof_unseen(plain):
             return plain if plain.fit.within >= self.keep_explaining else completed
         if observed is not None:
@@ -173,6 +184,13 @@ class CompletionPolicy:
                 or abs(kept.volume / plain.volume - 1.0) > self.flag_change):
             carried.append("shape_from_completion")
         return carried
+
+
+def _roof_shown(result, policy: CompletionPolicy) -> bool:
+    """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
+    hole (`CompletionPolicy.reason`'s last case)."""
+    return (result.roof.lacks_roof and result.roof.from_walls == "sloped" and not result.walls.hole_edges
+            and result.fit.within >= policy.min_within)
 
 
 def _roof_unseen(result) -> bool:

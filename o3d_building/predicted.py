@@ -26,7 +26,7 @@ import numpy as np
 
 from .errors import EmptyInputError, PredictedPointsError
 
-__all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "predicted_support"]
+__all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "predicted_support"]
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,18 @@ class PredictedConfig:
         small face (11 polygons for 12); 8 kept it.
     max_free_planes : int
         Most planes formed by free predictions (the best supported are kept).
+    shown_roof_band : float or None
+        Where the scan lacks its roof and its walls' top edges show a sloped one (gable ends, a
+        shed's sloped sides: `roof.infer_roof`'s ``"sloped"``), predictions above that roof, or
+        less than this (metres) below it, are dropped, and the rest may only extend observed
+        planes: the walls' evidence is sharper than a network's points, which lie a metre or
+        more off the surface. None keeps them all (see `pipeline._under_shown_roof`).
+    cut_top_rise, cut_top_share : float
+        ... unless more than ``cut_top_share`` of the predictions lie more than
+        ``cut_top_rise`` (metres) above that roof: then the walls' tops are where a scan cut
+        off from above ends, not the roof, and the predictions are all kept. Tuning seeds:
+        the two such crops had 89% and 93% of their predictions over 1 m above, the 13 scans
+        without their roof at most 68%.
     """
 
     keep_out: float = 3.0
@@ -77,6 +89,9 @@ class PredictedConfig:
     free_distance: float = 0.25
     min_free_predictions: int = 8
     max_free_planes: int = 6
+    shown_roof_band: float | None = 0.5
+    cut_top_rise: float = 1.0
+    cut_top_share: float = 0.8
 
 
 @dataclass
@@ -145,6 +160,32 @@ def check_predicted(predicted, observed_world: np.ndarray, config: PredictedConf
             f"(diagonal {diagonal:.3g} m): are they in another frame or unit? Pass them in the cloud's own coordinates"
         )
     return points
+
+
+def height_over_roof(predicted: np.ndarray, roof_points: np.ndarray) -> np.ndarray:
+    """How far each prediction lies above a roof inferred from the walls.
+
+    Parameters
+    ----------
+    predicted : (P, 3) float64
+        A completion's points, local frame (metres).
+    roof_points : (R, 3) float64, R >= 1
+        The inferred roof's virtual points: a plan grid over the walls' outline, each at the
+        roof's height there (`roof.infer_roof`).
+
+    Returns
+    -------
+    (P,) float64
+        Metres above (negative: below) the roof point nearest in plan, also beyond the
+        outline: a prediction just outside a wall and above the eave would raise that wall's
+        top edge, which the roof is inferred from.
+    """
+    from scipy.spatial import cKDTree
+
+    if len(predicted) == 0:
+        return np.zeros(0)
+    _, nearest = cKDTree(roof_points[:, :2]).query(predicted[:, :2], k=1)
+    return predicted[:, 2] - roof_points[nearest, 2]
 
 
 def _tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

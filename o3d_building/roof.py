@@ -86,6 +86,10 @@ class RoofReport:
     outline : shapely.Polygon or None
         The walls' plan outline the roof covers (local frame); the walls stage takes it as the
         building's outline.
+    cut_top : bool
+        The scan's walls showed sloped tops, but a completion's points lay nearly all well above
+        them (`predicted.PredictedConfig.cut_top_share`): the tops were taken for the edge of a
+        scan cut off from above, not for the roof, and the predictions gave the roof.
     """
 
     lacks_roof: bool = False
@@ -94,6 +98,7 @@ class RoofReport:
     top_residual: float = 0.0
     n_virtual: int = 0
     outline: object = None
+    cut_top: bool = False
 
 
 def lacks_roof(points: np.ndarray, planes: list, config: RoofConfig = RoofConfig()) -> bool:

@@ -30,7 +30,8 @@ def test_policy_reasons_and_choice():
     assert policy.reason(_Result(watertight=False)) == "no closed model"
     assert "hole" in policy.reason(_Result(hole_edges=2))
     assert policy.reason(_Result(lacks_roof=True, from_walls="flat")) == "the roof was not seen"
-    assert policy.reason(_Result(lacks_roof=True, from_walls="sloped")) is None  # the walls showed it
+    # The walls showed it, unless the scan was cut off from above: only the completion can tell.
+    assert "sloped tops" in policy.reason(_Result(lacks_roof=True, from_walls="sloped"))
     assert "misses 20%" in policy.reason(_Result(within=0.8))
     plain, completed = _Result(within=0.95, hole_edges=2), _Result(within=0.94)
     assert policy.choose(plain, completed) is completed  # the first model misses points at the hole
@@ -45,6 +46,12 @@ def test_policy_reasons_and_choice():
     roofed = _Result(within=0.99)
     assert policy.choose(unseen, roofed) is roofed
     assert policy.choose(unseen, _Result(within=0.97)) is unseen  # within 0.98 of the first's 1.0: worse
+    # Where the walls' sloped tops gave the roof, it stays unless the completion found a cut.
+    shown = _Result(within=1.0, lacks_roof=True, from_walls="sloped")
+    assert policy.choose(shown, _Result(within=1.0)) is shown
+    cut = _Result(within=1.0)
+    cut.roof.cut_top = True
+    assert policy.choose(shown, cut) is cut
 
 
 def test_a_completed_model_that_replaced_a_guessed_cap_keeps_the_flag():
@@ -93,6 +100,25 @@ def test_auto_leaves_a_complete_scan_alone_and_completes_a_cropped_one():
     assert cropped.watertight
     with pytest.raises(ValueError, match="complete must be"):
         ob.ReconstructionConfig(complete="yes")
+
+
+@pytest.mark.parametrize("kind,seed", [("shed", 3_000_151), ("pyramid", 3_000_452)])
+def test_auto_completes_a_scan_cut_off_from_above_whose_walls_fake_a_roof(kind, seed):
+    """Tuning scans of the incomplete benchmark, 40% cropped from above: the cut wall tops give
+    sloped planes, so the walls seem to show the roof and the scan's own model is 30% short,
+    with nothing flagged. The bundled network's points lie metres above those tops: the
+    completed model is kept, and says its shape came from the completion."""
+    if not default_model_path().exists():
+        pytest.skip("no bundled completion model")
+    building = synthetic.make_building(kind, seed=seed, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 15000, seed=seed, noise=0.02, include_ground=False)
+    kept, _ = synthetic.crop_pattern(scan, building, "viewpoint", seed=seed, fraction=0.4)
+    plain = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert plain.roof.from_walls == "sloped" and plain.volume / building.volume - 1 < -0.25
+    result = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete="auto"), return_result=True)
+    assert result.roof.cut_top and "sloped tops" in result.completion
+    assert result.watertight and abs(result.volume / building.volume - 1) < 0.05
+    assert "shape_from_completion" in result.flags
 
 
 def test_a_model_doubtful_against_its_points_is_flagged():

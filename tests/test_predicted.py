@@ -89,3 +89,51 @@ def test_predicted_share_counts_supporting_points_per_polygon():
     predicted = np.array([True, True, False, True, True])
     # Two of the three points on the square are predicted; the far ones support nothing.
     assert predicted_share([square], points, predicted, 0.05)[0] == pytest.approx(2 / 3)
+
+
+def test_height_over_roof_is_measured_from_the_roof_point_nearest_in_plan():
+    from o3d_building.predicted import height_over_roof
+
+    # A roof z = 5 + 0.5 x over the plan [0, 10] x [0, 6] on a 0.25 m grid.
+    gx, gy = np.meshgrid(np.arange(0.125, 10, 0.25), np.arange(0.125, 6, 0.25))
+    roof = np.column_stack([gx.ravel(), gy.ravel(), 5 + 0.5 * gx.ravel()])
+    predicted = np.array([[2.125, 3.125, 7.0625], [2.125, 3.125, 4.0625], [12.0, 3.125, 5.0]])
+    # 6.0625 under the first two; beyond the plan, the edge's 9.9375.
+    np.testing.assert_allclose(height_over_roof(predicted, roof), [1.0, -2.0, 5.0 - 9.9375])
+    assert height_over_roof(predicted[:0], roof).shape == (0,)
+
+
+@pytest.mark.parametrize("kind,seed", [("gable", 3_000_201), ("shed", 3_000_101)])
+def test_a_roof_the_walls_show_wins_over_predicted_roof_points(kind, seed):
+    """A terrestrial scan (roof unseen) whose gable ends or sloped sides show the roof: a
+    network's roof points, scattered about the true roof and most of a metre above it as ours
+    are (median 0.4-1.6 m on the tuning scans), used to give a higher roof (the door took them
+    as the roof). The roof the walls show is kept now."""
+    building = synthetic.make_building(kind, seed=seed, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 15000, seed=seed, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_pattern(scan, building, "roof", seed=seed)
+    rng = np.random.default_rng(seed)
+    guess = removed.points[farthest_point_sample(removed.points, 256, 0)] + np.array([0.0, 0.0, 0.8])
+    guess += rng.normal(0.0, 0.3, guess.shape)
+    shown = ob.reconstruct(kept.points, return_result=True, predicted=guess)
+    assert shown.watertight and abs(shown.volume / building.volume - 1) < 0.03
+    assert shown.roof.from_walls == "sloped"
+    taken = ob.reconstruct(kept.points, ob.ReconstructionConfig(predicted=PredictedConfig(shown_roof_band=None)),
+                           return_result=True, predicted=guess)
+    assert not taken.watertight or abs(taken.volume / building.volume - 1) > 0.05
+
+
+def test_predictions_far_above_the_walls_tops_mean_a_cut_not_a_roof():
+    """A shed cropped 40% from above (tuning scan 3 000 151): the cut wall tops look like a
+    sloped roof, but the network's points lie metres above them: they are kept, and the model
+    reaches the true roof (with the walls' roof it comes back 30% too small)."""
+    seed = 3_000_151
+    building = synthetic.make_building("shed", seed=seed, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 15000, seed=seed, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_pattern(scan, building, "viewpoint", seed=seed, fraction=0.4)
+    truth = removed.points[farthest_point_sample(removed.points, 256, 0)]
+    result = ob.reconstruct(kept.points, return_result=True, predicted=truth)
+    assert result.watertight and abs(result.volume / building.volume - 1) < 0.05
+    never = PredictedConfig(cut_top_share=1.0)
+    walls_roof = ob.reconstruct(kept.points, ob.ReconstructionConfig(predicted=never), return_result=True, predicted=truth)
+    assert not walls_roof.watertight or walls_roof.volume / building.volume - 1 < -0.1
