@@ -20,8 +20,8 @@ from .optimize import OptimizeConfig, optimize_cloud, thin_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
 from .policy import CompletionPolicy, FitReport, QualityGate, model_fit
-from .predicted import PredictedConfig, check_predicted, height_over_roof, join_predicted, outside_seen_roof, polygon_support, prediction_scatter, predicted_support, support_share
-from .roof import RoofConfig, RoofReport, infer_roof, lacks_roof, seen_roof_planes
+from .predicted import PredictedConfig, check_predicted, height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share
+from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
 from .split import SplitConfig, check_one_building
 from .walls import WallConfig, WallReport, infer_walls
@@ -493,24 +493,6 @@ def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, s
     return predicted[rise <= -settings.shown_roof_band], replace(settings, max_free_planes=0), False
 
 
-def _beyond_seen_roof(predicted: np.ndarray, points: np.ndarray, planes: list, roof_config: RoofConfig,
-                      config: ReconstructionConfig) -> np.ndarray:
-    """The predictions (local frame) that a roof the scan shows leaves in play: those beyond its
-    outline by more than `PredictedConfig.seen_roof_band` (a part whose roof is missing too).
-    Under a seen roof the walls stand at its edge, where the walls stage puts them; a network's
-    wall points scattered about that edge would give a second wall beside it."""
-    band = config.predicted.seen_roof_band
-    if band is None or len(predicted) == 0 or lacks_roof(points, planes, roof_config):
-        return predicted
-    roofs = seen_roof_planes(points, planes)
-    if not roofs:
-        return predicted
-    roof_xy = np.concatenate([points[p.inliers, :2] for p in roofs])
-    if len(roof_xy) > 3000:  # the outline's concave hull needs no more (as `walls` takes it)
-        roof_xy = roof_xy[np.random.default_rng(config.seed).choice(len(roof_xy), 3000, replace=False)]
-    return predicted[outside_seen_roof(predicted, roof_xy, band, config.walls.outline)]
-
-
 def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footprint, predicted):
     """`reconstruct`'s steps; `reconstruct` types what escapes them."""
     timings = {}
@@ -552,10 +534,9 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     if len(given):
         t = time.perf_counter()
         given_local, predicted_config = frame.to_local(given), config.predicted
-        # What the scan shows (a seen roof's edge, a roof the walls' tops give) outranks a
-        # network's scattered points, not points as precise as a scan's.
+        # A roof the walls' tops give outranks a network's scattered points, not points as
+        # precise as a scan's.
         if prediction_scatter(given_local) > config.predicted.trusted_scatter:
-            given_local = _beyond_seen_roof(given_local, points, planes, roof_config, config)
             given_local, predicted_config, cut_top = _under_shown_roof(given_local, points, planes, spacing, roof_config, config)
         support_p = predicted_support(given_local, points, spacing, planes, predicted_config, seed=config.seed)
         points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes,

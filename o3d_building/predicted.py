@@ -26,7 +26,7 @@ import numpy as np
 
 from .errors import EmptyInputError, PredictedPointsError
 
-__all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "outside_seen_roof", "prediction_scatter", "predicted_support"]
+__all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "prediction_scatter", "predicted_support"]
 
 
 @dataclass(frozen=True)
@@ -77,19 +77,9 @@ class PredictedConfig:
         off from above ends, not the roof, and the predictions are all kept. Tuning seeds:
         the two such crops had 89% and 93% of their predictions over 1 m above, the 13 scans
         without their roof at most 68%.
-    seen_roof_band : float or None
-        Where the scan shows its roof, predictions in plan inside the seen roof's outline, or
-        less than this (metres) outside it, are dropped: the walls under a seen roof stand at
-        its edge (the walls stage puts them there), and a network's wall points scattered a
-        metre about that edge would give a second wall beside it. Predictions beyond it (a
-        part whose roof is missing too) are kept. 1.5 m: on the incomplete benchmark's tuning
-        seeds 50-55 (crop 25/40%, wall and two walls gone, band; 300 scans, ``complete=True``)
-        mean |volume error| 0.053 without, 0.049 at 0, 0.051 at 0.5, 0.048 at 1, 0.041 at 1.5,
-        0.048 at 2. None keeps them.
     trusted_scatter : float
-        Predictions as precise as a scan are trusted over the walls and the seen roof's edge:
-        neither rule above applies when their median local scatter (`prediction_scatter`) is
-        at most this (metres). Tuning scans (4 kinds x 2 seeds x crop 25%, crop 40%, wall
+        Predictions as precise as a scan are trusted over the walls: the rule above does not
+        apply when their median local scatter (`prediction_scatter`) is at most this (metres). Tuning scans (4 kinds x 2 seeds x crop 25%, crop 40%, wall
         gone): the true missing points 0.015-0.037 m (0.18 on one 40% crop), the bundled
         network's 0.10-0.38 m.
     """
@@ -107,7 +97,6 @@ class PredictedConfig:
     shown_roof_band: float | None = 0.5
     cut_top_rise: float = 1.0
     cut_top_share: float = 0.8
-    seen_roof_band: float | None = 1.5
     trusted_scatter: float = 0.06
 
 
@@ -218,38 +207,6 @@ def prediction_scatter(predicted: np.ndarray, neighbours: int = 8) -> float:
     centred = predicted[index] - predicted[index].mean(axis=1, keepdims=True)
     smallest = np.linalg.svd(centred, compute_uv=False)[:, -1]
     return float(np.median(smallest) / np.sqrt(neighbours))
-
-
-def outside_seen_roof(predicted: np.ndarray, roof_xy: np.ndarray, band: float, outline_config=None) -> np.ndarray:
-    """Which predictions lie in plan farther than ``band`` outside a seen roof's outline.
-
-    Parameters
-    ----------
-    predicted : (P, 3) float64
-        A completion's points, local frame (metres).
-    roof_xy : (R, 2) float64
-        The seen roof planes' inliers in plan (`roof.seen_roof_planes`), local frame.
-    band : float
-        Metres beyond the outline (`outline.roof_outline` of ``roof_xy``) a prediction must lie.
-    outline_config : OutlineConfig, optional
-
-    Returns
-    -------
-    (P,) bool
-        All True where the roof points give no outline (they lie on a line).
-    """
-    import shapely
-
-    from .errors import BuildingError
-    from .outline import OutlineConfig, roof_outline
-
-    if len(predicted) == 0 or len(roof_xy) < 3:
-        return np.ones(len(predicted), dtype=bool)
-    try:
-        outline = roof_outline(roof_xy, outline_config or OutlineConfig())
-    except BuildingError:
-        return np.ones(len(predicted), dtype=bool)
-    return ~shapely.contains_xy(outline.buffer(band), predicted[:, 0], predicted[:, 1])
 
 
 def _tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -27,7 +27,7 @@ import numpy as np
 
 from .planes import Plane, fit_plane
 
-__all__ = ["RoofConfig", "RoofReport", "lacks_roof", "infer_roof", "seen_roof_planes"]
+__all__ = ["RoofConfig", "RoofReport", "lacks_roof", "infer_roof"]
 
 
 @dataclass(frozen=True)
@@ -101,23 +101,16 @@ class RoofReport:
     cut_top: bool = False
 
 
-def seen_roof_planes(points: np.ndarray, planes: list) -> list:
-    """The planes that show a roof: not vertical, and with their median inlier above the cloud's
-    mid-height (a ground plane or a low terrace is not the roof)."""
-    if len(points) == 0:
-        return []
-    z_lo, z_hi = float(points[:, 2].min()), float(points[:, 2].max())
-    mid = z_lo + 0.5 * (z_hi - z_lo)
-    return [p for p in planes if abs(p.normal[2]) >= 0.1 and len(p.inliers) and np.median(points[p.inliers, 2]) > mid]
-
-
 def lacks_roof(points: np.ndarray, planes: list, config: RoofConfig = RoofConfig()) -> bool:
     """Whether the planes above the walls' mid-height hold less than ``min_share`` of the points
     and some vertical planes were found (walls without a roof)."""
     vertical = [p for p in planes if abs(p.normal[2]) < 0.1]
     if not vertical or len(points) == 0:
         return False
-    roof = sum(len(p.inliers) for p in seen_roof_planes(points, planes))
+    z_lo, z_hi = float(points[:, 2].min()), float(points[:, 2].max())
+    mid = z_lo + 0.5 * (z_hi - z_lo)
+    roof = sum(len(p.inliers) for p in planes
+               if abs(p.normal[2]) >= 0.1 and len(p.inliers) and np.median(points[p.inliers, 2]) > mid)
     return roof < config.min_share * len(points)
 
 

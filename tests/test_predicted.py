@@ -121,6 +121,10 @@ def test_a_roof_the_walls_show_wins_over_predicted_roof_points(kind, seed):
     taken = ob.reconstruct(kept.points, ob.ReconstructionConfig(predicted=PredictedConfig(shown_roof_band=None)),
                            return_result=True, predicted=guess)
     assert not taken.watertight or abs(taken.volume / building.volume - 1) > 0.05
+    # Points as precise as a scan's (the true missing ones) are trusted: they give the roof.
+    exact = ob.reconstruct(kept.points, return_result=True, predicted=removed.points[farthest_point_sample(removed.points, 256, 0)])
+    assert exact.watertight and abs(exact.volume / building.volume - 1) < 0.008
+    assert not exact.roof.lacks_roof
 
 
 def test_predictions_far_above_the_walls_tops_mean_a_cut_not_a_roof():
@@ -151,33 +155,3 @@ def test_prediction_scatter_tells_a_scan_like_completion_from_a_network_s():
     assert prediction_scatter(plane + rng.normal(0, 0.02, plane.shape)) < 0.03
     assert prediction_scatter(plane + rng.normal(0, 0.3, plane.shape)) > PredictedConfig().trusted_scatter
     assert prediction_scatter(plane[:5]) == float("inf")
-
-
-def test_a_network_s_wall_points_under_a_seen_roof_edge_leave_the_wall_where_the_roof_ends():
-    """One wall not scanned, the roof seen: the roof's edge shows where the wall stands, and the
-    walls stage puts it there. A network's points for it, scattered about the true wall and
-    pushed 0.5 m out, used to give a wall beside it (the building too large). (Pushed 0.8 m
-    out, the tail beyond `seen_roof_band` still can: 9-19 points that form a wall.)"""
-    from o3d_building.predicted import outside_seen_roof
-
-    seed = 3_000_001
-    building = synthetic.make_building("flat", seed=seed, offset=OFFSET)
-    scan = synthetic.sample_surface(building, 15000, seed=seed, noise=0.02, include_ground=False)
-    kept, removed = synthetic.crop_pattern(scan, building, "wall", seed=seed)
-    rng = np.random.default_rng(seed)
-    wall = removed.points[farthest_point_sample(removed.points, 256, 0)]
-    centre = kept.points[:, :2].mean(axis=0)
-    outward = wall[:, :2] - centre
-    outward = np.median(outward / np.linalg.norm(outward, axis=1, keepdims=True), axis=0)
-    guess = wall + np.append(0.5 * outward / np.linalg.norm(outward), 0.0) + rng.normal(0.0, 0.3, wall.shape)
-    plain = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True)
-    result = ob.reconstruct(kept.points, return_result=True, predicted=guess)
-    assert result.watertight and result.volume == pytest.approx(plain.volume, rel=0.01)
-    assert abs(result.volume / building.volume - 1) < 0.02
-    kept_all = ob.reconstruct(kept.points, ob.ReconstructionConfig(predicted=PredictedConfig(seen_roof_band=None)),
-                              return_result=True, predicted=guess)
-    assert not kept_all.watertight or kept_all.volume / building.volume - 1 > 0.015
-    # Beyond the band, a prediction is kept (a part whose roof is missing too).
-    square = np.array([[x, y] for x in np.linspace(0, 10, 21) for y in np.linspace(0, 10, 21)])
-    far = outside_seen_roof(np.array([[5.0, 5.0, 0.0], [11.0, 5.0, 0.0], [14.0, 5.0, 0.0]]), square, 1.5)
-    np.testing.assert_array_equal(far, [False, False, True])
