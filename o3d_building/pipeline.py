@@ -477,11 +477,14 @@ def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, s
     are dropped, and the others may only extend observed planes across holes (snapped), not
     form planes of their own: a network's scatter would otherwise give planes the walls
     contradict. Two exceptions keep all the predictions: walls with only level tops (a flat,
-    hip or pyramid roof: a guess), and predictions nearly all well above the walls' roof (the
-    walls' tops are then a crop's edge, not the roof: `PredictedConfig.cut_top_share`).
+    hip or pyramid roof: a guess), predictions nearly all well above the walls' roof (the
+    walls' tops are then a crop's edge, not the roof: `PredictedConfig.cut_top_share`), and
+    predictions as precise as a scan (`PredictedConfig.trusted_scatter`): the rule is for a
+    network's scatter.
     """
     settings = config.predicted
-    if settings.shown_roof_band is None or len(predicted) == 0:
+    if (settings.shown_roof_band is None or len(predicted) == 0
+            or prediction_scatter(predicted) <= settings.trusted_scatter):
         return predicted, settings, False
     n_points = len(points)
     roof_points, _, report = infer_roof(points, planes, spacing, roof_config, config.seed, config.walls.outline)
@@ -533,11 +536,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     roof_config = config.roof if config.walls.mode != "never" else replace(config.roof, mode="never")
     if len(given):
         t = time.perf_counter()
-        given_local, predicted_config = frame.to_local(given), config.predicted
-        # A roof the walls' tops give outranks a network's scattered points, not points as
-        # precise as a scan's.
-        if prediction_scatter(given_local) > config.predicted.trusted_scatter:
-            given_local, predicted_config, cut_top = _under_shown_roof(given_local, points, planes, spacing, roof_config, config)
+        given_local, predicted_config, cut_top = _under_shown_roof(frame.to_local(given), points, planes, spacing, roof_config,
+                                                                    config)
         support_p = predicted_support(given_local, points, spacing, planes, predicted_config, seed=config.seed)
         points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes,
                                                             seed=config.seed, config=predicted_config)
