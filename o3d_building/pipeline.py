@@ -412,9 +412,17 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
     except (NotEnoughPlanesError, ReconstructionFailed) as error:
         plain, plain_error = None, error
     reason = policy.reason(plain)
+    predicted = None
+    if reason is not None and policy.roof_shown(plain):
+        # The walls showed the roof: only a cut (the network's points well above it) overturns
+        # it, and the predictions alone tell, before any second reconstruction.
+        predicted = _predictions_if_cut(cloud, plain, config)
+        if predicted is None:
+            plain.completion = f"{reason}; the completion's points lie about that roof: not completed"
+            reason = None
     if reason is not None:
         try:
-            completed = _reconstruct(cloud, replace(config, complete=True), True, footprint, None)
+            completed = _reconstruct(cloud, replace(config, complete=predicted is None), True, footprint, predicted)
             completed.completion = reason
         except (NotEnoughPlanesError, ReconstructionFailed, ModelFileError):
             # No completion model installed, or none helps: the scan's own result (or failure,
@@ -440,6 +448,24 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
         raise ReconstructionFailed(f"no closed model ({result.summary()}); pass return_result=True to inspect it")
     _warn_if_doubtful(result.flags, result.fit)
     return result.mesh
+
+
+def _predictions_if_cut(cloud, plain, config: ReconstructionConfig):
+    """The completion's points (the cloud's frame) when they lie nearly all well above the roof
+    the walls' sloped tops gave the first model (`PredictedConfig.cut_top_share`: the tops are a
+    cut's edge); None when they do not, or no completion model is installed."""
+    from .complete import predict_missing
+
+    roof_points = plain.roof.roof_points
+    try:
+        predicted = predict_missing(cloud, config.completion_model, seed=config.seed)
+    except ModelFileError:
+        return None
+    if roof_points is None or len(roof_points) == 0:
+        return predicted
+    settings = config.predicted
+    rise = height_over_roof(plain.frame.to_local(predicted), roof_points)
+    return predicted if np.mean(rise > settings.cut_top_rise) > settings.cut_top_share else None
 
 
 def _warn_if_doubtful(flags: list, fit: FitReport) -> None:

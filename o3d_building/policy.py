@@ -155,7 +155,7 @@ class CompletionPolicy:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
             return plain
-        if _roof_shown(plain, self):
+        if self.roof_shown(plain):
             # The walls showed the roof: only a completion that found them cut off from above
             # (its points nearly all well over the walls' tops) overturns it.
             return completed if completed.roof.cut_top else plain
@@ -167,6 +167,13 @@ class CompletionPolicy:
             if surface_support(completed.mesh, with_predictions, tolerance) < surface_support(plain.mesh, observed, tolerance) - self.max_support_loss:
                 return plain
         return completed
+
+    def roof_shown(self, result) -> bool:
+        """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
+        hole (`reason`'s last case): only a completion that finds the tops a cut's edge
+        overturns that roof."""
+        return (result is not None and result.watertight and result.roof.lacks_roof and result.roof.from_walls == "sloped"
+                and not result.walls.hole_edges and result.fit.within >= self.min_within)
 
     def carried_flags(self, plain, kept) -> list[str]:
         """The flags a closed completed model that replaced the first model takes on.
@@ -184,13 +191,6 @@ class CompletionPolicy:
                 or abs(kept.volume / plain.volume - 1.0) > self.flag_change):
             carried.append("shape_from_completion")
         return carried
-
-
-def _roof_shown(result, policy: CompletionPolicy) -> bool:
-    """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
-    hole (`CompletionPolicy.reason`'s last case)."""
-    return (result.roof.lacks_roof and result.roof.from_walls == "sloped" and not result.walls.hole_edges
-            and result.fit.within >= policy.min_within)
 
 
 def _roof_unseen(result) -> bool:

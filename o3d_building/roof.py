@@ -20,7 +20,7 @@ envelope there. All coordinates are in the recentred local frame (metres).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import combinations
 
 import numpy as np
@@ -86,6 +86,9 @@ class RoofReport:
     outline : shapely.Polygon or None
         The walls' plan outline the roof covers (local frame); the walls stage takes it as the
         building's outline.
+    roof_points : (M, 3) float64 or None
+        The virtual roof points (a plan grid over the walls' outline at the roof's height,
+        local frame); None when nothing was inferred.
     cut_top : bool
         The scan's walls showed sloped tops, but a completion's points lay nearly all well above
         them (`predicted.PredictedConfig.cut_top_share`): the tops were taken for the edge of a
@@ -98,6 +101,7 @@ class RoofReport:
     top_residual: float = 0.0
     n_virtual: int = 0
     outline: object = None
+    roof_points: object = field(default=None, repr=False)
     cut_top: bool = False
 
 
@@ -376,4 +380,5 @@ def infer_roof(
     # sloped one (a hip part beside a shed wing, one height tier) is as unknown as a whole one.
     report.from_walls = "flat" if any(abs(n[2]) > 0.999 for n in normals) else "sloped"
     report.n_virtual = len(virtual)
+    report.roof_points = virtual
     return np.concatenate([points, virtual]), planes, report
