@@ -463,9 +463,8 @@ def _predictions_if_cut(cloud, plain, config: ReconstructionConfig):
         return None
     if roof_points is None or len(roof_points) == 0:
         return predicted
-    settings = config.predicted
     rise = height_over_roof(plain.frame.to_local(predicted), roof_points)
-    return predicted if np.mean(rise > settings.cut_top_rise) > settings.cut_top_share else None
+    return predicted if config.predicted.marks_a_cut(rise) else None
 
 
 def _warn_if_doubtful(flags: list, fit: FitReport) -> None:
@@ -502,7 +501,7 @@ def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, s
     (`roof.infer_roof`, after the predictions join). The predictions on that roof or above it
     are dropped, and the others may only extend observed planes across holes (snapped), not
     form planes of their own: a network's scatter would otherwise give planes the walls
-    contradict. Two exceptions keep all the predictions: walls with only level tops (a flat,
+    contradict. Three exceptions keep all the predictions: walls with only level tops (a flat,
     hip or pyramid roof: a guess), predictions nearly all well above the walls' roof (the
     walls' tops are then a crop's edge, not the roof: `PredictedConfig.cut_top_share`), and
     predictions as precise as a scan (`PredictedConfig.trusted_scatter`): the rule is for a
@@ -512,12 +511,11 @@ def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, s
     if (settings.shown_roof_band is None or len(predicted) == 0
             or prediction_scatter(predicted) <= settings.trusted_scatter):
         return predicted, settings, False
-    n_points = len(points)
-    roof_points, _, report = infer_roof(points, planes, spacing, roof_config, config.seed, config.walls.outline)
+    report = infer_roof(points, planes, spacing, roof_config, config.seed, config.walls.outline)[2]
     if report.from_walls != "sloped":
         return predicted, settings, False
-    rise = height_over_roof(predicted, roof_points[n_points:])
-    if np.mean(rise > settings.cut_top_rise) > settings.cut_top_share:
+    rise = height_over_roof(predicted, report.roof_points)
+    if settings.marks_a_cut(rise):
         return predicted, settings, True
     return predicted[rise <= -settings.shown_roof_band], replace(settings, max_free_planes=0), False
 

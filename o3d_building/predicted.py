@@ -79,9 +79,9 @@ class PredictedConfig:
         without their roof at most 68%.
     trusted_scatter : float
         Predictions as precise as a scan are trusted over the walls: the rule above does not
-        apply when their median local scatter (`prediction_scatter`) is at most this (metres). Tuning scans (4 kinds x 2 seeds x crop 25%, crop 40%, wall
-        gone): the true missing points 0.015-0.037 m (0.18 on one 40% crop), the bundled
-        network's 0.10-0.38 m.
+        apply when their median local scatter (`prediction_scatter`) is at most this (metres).
+        Tuning scans (4 kinds x 2 seeds x crop 25%, crop 40%, wall gone): the true missing
+        points 0.015-0.037 m (0.18 on one 40% crop), the bundled network's 0.10-0.38 m.
     """
 
     keep_out: float = 3.0
@@ -98,6 +98,11 @@ class PredictedConfig:
     cut_top_rise: float = 1.0
     cut_top_share: float = 0.8
     trusted_scatter: float = 0.06
+
+    def marks_a_cut(self, rise: np.ndarray) -> bool:
+        """Whether predictions ``rise`` metres above a roof inferred from the walls' sloped tops
+        (`height_over_roof`) say those tops are a cut's edge (``cut_top_share``, ``cut_top_rise``)."""
+        return bool(np.mean(rise > self.cut_top_rise) > self.cut_top_share)
 
 
 @dataclass
