@@ -212,9 +212,17 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
         extra.setdefault("o3d_building_volume_m3", round(float(model.volume), 3))
     if getattr(model, "n_predicted", 0):
         extra.setdefault("o3d_building_predicted_faces", int(model.predicted_faces))
+    if getattr(model, "predictions_given", 0):
+        # How many of a completion's points were used: those on seen surfaces, or on a roof
+        # the walls show, are dropped (`pipeline.ReconstructionResult.predictions_kept`).
+        extra.setdefault("o3d_building_predictions_given", int(model.predictions_given))
+        extra.setdefault("o3d_building_predictions_kept", int(model.predictions_kept))
     roof = getattr(model, "roof", None)
     if roof is not None and roof.lacks_roof:
         extra.setdefault("o3d_building_roof_inferred", roof.from_walls or "none")
+    if roof is not None and getattr(roof, "cut_top", False):
+        # The walls' sloped tops were a cut's edge, not the roof: the roof is the completion's.
+        extra.setdefault("o3d_building_roof_cut_top", True)
     if extra:
         building["attributes"] = extra
     return building, unique.tolist()

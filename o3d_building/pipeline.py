@@ -205,9 +205,12 @@ class ReconstructionResult:
     n_predicted : int
         Predicted points that entered the reconstruction after the drop and densification
         (0 without a completion).
+    predictions_given : int
+        Predictions given (``predicted=`` and the completion's together), before any drop.
     predictions_kept : int
-        Predictions kept after those on seen surfaces were dropped (before densification):
-        it follows the missing share.
+        Predictions kept after those on seen surfaces (and, where the walls show the roof,
+        those on or above it: `RoofReport.cut_top`) were dropped, before densification: it
+        follows the missing share.
     predictions : (K, 3) float64
         Those kept predictions (snapped where snapped), in the input's frame.
     predicted_share : (F,) float64
@@ -246,6 +249,7 @@ class ReconstructionResult:
     n_points: int = 0
     self_intersections: int = 0
     n_predicted: int = 0
+    predictions_given: int = 0
     predictions_kept: int = 0
     predictions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -505,11 +509,11 @@ def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, s
     hip or pyramid roof: a guess), predictions nearly all well above the walls' roof (the
     walls' tops are then a crop's edge, not the roof: `PredictedConfig.cut_top_share`), and
     predictions as precise as a scan (`PredictedConfig.trusted_scatter`): the rule is for a
-    network's scatter.
+    network's scatter. The cut is told for precise predictions too: ``complete="auto"`` keeps
+    a completion of such a scan only on a cut (`policy.CompletionPolicy.choose`).
     """
     settings = config.predicted
-    if (settings.shown_roof_band is None or len(predicted) == 0
-            or prediction_scatter(predicted) <= settings.trusted_scatter):
+    if settings.shown_roof_band is None or len(predicted) == 0:
         return predicted, settings, False
     report = infer_roof(points, planes, spacing, roof_config, config.seed, config.walls.outline)[2]
     if report.from_walls != "sloped":
@@ -517,6 +521,8 @@ def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, s
     rise = height_over_roof(predicted, report.roof_points)
     if settings.marks_a_cut(rise):
         return predicted, settings, True
+    if prediction_scatter(predicted) <= settings.trusted_scatter:
+        return predicted, settings, False
     return predicted[rise <= -settings.shown_roof_band], replace(settings, max_free_planes=0), False
 
 
@@ -703,6 +709,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         fit=fit,
         flags=flags,
         n_predicted=n_scanned - n_observed,
+        predictions_given=len(given),
         predictions_kept=predictions_kept,
         predictions=kept_predictions,
         predicted_share=(support_share([s[s < n_scanned] for s in support], np.arange(n_scanned) >= n_observed)

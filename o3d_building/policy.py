@@ -35,6 +35,9 @@ import numpy as np
 
 __all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support"]
 
+# `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
+_ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
+
 
 @dataclass
 class FitReport:
@@ -138,7 +141,7 @@ class CompletionPolicy:
         if result.fit.within < self.min_within:
             return f"the model misses {1 - result.fit.within:.0%} of its points"
         if result.roof.lacks_roof:
-            return "the roof was inferred from the walls' sloped tops"
+            return _ROOF_FROM_SLOPED_TOPS
         return None
 
     def choose(self, plain, completed, observed: np.ndarray | None = None):
@@ -172,8 +175,7 @@ class CompletionPolicy:
         """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
         hole (`reason`'s last case): only a completion that finds the tops a cut's edge
         overturns that roof."""
-        return (result is not None and result.watertight and result.roof.lacks_roof and result.roof.from_walls == "sloped"
-                and not result.walls.hole_edges and result.fit.within >= self.min_within)
+        return self.reason(result) == _ROOF_FROM_SLOPED_TOPS
 
     def carried_flags(self, plain, kept) -> list[str]:
         """The flags a closed completed model that replaced the first model takes on.

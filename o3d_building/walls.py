@@ -81,6 +81,9 @@ class WallReport:
     ----------
     lacks_walls : bool
         The cloud's detected walls cover less than ``observed_share`` of the outline.
+    seen_share : float
+        Share of the outline's length (0 to 1) along which a detected wall stands with scanned
+        inliers: about 0 for an airborne scan, about 1 for a terrestrial scan all round.
     outline_segments : int
     inferred_walls : int
         Outline walls given virtual support.
@@ -89,6 +92,8 @@ class WallReport:
     hole_edges : int
         Unseen outline segments of a scan that has its walls, taken for the edge of a hole and
         left to the seen walls, extended, to close (see `_hole_edge`).
+    hole_share : float
+        Their length as a share of the outline's (0 to 1).
     inferred_ground : bool
     ground_z : float
         Ground height used (local frame, metres).
@@ -99,10 +104,12 @@ class WallReport:
     """
 
     lacks_walls: bool = False
+    seen_share: float = 0.0
     outline_segments: int = 0
     inferred_walls: int = 0
     step_walls: int = 0
     hole_edges: int = 0
+    hole_share: float = 0.0
     inferred_ground: bool = False
     ground_z: float = 0.0
     n_virtual: int = 0
@@ -472,6 +479,7 @@ def infer_walls(
         seens.append(_coverage_along(points, planes[match], segment, 1.0) if match is not None else 0.0)
         covered_length += seens[-1] * segment.length
     perimeter = sum(s.length for s in segments)
+    report.seen_share = covered_length / perimeter if perimeter > 0 else 0.0
     report.lacks_walls = perimeter > 0 and covered_length < config.observed_share * perimeter
 
     for segment, match, seen in zip(segments, matches, seens):
@@ -480,6 +488,7 @@ def infer_walls(
             continue
         if config.mode == "auto" and not report.lacks_walls and _hole_edge(points, planes, vertical, segment, config, polygon):
             report.hole_edges += 1
+            report.hole_share += segment.length / perimeter
             continue
         heights = _edge_heights(roof_points, segment, reach=max(1.0, 3 * spacing), bin_size=1.0)
         strip = _grid_on_segment(segment, heights, ground_z, step)

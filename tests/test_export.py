@@ -97,8 +97,27 @@ def test_cityjson_says_which_faces_rest_on_predicted_points_and_validates(tmp_pa
     assert len(surfaces) == len(result.polygons)
     shares = [s["o3d_building_predicted_share"] for s in surfaces]
     assert max(shares) > 0.5 and min(shares) < 0.5
-    assert building_json["attributes"]["o3d_building_predicted_faces"] == result.predicted_faces >= 1
+    attributes = building_json["attributes"]
+    assert attributes["o3d_building_predicted_faces"] == result.predicted_faces >= 1
+    assert attributes["o3d_building_predictions_given"] == 256 >= attributes["o3d_building_predictions_kept"] == result.predictions_kept
+    assert "o3d_building_roof_cut_top" not in attributes
     jsonschema.Draft7Validator(json.loads(SCHEMA.read_text())).validate(document)
+
+
+def test_cityjson_says_when_the_walls_tops_were_a_cut():
+    """A shed cropped 40% from above, completed by points over its cut wall tops: the roof is
+    the completion's, and the CityJSON says so."""
+    import o3d_building as ob
+    from o3d_building import synthetic
+    from o3d_building.complete import farthest_point_sample
+
+    seed = 3_000_151
+    building = synthetic.make_building("shed", seed=seed, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(building, 15000, seed=seed, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_pattern(scan, building, "viewpoint", seed=seed, fraction=0.4)
+    result = ob.reconstruct(kept.points, return_result=True, predicted=removed.points[farthest_point_sample(removed.points, 256, 0)])
+    attributes = ob.to_cityjson(result)["CityObjects"]["building"]["attributes"]
+    assert attributes["o3d_building_roof_cut_top"] is True
 
 
 def test_two_processes_write_byte_identical_files(tmp_path):

@@ -142,6 +142,11 @@ def test_predictions_far_above_the_walls_tops_mean_a_cut_not_a_roof():
     result = ob.reconstruct(kept.points, return_result=True, predicted=guess)
     assert result.roof.cut_top
     assert result.watertight and abs(result.volume / building.volume - 1) < 0.05
+    # Points as precise as a scan's are trusted, and still tell the cut (which is what
+    # complete="auto" keeps a completion of this scan for).
+    exact = ob.reconstruct(kept.points, return_result=True, predicted=removed.points[farthest_point_sample(removed.points, 256, 0)])
+    assert exact.roof.cut_top
+    assert exact.watertight and abs(exact.volume / building.volume - 1) < 0.01
     never = PredictedConfig(cut_top_share=1.0)
     walls_roof = ob.reconstruct(kept.points, ob.ReconstructionConfig(predicted=never), return_result=True, predicted=guess)
     assert not walls_roof.watertight or walls_roof.volume / building.volume - 1 < -0.1

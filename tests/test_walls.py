@@ -17,6 +17,7 @@ def test_airborne_scan_reconstructs_closed_with_truth_faces(kind, seed):
     scan = synthetic.scan_airborne(truth, 8000, seed=seed)
     result = ob.reconstruct(scan.points, return_result=True)
     assert result.walls.lacks_walls and result.walls.inferred_ground
+    assert result.walls.seen_share < 0.2
     assert result.watertight
     if (kind, seed) == ("L", 1):
         # Borderline (issue 18): the step-wall search at the L's inner corner finds either the
@@ -34,6 +35,18 @@ def test_complete_scan_infers_nothing():
     result = ob.reconstruct(synthetic.sample_surface(truth, 15000, seed=1, noise=0.02).points, return_result=True)
     assert not result.walls.lacks_walls
     assert result.walls.inferred_walls == result.walls.step_walls == 0 and not result.walls.inferred_ground
+    assert result.walls.seen_share > 0.95 and result.walls.hole_edges == 0 and result.walls.hole_share == 0.0
+
+
+def test_a_crop_s_hole_edges_are_measured_along_the_outline():
+    """A 25% viewpoint crop of a walled scan: part of the outline shows no wall, and the
+    unseen edges the seen walls close count as a hole's, their length a share of the outline."""
+    truth = synthetic.make_building("gable", seed=3_000_250, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(truth, 15000, seed=3_000_250, noise=0.02, include_ground=False)
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, seed=3_000_250)
+    walls = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True).walls
+    assert 0.5 < walls.seen_share < 0.95
+    assert walls.hole_edges >= 1 and 0.0 < walls.hole_share < 0.5
 
 
 def test_one_occluded_wall_is_inferred():
