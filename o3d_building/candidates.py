@@ -544,9 +544,7 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     seg_id = renumber_seg[seg_id.reshape(-1)]
     unique_keys = unique_keys[order]
     segments = np.column_stack([unique_keys // n_welded, unique_keys % n_welded]).astype(np.int64).reshape(-1, 2)
-    pairs = np.unique(seg_id * max(n_faces, 1) + seg_face)
-    pair_seg, pair_face = pairs // max(n_faces, 1), pairs % max(n_faces, 1)
-    bounds = np.searchsorted(pair_seg, np.arange(len(segments) + 1))
+    pairs, traversals = np.unique(seg_id * max(n_faces, 1) + seg_face, return_counts=True)
     # New rings: each face's edges in ring order, each contributing its chain but the end.
     ring_entries = ~last
     ring_edge = edge_order[chain_edge[ring_entries]]
@@ -554,9 +552,27 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     new_length = np.bincount(face_of_entry[ring_edge], minlength=n_faces)
     ring_bounds = np.concatenate([[0], np.cumsum(new_length)])
     corner_bounds = np.concatenate([[0], np.cumsum(lengths)])
-    faces = [Face(plane=int(face_plane[f]), ring=new_ring[ring_bounds[f]:ring_bounds[f + 1]],
-                  corners=ring_flat[corner_bounds[f]:corner_bounds[f + 1]], area=float(area[f]))
-             for f in range(n_faces)]
+    rings = [new_ring[ring_bounds[f]:ring_bounds[f + 1]] for f in range(n_faces)]
+    corners = [ring_flat[corner_bounds[f]:corner_bounds[f + 1]] for f in range(n_faces)]
+    alive = np.ones(n_faces, dtype=bool)
+    folded = traversals % 2 == 0
+    if folded.any():
+        # A ring that runs along a segment both ways folds back on itself (a, b, a): welding
+        # closed a sliver next to it. The fold is no border (left in, that segment would have
+        # three faces of one plane and no closed model could pass it); a face that is all
+        # fold goes.
+        for f in np.unique(pairs[folded] % max(n_faces, 1)).tolist():
+            rings[f] = np.asarray(_unfolded(rings[f].tolist()), dtype=np.int64)
+            kept_corners = set(rings[f].tolist())
+            corners[f] = np.asarray(_unfolded([v for v in corners[f].tolist() if v in kept_corners]), dtype=np.int64)
+            alive[f] = len(rings[f]) >= 3 and len(corners[f]) >= 3
+        pairs = pairs[~folded]
+    renumber_face = np.cumsum(alive) - 1
+    pair_seg, pair_face = pairs // max(n_faces, 1), pairs % max(n_faces, 1)
+    pair_seg, pair_face = pair_seg[alive[pair_face]], renumber_face[pair_face[alive[pair_face]]]
+    bounds = np.searchsorted(pair_seg, np.arange(len(segments) + 1))
+    faces = [Face(plane=int(face_plane[f]), ring=rings[f], corners=corners[f], area=float(area[f]))
+             for f in np.flatnonzero(alive).tolist()]
     seg_lengths = np.linalg.norm(welded[segments[:, 0]] - welded[segments[:, 1]], axis=1) if len(segments) else np.zeros(0)
     return CandidateSet(
         vertices=welded,
@@ -570,6 +586,22 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
         n_pruned=n_pruned,
         segment_length=seg_lengths,
     )
+
+
+def _unfolded(ring: list) -> list:
+    """A ring of vertex ids without folds: where a vertex's two neighbours are one vertex
+    (a, b, a), the tip b and the second a go, until none is left (or fewer than three)."""
+    ring = list(ring)
+    k = 0
+    while len(ring) >= 3 and k < len(ring):
+        n = len(ring)
+        if ring[(k - 1) % n] != ring[(k + 1) % n]:
+            k += 1
+            continue
+        for gone in sorted({k, (k + 1) % n}, reverse=True):
+            del ring[gone]
+        k = max(k - 2, 0)  # the fold's removal may expose another just before it
+    return ring
 
 
 def _vertices_on_lines(verts: _Vertices, weld: np.ndarray, n_welded: int, keys: np.ndarray, n_all: int):

@@ -81,3 +81,29 @@ def test_counts_along_lines_match_a_search_on_each_line():
     for inclusive, side in ((True, "right"), (False, "left")):
         expected = [np.searchsorted(t[line == q], x, side=side) for q, x in zip(query_line, query_t)]
         assert _count_on_line(line, t, query_line, query_t, inclusive).tolist() == expected
+
+
+def test_a_sliver_closed_by_welding_leaves_no_fold_and_no_third_face_of_a_plane():
+    """Welding vertices 2 cm apart can close a sliver cell so that a ring runs along a segment
+    and back (a, b, a). Such a fold is no border: every segment has at most two faces of each
+    plane (the two sides of a line in it), and no ring folds. Eight random planes in a 6 m box
+    weld two such slivers; before, one segment had three faces of one plane, and on a
+    roof-gone hip's completed arrangement (incomplete benchmark, hip 3 000 302) no closed model
+    could be selected."""
+    from o3d_building.candidates import CandidateConfig, generate_candidates
+
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(8, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.uniform(-1, 1, 8)
+    support = []
+    for normal, offset in zip(normals, offsets):
+        points = rng.uniform(-2, 2, (6, 3))
+        support.append(points - np.outer(points @ normal + offset, normal))
+    candidates = generate_candidates(normals, offsets, support, np.array([[-3, -3, -3], [3, 3, 3.0]]), CandidateConfig(margin=0.3))
+    plane = np.array([f.plane for f in candidates.faces])
+    for faces in candidates.segment_faces:
+        assert np.bincount(plane[faces]).max(initial=0) <= 2
+    for face in candidates.faces:
+        ring = face.ring.tolist()
+        assert len(ring) >= 3 and all(ring[k - 1] != ring[(k + 1) % len(ring)] for k in range(len(ring)))

@@ -47,7 +47,7 @@ def test_every_segment_constraint_is_zero_or_two():
 def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
     """One row s_e - x_a - x_b >= -1 per pair of faces of different planes at a shared segment,
     in the order (segment, first face, second face); faces with a lonely edge are fixed at 0."""
-    # Eight random planes cut only near a few support points: segments of 2, 4 and 8 faces from
+    # Eight random planes cut only near a few support points: segments of 2, 4 and 6 faces from
     # one to three planes.
     rng = np.random.default_rng(0)
     normals = rng.normal(size=(8, 3))
@@ -69,7 +69,7 @@ def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
         if pairs:
             owners.append(k)
             expected += [(len(owners) - 1, a, b) for a, b in pairs]
-    assert {len(fs) for fs in multi} >= {2, 4, 8}
+    assert {len(fs) for fs in multi} >= {2, 4, 6}
     sharp = matrix[len(multi):].toarray()
     assert len(sharp) == len(expected) and len(c) == n_faces + len(multi) + len(owners)
     for row, (var, a, b) in zip(sharp, expected):
