@@ -225,8 +225,9 @@ class ReconstructionResult:
     flags : list[str]
         The quality checks a closed model fails (`policy.QualityGate`): a doubtful model. With
         ``complete="auto"``, also ``"shape_from_completion"`` on a kept completion that changed
-        the volume by more than 5% (`policy.CompletionPolicy.carried_flags`). Empty for a model
-        that passes them.
+        the volume by more than 5% (`policy.CompletionPolicy.carried_flags`); with predictions,
+        ``"rests_on_predictions"`` when a face rests mainly on a network's points. Empty for a
+        model that passes them.
     completion : str
         With ``complete="auto"``: why the scan was completed ("" when it was not).
     up : str
@@ -686,12 +687,17 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         )
     mesh = to_open3d_mesh(frame.to_world(model.vertices), model.triangles)
     fit = model_fit(points[:n_observed], model.vertices, model.triangles, max(2.0 * spacing, 2.0 * config.planes.distance))
-    flags = config.quality.flags(fit, points[:n_observed], model.vertices, roof_report) if model.watertight else []
+    # Each face's supporting points, once, for both its predicted and its inferred share.
+    support = polygon_support(model.polygons, points, config.planes.distance * 2) if return_result or n_scanned > n_observed else None
+    predicted_share = (support_share([s[s < n_scanned] for s in support], np.arange(n_scanned) >= n_observed)
+                       if n_scanned > n_observed else np.zeros(len(model.polygons)))
+    # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
+    guessed_faces = (int(np.sum(predicted_share > 0.5))
+                     if n_scanned > n_observed and prediction_scatter(frame.to_local(given)) > config.predicted.trusted_scatter else 0)
+    flags = config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces) if model.watertight else []
     if not return_result:
         _warn_if_doubtful(flags, fit)
         return mesh
-    # Each face's supporting points, once, for both its predicted and its inferred share.
-    support = polygon_support(model.polygons, points, config.planes.distance * 2)
     return ReconstructionResult(
         mesh=mesh,
         polygons=[p.translated(frame.offset) for p in model.polygons],
@@ -712,7 +718,6 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         predictions_given=len(given),
         predictions_kept=predictions_kept,
         predictions=kept_predictions,
-        predicted_share=(support_share([s[s < n_scanned] for s in support], np.arange(n_scanned) >= n_observed)
-                         if n_scanned > n_observed else np.zeros(len(model.polygons))),
+        predicted_share=predicted_share,
         inferred_share=support_share(support, np.arange(len(points)) >= n_observed, unsupported=1.0),
     )

@@ -222,6 +222,13 @@ class QualityGate:
         hip or pyramid one (the incomplete benchmark's roof-gone scans), and the points cannot
         tell which. ``complete="auto"`` keeps the flag on a completed model that replaced such
         a cap: its roof stands on predictions alone.
+    flag_predicted_faces : bool
+        ``"rests_on_predictions"`` when a face rests mainly on a completion's points (over half
+        its support predicted) and they stray from a surface as a network's do (`predicted.
+        prediction_scatter` above `predicted.PredictedConfig.trusted_scatter`): no scanned
+        point checks that face. On the incomplete benchmark's test scans with ``complete=True``
+        (ours), 40 of the 48 closed models more than 5% off that carried no flag had such a
+        face, and so had 66 of the 149 right ones.
     """
 
     min_within: float = 0.8
@@ -229,15 +236,19 @@ class QualityGate:
     min_footprint: float = 0.6
     min_height: float = 0.6
     flag_roof_guess: bool = True
+    flag_predicted_faces: bool = True
 
-    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None) -> list[str]:
+    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
-        one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one."""
+        one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
+        ``guessed_faces`` its faces resting mainly on a network's predictions."""
         from scipy.spatial import ConvexHull, QhullError
 
         out = []
         if self.flag_roof_guess and roof is not None and roof.lacks_roof and roof.from_walls == "flat":
             out.append("roof_guessed")
+        if self.flag_predicted_faces and guessed_faces > 0:
+            out.append("rests_on_predictions")
         if np.isfinite(fit.within) and fit.within < self.min_within:
             out.append("misses_points")
         if np.isfinite(fit.rms) and fit.rms > self.max_rms:

@@ -160,3 +160,21 @@ def test_prediction_scatter_tells_a_scan_like_completion_from_a_network_s():
     assert prediction_scatter(plane + rng.normal(0, 0.02, plane.shape)) < 0.03
     assert prediction_scatter(plane + rng.normal(0, 0.3, plane.shape)) > PredictedConfig().trusted_scatter
     assert prediction_scatter(plane[:5]) == float("inf")
+
+
+def test_faces_on_a_network_s_scattered_predictions_are_flagged_and_scan_like_ones_are_not():
+    """A gable cropped 25%: the true missing points give two faces of their own and no flag
+    (as precise as a scan); the same points scattered as a network's are (0.1-0.3 m) give the
+    same model, flagged ``rests_on_predictions``: no scanned point checks those faces."""
+    building = synthetic.make_building("gable", seed=3_000_001, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 12000, seed=1, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=1)
+    exact = removed.points[farthest_point_sample(removed.points, 256, 0)]
+    trusted = ob.reconstruct(kept.points, return_result=True, predicted=exact)
+    assert trusted.predicted_faces >= 1 and "rests_on_predictions" not in trusted.flags
+    guess = exact + np.random.default_rng(0).normal(0.0, 0.2, exact.shape)
+    scattered = ob.reconstruct(kept.points, return_result=True, predicted=guess)
+    assert scattered.predicted_faces >= 1 and "rests_on_predictions" in scattered.flags
+    assert scattered.volume == pytest.approx(building.volume, rel=0.02)
+    quiet = ob.ReconstructionConfig(quality=ob.QualityGate(flag_predicted_faces=False))
+    assert "rests_on_predictions" not in ob.reconstruct(kept.points, quiet, return_result=True, predicted=guess).flags
