@@ -227,8 +227,8 @@ class QualityGate:
         its support predicted) and they stray from a surface as a network's do (`predicted.
         prediction_scatter` above `predicted.PredictedConfig.trusted_scatter`): no scanned
         point checks that face. On the incomplete benchmark's test scans with ``complete=True``
-        (ours), 40 of the 48 closed models more than 5% off that carried no flag had such a
-        face, and so had 66 of the 149 right ones.
+        (ours, 92eabed's run, before the flag), 40 of the 48 closed models more than 5% off
+        that carried no flag had such a face, and so had 66 of the 149 right unflagged ones.
     """
 
     min_within: float = 0.8
