@@ -1,6 +1,6 @@
 import numpy as np
 
-from .test_select import _cube_candidates
+from .test_select import _cube_candidates, _random_candidates
 
 
 def test_box_arrangement_shares_vertices_and_every_segment_has_faces():
@@ -90,17 +90,7 @@ def test_a_sliver_closed_by_welding_leaves_no_fold_and_no_third_face_of_a_plane(
     weld two such slivers; before, one segment had three faces of one plane, and on a
     roof-gone hip's completed arrangement (incomplete benchmark, hip 3 000 302) no closed model
     could be selected."""
-    from o3d_building.candidates import CandidateConfig, generate_candidates
-
-    rng = np.random.default_rng(0)
-    normals = rng.normal(size=(8, 3))
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    offsets = rng.uniform(-1, 1, 8)
-    support = []
-    for normal, offset in zip(normals, offsets):
-        points = rng.uniform(-2, 2, (6, 3))
-        support.append(points - np.outer(points @ normal + offset, normal))
-    candidates = generate_candidates(normals, offsets, support, np.array([[-3, -3, -3], [3, 3, 3.0]]), CandidateConfig(margin=0.3))
+    candidates = _random_candidates()
     plane = np.array([f.plane for f in candidates.faces])
     for faces in candidates.segment_faces:
         assert np.bincount(plane[faces]).max(initial=0) <= 2

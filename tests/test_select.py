@@ -44,11 +44,9 @@ def test_every_segment_constraint_is_zero_or_two():
     assert np.all(rows[:, n_faces: n_faces + len(multi)].sum(axis=1) == -2)
 
 
-def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
-    """One row s_e - x_a - x_b >= -1 per pair of faces of different planes at a shared segment,
-    in the order (segment, first face, second face); faces with a lonely edge are fixed at 0."""
-    # Eight random planes cut only near a few support points: segments of 2, 4 and 6 faces from
-    # one to three planes.
+def _random_candidates():
+    """The arrangement of eight random planes in a 6 m box, each cut only near six support
+    points (margin 0.3 m)."""
     rng = np.random.default_rng(0)
     normals = rng.normal(size=(8, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
@@ -57,7 +55,14 @@ def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
     for normal, offset in zip(normals, offsets):
         points = rng.uniform(-2, 2, (6, 3))
         support.append(points - np.outer(points @ normal + offset, normal))
-    candidates = generate_candidates(normals, offsets, support, np.array([[-3, -3, -3], [3, 3, 3.0]]), CandidateConfig(margin=0.3))
+    return generate_candidates(normals, offsets, support, np.array([[-3, -3, -3], [3, 3, 3.0]]), CandidateConfig(margin=0.3))
+
+
+def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
+    """One row s_e - x_a - x_b >= -1 per pair of faces of different planes at a shared segment,
+    in the order (segment, first face, second face); faces with a lonely edge are fixed at 0."""
+    # Segments of 2, 4 and 6 faces from one to three planes.
+    candidates = _random_candidates()
     n = len(candidates.faces)
     energy = FaceEnergy(np.ones(n), np.zeros(n), np.ones(n), np.zeros(n), n, 10.0)
     c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, EnergyConfig())
