@@ -38,8 +38,10 @@ STAGES = ("thin", "optimize", "planes", "roof", "walls", "candidates", "energy",
 ARRANGEMENTS = (("gable", 0), ("L", 0), ("U", 0), ("multi", 0), ("multi", 1), ("courtyard", 0), ("courtyard", 1))
 
 
-def run_size(n_points: int, read: bool) -> dict:
-    """One density of the gable house, in this process (called in a child process)."""
+def run_size(n_points: int, read: bool, repeats: int = 3) -> dict:
+    """One density of the gable house, in this process (called in a child process): the
+    reconstruction timed ``repeats`` times, the run of median total reported (one timing of
+    the thinning of millions of points varied by a third between two runs of the table)."""
     import resource
 
     import o3d_building as ob
@@ -71,9 +73,14 @@ def run_size(n_points: int, read: bool) -> dict:
                 row["read_laz"] = time.perf_counter() - start
             except ImportError:
                 pass
-    start = time.perf_counter()
-    result = ob.reconstruct(points, return_result=True)
-    row["total"] = time.perf_counter() - start
+    runs = []
+    for _ in range(max(repeats, 1)):
+        start = time.perf_counter()
+        result = ob.reconstruct(points, return_result=True)
+        runs.append((time.perf_counter() - start, result))
+    runs.sort(key=lambda run: run[0])
+    row["total"], result = runs[len(runs) // 2]
+    row["runs"] = len(runs)
     row.update({stage: result.timings.get(stage, 0.0) for stage in STAGES})
     row.update(faces=len(result.polygons), volume=result.volume, truth_volume=building.volume,
                closed=result.watertight, status=result.solver.status,
@@ -178,7 +185,8 @@ def main(argv=None) -> None:
     lines = ["# Scaling (benchmarks/scaling.py)", "",
              f"{time.strftime('%Y-%m-%d %H:%M')}, `python benchmarks/scaling.py"
              + (f" --max-points {args.max_points:g}" if args.max_points != 1e7 else "") + "`, one process a size. "
-             "Seconds, wall-clock, after one warm-up reconstruction; reading excluded from `total` and timed apart. "
+             "Seconds, wall-clock, the median of three reconstructions after one warm-up (the stages of that run); "
+             "reading excluded from `total` and timed apart. "
              "Peak memory is the child process's maximum resident size, generating the cloud included.", "",
              "## One gable house at growing density", ""]
     if 17_000 in by_size and 1_700_000 in by_size:
