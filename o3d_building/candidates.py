@@ -179,18 +179,27 @@ def _box_planes(lo: np.ndarray, hi: np.ndarray):
 _BOX_EDGE_PAIRS = np.array([(a, b) for a in range(6) for b in range(a + 1, 6) if a // 2 != b // 2])
 
 
-def _clip_to_box(i: int, n_planes: int, verts: _Vertices, basis: np.ndarray, lo, hi):
-    """Plane i inside the box: a convex ring of vertex ids and the plane of each edge."""
-    pts, ids = [], []
-    # Each box edge is the meeting of two box planes of different axes: the twelve of them
-    # tested at once, then the vertices inside the box made (once each) by `verts`.
+def _box_edge_crossings(n_planes: int, verts: _Vertices, lo, hi):
+    """Where each plane meets the box's twelve edges (each the meeting of two box planes of
+    different axes): (P, 12, 3) points, nan where the plane runs parallel to the edge, and
+    (P, 12) whether the point lies on the box. All planes at once (one batched solve)."""
     pairs = _BOX_EDGE_PAIRS + n_planes
-    triplets = np.column_stack([np.full(len(pairs), i), pairs])
+    triplets = np.concatenate([np.repeat(np.arange(n_planes), len(pairs))[:, None], np.tile(pairs, (n_planes, 1))], axis=1)
     matrices = verts.normals[triplets]
     solvable = np.abs(np.linalg.det(matrices)) >= 1e-12
-    points = np.full((len(pairs), 3), np.nan)
+    points = np.full((len(triplets), 3), np.nan)
     points[solvable] = np.linalg.solve(matrices[solvable], -verts.offsets[triplets[solvable]][..., None])[..., 0]
     inside = solvable & np.all(points >= lo - 1e-9, axis=1) & np.all(points <= hi + 1e-9, axis=1)
+    return points.reshape(n_planes, len(pairs), 3), inside.reshape(n_planes, len(pairs))
+
+
+def _clip_to_box(i: int, n_planes: int, verts: _Vertices, basis: np.ndarray, crossings):
+    """Plane i inside the box: a convex ring of vertex ids and the plane of each edge;
+    ``crossings`` from `_box_edge_crossings`. The vertices on the box are made (once each) by
+    ``verts``."""
+    pts, ids = [], []
+    pairs = _BOX_EDGE_PAIRS + n_planes
+    points, inside = crossings[0][i], crossings[1][i]
     for (pa, pb), point in zip(pairs[inside].tolist(), points[inside]):
         ids.append(verts.get(i, pa, pb))
         pts.append(point)
@@ -384,8 +393,9 @@ def generate_candidates(
         lo_t[meets].tolist(), hi_t[meets].tolist())}
 
     faces_raw = []
+    crossings = _box_edge_crossings(n_planes, verts, lo, hi)
     for i in range(n_planes):
-        clipped = _clip_to_box(i, n_planes, verts, bases[i], lo, hi)
+        clipped = _clip_to_box(i, n_planes, verts, bases[i], crossings)
         if clipped is None:
             continue
         cells = [(*clipped, [verts.coords[v] for v in clipped[0]])]
