@@ -495,11 +495,11 @@ def _failing_stage(error: BaseException) -> str:
     return stage
 
 
-def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, spacing: float, roof_config: RoofConfig,
-                      config: ReconstructionConfig) -> tuple[np.ndarray, PredictedConfig, bool]:
-    """The predictions (local frame) that a roof shown by the scan's walls leaves in play, how
-    they may be used, and whether the walls' sloped tops were taken for a cut
-    (`roof.RoofReport.cut_top`).
+def _under_shown_roof(predicted: np.ndarray, scatter: float, points: np.ndarray, planes: list, spacing: float,
+                      roof_config: RoofConfig, config: ReconstructionConfig) -> tuple[np.ndarray, PredictedConfig, bool]:
+    """The predictions (local frame; ``scatter`` their `predicted.prediction_scatter`) that a
+    roof shown by the scan's walls leaves in play, how they may be used, and whether the walls'
+    sloped tops were taken for a cut (`roof.RoofReport.cut_top`).
 
     A scan without its roof whose walls' top edges give sloped planes (gable ends, a shed's
     sides) shows its roof, which is inferred from the walls as for a scan without predictions
@@ -522,7 +522,7 @@ def _under_shown_roof(predicted: np.ndarray, points: np.ndarray, planes: list, s
     rise = height_over_roof(predicted, report.roof_points)
     if settings.marks_a_cut(rise):
         return predicted, settings, True
-    if prediction_scatter(predicted) <= settings.trusted_scatter:
+    if scatter <= settings.trusted_scatter:
         return predicted, settings, False
     return predicted[rise <= -settings.shown_roof_band], replace(settings, max_free_planes=0), False
 
@@ -563,11 +563,16 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     predictions_kept = 0
     kept_predictions = np.zeros((0, 3))
     cut_top = False
+    scatter = float("inf")
     # WallConfig(mode="never") is PolyFit's behaviour, nothing inferred: no roof either.
     roof_config = config.roof if config.walls.mode != "never" else replace(config.roof, mode="never")
     if len(given):
         t = time.perf_counter()
-        given_local, predicted_config, cut_top = _under_shown_roof(frame.to_local(given), points, planes, spacing, roof_config,
+        given_local = frame.to_local(given)
+        # How precise the predictions are decides twice: whether a roof the walls show
+        # outranks them, and whether faces on them are flagged.
+        scatter = prediction_scatter(given_local)
+        given_local, predicted_config, cut_top = _under_shown_roof(given_local, scatter, points, planes, spacing, roof_config,
                                                                     config)
         support_p = predicted_support(given_local, points, spacing, planes, predicted_config, seed=config.seed)
         points, normals, planes, n_observed = join_predicted(points, normals, planes, support_p, spacing, config.planes,
@@ -692,8 +697,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     predicted_share = (support_share([s[s < n_scanned] for s in support], np.arange(n_scanned) >= n_observed)
                        if n_scanned > n_observed else np.zeros(len(model.polygons)))
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
-    guessed_faces = (int(np.sum(predicted_share > 0.5))
-                     if n_scanned > n_observed and prediction_scatter(frame.to_local(given)) > config.predicted.trusted_scatter else 0)
+    guessed_faces = int(np.sum(predicted_share > 0.5)) if scatter > config.predicted.trusted_scatter else 0
     flags = config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces) if model.watertight else []
     if not return_result:
         _warn_if_doubtful(flags, fit)

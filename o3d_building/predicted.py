@@ -209,7 +209,8 @@ def prediction_scatter(predicted: np.ndarray, neighbours: int = 8) -> float:
     if len(predicted) < neighbours:
         return float("inf")
     _, index = cKDTree(predicted).query(predicted, k=neighbours)
-    centred = predicted[index] - predicted[index].mean(axis=1, keepdims=True)
+    neighbourhoods = predicted[index]
+    centred = neighbourhoods - neighbourhoods.mean(axis=1, keepdims=True)
     smallest = np.linalg.svd(centred, compute_uv=False)[:, -1]
     return float(np.median(smallest) / np.sqrt(neighbours))
 
