@@ -223,6 +223,12 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
     if roof is not None and getattr(roof, "cut_top", False):
         # The walls' sloped tops were a cut's edge, not the roof: the roof is the completion's.
         extra.setdefault("o3d_building_roof_cut_top", True)
+    walls = getattr(model, "walls", None)
+    if walls is not None and walls.outline_segments:
+        # How much of the outline scanned walls stand on, and how much the walls stage closed
+        # as a hole's edge (a crop, an occlusion): where the rest of the walls came from.
+        extra.setdefault("o3d_building_walls_seen_share", round(float(walls.seen_share), 3))
+        extra.setdefault("o3d_building_hole_share", round(float(walls.hole_share), 3))
     if extra:
         building["attributes"] = extra
     return building, unique.tolist()

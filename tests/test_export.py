@@ -74,6 +74,22 @@ def test_projected_coordinates_survive_to_the_millimetre(gable_result, tmp_path)
     assert document["metadata"]["referenceSystem"].endswith("/3301")
 
 
+def test_cityjson_says_how_much_of_the_outline_scanned_walls_stand_on(gable_result):
+    attributes = to_cityjson(gable_result)["CityObjects"]["building"]["attributes"]
+    assert attributes["o3d_building_walls_seen_share"] == round(gable_result.walls.seen_share, 3) > 0.9
+    assert attributes["o3d_building_hole_share"] == 0.0
+    from o3d_building import synthetic
+
+    # test_walls.py's cropped gable, whose outline has a hole's edges
+    building = synthetic.make_building("gable", seed=3_000_250, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(building, 15000, seed=3_000_250, noise=0.02, include_ground=False)
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, seed=3_000_250)
+    cropped = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True)
+    attributes = to_cityjson(cropped)["CityObjects"]["building"]["attributes"]
+    assert attributes["o3d_building_hole_share"] == round(cropped.walls.hole_share, 3) > 0.0
+    assert attributes["o3d_building_walls_seen_share"] < 0.95
+
+
 def test_empty_model_is_a_clear_error():
     with pytest.raises(ValueError, match="no polygons"):
         to_cityjson([])
