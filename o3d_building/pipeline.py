@@ -427,7 +427,8 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
             reason = None
     if reason is not None:
         try:
-            completed = _reconstruct(cloud, replace(config, complete=predicted is None), True, footprint, predicted)
+            select = replace(config.select, time_limit=min(config.select.time_limit, policy.select_seconds))
+            completed = _reconstruct(cloud, replace(config, complete=predicted is None, select=select), True, footprint, predicted)
             completed.completion = reason
         except (NotEnoughPlanesError, ReconstructionFailed, ModelFileError):
             # No completion model installed, or none helps: the scan's own result (or failure,

@@ -121,6 +121,13 @@ class CompletionPolicy:
         incomplete benchmark's tuning seeds 50-53 (all patterns), 26 of the 53 completed models
         kept were more than 5% off the true volume, 13 of them with no flag; every kept
         completion but 5 changed the volume by more than 5%, and 1 of those 5 was off.
+    select_seconds : float
+        Seconds each face selection of the completed reconstruction may take (its
+        `select.SelectConfig.time_limit`, never more than the caller's). A network's points add
+        planes, and on a real airborne roof the completed arrangement can take the solver to its
+        limits on every attempt: Building3D 1 spent 9.8 s on a completion the policy did not keep
+        (2.9 s without), 10005 6.1 s (0.2 s). On the incomplete benchmark's test scans no
+        completed reconstruction took more than 2.3 s in all.
     """
 
     min_within: float = 0.9
@@ -129,6 +136,7 @@ class CompletionPolicy:
     max_support_loss: float = 0.1
     keep_explaining: float = 0.99
     flag_change: float = 0.05
+    select_seconds: float = 1.0
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""

@@ -223,3 +223,30 @@ def test_a_widening_that_adds_no_cut_is_not_solved_again(monkeypatch):
     result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
     assert result.watertight and result.solver.attempts == 3 and len(result.polygons) == 7
     assert len(calls) == 1
+
+
+def test_the_completed_reconstruction_s_selections_get_the_policy_s_time_limit(monkeypatch):
+    """``complete="auto"``: the scan's own model's selections may take the early-attempt limit,
+    the completed one's only `CompletionPolicy.select_seconds` (a network's points add planes;
+    a real roof's completed arrangement took the solver to its limit on every attempt)."""
+    from o3d_building import pipeline
+
+    limits = []
+    real_select = pipeline.select_faces
+
+    def recording(candidates, energy, weights, config):
+        limits.append(config.time_limit)
+        return real_select(candidates, energy, weights, config)
+
+    monkeypatch.setattr(pipeline, "select_faces", recording)
+    building = synthetic.make_building("gable", seed=3_000_250, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(building, 15000, seed=3_000_250, noise=0.02, include_ground=False)
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, seed=3_000_250)
+    ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True)
+    n_plain = len(limits)
+    policy = ob.CompletionPolicy(select_seconds=0.7)
+    result = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=policy), return_result=True)
+    assert "hole" in result.completion  # the completion ran
+    plain, completed = limits[n_plain:2 * n_plain], limits[2 * n_plain:]
+    assert plain == limits[:n_plain] and all(limit > 0.7 for limit in plain)
+    assert completed and all(limit <= 0.7 for limit in completed)
