@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import BuildingError
 
-__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "footprint_polygon", "crop_to_footprint"]
+__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "oblique_share", "footprint_polygon", "crop_to_footprint"]
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,35 @@ def _dominant_angle(edges: np.ndarray) -> float:
     # Angles modulo 90 degrees, averaged on the circle with length weights.
     mean = np.angle(np.sum(length * np.exp(4j * theta)))
     return float(mean / 4.0)
+
+
+def oblique_share(rings: list, angle_deg: float) -> float:
+    """Share of a plan outline's perimeter in edges more than ``angle_deg`` off its two main
+    axes (the length-weighted dominant direction, modulo 90 degrees).
+
+    Parameters
+    ----------
+    rings : list of (K, 2) float64
+        The outline's rings (exterior and holes, any orientation, not repeating the first
+        vertex), metres in any plan frame.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 0.0 for an outline with no perimeter.
+    """
+    edges = [np.stack([r, np.roll(r, -1, axis=0)], axis=1) for r in rings if len(r) >= 2]
+    if not edges:
+        return 0.0
+    edges = np.concatenate(edges)
+    d = edges[:, 1] - edges[:, 0]
+    length = np.linalg.norm(d, axis=1)
+    if not length.sum() > 0:
+        return 0.0
+    alpha = np.degrees(_dominant_angle(edges))
+    theta = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
+    off = np.abs((theta - alpha + 45.0) % 90.0 - 45.0)
+    return float(length[off > angle_deg].sum() / length.sum())
 
 
 def regularise(polygon, config: OutlineConfig = OutlineConfig()) -> list[Segment]:

@@ -699,7 +699,10 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                        if n_scanned > n_observed else np.zeros(len(model.polygons)))
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
     guessed_faces = int(np.sum(predicted_share > 0.5)) if scatter > config.predicted.trusted_scatter else 0
-    flags = config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces) if model.watertight else []
+    # The footprint's shape is evidence only where the scan gave it, not a caller's footprint.
+    ground_rings = None if footprint is not None else [p.outer[:, :2] for p in model.polygons if p.label == "ground"]
+    flags = (config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces, ground_rings)
+             if model.watertight else [])
     if not return_result:
         _warn_if_doubtful(flags, fit)
         return mesh

@@ -237,6 +237,17 @@ class QualityGate:
         point checks that face. On the incomplete benchmark's test scans with ``complete=True``
         (ours, 92eabed's run, before the flag), 40 of the 48 closed models more than 5% off
         that carried no flag had such a face, and so had 66 of the 149 right unflagged ones.
+    max_oblique_share, oblique_deg : float
+        ``"outline_oblique"`` when more than ``max_oblique_share`` of the model's footprint
+        perimeter runs more than ``oblique_deg`` (degrees) off its two main axes
+        (`outline.oblique_share`), and the footprint is the scan's (not one the caller gave). An
+        airborne roof with a part missing explains its remaining points as a smaller building,
+        and nothing in those points says otherwise, but the cut runs across the outline at odd
+        angles. Chosen on real airborne roofs cropped by 25% from PF-Net's five viewpoints
+        (first halves of Building3D and City3D, 46 buildings): of the 165 closed, unflagged
+        crops more than 5% off the uncropped scan's model, 78 flagged, and 3 of the 44
+        uncropped unflagged models (a building with walls at odd angles is flagged too).
+        Held-out halves (47 buildings): 82 of 184, and 4 of 45.
     """
 
     min_within: float = 0.8
@@ -245,12 +256,18 @@ class QualityGate:
     min_height: float = 0.6
     flag_roof_guess: bool = True
     flag_predicted_faces: bool = True
+    max_oblique_share: float = 0.15
+    oblique_deg: float = 10.0
 
-    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0) -> list[str]:
+    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
+              ground_rings: list | None = None) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
         one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
-        ``guessed_faces`` its faces resting mainly on a network's predictions."""
+        ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
+        the (K, 2) plan rings of its ground faces (None: the footprint was given, not measured)."""
         from scipy.spatial import ConvexHull, QhullError
+
+        from .outline import oblique_share
 
         out = []
         if self.flag_roof_guess and roof is not None and roof.lacks_roof and roof.from_walls == "flat":
@@ -271,4 +288,22 @@ class QualityGate:
             span = float(np.ptp(points[:, 2]))
             if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
                 out.append("too_low")
+        if ground_rings and oblique_share(_union_rings(ground_rings), self.oblique_deg) > self.max_oblique_share:
+            out.append("outline_oblique")
         return out
+
+
+def _union_rings(rings: list) -> list:
+    """The rings (exterior and holes, (K, 2)) of the union of plan polygons given as rings: the
+    outline of a footprint split into several ground faces, without the edges they share."""
+    import shapely
+
+    union = shapely.union_all([shapely.Polygon(r) for r in rings if len(r) >= 3]).buffer(0)
+    parts = list(getattr(union, "geoms", [union]))
+    out = []
+    for part in parts:
+        if part.geom_type != "Polygon" or part.is_empty:
+            continue
+        out.append(np.asarray(part.exterior.coords)[:-1, :2])
+        out += [np.asarray(ring.coords)[:-1, :2] for ring in part.interiors]
+    return out

@@ -1,7 +1,7 @@
 import pytest
 import numpy as np
 
-from o3d_building.outline import OutlineConfig, footprint_polygon, regularise, roof_outline
+from o3d_building.outline import OutlineConfig, footprint_polygon, oblique_share, regularise, roof_outline
 
 
 def _l_shape_points(rng, angle_deg):
@@ -88,3 +88,17 @@ def test_a_ring_of_wall_points_fills_to_the_whole_outline():
     filled = roof_outline(walls, fill_holes=True)
     assert len(filled.interiors) == 0 and filled.area == pytest.approx(27 * 9.5 + 10 * 12, rel=0.05)
     assert roof_outline(walls).area < 0.2 * filled.area
+
+
+def test_oblique_share_is_the_perimeter_off_the_main_axes_whatever_the_rotation():
+    # A 20 x 10 m rectangle with one corner cut by a 45-degree edge of length 3 sqrt(2).
+    ring = np.array([[0, 0], [20, 0], [20, 7], [17, 10], [0, 10]], dtype=float)
+    perimeter = 20 + 7 + 3 * np.sqrt(2) + 17 + 10
+    for angle in (0.0, 33.0, 90.0):
+        c, s = np.cos(np.radians(angle)), np.sin(np.radians(angle))
+        turned = ring @ np.array([[c, s], [-s, c]]) + [5e5, 6.5e6]
+        assert oblique_share([turned], 10.0) == pytest.approx(3 * np.sqrt(2) / perimeter)
+        assert oblique_share([turned[::-1]], 50.0) == 0.0
+    square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
+    assert oblique_share([square * 5, square + 6], 10.0) == 0.0  # a courtyard's hole, axis-parallel
+    assert oblique_share([], 10.0) == 0.0

@@ -156,3 +156,25 @@ def test_a_doubtful_mesh_asked_for_alone_warns_at_the_caller(complete):
     with pytest.warns(ob.DoubtfulModelWarning, match="doubtful") as record:
         ob.reconstruct(cloud, ob.ReconstructionConfig(complete=complete))
     assert record[0].filename == __file__
+
+
+def test_an_airborne_roof_with_a_part_cropped_is_flagged_by_its_oblique_outline():
+    """Building3D 100 (the tuning half), 25% of its points removed from a viewpoint: the model
+    explains what is left as a smaller building (22% under the whole scan's volume), and only
+    the crop's edge, across the outline at odd angles, says so. The whole scan's outline is
+    rectilinear and unflagged; a caller's footprint is not the scan's evidence, and is not
+    measured."""
+    from .conftest import shared_folder
+
+    points = np.asarray(ob.read_point_cloud(shared_folder("building3d") / "xyz" / "100.xyz").points)
+    config = ob.ReconstructionConfig(complete=False)
+    whole = ob.reconstruct(points, config, return_result=True)
+    assert whole.watertight and "outline_oblique" not in whole.flags
+    scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, seed=0, viewpoints=np.array([[1.0, 0.0, 1.0]]))
+    cropped = ob.reconstruct(kept.points, config, return_result=True)
+    assert cropped.watertight and cropped.volume < 0.85 * whole.volume
+    assert "outline_oblique" in cropped.flags
+    footprint = np.array([p.outer[:, :2] for p in cropped.polygons if p.label == "ground"][0])
+    given = ob.reconstruct(kept.points, config, return_result=True, footprint=footprint)
+    assert "outline_oblique" not in given.flags
