@@ -123,11 +123,14 @@ class CompletionPolicy:
         completion but 5 changed the volume by more than 5%, and 1 of those 5 was off.
     select_seconds : float
         Seconds each face selection of the completed reconstruction may take (its
-        `select.SelectConfig.time_limit`, never more than the caller's). A network's points add
-        planes, and on a real airborne roof the completed arrangement can take the solver to its
-        limits on every attempt: Building3D 1 spent 9.8 s on a completion the policy did not keep
-        (2.9 s without), 10005 6.1 s (0.2 s). On the incomplete benchmark's test scans no
-        completed reconstruction took more than 2.3 s in all.
+        `select.SelectConfig.time_limit`, never more than the caller's): the limit a wider
+        arrangement gets once a closed model is in hand, where the scan's own reconstruction
+        gives a restricted one 3 s. A network's points add planes, and on a real airborne roof
+        the completed arrangements can take the solver to its limit on every attempt: Building3D
+        1 spent 9.8 s on a completion the policy did not keep, 7.3 s at 2 s (2.5 s without
+        completion); 10005 6.1 s, 4.6 s at 2 s. Not 1 s: the full completed arrangement of the
+        incomplete benchmark's crop 40% U 3000701 then stopped on a worse incumbent (with the
+        2025 model, volume error 0.07 -> 0.68), and five more test scans got worse.
     """
 
     min_within: float = 0.9
@@ -136,7 +139,7 @@ class CompletionPolicy:
     max_support_loss: float = 0.1
     keep_explaining: float = 0.99
     flag_change: float = 0.05
-    select_seconds: float = 1.0
+    select_seconds: float = 2.0
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""

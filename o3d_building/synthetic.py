@@ -486,6 +486,11 @@ def scan_terrestrial(
     return kept
 
 
+# PF-Net's five crop viewpoints, in units of the cloud's radius around its centre: the four
+# upper diagonal corners and the top.
+PFNET_VIEWPOINTS = np.array([[1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, -1, 1], [0, 0, 1.0]])
+
+
 def crop_viewpoint(scan: Scan, fraction: float = 0.25, seed: int = 0, viewpoints: np.ndarray | None = None):
     """PF-Net's crop: remove the ``fraction`` of points nearest a viewpoint.
 
@@ -506,7 +511,7 @@ def crop_viewpoint(scan: Scan, fraction: float = 0.25, seed: int = 0, viewpoints
         raise ValueError(f"fraction must be in (0, 1), got {fraction}")
     rng = np.random.default_rng(seed)
     if viewpoints is None:
-        viewpoints = np.array([[1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, -1, 1], [0, 0, 1.0]])
+        viewpoints = PFNET_VIEWPOINTS
     centre = scan.points.mean(axis=0)
     radius = np.linalg.norm(scan.points - centre, axis=1).max()
     view = centre + radius * np.asarray(viewpoints, dtype=float)[rng.integers(len(viewpoints))]
