@@ -107,16 +107,21 @@ def synthetic_cases(kinds, patterns, seeds):
                        (building.vertices, building.triangles), building.volume, building.n_polygons)
 
 
-def real_cases(seeds_per_set: int):
-    """Real airborne roofs cropped by 25% from a viewpoint; truth: the uncropped scan's model."""
+def real_cases(seeds_per_set: int, views: int = 1):
+    """Real airborne roofs cropped by 25% from a viewpoint; truth: the uncropped scan's model.
+
+    ``views`` 1: the viewpoint ``crop_viewpoint`` draws with seed 0 (the top); more: each of
+    PF-Net's first ``views`` viewpoints in turn (`synthetic.PFNET_VIEWPOINTS`), the case's seed
+    the viewpoint's index."""
     sets = []
     city = sorted((SHARED / "city3d").glob("*.ply"))
     b3d = sorted((SHARED / "building3d" / "xyz").glob("*.xyz"))
     for label, files in (("city3d", city), ("building3d", b3d)):
         half = len(files) // 2
-        # Tuned on nothing here: both halves reported, first (tuning) half marked.
-        for index, path in enumerate(files[:seeds_per_set] + files[half:half + seeds_per_set]):
-            sets.append((label + ("_first" if index < seeds_per_set else "_second"), path))
+        # Both halves reported, the first (the half parameters are tuned on) marked; a count
+        # over a half's size takes the whole half.
+        sets += [(label + "_first", path) for path in files[:min(seeds_per_set, half)]]
+        sets += [(label + "_second", path) for path in files[half:half + seeds_per_set]]
     for label, path in sets:
         points = np.asarray(ob.read_point_cloud(str(path)).points)
         try:
@@ -126,9 +131,13 @@ def real_cases(seeds_per_set: int):
         if not truth.watertight:
             continue
         scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
-        kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=0)
         truth_mesh = (np.asarray(truth.mesh.vertices), np.asarray(truth.mesh.triangles))
-        yield (label, "crop25", path.stem, 0, kept.points, removed.points, truth_mesh, truth.volume, len(truth.polygons))
+        for view in range(views):
+            if views == 1:
+                kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=0)
+            else:
+                kept, removed = synthetic.crop_viewpoint(scan, 0.25, viewpoints=synthetic.PFNET_VIEWPOINTS[view:view + 1])
+            yield (label, "crop25", path.stem, view, kept.points, removed.points, truth_mesh, truth.volume, len(truth.polygons))
 
 
 def _case(row: dict) -> tuple:
@@ -240,6 +249,8 @@ def main(argv=None) -> None:
     parser.add_argument("--patterns", nargs="+", default=list(PATTERNS))
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--real", type=int, default=5, help="real scans from each half of City3D and Building3D (0: none)")
+    parser.add_argument("--views", type=int, default=1,
+                        help="real crops a building: 1, the top viewpoint (seed 0); up to 5, each of PF-Net's viewpoints")
     parser.add_argument("--out", default="incomplete")
     parser.add_argument("--rows", nargs="*", default=None, help="run only these rows (default: all)")
     parser.add_argument("--append", action="store_true",
@@ -249,7 +260,7 @@ def main(argv=None) -> None:
     rows = []
     cases = list(synthetic_cases(args.kinds, args.patterns, args.seeds))
     if args.real and SHARED.exists():
-        cases += list(real_cases(args.real))
+        cases += list(real_cases(args.real, args.views))
     for case in cases:
         set_, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
         runs = {"plain": {}, **{name: {"model": model} for name, model in models.items()},
