@@ -168,7 +168,9 @@ def summarise(rows: list[dict]) -> list[dict]:
     for (set_, pattern, name), items in sorted(table.items()):
         closed = [r for r in items if r["closed"]]
         errors = np.array([abs(r["volume_error"]) for r in closed]) if closed else np.zeros(0)
-        recorded = all(r.get("flags") for r in items)  # rows run before flags were recorded have none
+        # Rows run before flags were recorded have none; a failed reconstruction has none either
+        # (it is not closed, so it counts in neither share).
+        recorded = any(r.get("flags") for r in items)
         out.append({
             "set": set_, "pattern": pattern, "row": name, "n": len(items),
             "closed": len(closed) / len(items),
