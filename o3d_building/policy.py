@@ -301,7 +301,8 @@ def _union_rings(rings: list) -> list:
     outline of a footprint split into several ground faces, without the edges they share."""
     import shapely
 
-    union = shapely.union_all([shapely.Polygon(r) for r in rings if len(r) >= 3]).buffer(0)
+    # buffer(0) mends a face's ring that touches itself (a pinched candidate face) before the union.
+    union = shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
     parts = list(getattr(union, "geoms", [union]))
     out = []
     for part in parts:

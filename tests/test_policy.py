@@ -178,3 +178,19 @@ def test_an_airborne_roof_with_a_part_cropped_is_flagged_by_its_oblique_outline(
     footprint = np.array([p.outer[:, :2] for p in cropped.polygons if p.label == "ground"][0])
     given = ob.reconstruct(kept.points, config, return_result=True, footprint=footprint)
     assert "outline_oblique" not in given.flags
+
+
+def test_the_oblique_outline_check_takes_a_footprint_split_in_faces_and_a_self_touching_ring():
+    from o3d_building.policy import QualityGate
+
+    gate = QualityGate()
+    fit = FitReport(rms=0.05, within=1.0, tolerance=0.2)
+    points = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0], [0, 0, 3], [2, 1, 3]], dtype=float)
+    vertices = points.copy()
+    halves = [np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), np.array([[1, 0], [2, 0], [2, 1], [1, 1]], float)]
+    assert "outline_oblique" not in gate.flags(fit, points, vertices, ground_rings=halves)
+    chamfered = [np.array([[0, 0], [2, 0], [2, 0.2], [1.2, 1], [0, 1]], float)]  # 20% of the perimeter at 45 degrees
+    assert "outline_oblique" in gate.flags(fit, points, vertices, ground_rings=chamfered)
+    bow_tie = [np.array([[0, 0], [2, 1], [2, 0], [0, 1]], float)]
+    gate.flags(fit, points, vertices, ground_rings=bow_tie)  # no exception from shapely
+    assert "outline_oblique" not in gate.flags(fit, points, vertices, ground_rings=None)
