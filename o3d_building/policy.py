@@ -247,10 +247,11 @@ class QualityGate:
         airborne roof with a part missing explains its remaining points as a smaller building,
         and nothing in those points says otherwise, but the cut runs across the outline at odd
         angles. Chosen on real airborne roofs cropped by 25% from PF-Net's five viewpoints
-        (first halves of Building3D and City3D, 46 buildings): of the 165 closed, unflagged
-        crops more than 5% off the uncropped scan's model, 78 flagged, and 3 of the 44
-        uncropped unflagged models (a building with walls at odd angles is flagged too).
-        Held-out halves (47 buildings): 82 of 184, and 4 of 45.
+        (first halves of Building3D and City3D, 46 buildings; `benchmarks/results/
+        incomplete_real_views.md`, the plain rows): of the 165 closed, unflagged crops more than
+        5% off the uncropped scan's model, 78 flagged, and 3 of the whole models that carried
+        no flag (`reconstruction.md`: a building with walls at odd angles is flagged too).
+        Held-out halves (47 buildings): 82 of 184, and 4.
     """
 
     min_within: float = 0.8
