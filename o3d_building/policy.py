@@ -252,6 +252,17 @@ class QualityGate:
         5% off the uncropped scan's model, 78 flagged, and 3 of the whole models that carried
         no flag (`reconstruction.md`: a building with walls at odd angles is flagged too).
         Held-out halves (47 buildings): 82 of 184, and 4.
+    min_outline_fill : float
+        ``"outline_unfilled"`` when the model's footprint (its ground faces) covers less than
+        this share of the plan outline its points gave (`walls.WallReport.outline_area`): the
+        model left out part of where its points are, as on a real roof cropped from the top
+        (the model bridges the cut with a steep face inside an outline that stays whole).
+        Chosen on the same first halves' crops, among those `outline_oblique` leaves silent,
+        and on the incomplete benchmark's tuning seeds 50-51: at 0.9, 7 of 87 flagged and none
+        of the 41 whole unflagged real models, the 15 right crops or the right synthetic models
+        (their fill is at least 0.925: a walled scan's outline is grown by the edge margin); at
+        0.93, 11 of 87, but 2 of 40 complete or wall-gone synthetic models. Held-out halves at
+        0.9: 10 of 102, and none of 41 and 16.
     """
 
     min_within: float = 0.8
@@ -262,13 +273,15 @@ class QualityGate:
     flag_predicted_faces: bool = True
     max_oblique_share: float = 0.15
     oblique_deg: float = 10.0
+    min_outline_fill: float = 0.9
 
     def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
-              ground_rings: list | None = None) -> list[str]:
+              ground_rings: list | None = None, footprint_fill: float | None = None) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
         one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
         ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
-        the (K, 2) plan rings of its ground faces (None: the footprint was given, not measured)."""
+        the (K, 2) plan rings of its ground faces (None: the footprint was given, not measured);
+        ``footprint_fill`` its ground faces' area over the outline's (None: no outline)."""
         from scipy.spatial import ConvexHull, QhullError
 
         from .outline import oblique_share
@@ -294,6 +307,8 @@ class QualityGate:
                 out.append("too_low")
         if ground_rings and oblique_share(_union_rings(ground_rings), self.oblique_deg) > self.max_oblique_share:
             out.append("outline_oblique")
+        if footprint_fill is not None and footprint_fill < self.min_outline_fill:
+            out.append("outline_unfilled")
         return out
 
 

@@ -85,6 +85,9 @@ class WallReport:
         Share of the outline's length (0 to 1) along which a detected wall stands with scanned
         inliers: about 0 for an airborne scan, about 1 for a terrestrial scan all round.
     outline_segments : int
+    outline_area : float
+        Plan area (square metres) of the outline the walls stand on: the points' (or the
+        caller's footprint), before its segments are regularised.
     inferred_walls : int
         Outline walls given virtual support.
     step_walls : int
@@ -106,6 +109,7 @@ class WallReport:
     lacks_walls: bool = False
     seen_share: float = 0.0
     outline_segments: int = 0
+    outline_area: float = 0.0
     inferred_walls: int = 0
     step_walls: int = 0
     hole_edges: int = 0
@@ -452,6 +456,7 @@ def infer_walls(
             polygon = polygon.buffer(config.outline.edge_margin * _plan_spacing(polygon, len(above), spacing), join_style="mitre")
     segments = regularise(polygon, config.outline)
     report.outline_segments = len(segments)
+    report.outline_area = float(polygon.area)
     # Virtual points as dense as the roof's points in plan, so that inferred planes weigh in
     # the energy like scanned ones would.
     step = max(_plan_spacing(polygon, len(above), spacing), 0.05)

@@ -194,3 +194,22 @@ def test_the_oblique_outline_check_takes_a_footprint_split_in_faces_and_a_self_t
     bow_tie = [np.array([[0, 0], [2, 1], [2, 0], [0, 1]], float)]
     gate.flags(fit, points, vertices, ground_rings=bow_tie)  # no exception from shapely
     assert "outline_oblique" not in gate.flags(fit, points, vertices, ground_rings=None)
+
+
+def test_a_roof_cropped_from_the_top_is_flagged_where_its_model_leaves_the_outline_unfilled():
+    """Building3D 10007 (the tuning half) without the 25% of its points nearest a viewpoint above
+    it: the model comes back 40% small, its outline straight, but its footprint covers under
+    90% of the outline its points gave; the whole scan's model fills its outline."""
+    from .conftest import shared_folder
+
+    points = np.asarray(ob.read_point_cloud(shared_folder("building3d") / "xyz" / "10007.xyz").points)
+    config = ob.ReconstructionConfig(complete=False)
+    whole = ob.reconstruct(points, config, return_result=True)
+    assert whole.watertight and "outline_unfilled" not in whole.flags
+    scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, viewpoints=np.array([[0.0, 0.0, 1.0]]))
+    cropped = ob.reconstruct(kept.points, config, return_result=True)
+    assert cropped.watertight and cropped.volume < 0.7 * whole.volume
+    assert "outline_unfilled" in cropped.flags and "outline_oblique" not in cropped.flags
+    ground = sum(p.area for p in cropped.polygons if p.label == "ground")
+    assert ground < 0.9 * cropped.walls.outline_area

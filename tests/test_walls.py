@@ -36,6 +36,9 @@ def test_complete_scan_infers_nothing():
     assert not result.walls.lacks_walls
     assert result.walls.inferred_walls == result.walls.step_walls == 0 and not result.walls.inferred_ground
     assert result.walls.seen_share > 0.95 and result.walls.hole_edges == 0 and result.walls.hole_share == 0.0
+    # The outline is the points' (grown by the edge margin): the model's footprint nearly fills it.
+    ground = sum(p.area for p in result.polygons if p.label == "ground")
+    assert 0.9 * result.walls.outline_area < ground <= result.walls.outline_area
 
 
 def test_a_crop_s_hole_edges_are_measured_along_the_outline():
