@@ -262,7 +262,9 @@ class QualityGate:
         of the 41 whole unflagged real models, the 15 right crops or the right synthetic models
         (their fill is at least 0.925: a walled scan's outline is grown by the edge margin); at
         0.93, 11 of 87, but 2 of 40 complete or wall-gone synthetic models. Held-out halves at
-        0.9: 10 of 102, and none of 41 and 16.
+        0.9: 10 of 102, and none of 41 and 16. The outline is the scanned points' alone: one
+        with a completion's points in it held the network's scatter (on the incomplete
+        benchmark's test scans that flagged 25 right completed models).
     """
 
     min_within: float = 0.8

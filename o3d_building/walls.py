@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import BuildingError
 from .outline import OutlineConfig, Segment, footprint_polygon, regularise, roof_outline
 from .planes import Plane
 
@@ -86,8 +87,9 @@ class WallReport:
         inliers: about 0 for an airborne scan, about 1 for a terrestrial scan all round.
     outline_segments : int
     outline_area : float
-        Plan area (square metres) of the outline the walls stand on: the points' (or the
-        caller's footprint), before its segments are regularised.
+        Plan area (square metres) of the scan's outline: the caller's footprint, or the outline
+        of the scanned points above the ground (a completion's points and an inferred roof's
+        left out), before its segments are regularised.
     inferred_walls : int
         Outline walls given virtual support.
     step_walls : int
@@ -395,6 +397,19 @@ def _hole_edge(points: np.ndarray, planes: list, vertical: list, segment: Segmen
     return not aligned
 
 
+def _points_outline(points: np.ndarray, spacing: float, config: WallConfig, seed: int):
+    """The plan outline of (N, 3) points (local frame): `outline.roof_outline` of a sample,
+    grown by ``edge_margin`` point spacings."""
+    # The hull's cost grows with the point count; a sample of a few thousand keeps its shape.
+    plan = points[:, :2]
+    if len(plan) > _HULL_SAMPLE:
+        plan = plan[np.random.default_rng(seed).choice(len(plan), _HULL_SAMPLE, replace=False)]
+    polygon = roof_outline(plan, config.outline)
+    if config.outline.edge_margin > 0:
+        polygon = polygon.buffer(config.outline.edge_margin * _plan_spacing(polygon, len(points), spacing), join_style="mitre")
+    return polygon
+
+
 def infer_walls(
     points: np.ndarray,
     planes: list[Plane],
@@ -441,22 +456,26 @@ def infer_walls(
         return points, planes, report
     ground_z = (config.ground_z - offset[2]) if config.ground_z is not None else estimate_ground(points, planes, config, raw, n_observed)
     report.ground_z = float(ground_z)
-    above = points[points[:, 2] > ground_z + 0.5 * config.ground_gap] if config.ground_z is None else points
-    if len(above) < 3:
-        above = points
+    is_above = points[:, 2] > ground_z + 0.5 * config.ground_gap if config.ground_z is None else np.ones(len(points), dtype=bool)
+    if is_above.sum() < 3:
+        is_above[:] = True
+    above = points[is_above]
     if footprint is not None:
         polygon = footprint_polygon(footprint, offset)
+        report.outline_area = float(polygon.area)
     else:
-        # The hull's cost grows with the point count; a sample of a few thousand keeps its shape.
-        plan = above[:, :2]
-        if len(plan) > _HULL_SAMPLE:
-            plan = plan[np.random.default_rng(seed).choice(len(plan), _HULL_SAMPLE, replace=False)]
-        polygon = roof_outline(plan, config.outline)
-        if config.outline.edge_margin > 0:
-            polygon = polygon.buffer(config.outline.edge_margin * _plan_spacing(polygon, len(above), spacing), join_style="mitre")
+        polygon = _points_outline(above, spacing, config, seed)
+        report.outline_area = float(polygon.area)
+        scanned = is_above & (np.arange(len(points)) < (n_observed if n_observed is not None else len(points)))
+        if 3 <= scanned.sum() < is_above.sum():
+            # The quality gate measures the model against the scan's own outline, not one that
+            # holds a network's scatter or an inferred roof's grid.
+            try:
+                report.outline_area = float(_points_outline(points[scanned], spacing, config, seed).area)
+            except BuildingError:
+                report.outline_area = 0.0  # scanned points on a line: nothing to measure against
     segments = regularise(polygon, config.outline)
     report.outline_segments = len(segments)
-    report.outline_area = float(polygon.area)
     # Virtual points as dense as the roof's points in plan, so that inferred planes weigh in
     # the energy like scanned ones would.
     step = max(_plan_spacing(polygon, len(above), spacing), 0.05)

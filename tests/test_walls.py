@@ -238,3 +238,20 @@ def test_a_plane_of_predictions_alone_does_not_move_the_ground():
     predicted_roof = Plane(np.array([0.0, 0.0, 1.0]), -6.0, len(walls_only) + np.arange(len(roof)))
     points = np.concatenate([walls_only, roof])
     assert estimate_ground(points, [planes[0], predicted_roof], config, n_observed=len(walls_only)) == pytest.approx(0.0)
+
+
+def test_the_scan_s_outline_area_leaves_a_completion_s_points_out():
+    """`WallReport.outline_area` is what the quality gate holds the model's footprint to: the
+    same for a cropped scan with and without predicted points (a network's scatter would grow
+    it), while the walls stand on the outline of all of them."""
+    from o3d_building.complete import farthest_point_sample
+
+    truth = synthetic.make_building("L", seed=3_000_501, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(truth, 15000, seed=3_000_501, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=3_000_501)
+    config = ob.ReconstructionConfig(complete=False)
+    plain = ob.reconstruct(kept.points, config, return_result=True)
+    scatter = removed.points[farthest_point_sample(removed.points, 256, 0)] + np.random.default_rng(0).normal(0, 1.0, (256, 3))
+    completed = ob.reconstruct(kept.points, config, return_result=True, predicted=scatter)
+    assert completed.n_predicted > 0
+    assert completed.walls.outline_area == pytest.approx(plain.walls.outline_area, rel=1e-9)
