@@ -699,11 +699,9 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                        if n_scanned > n_observed else np.zeros(len(model.polygons)))
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
     guessed_faces = int(np.sum(predicted_share > 0.5)) if scatter > config.predicted.trusted_scatter else 0
-    # The footprint's shape is evidence only where the scan gave it, not a caller's footprint.
-    ground_rings = None if footprint is not None else [p.outer[:, :2] for p in model.polygons if p.label == "ground"]
-    ground_area = sum(p.area for p in model.polygons if p.label == "ground")
-    footprint_fill = ground_area / wall_report.outline_area if wall_report.outline_area > 0 else None
-    flags = (config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces, ground_rings, footprint_fill)
+    ground_rings = [p.outer[:, :2] for p in model.polygons if p.label == "ground"]
+    flags = (config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces, ground_rings,
+                                  outline_area=wall_report.outline_area, footprint_given=footprint is not None)
              if model.watertight else [])
     if not return_result:
         _warn_if_doubtful(flags, fit)

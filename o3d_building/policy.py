@@ -278,12 +278,13 @@ class QualityGate:
     min_outline_fill: float = 0.9
 
     def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
-              ground_rings: list | None = None, footprint_fill: float | None = None) -> list[str]:
+              ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
         one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
         ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
-        the (K, 2) plan rings of its ground faces (None: the footprint was given, not measured);
-        ``footprint_fill`` its ground faces' area over the outline's (None: no outline)."""
+        the (K, 2) plan rings of its ground faces; ``outline_area`` the area inside the scan's
+        outline (`walls.WallReport.outline_area`; 0: none); ``footprint_given``: the caller gave
+        the outline, whose shape is then no evidence."""
         from scipy.spatial import ConvexHull, QhullError
 
         from .outline import oblique_share
@@ -307,20 +308,35 @@ class QualityGate:
             span = float(np.ptp(points[:, 2]))
             if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
                 out.append("too_low")
-        if ground_rings and oblique_share(_union_rings(ground_rings), self.oblique_deg) > self.max_oblique_share:
+        if ground_rings and not footprint_given and oblique_share(_union_rings(ground_rings), self.oblique_deg) > self.max_oblique_share:
             out.append("outline_oblique")
-        if footprint_fill is not None and footprint_fill < self.min_outline_fill:
+        if ground_rings and outline_area > 0 and _filled_area(ground_rings) < self.min_outline_fill * outline_area:
             out.append("outline_unfilled")
         return out
+
+
+def _filled_area(rings: list) -> float:
+    """Plan area (square metres) inside the exteriors of the union of plan polygons given as
+    rings, holes filled: a courtyard counts as inside, as in `walls.WallReport.outline_area`."""
+    import shapely
+
+    union = _union(rings)
+    return float(sum(shapely.Polygon(part.exterior).area for part in getattr(union, "geoms", [union])
+                     if part.geom_type == "Polygon" and not part.is_empty))
+
+
+def _union(rings: list):
+    """The union of plan polygons given as (K, 2) rings, each mended first (buffer(0): a face's
+    ring that touches itself, a pinched candidate face)."""
+    import shapely
+
+    return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
 
 
 def _union_rings(rings: list) -> list:
     """The rings (exterior and holes, (K, 2)) of the union of plan polygons given as rings: the
     outline of a footprint split into several ground faces, without the edges they share."""
-    import shapely
-
-    # buffer(0) mends a face's ring that touches itself (a pinched candidate face) before the union.
-    union = shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
+    union = _union(rings)
     parts = list(getattr(union, "geoms", [union]))
     out = []
     for part in parts:

@@ -87,9 +87,9 @@ class WallReport:
         inliers: about 0 for an airborne scan, about 1 for a terrestrial scan all round.
     outline_segments : int
     outline_area : float
-        Plan area (square metres) of the scan's outline: the caller's footprint, or the outline
-        of the scanned points above the ground (a completion's points and an inferred roof's
-        left out), before its segments are regularised.
+        Plan area (square metres) inside the scan's outline, holes filled: the caller's
+        footprint, or the outline of the scanned points above the ground (a completion's points
+        and an inferred roof's left out), before its segments are regularised.
     inferred_walls : int
         Outline walls given virtual support.
     step_walls : int
@@ -397,6 +397,14 @@ def _hole_edge(points: np.ndarray, planes: list, vertical: list, segment: Segmen
     return not aligned
 
 
+def _filled_area(polygon) -> float:
+    """Plan area (square metres) inside a polygon's exterior, its holes filled: a courtyard the
+    points' outline may or may not open does not count."""
+    import shapely
+
+    return float(shapely.Polygon(polygon.exterior).area)
+
+
 def _points_outline(points: np.ndarray, spacing: float, config: WallConfig, seed: int):
     """The plan outline of (N, 3) points (local frame): `outline.roof_outline` of a sample,
     grown by ``edge_margin`` point spacings."""
@@ -462,16 +470,16 @@ def infer_walls(
     above = points[is_above]
     if footprint is not None:
         polygon = footprint_polygon(footprint, offset)
-        report.outline_area = float(polygon.area)
+        report.outline_area = _filled_area(polygon)
     else:
         polygon = _points_outline(above, spacing, config, seed)
-        report.outline_area = float(polygon.area)
+        report.outline_area = _filled_area(polygon)
         scanned = is_above & (np.arange(len(points)) < (n_observed if n_observed is not None else len(points)))
         if 3 <= scanned.sum() < is_above.sum():
             # The quality gate measures the model against the scan's own outline, not one that
             # holds a network's scatter or an inferred roof's grid.
             try:
-                report.outline_area = float(_points_outline(points[scanned], spacing, config, seed).area)
+                report.outline_area = _filled_area(_points_outline(points[scanned], spacing, config, seed))
             except BuildingError:
                 report.outline_area = 0.0  # scanned points on a line: nothing to measure against
     segments = regularise(polygon, config.outline)
