@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import BuildingError
 
-__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "oblique_share", "footprint_polygon", "crop_to_footprint"]
+__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "oblique_share", "filled_area", "footprint_polygon", "crop_to_footprint"]
 
 
 @dataclass(frozen=True)
@@ -159,6 +159,15 @@ def oblique_share(rings: list, angle_deg: float) -> float:
     theta = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
     off = np.abs((theta - alpha + 45.0) % 90.0 - 45.0)
     return float(length[off > angle_deg].sum() / length.sum())
+
+
+def filled_area(geometry) -> float:
+    """Plan area (square metres) inside the exteriors of a shapely Polygon or MultiPolygon, its
+    holes filled: a courtyard counts as inside, whether an outline opened it or not."""
+    import shapely
+
+    parts = getattr(geometry, "geoms", [geometry])
+    return float(sum(shapely.Polygon(part.exterior).area for part in parts if part.geom_type == "Polygon" and not part.is_empty))
 
 
 def regularise(polygon, config: OutlineConfig = OutlineConfig()) -> list[Segment]:

@@ -287,7 +287,7 @@ class QualityGate:
         the outline, whose shape is then no evidence."""
         from scipy.spatial import ConvexHull, QhullError
 
-        from .outline import oblique_share
+        from .outline import filled_area, oblique_share
 
         out = []
         if self.flag_roof_guess and roof is not None and roof.lacks_roof and roof.from_walls == "flat":
@@ -308,21 +308,15 @@ class QualityGate:
             span = float(np.ptp(points[:, 2]))
             if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
                 out.append("too_low")
-        if ground_rings and not footprint_given and oblique_share(_union_rings(ground_rings), self.oblique_deg) > self.max_oblique_share:
-            out.append("outline_oblique")
-        if ground_rings and outline_area > 0 and _filled_area(ground_rings) < self.min_outline_fill * outline_area:
-            out.append("outline_unfilled")
+        if ground_rings:
+            # One footprint from the ground faces (a footprint split into faces, without the
+            # edges they share), for both checks of its shape.
+            footprint = _union(ground_rings)
+            if not footprint_given and oblique_share(_rings(footprint), self.oblique_deg) > self.max_oblique_share:
+                out.append("outline_oblique")
+            if outline_area > 0 and filled_area(footprint) < self.min_outline_fill * outline_area:
+                out.append("outline_unfilled")
         return out
-
-
-def _filled_area(rings: list) -> float:
-    """Plan area (square metres) inside the exteriors of the union of plan polygons given as
-    rings, holes filled: a courtyard counts as inside, as in `walls.WallReport.outline_area`."""
-    import shapely
-
-    union = _union(rings)
-    return float(sum(shapely.Polygon(part.exterior).area for part in getattr(union, "geoms", [union])
-                     if part.geom_type == "Polygon" and not part.is_empty))
 
 
 def _union(rings: list):
@@ -333,13 +327,10 @@ def _union(rings: list):
     return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
 
 
-def _union_rings(rings: list) -> list:
-    """The rings (exterior and holes, (K, 2)) of the union of plan polygons given as rings: the
-    outline of a footprint split into several ground faces, without the edges they share."""
-    union = _union(rings)
-    parts = list(getattr(union, "geoms", [union]))
+def _rings(geometry) -> list:
+    """The (K, 2) rings (exteriors and holes) of a shapely Polygon or MultiPolygon."""
     out = []
-    for part in parts:
+    for part in getattr(geometry, "geoms", [geometry]):
         if part.geom_type != "Polygon" or part.is_empty:
             continue
         out.append(np.asarray(part.exterior.coords)[:-1, :2])

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import BuildingError
-from .outline import OutlineConfig, Segment, footprint_polygon, regularise, roof_outline
+from .outline import OutlineConfig, Segment, filled_area, footprint_polygon, regularise, roof_outline
 from .planes import Plane
 
 __all__ = ["WallConfig", "WallReport", "infer_walls", "estimate_ground"]
@@ -397,14 +397,6 @@ def _hole_edge(points: np.ndarray, planes: list, vertical: list, segment: Segmen
     return not aligned
 
 
-def _filled_area(polygon) -> float:
-    """Plan area (square metres) inside a polygon's exterior, its holes filled: a courtyard the
-    points' outline may or may not open does not count."""
-    import shapely
-
-    return float(shapely.Polygon(polygon.exterior).area)
-
-
 def _points_outline(points: np.ndarray, spacing: float, config: WallConfig, seed: int):
     """The plan outline of (N, 3) points (local frame): `outline.roof_outline` of a sample,
     grown by ``edge_margin`` point spacings."""
@@ -470,16 +462,16 @@ def infer_walls(
     above = points[is_above]
     if footprint is not None:
         polygon = footprint_polygon(footprint, offset)
-        report.outline_area = _filled_area(polygon)
+        report.outline_area = filled_area(polygon)
     else:
         polygon = _points_outline(above, spacing, config, seed)
-        report.outline_area = _filled_area(polygon)
+        report.outline_area = filled_area(polygon)
         scanned = is_above & (np.arange(len(points)) < (n_observed if n_observed is not None else len(points)))
         if 3 <= scanned.sum() < is_above.sum():
             # The quality gate measures the model against the scan's own outline, not one that
             # holds a network's scatter or an inferred roof's grid.
             try:
-                report.outline_area = _filled_area(_points_outline(points[scanned], spacing, config, seed))
+                report.outline_area = filled_area(_points_outline(points[scanned], spacing, config, seed))
             except BuildingError:
                 report.outline_area = 0.0  # scanned points on a line: nothing to measure against
     segments = regularise(polygon, config.outline)
