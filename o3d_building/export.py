@@ -229,6 +229,13 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
         # as a hole's edge (a crop, an occlusion): where the rest of the walls came from.
         extra.setdefault("o3d_building_walls_seen_share", round(float(walls.seen_share), 3))
         extra.setdefault("o3d_building_hole_share", round(float(walls.hole_share), 3))
+    if walls is not None and walls.outline_area > 0:
+        # The plan area the points drew and how much of it the model builds on: under 0.9 the
+        # model left part of it out (`policy.QualityGate.min_outline_fill`).
+        extra.setdefault("o3d_building_outline_area_m2", round(float(walls.outline_area), 2))
+        fill = float(getattr(model, "outline_fill", float("nan")))
+        if np.isfinite(fill):
+            extra.setdefault("o3d_building_outline_fill", round(fill, 3))
     if extra:
         building["attributes"] = extra
     return building, unique.tolist()

@@ -19,7 +19,7 @@ from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud, thin_cloud
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
-from .policy import CompletionPolicy, FitReport, QualityGate, model_fit
+from .policy import CompletionPolicy, FitReport, QualityGate, model_fit, outline_fill, plan_footprint
 from .predicted import PredictedConfig, check_predicted, height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
@@ -234,6 +234,11 @@ class ReconstructionResult:
         The cloud's up axis (a key of `frame.UP_AXES`). When not ``"z"``, the cloud was turned
         Z-up for the reconstruction; ``mesh`` and ``polygons`` are in the cloud's own axes,
         ``planes`` and ``frame`` in the turned ones.
+    outline_fill : float
+        The area inside the model's footprint over the area inside its points' outline
+        (`walls.WallReport.outline_area`; `policy.outline_fill`): under
+        `policy.QualityGate.min_outline_fill` the model is flagged ``"outline_unfilled"``.
+        NaN for an open model or where there is no outline.
     """
 
     mesh: object
@@ -259,6 +264,7 @@ class ReconstructionResult:
     flags: list = field(default_factory=list)
     completion: str = ""
     up: str = "z"
+    outline_fill: float = float("nan")
 
     @property
     def predicted_faces(self) -> int:
@@ -700,8 +706,9 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
     guessed_faces = int(np.sum(predicted_share > 0.5)) if scatter > config.predicted.trusted_scatter else 0
     ground_rings = [p.outer[:, :2] for p in model.polygons if p.label == "ground"]
+    plan = plan_footprint(ground_rings) if model.watertight and ground_rings else None
     flags = (config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces, ground_rings,
-                                  outline_area=wall_report.outline_area, footprint_given=footprint is not None)
+                                  outline_area=wall_report.outline_area, footprint_given=footprint is not None, footprint=plan)
              if model.watertight else [])
     if not return_result:
         _warn_if_doubtful(flags, fit)
@@ -722,6 +729,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         self_intersections=model.self_intersections,
         fit=fit,
         flags=flags,
+        outline_fill=outline_fill(plan, wall_report.outline_area) if plan is not None else float("nan"),
         n_predicted=n_scanned - n_observed,
         predictions_given=len(given),
         predictions_kept=predictions_kept,

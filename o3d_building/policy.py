@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support"]
+__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "outline_fill"]
 
 # `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
 _ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
@@ -278,16 +278,18 @@ class QualityGate:
     min_outline_fill: float = 0.9
 
     def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
-              ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False) -> list[str]:
+              ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False,
+              footprint=None) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
         one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
         ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
         the (K, 2) plan rings of its ground faces; ``outline_area`` the area inside the scan's
         outline (`walls.WallReport.outline_area`; 0: none); ``footprint_given``: the caller gave
-        the outline, whose shape is then no evidence."""
+        the outline, whose shape is then no evidence; ``footprint`` the ground faces' union
+        when the caller has it (`plan_footprint`; default: made from ``ground_rings``)."""
         from scipy.spatial import ConvexHull, QhullError
 
-        from .outline import filled_area, oblique_share
+        from .outline import oblique_share
 
         out = []
         if self.flag_roof_guess and roof is not None and roof.lacks_roof and roof.from_walls == "flat":
@@ -308,15 +310,32 @@ class QualityGate:
             span = float(np.ptp(points[:, 2]))
             if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
                 out.append("too_low")
-        if ground_rings:
+        if ground_rings or footprint is not None:
             # One footprint from the ground faces (a footprint split into faces, without the
             # edges they share), for both checks of its shape.
-            footprint = _union(ground_rings)
+            footprint = plan_footprint(ground_rings) if footprint is None else footprint
             if not footprint_given and oblique_share(_rings(footprint), self.oblique_deg) > self.max_oblique_share:
                 out.append("outline_oblique")
-            if outline_area > 0 and filled_area(footprint) < self.min_outline_fill * outline_area:
+            if outline_fill(footprint, outline_area) < self.min_outline_fill:
                 out.append("outline_unfilled")
         return out
+
+
+def plan_footprint(ground_rings: list):
+    """A model's plan footprint: the union (shapely) of its ground faces' (K, 2) rings."""
+    return _union(ground_rings or [])
+
+
+def outline_fill(footprint, outline_area: float) -> float:
+    """The area inside a model's plan ``footprint`` (`plan_footprint`; holes filled) over
+    ``outline_area``, the area inside its scan's outline (`walls.WallReport.outline_area`,
+    m^2); NaN where there is no outline to measure against. Under 1: the model leaves part
+    of the outline its points drew unbuilt (a roof cropped from above, bridged by a steep face)."""
+    from .outline import filled_area
+
+    if not outline_area > 0:
+        return float("nan")
+    return filled_area(footprint) / outline_area
 
 
 def _union(rings: list):

@@ -90,6 +90,13 @@ def test_cityjson_says_how_much_of_the_outline_scanned_walls_stand_on(gable_resu
     assert attributes["o3d_building_walls_seen_share"] < 0.95
 
 
+def test_cityjson_says_how_much_of_its_points_outline_the_model_builds_on(gable_result):
+    attributes = to_cityjson(gable_result)["CityObjects"]["building"]["attributes"]
+    assert attributes["o3d_building_outline_area_m2"] == round(gable_result.walls.outline_area, 2) > 0
+    # A complete gable's model covers its points' outline (grown by the edge margin: 0.9-1.0).
+    assert 0.9 <= attributes["o3d_building_outline_fill"] == round(gable_result.outline_fill, 3) <= 1.05
+
+
 def test_empty_model_is_a_clear_error():
     with pytest.raises(ValueError, match="no polygons"):
         to_cityjson([])

@@ -213,3 +213,5 @@ def test_a_roof_cropped_from_the_top_is_flagged_where_its_model_leaves_the_outli
     assert "outline_unfilled" in cropped.flags and "outline_oblique" not in cropped.flags
     ground = sum(p.area for p in cropped.polygons if p.label == "ground")
     assert ground < 0.9 * cropped.walls.outline_area
+    assert cropped.outline_fill == pytest.approx(ground / cropped.walls.outline_area, rel=0.02)
+    assert whole.outline_fill >= 0.9
