@@ -13,8 +13,10 @@ a viewpoint crop of 25%; their truth is the model of the uncropped scan (skipped
 Rows: ``plain`` (no completion), each completion model found in ``models/`` through the
 ``predicted=`` door, always (``ours`` = ``cpu_mix.onnx``, trained on these patterns;
 ``ours_no_attention``, ``ours_no_geometric_loss``, ``ours_pfnet_like`` = its ablation rows;
-``cpu_2025`` = the earlier ``cpu.onnx``), ``<row>_auto`` (``complete="auto"`` with that row's
-model: completed only when the plain model shows a hole; ``ours_auto`` is the default path),
+``cpu_2025`` = the earlier ``cpu.onnx``; ``ours_roof`` = ``cpu_roof.onnx``, the network for
+airborne scans), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
+the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
+model: ``cpu_roof.onnx`` for a scan whose walls were not seen, ``cpu_mix.onnx`` for the others),
 ``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
 and ``oracle_dense`` (all of them).
 
@@ -51,7 +53,9 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_pfnet_like": "ablations/cpu_mix_pfnet_like.onnx",
           "cpu_2025": "cpu.onnx",
           # Second training seeds (the seed spread of a row).
-          "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx"}
+          "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx",
+          # The network for airborne scans, trained on the real roofs' tuning halves (training/config.py cpu_roof).
+          "ours_roof": "cpu_roof.onnx"}
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
 
@@ -74,7 +78,8 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
         if model is not None:
             predicted = predict_missing(cloud, model)
         if auto is not None:
-            config = ob.ReconstructionConfig(complete="auto", completion_model=str(auto.path))
+            # "default": the library's own choice of model, as a user gets it.
+            config = ob.ReconstructionConfig(complete="auto", completion_model=None if auto == "default" else str(auto.path))
         result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
@@ -267,7 +272,8 @@ def main(argv=None) -> None:
         set_, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
         runs = {"plain": {}, **{name: {"model": model} for name, model in models.items()},
                 # complete="auto" (the default path) with each model: what a user of each gets.
-                **{f"{name}_auto": {"auto": model} for name, model in models.items()},
+                **{f"{name}_auto": {"auto": model} for name, model in models.items() if name != "ours_roof"},
+                "ours_auto": {"auto": "default"},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}

@@ -20,23 +20,28 @@ import numpy as np
 from .errors import ModelFileError
 from .frame import Recentred, as_points
 
-__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "lowest_resolution", "default_model_path"]
+__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "lowest_resolution", "default_model_path", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
 
 
 #: The bundled generator's file name: the cpu network trained on incomplete-scan patterns and
 #: normalised as the runtime does (models/cpu_mix.json). models/cpu.onnx, the first cpu model,
 #: stays beside it for the recorded completion tables.
 DEFAULT_MODEL = "cpu_mix.onnx"
+#: The bundled generator for airborne scans (roofs, hardly any walls): the same cpu network
+#: trained on the real roofs' tuning halves of City3D, Building3D and RoofN3D, cropped, and on
+#: synthetic airborne scans (models/cpu_roof.json). ``complete="auto"`` takes it for a scan whose
+#: walls were not seen (`policy.CompletionPolicy.model_for`).
+AIRBORNE_MODEL = "cpu_roof.onnx"
 
 
-def default_model_path() -> Path:
-    """The bundled generator: ``o3d_building/models/cpu_mix.onnx`` (installed package) or the
-    repository's ``models/cpu_mix.onnx``."""
+def default_model_path(name: str = DEFAULT_MODEL) -> Path:
+    """A bundled generator (default `DEFAULT_MODEL`): ``o3d_building/models/<name>`` (installed
+    package) or the repository's ``models/<name>``."""
     here = Path(__file__).resolve().parent
-    for candidate in (here / "models" / DEFAULT_MODEL, here.parent / "models" / DEFAULT_MODEL):
+    for candidate in (here / "models" / name, here.parent / "models" / name):
         if candidate.exists():
             return candidate
-    return here / "models" / DEFAULT_MODEL
+    return here / "models" / name
 
 
 def local_covariances(points: np.ndarray, k: int = 16) -> np.ndarray:

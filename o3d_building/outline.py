@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import BuildingError
 
-__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "oblique_share", "filled_area", "footprint_polygon", "crop_to_footprint"]
+__all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "oblique_share", "oblique_edges", "filled_area", "footprint_polygon", "crop_to_footprint"]
 
 
 @dataclass(frozen=True)
@@ -147,18 +147,34 @@ def oblique_share(rings: list, angle_deg: float) -> float:
     float
         In [0, 1]; 0.0 for an outline with no perimeter.
     """
-    edges = [np.stack([r, np.roll(r, -1, axis=0)], axis=1) for r in rings if len(r) >= 2]
-    if not edges:
-        return 0.0
-    edges = np.concatenate(edges)
-    d = edges[:, 1] - edges[:, 0]
-    length = np.linalg.norm(d, axis=1)
+    edges, oblique = _edges_off_axes(rings, angle_deg)
+    length = np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1)
     if not length.sum() > 0:
         return 0.0
+    return float(length[oblique].sum() / length.sum())
+
+
+def oblique_edges(rings: list, angle_deg: float) -> np.ndarray:
+    """The edges of a plan outline more than ``angle_deg`` off its two main axes (those
+    `oblique_share` counts): (E, 2, 2) float64, each edge's two (x, y) ends, in the rings' frame."""
+    edges, oblique = _edges_off_axes(rings, angle_deg)
+    return edges[oblique]
+
+
+def _edges_off_axes(rings: list, angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """(E, 2, 2) edges of the rings and (E,) whether each is off the main axes by more than
+    ``angle_deg``."""
+    edges = [np.stack([r, np.roll(r, -1, axis=0)], axis=1) for r in rings if len(r) >= 2]
+    if not edges:
+        return np.zeros((0, 2, 2)), np.zeros(0, dtype=bool)
+    edges = np.concatenate(edges).astype(float)
+    d = edges[:, 1] - edges[:, 0]
+    if not np.linalg.norm(d, axis=1).sum() > 0:
+        return edges, np.zeros(len(edges), dtype=bool)
     alpha = np.degrees(_dominant_angle(edges))
     theta = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
     off = np.abs((theta - alpha + 45.0) % 90.0 - 45.0)
-    return float(length[off > angle_deg].sum() / length.sum())
+    return edges, off > angle_deg
 
 
 def filled_area(geometry) -> float:

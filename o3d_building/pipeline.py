@@ -17,9 +17,10 @@ from .errors import BuildingError, DoubtfulModelWarning, EmptyInputError, ModelF
 from .frame import UP_AXES, Recentred, as_points, detect_up
 from .mesh import assemble_mesh
 from .optimize import OptimizeConfig, optimize_cloud, thin_cloud
+from .outline import oblique_edges
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
-from .policy import CompletionPolicy, FitReport, QualityGate, model_fit, outline_fill, plan_footprint
+from .policy import CompletionPolicy, FitReport, QualityGate, model_fit, outline_fill, plan_footprint, plan_rings
 from .predicted import PredictedConfig, check_predicted, height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
@@ -30,6 +31,9 @@ __all__ = ["ReconstructionConfig", "ReconstructionResult", "reconstruct"]
 
 # A closed polyhedron needs at least four planes (a tetrahedron).
 _MIN_PLANES = 4
+# A face faces down when its normal's z is below -sin(1 degree) (polygons.label_for_normal's
+# wall tolerance).
+_DOWN_FACING = float(np.sin(np.radians(1.0)))
 # Support margin in point spacings (see `candidates`), and the widening factors tried in turn
 # when no closed model is found (the last one cuts every plane by every other: PolyFit).
 # Eight spacings: with four, 18 of 43 Building3D roofs needed a wider retry; starting at eight
@@ -239,6 +243,11 @@ class ReconstructionResult:
         (`walls.WallReport.outline_area`; `policy.outline_fill`): under
         `policy.QualityGate.min_outline_fill` the model is flagged ``"outline_unfilled"``.
         NaN for an open model or where there is no outline.
+    oblique_edges : (E, 2, 2) float64
+        The model's footprint edges more than `policy.QualityGate.oblique_deg` off its two main
+        axes (`outline.oblique_edges`), each edge's two plan (x, y) ends in the input's frame
+        (of the z-up cloud where ``up`` is not ``"z"``): where to look when the model is flagged
+        ``"outline_oblique"``, a crop's edge or walls at odd angles. Empty for an open model.
     """
 
     mesh: object
@@ -265,6 +274,7 @@ class ReconstructionResult:
     completion: str = ""
     up: str = "z"
     outline_fill: float = float("nan")
+    oblique_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
 
     @property
     def predicted_faces(self) -> int:
@@ -434,7 +444,9 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
     if reason is not None:
         try:
             select = replace(config.select, time_limit=min(config.select.time_limit, policy.select_seconds))
-            completed = _reconstruct(cloud, replace(config, complete=predicted is None, select=select), True, footprint, predicted)
+            model = policy.model_for(plain, config.completion_model)
+            completed = _reconstruct(cloud, replace(config, complete=predicted is None, select=select, completion_model=model),
+                                     True, footprint, predicted)
             completed.completion = reason
         except (NotEnoughPlanesError, ReconstructionFailed, ModelFileError):
             # No completion model installed, or none helps: the scan's own result (or failure,
@@ -705,7 +717,11 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                        if n_scanned > n_observed else np.zeros(len(model.polygons)))
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
     guessed_faces = int(np.sum(predicted_share > 0.5)) if scatter > config.predicted.trusted_scatter else 0
-    ground_rings = [p.outer[:, :2] for p in model.polygons if p.label == "ground"]
+    # The footprint the gate checks: the ground faces' plans; for a model with none (a part
+    # reaching below the ground leaves its bottom labelled roof: Building3D 10011 completed),
+    # its downward faces', whose union is a closed solid's plan all the same.
+    ground_rings = [p.outer[:, :2] for p in model.polygons if p.label == "ground"] or [
+        p.outer[:, :2] for p in model.polygons if p.normal[2] < -_DOWN_FACING]
     plan = plan_footprint(ground_rings) if model.watertight and ground_rings else None
     flags = (config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces, ground_rings,
                                   outline_area=wall_report.outline_area, footprint_given=footprint is not None, footprint=plan)
@@ -730,6 +746,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         fit=fit,
         flags=flags,
         outline_fill=outline_fill(plan, wall_report.outline_area) if plan is not None else float("nan"),
+        oblique_edges=(oblique_edges(plan_rings(plan), config.quality.oblique_deg) + frame.offset[:2]
+                       if plan is not None else np.zeros((0, 2, 2))),
         n_predicted=n_scanned - n_observed,
         predictions_given=len(given),
         predictions_kept=predictions_kept,

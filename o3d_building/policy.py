@@ -12,7 +12,13 @@ add planes the building does not have). The scan's model without completion says
   two spacings of it (a sliver, a part left out);
 - the roof was inferred from the walls' sloped tops: they show the roof, unless the scan was cut
   off from above and its walls' tops are the cut's edge, which only the completion's points can
-  tell (`roof.RoofReport.cut_top`).
+  tell (`roof.RoofReport.cut_top`);
+- an airborne scan (walls not seen) whose model's outline looks cut (`QualityGate`'s
+  ``"outline_oblique"`` or ``"outline_unfilled"``): a roof with a part missing explains its
+  points as a smaller building, and only the outline shows the cut.
+
+An airborne scan is completed by the network trained on real roofs (`CompletionPolicy.model_for`,
+`complete.AIRBORNE_MODEL`), any other by the default one.
 
 Only then is the scan completed and reconstructed again. Which model is kept depends on the hole:
 
@@ -24,7 +30,10 @@ Only then is the scan completed and reconstructed again. Which model is kept dep
   so does a hip roof): the completed model must also have its surface about as well supported by
   points (observed and predicted) as the first (``max_support_loss``);
 - where the walls' sloped tops gave the roof, the first model is kept unless the completion
-  took the tops for a cut (`roof.RoofReport.cut_top`).
+  took the tops for a cut (`roof.RoofReport.cut_top`);
+- where an airborne outline looks cut, the completed model is kept when closed and about as true
+  to the observed points (``max_fit_loss``): the first model explains its points whatever part
+  was cut off.
 """
 
 from __future__ import annotations
@@ -33,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "outline_fill"]
+__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill"]
 
 # `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
 _ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
@@ -131,6 +140,16 @@ class CompletionPolicy:
         completion); 10005 6.1 s, 4.6 s at 2 s. Not 1 s: the full completed arrangement of the
         incomplete benchmark's crop 40% U 3000701 then stopped on a worse incumbent (with the
         2025 model, volume error 0.07 -> 0.68), and five more test scans got worse.
+    complete_cut_outlines : bool
+        Complete an airborne scan whose model's outline looks cut (`outline_cut`). Measured on
+        real airborne roofs cropped by 25% from each of PF-Net's five viewpoints
+        (`benchmarks/results/incomplete_real_views.md`): see the README's "Incomplete scans".
+    airborne_model : str
+        The bundled model (`complete.default_model_path`) that completes a scan whose walls were
+        not seen; "" for the default model. On those crops, through ``predicted=`` always,
+        within 5% of the uncropped scan's volume: Building3D first (tuning) half 18% with the
+        synthetic-trained model -> 29% with this one, second (held-out) 25% -> 36%, City3D
+        17% -> 31%, 14% -> 31% (the true missing points: 73, 78, 52, 56%).
     """
 
     min_within: float = 0.9
@@ -140,6 +159,8 @@ class CompletionPolicy:
     keep_explaining: float = 0.99
     flag_change: float = 0.05
     select_seconds: float = 2.0
+    complete_cut_outlines: bool = True
+    airborne_model: str = "cpu_roof.onnx"
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -151,6 +172,9 @@ class CompletionPolicy:
             return f"{result.walls.hole_edges} outline edge(s) of a hole"
         if result.fit.within < self.min_within:
             return f"the model misses {1 - result.fit.within:.0%} of its points"
+        cut = self.outline_cut(result)
+        if cut:
+            return f"an airborne scan whose outline looks cut ({', '.join(cut)})"
         if result.roof.lacks_roof:
             return _ROOF_FROM_SLOPED_TOPS
         return None
@@ -169,6 +193,10 @@ class CompletionPolicy:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
             return plain
+        if self.outline_cut(plain):
+            # An airborne roof with a part cut off explains its points as a smaller building:
+            # the share of points explained says nothing, the completion gives the rest.
+            return completed
         if self.roof_shown(plain):
             # The walls showed the roof: only a completion that found them cut off from above
             # (its points nearly all well over the walls' tops) overturns it.
@@ -181,6 +209,33 @@ class CompletionPolicy:
             if surface_support(completed.mesh, with_predictions, tolerance) < surface_support(plain.mesh, observed, tolerance) - self.max_support_loss:
                 return plain
         return completed
+
+    def outline_cut(self, result) -> list[str]:
+        """The outline flags (`QualityGate`: ``"outline_oblique"``, ``"outline_unfilled"``) of an
+        airborne scan's model (walls not seen, `walls.WallReport.lacks_walls`, roof seen): its
+        outline runs across at odd angles, or it leaves part of its points' outline unbuilt, as
+        where a part of the roof was cut off. Empty for a scan with its walls (a hole shows in
+        their outline, `walls.WallReport.hole_edges`) or when ``complete_cut_outlines`` is off."""
+        if not self.complete_cut_outlines or result is None or not result.walls.lacks_walls or result.roof.lacks_roof:
+            return []
+        return [flag for flag in ("outline_oblique", "outline_unfilled") if flag in result.flags]
+
+    def model_for(self, plain, given=None):
+        """The completion model for a scan: ``given`` (the caller's) when there is one; else, for
+        an airborne scan whose outline looks cut (`outline_cut`), the bundled `airborne_model`
+        when installed; else None (the default model).
+
+        Not for an airborne scan completed for another reason (its model misses points, or is
+        not closed): on the whole real buildings of `benchmarks/reconstruction.py` that
+        ``"auto"`` completed so, the airborne model's completion lowered the roof RMS of 3
+        models by 30-65% (Building3D 10005, 10060, City3D 48) and raised that of 3 by 50-210%
+        (Building3D 10030, 10053, City3D 78): no ground to change the default."""
+        from .complete import default_model_path
+
+        if given is not None or not self.airborne_model or not self.outline_cut(plain):
+            return given
+        path = default_model_path(self.airborne_model)
+        return str(path) if path.exists() else given
 
     def roof_shown(self, result) -> bool:
         """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
@@ -314,7 +369,7 @@ class QualityGate:
             # One footprint from the ground faces (a footprint split into faces, without the
             # edges they share), for both checks of its shape.
             footprint = plan_footprint(ground_rings) if footprint is None else footprint
-            if not footprint_given and oblique_share(_rings(footprint), self.oblique_deg) > self.max_oblique_share:
+            if not footprint_given and oblique_share(plan_rings(footprint), self.oblique_deg) > self.max_oblique_share:
                 out.append("outline_oblique")
             if outline_fill(footprint, outline_area) < self.min_outline_fill:
                 out.append("outline_unfilled")
@@ -346,7 +401,7 @@ def _union(rings: list):
     return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
 
 
-def _rings(geometry) -> list:
+def plan_rings(geometry) -> list:
     """The (K, 2) rings (exteriors and holes) of a shapely Polygon or MultiPolygon."""
     out = []
     for part in getattr(geometry, "geoms", [geometry]):

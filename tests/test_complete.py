@@ -80,3 +80,43 @@ def test_the_model_is_loaded_once_a_process():
     assert out.shape == (first.card["config"]["n_fine"], 3)
     assert np.isfinite(out).all()
     assert np.array_equal(out, predict_missing(cloud, first))
+
+
+def test_the_airborne_model_knows_held_out_real_roofs_better_than_the_synthetic_one():
+    """The first six held-out buildings of Building3D and of City3D (the airborne model trained
+    on the tuning halves only) with 300 points or more, each cropped by 25% from each of
+    PF-Net's five viewpoints: the airborne model's points lie nearer the true missing points
+    (mean distance over the building's diagonal) than those of the model trained on synthetic
+    buildings, on average and on most crops (measured: 0.050 against 0.069, 67% of 55 crops)."""
+    import o3d_building as ob
+    from scipy.spatial import cKDTree
+
+    from o3d_building import synthetic
+    from o3d_building.complete import AIRBORNE_MODEL, predict_missing
+
+    from .conftest import shared_folder
+
+    if not default_model_path(AIRBORNE_MODEL).exists() or not default_model_path().exists():
+        pytest.skip("no bundled models")
+    airborne = CompletionModel.load(default_model_path(AIRBORNE_MODEL))
+    assert airborne.card["config"]["real_roofs"] > 0
+    b3d = sorted((shared_folder("building3d") / "xyz").glob("*.xyz"))
+    city = sorted(shared_folder("city3d").glob("*.ply"))
+    held_out = b3d[len(b3d) // 2:][:6] + city[len(city) // 2:][:6]
+    trained_on = set(airborne.card["real_roof_files"]["train"]) | set(airborne.card["real_roof_files"]["val"])
+    assert not trained_on & {f"{p.parent.name}/{p.name}" if p.parent.name == "city3d" else f"building3d/xyz/{p.name}" for p in held_out}
+    ours, synthetic_model = [], []
+    for path in held_out:
+        points = np.asarray(ob.read_point_cloud(str(path)).points)
+        if len(points) < 300:
+            continue
+        diagonal = np.linalg.norm(np.ptp(points, axis=0))
+        scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+        for view in range(5):
+            kept, removed = synthetic.crop_viewpoint(scan, 0.25, viewpoints=synthetic.PFNET_VIEWPOINTS[view:view + 1])
+            tree = cKDTree(removed.points)
+            ours.append(tree.query(predict_missing(kept.points, airborne))[0].mean() / diagonal)
+            synthetic_model.append(tree.query(predict_missing(kept.points, None))[0].mean() / diagonal)
+    ours, synthetic_model = np.array(ours), np.array(synthetic_model)
+    assert len(ours) >= 40
+    assert ours.mean() < 0.85 * synthetic_model.mean() and np.mean(ours < synthetic_model) > 0.55

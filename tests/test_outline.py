@@ -1,7 +1,7 @@
 import pytest
 import numpy as np
 
-from o3d_building.outline import OutlineConfig, footprint_polygon, oblique_share, regularise, roof_outline
+from o3d_building.outline import OutlineConfig, footprint_polygon, oblique_edges, oblique_share, regularise, roof_outline
 
 
 def _l_shape_points(rng, angle_deg):
@@ -99,6 +99,9 @@ def test_oblique_share_is_the_perimeter_off_the_main_axes_whatever_the_rotation(
         turned = ring @ np.array([[c, s], [-s, c]]) + [5e5, 6.5e6]
         assert oblique_share([turned], 10.0) == pytest.approx(3 * np.sqrt(2) / perimeter)
         assert oblique_share([turned[::-1]], 50.0) == 0.0
+        cut = oblique_edges([turned], 10.0)
+        assert cut.shape == (1, 2, 2)
+        assert np.allclose(sorted(map(tuple, cut[0])), sorted(map(tuple, turned[2:4])))
     square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
     assert oblique_share([square * 5, square + 6], 10.0) == 0.0  # a courtyard's hole, axis-parallel
     assert oblique_share([], 10.0) == 0.0

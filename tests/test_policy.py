@@ -175,6 +175,12 @@ def test_an_airborne_roof_with_a_part_cropped_is_flagged_by_its_oblique_outline(
     cropped = ob.reconstruct(kept.points, config, return_result=True)
     assert cropped.watertight and cropped.volume < 0.85 * whole.volume
     assert "outline_oblique" in cropped.flags
+    # Where the flag looks: the oblique footprint edges, in the input's projected frame, run
+    # inside the scan's plan extent (grown by the walls' margin) and not one of the whole
+    # model's is oblique.
+    edges = cropped.oblique_edges.reshape(-1, 2)
+    assert len(edges) >= 2 and len(whole.oblique_edges) == 0
+    assert np.all(edges >= points[:, :2].min(axis=0) - 1.0) and np.all(edges <= points[:, :2].max(axis=0) + 1.0)
     footprint = np.array([p.outer[:, :2] for p in cropped.polygons if p.label == "ground"][0])
     given = ob.reconstruct(kept.points, config, return_result=True, footprint=footprint)
     assert "outline_oblique" not in given.flags
@@ -215,3 +221,64 @@ def test_a_roof_cropped_from_the_top_is_flagged_where_its_model_leaves_the_outli
     assert ground < 0.9 * cropped.walls.outline_area
     assert cropped.outline_fill == pytest.approx(ground / cropped.walls.outline_area, rel=0.02)
     assert whole.outline_fill >= 0.9
+
+
+def test_an_airborne_roof_whose_outline_looks_cut_is_completed_by_the_airborne_model():
+    """Building3D 100 (the tuning half) without the 25% of its points nearest PF-Net's first
+    viewpoint: the scan's own model is 22% small and flagged ``outline_oblique``; ``"auto"``
+    completes it with the network trained on real roofs and comes back within 5%, flagged as a
+    shape from the completion. Without the rule, the first model stands."""
+    from o3d_building.complete import AIRBORNE_MODEL
+
+    from .conftest import shared_folder
+
+    if not default_model_path(AIRBORNE_MODEL).exists():
+        pytest.skip("no bundled airborne model")
+    points = np.asarray(ob.read_point_cloud(shared_folder("building3d") / "xyz" / "100.xyz").points)
+    whole = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
+    scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, viewpoints=synthetic.PFNET_VIEWPOINTS[:1])
+    plain = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert plain.volume < 0.85 * whole.volume and "outline_oblique" in plain.flags and plain.walls.lacks_walls
+    auto = ob.reconstruct(kept.points, return_result=True)
+    assert "outline looks cut" in auto.completion and auto.predictions_kept > 0
+    assert abs(auto.volume / whole.volume - 1) < 0.05
+    assert "shape_from_completion" in auto.flags
+    off = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=CompletionPolicy(complete_cut_outlines=False)),
+                         return_result=True)
+    assert off.volume == pytest.approx(plain.volume) and off.completion == ""
+
+
+def test_the_airborne_model_completes_an_airborne_scan_whose_outline_looks_cut_unless_the_caller_names_one():
+    from o3d_building.complete import AIRBORNE_MODEL
+
+    policy = CompletionPolicy()
+
+    def result(lacks_walls=True, lacks_roof=False, flags=("outline_oblique",)):
+        return ob.ReconstructionResult(None, [], [], 0, {}, None, True, 1.0, None, walls=WallReport(lacks_walls=lacks_walls),
+                                       roof=RoofReport(lacks_roof=lacks_roof), flags=list(flags))
+
+    cut = result()
+    assert policy.outline_cut(cut) == ["outline_oblique"] and policy.reason(cut).startswith("an airborne scan")
+    if default_model_path(AIRBORNE_MODEL).exists():
+        assert policy.model_for(cut) == str(default_model_path(AIRBORNE_MODEL))
+        assert policy.model_for(result(flags=("outline_unfilled",))) == str(default_model_path(AIRBORNE_MODEL))
+    assert policy.model_for(cut, "mine.onnx") == "mine.onnx"
+    for other in (result(lacks_walls=False), result(lacks_roof=True), result(flags=("misses_points",)), None):
+        assert policy.model_for(other) is None
+    assert CompletionPolicy(airborne_model="").model_for(cut) is None
+    assert CompletionPolicy(complete_cut_outlines=False).outline_cut(cut) == []
+
+
+def test_a_model_whose_bottom_is_not_labelled_ground_still_has_its_outline_checked():
+    """Building3D 10011 (the tuning half), whole, walls at odd angles: flagged
+    ``outline_oblique``. ``"auto"`` completes it (its outline looks cut), and the completed
+    model reaches below its ground face, which is then labelled roof; its downward faces give
+    the footprint instead, so the flag and the outline fill are still measured (they were
+    not: NaN fill, no flag)."""
+    from .conftest import shared_folder
+
+    points = np.asarray(ob.read_point_cloud(shared_folder("building3d") / "xyz" / "10011.xyz").points)
+    result = ob.reconstruct(points, return_result=True)
+    assert result.watertight and np.isfinite(result.outline_fill)
+    assert "outline_oblique" in result.flags and len(result.oblique_edges) > 0

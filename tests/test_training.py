@@ -199,3 +199,28 @@ def test_latent_norm_leaves_no_unit_of_v_off_for_every_building(tiny):
             counts.append(int((~(seen[0] > 0).any(dim=0)).sum()))
         dead[norm] = counts
     assert max(dead[True]) == 0 and max(dead[False]) > 0
+
+
+def test_real_roof_samples_train_on_the_tuning_halves_and_test_on_the_held_out_ones():
+    """A real_roofs config's splits draw from disjoint real buildings: the tuning halves train
+    and validate, the held-out halves (what the benchmarks report as held out) are its test."""
+    from training import data
+
+    from .conftest import shared_folder
+
+    shared_folder("building3d")
+    files = {split: set(data.real_roof_files(split)) for split in ("train", "val", "test")}
+    assert files["train"] and files["val"] and files["test"]
+    assert not (files["train"] & files["val"]) and not (files["train"] | files["val"]) & files["test"]
+    b3d = sorted((data.SHARED / "building3d" / "xyz").glob("*.xyz"))
+    assert set(b3d[len(b3d) // 2:]) <= files["test"] and not set(b3d[:len(b3d) // 2]) & files["test"]
+    config = get_config("cpu_roof", n_points=512, n_high=128, n_low=64, n_coarse=16, n_fine=64, real_roofs=1.0)
+    sample = make_sample(config, 5)
+    assert sample["high"].shape == (128, 4) and sample["fine"].shape == (64, 3)
+    # Normalised on the kept points (the runtime's frame): their sphere is the unit one.
+    assert np.linalg.norm(sample["high"][:, :3], axis=1).max() <= 1.0 + 1e-5
+    # An airborne roof: the truth's normals were turned up, and the sample is a turned copy of
+    # a real roof, not of a synthetic building (another seed gives another roof or turn).
+    assert np.all(sample["fine_normals"][:, 2] >= -1e-6)
+    assert not np.allclose(make_sample(config, 6)["fine"], sample["fine"])
+    assert np.array_equal(make_sample(config, 5)["fine"], sample["fine"])

@@ -87,6 +87,10 @@ class TrainConfig:
     # building) or "partial" (the unit sphere of the incomplete input, all that the runtime has:
     # `complete.complete` normalises the user's cloud itself).
     frame: str = "complete"
+    # Share of samples drawn from real airborne roofs (`data.real_roof_files`: tuning halves for
+    # training, held-out halves for test) instead of synthetic buildings, and their crop share.
+    real_roofs: float = 0.0
+    real_fraction: tuple = (0.1, 0.4)
     n_train: int = 2000
     n_val: int = 200
     n_test: int = 200
@@ -121,6 +125,15 @@ CONFIGS = {
                            patterns=(("viewpoint", 0.35), ("wall", 0.15), ("two_walls", 0.1), ("roof", 0.15),
                                      ("band", 0.1), ("airborne_part", 0.15)),
                            frame="partial"),
+    # cpu_roof: the cpu network for airborne scans (issue 15): the synthetic model did not know
+    # real roofs (real crops completed by it: 4% -> 5% within 5% volume, the true missing points
+    # 80-100%). Three in four samples are real tuning-half roofs, the rest synthetic airborne
+    # scans with a part of the roof cropped.
+    "cpu_roof": TrainConfig("cpu_roof", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
+                            widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
+                            n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=30.0,
+                            patterns=(("airborne_part", 1.0),), airborne_fraction=(0.1, 0.4), frame="partial",
+                            real_roofs=0.75),
     "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
                          n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
 }

@@ -23,6 +23,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from training import data  # noqa: E402
 from training.data import load_split, split_seeds  # noqa: E402
 from training.train import RUNS, load_generator  # noqa: E402
 
@@ -87,9 +88,10 @@ def main(argv=None) -> None:
     parser.add_argument("--config", default="cpu")
     parser.add_argument("--name", default=None, help="model file name (default: the config name, with the variant unless ours)")
     parser.add_argument("--variant", default="ours", help="which row's run to export (training/runs/<config>_<variant>)")
+    parser.add_argument("--run", default=None, help="the run folder under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
     name = args.name or (args.config if args.variant == "ours" else f"{args.config}_{args.variant}")
-    run = RUNS / f"{args.config}_{args.variant}"
+    run = RUNS / (args.run or f"{args.config}_{args.variant}")
     generator = load_generator(run / "best.pt")
     config = generator.config
     test = load_split(config, "test")
@@ -117,6 +119,9 @@ def main(argv=None) -> None:
         "test_cd_over_seeds": {row: {"seeds": len(values["seeds"]), "cd_mean": values["cd_mean"], "cd_sd": values["cd_sd"],
                                      **({"ours_ratio": values["ours_ratio"]} if "ours_ratio" in values else {})}
                                for row, values in metrics.get("seeds", {}).items()},
+        # The real buildings a real_roofs config drew from, by split (paths under ../shared/data).
+        **({"real_roof_files": {split: [str(f.relative_to(data.SHARED)) for f in data.real_roof_files(split)]
+                                for split in ("train", "val", "test")}} if config.real_roofs else {}),
         "exported": time.strftime("%Y-%m-%d"),
         # The choices are written from the config, so the card cannot drift from the model.
         "choices": "geometric term: squared distance to the nearest truth point's plane plus the truth->prediction "

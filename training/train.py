@@ -170,7 +170,7 @@ def load_generator(checkpoint: Path) -> Generator:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--config", default="cpu", choices=["tiny", "cpu", "cpu_mix", "paper"])
+    parser.add_argument("--config", default="cpu", choices=["tiny", "cpu", "cpu_mix", "cpu_roof", "paper"])
     parser.add_argument("--variant", default="ours", choices=["ours", "no_attention", "no_geometric_loss", "pfnet_like"])
     parser.add_argument("--minutes", type=float, default=None, help="wall-clock budget (overrides the config)")
     parser.add_argument("--epochs", type=int, default=None)
