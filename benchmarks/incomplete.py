@@ -113,7 +113,8 @@ def synthetic_cases(kinds, patterns, seeds):
 
 
 def real_cases(seeds_per_set: int, views: int = 1):
-    """Real airborne roofs cropped by 25% from a viewpoint; truth: the uncropped scan's model.
+    """Real airborne roofs cropped by 25% from a viewpoint; truth: the uncropped scan's model
+    (``complete="auto"`` without `CompletionPolicy.complete_cut_outlines`).
 
     ``views`` 1: the viewpoint ``crop_viewpoint`` draws with seed 0 (the top); more: each of
     PF-Net's first ``views`` viewpoints in turn (`synthetic.PFNET_VIEWPOINTS`), the case's seed
@@ -127,10 +128,14 @@ def real_cases(seeds_per_set: int, views: int = 1):
         # over a half's size takes the whole half.
         sets += [(label + "_first", path) for path in files[:min(seeds_per_set, half)]]
         sets += [(label + "_second", path) for path in files[half:half + seeds_per_set]]
+    # The truth is the library's model of the whole scan, but without the rule that completes an
+    # airborne scan whose outline looks cut: it fires on whole buildings with walls at odd
+    # angles too, and would move the truth with the policy under test.
+    truth_config = ob.ReconstructionConfig(completion_policy=ob.CompletionPolicy(complete_cut_outlines=False))
     for label, path in sets:
         points = np.asarray(ob.read_point_cloud(str(path)).points)
         try:
-            truth = ob.reconstruct(points, return_result=True)
+            truth = ob.reconstruct(points, truth_config, return_result=True)
         except ob.BuildingError:
             continue
         if not truth.watertight:
