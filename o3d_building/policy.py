@@ -141,9 +141,13 @@ class CompletionPolicy:
         incomplete benchmark's crop 40% U 3000701 then stopped on a worse incumbent (with the
         2025 model, volume error 0.07 -> 0.68), and five more test scans got worse.
     complete_cut_outlines : bool
-        Complete an airborne scan whose model's outline looks cut (`outline_cut`). Measured on
-        real airborne roofs cropped by 25% from each of PF-Net's five viewpoints
-        (`benchmarks/results/incomplete_real_views.md`): see the README's "Incomplete scans".
+        Complete an airborne scan whose model's outline looks cut (`outline_cut`). On every real
+        airborne building cropped by 25% from each of PF-Net's five viewpoints
+        (`benchmarks/results/incomplete_real_views.md`, ``ours_auto``), within 5% of the whole
+        scan's volume: Building3D first (tuning) half 7 -> 13 of 105, second (held-out) 3 -> 12
+        of 110, City3D 17 -> 26 and 19 -> 28 of 125; as many left wrong and unflagged as
+        before. It completes the whole buildings flagged so too (walls at odd angles: 4 of 93
+        changed, all flagged before and after; `reconstruction.md`).
     airborne_model : str
         The bundled model (`complete.default_model_path`) that completes a scan whose walls were
         not seen; "" for the default model. On those crops, through ``predicted=`` always,
