@@ -40,6 +40,7 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_reconstruct(args) -> int:
+    from .complete import bundled_model
     from .io import read_point_cloud, write_mesh
     from .pipeline import ReconstructionConfig, reconstruct
     from .select import SelectConfig
@@ -50,6 +51,7 @@ def _cmd_reconstruct(args) -> int:
         walls=WallConfig(mode=args.walls, ground_z=args.ground_z),
         select=SelectConfig(time_limit=args.time_limit),
         complete={"auto": "auto", "on": True, "off": False}[args.complete],
+        completion_model=bundled_model(args.completion_model) if args.completion_model else None,
     )
     predicted = read_point_cloud(args.predicted) if args.predicted else None
     result = reconstruct(cloud, config, return_result=True, footprint=args.footprint, predicted=predicted)
@@ -145,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--complete", nargs="?", choices=["auto", "on", "off"], default="auto", const="on",
                      help="completion network: auto (default: only when the scan's own model shows a hole), "
                           "on (always; --complete alone), off")
+    rec.add_argument("--completion-model", default=None,
+                     help="the completion network: a bundled one's name (cpu_mix, the default; cpu_roof, trained on "
+                          "real airborne roofs, which auto takes for an airborne scan whose outline looks cut) or an .onnx path")
     rec.add_argument("--predicted", default=None,
                      help="points another completion predicted for the missing region (a point cloud file in the input's frame)")
     rec.set_defaults(func=_cmd_reconstruct)

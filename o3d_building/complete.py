@@ -20,7 +20,7 @@ import numpy as np
 from .errors import ModelFileError
 from .frame import Recentred, as_points
 
-__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "lowest_resolution", "default_model_path", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
+__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "lowest_resolution", "default_model_path", "bundled_model", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
 
 
 #: The bundled generator's file name: the cpu network trained on incomplete-scan patterns and
@@ -29,8 +29,8 @@ __all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise
 DEFAULT_MODEL = "cpu_mix.onnx"
 #: The bundled generator for airborne scans (roofs, hardly any walls): the same cpu network
 #: trained on the real roofs' tuning halves of City3D, Building3D and RoofN3D, cropped, and on
-#: synthetic airborne scans (models/cpu_roof.json). ``complete="auto"`` takes it for a scan whose
-#: walls were not seen (`policy.CompletionPolicy.model_for`).
+#: synthetic airborne scans (models/cpu_roof.json). ``complete="auto"`` takes it for an airborne
+#: scan whose outline looks cut (`policy.CompletionPolicy.model_for`).
 AIRBORNE_MODEL = "cpu_roof.onnx"
 
 
@@ -42,6 +42,26 @@ def default_model_path(name: str = DEFAULT_MODEL) -> Path:
         if candidate.exists():
             return candidate
     return here / "models" / name
+
+
+def bundled_model(name_or_path) -> str:
+    """A completion model's path from a file path, or from a bundled model's name (``"cpu_mix"``,
+    ``"cpu_roof"``, with or without ``.onnx``).
+
+    Raises
+    ------
+    ModelFileError
+        Neither a file nor a bundled model; the message names the bundled ones.
+    """
+    path = Path(name_or_path)
+    if path.is_file():
+        return str(path)
+    name = path.name if path.suffix == ".onnx" else f"{path.name}.onnx"
+    candidate = default_model_path(name)
+    if str(path.parent) in ("", ".") and candidate.is_file():
+        return str(candidate)
+    bundled = sorted(p.stem for p in default_model_path().parent.glob("*.onnx"))
+    raise ModelFileError(f"{name_or_path}: no such model file, nor a bundled model (bundled: {', '.join(bundled) or 'none'})")
 
 
 def local_covariances(points: np.ndarray, k: int = 16) -> np.ndarray:

@@ -114,7 +114,9 @@ class ReconstructionConfig:
     quality : QualityGate
         When a closed model is doubtful against its points (``ReconstructionResult.flags``).
     completion_model : str or None
-        Path of the generator's ``.onnx`` (None: the bundled one).
+        Path of the generator's ``.onnx``. None: the bundled ones, `complete.DEFAULT_MODEL`,
+        and with ``"auto"`` `complete.AIRBORNE_MODEL` for an airborne scan whose outline looks
+        cut (`policy.CompletionPolicy.model_for`).
     predicted : PredictedConfig
         How predicted points (``reconstruct(..., predicted=)`` or ``complete=True``) become
         support: dropped where the scan saw the surface, snapped onto observed planes, densified

@@ -149,8 +149,8 @@ class CompletionPolicy:
         before. It completes the whole buildings flagged so too (walls at odd angles: 4 of 93
         changed, all flagged before and after; `reconstruction.md`).
     airborne_model : str
-        The bundled model (`complete.default_model_path`) that completes a scan whose walls were
-        not seen; "" for the default model. On those crops, through ``predicted=`` always,
+        The bundled model (`complete.default_model_path`) that completes an airborne scan whose
+        outline looks cut (`model_for`); "" for the default model. On those crops, through ``predicted=`` always,
         within 5% of the uncropped scan's volume: Building3D first (tuning) half 18% with the
         synthetic-trained model -> 29% with this one, second (held-out) 25% -> 36%, City3D
         17% -> 31%, 14% -> 31% (the true missing points: 73, 78, 52, 56%).

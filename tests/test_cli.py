@@ -71,3 +71,20 @@ def test_reconstruct_takes_a_file_of_predicted_points(tmp_path, capsys):
     write_point_cloud(removed.points[farthest_point_sample(removed.points, 256, 0)], tmp_path / "pred.ply")
     assert main(["reconstruct", str(tmp_path / "scan.ply"), "--predicted", str(tmp_path / "pred.ply"), "-o", str(tmp_path / "m.obj")]) == 0
     assert "mainly on predicted points" in capsys.readouterr().out
+
+
+def test_reconstruct_takes_a_bundled_completion_model_by_name(capsys, tmp_path):
+    from o3d_building import samples
+    from o3d_building.complete import AIRBORNE_MODEL, bundled_model, default_model_path
+
+    if not default_model_path(AIRBORNE_MODEL).exists():
+        import pytest
+
+        pytest.skip("no bundled airborne model")
+    assert bundled_model("cpu_roof") == bundled_model("cpu_roof.onnx") == str(default_model_path(AIRBORNE_MODEL))
+    out_path = tmp_path / "gable.obj"
+    args = ["reconstruct", str(samples.path("airborne_gable")), "-o", str(out_path), "--complete", "--completion-model", "cpu_roof"]
+    assert main(args) == 0 and out_path.stat().st_size > 0
+    assert main(["reconstruct", str(samples.path("gable")), "-o", str(out_path), "--completion-model", "no_such_model"]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_model" in err and "cpu_roof" in err and "Traceback" not in err
