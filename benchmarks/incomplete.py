@@ -14,9 +14,9 @@ Rows: ``plain`` (no completion), each completion model found in ``models/`` thro
 ``predicted=`` door, always (``ours`` = ``cpu_mix.onnx``, trained on these patterns;
 ``ours_no_attention``, ``ours_no_geometric_loss``, ``ours_pfnet_like`` = its ablation rows;
 ``cpu_2025`` = the earlier ``cpu.onnx``; ``ours_roof`` = ``cpu_roof.onnx``, the network for
-airborne scans), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
+airborne scans, and ``ours_roof_seed1`` its second training seed), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
 the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
-model: ``cpu_roof.onnx`` for a scan whose walls were not seen, ``cpu_mix.onnx`` for the others),
+model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others),
 ``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
 and ``oracle_dense`` (all of them).
 
@@ -55,7 +55,7 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           # Second training seeds (the seed spread of a row).
           "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx",
           # The network for airborne scans, trained on the real roofs' tuning halves (training/config.py cpu_roof).
-          "ours_roof": "cpu_roof.onnx"}
+          "ours_roof": "cpu_roof.onnx", "ours_roof_seed1": "ablations/cpu_roof_seed1.onnx"}
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
 
@@ -277,7 +277,7 @@ def main(argv=None) -> None:
         set_, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
         runs = {"plain": {}, **{name: {"model": model} for name, model in models.items()},
                 # complete="auto" (the default path) with each model: what a user of each gets.
-                **{f"{name}_auto": {"auto": model} for name, model in models.items() if name != "ours_roof"},
+                **{f"{name}_auto": {"auto": model} for name, model in models.items() if not name.startswith("ours_roof")},
                 "ours_auto": {"auto": "default"},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
