@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ProcessPoolExecutor
-from functools import partial
+from functools import lru_cache, partial
 from pathlib import Path
 
 import numpy as np
@@ -132,6 +132,14 @@ def _real_roof(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return _ROOFS[path]
 
 
+@lru_cache(maxsize=None)
+def _usable_roofs(split: str, min_points: int) -> tuple[Path, ...]:
+    """`real_roof_files` of a split with at least ``min_points`` points, listed once a process
+    (every sample of a split draws from the same list). A roof with fewer points than the
+    network's input (City3D 0: 72) would be all repeats."""
+    return tuple(f for f in real_roof_files(split) if len(_real_roof(f)[0]) >= min_points)
+
+
 def _split_of(config: TrainConfig, building_seed: int) -> str:
     for split in ("train", "val", "test"):
         if building_seed in split_seeds(config, split):
@@ -143,8 +151,7 @@ def _make_real_sample(config: TrainConfig, building_seed: int, rng, dense: bool)
     """A sample from a real airborne roof of the seed's split, turned about the vertical,
     mirrored, stretched 0.85-1.15 in plan, thinned to ``n_points`` and cropped by
     ``real_fraction`` from a viewpoint above the roof (any azimuth, or the top)."""
-    # A roof with fewer points than the network's input (City3D 0: 72) would be all repeats.
-    files = [f for f in real_roof_files(_split_of(config, building_seed)) if len(_real_roof(f)[0]) >= config.n_high]
+    files = _usable_roofs(_split_of(config, building_seed), config.n_high)
     points, normals = _real_roof(files[int(rng.integers(len(files)))])
     angle = rng.uniform(0.0, 2.0 * np.pi)
     c, s = np.cos(angle), np.sin(angle)
