@@ -20,7 +20,8 @@ from .optimize import OptimizeConfig, optimize_cloud, thin_cloud
 from .outline import oblique_edges
 from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
-from .policy import CompletionPolicy, FitReport, QualityGate, model_fit, outline_fill, plan_footprint, plan_rings
+from .policy import (CompletionPolicy, FitReport, QualityGate, model_fit, outline_fill, plan_footprint, plan_rings,
+                     predictions_outside)
 from .predicted import PredictedConfig, check_predicted, height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
@@ -232,10 +233,13 @@ class ReconstructionResult:
         The quality checks a closed model fails (`policy.QualityGate`): a doubtful model. With
         ``complete="auto"``, also ``"shape_from_completion"`` on a kept completion that changed
         the volume by more than 5% (`policy.CompletionPolicy.carried_flags`); with predictions,
-        ``"rests_on_predictions"`` when a face rests mainly on a network's points. Empty for a
-        model that passes them.
+        ``"rests_on_predictions"`` when a face rests mainly on a network's points; with
+        ``complete="auto"`` on an airborne scan not completed, ``"completion_extends"`` when the
+        airborne completion model puts its points beyond the footprint
+        (`policy.CompletionPolicy.checks_extent`). Empty for a model that passes them.
     completion : str
-        With ``complete="auto"``: why the scan was completed ("" when it was not).
+        With ``complete="auto"``: why the scan was completed, or why the completion model was
+        asked and its points not used ("" when neither).
     up : str
         The cloud's up axis (a key of `frame.UP_AXES`). When not ``"z"``, the cloud was turned
         Z-up for the reconstruction; ``mesh`` and ``polygons`` are in the cloud's own axes,
@@ -468,6 +472,9 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
             result.flags = [*policy.carried_flags(plain, result), *result.flags]
     else:
         result = plain
+        if footprint is None and policy.checks_extent(plain):
+            # A footprint the caller gave is where the building ends, whatever a network sees.
+            _flag_if_the_completion_extends(cloud, plain, config)
     if return_result:
         return result
     if not result.watertight:
@@ -491,6 +498,37 @@ def _predictions_if_cut(cloud, plain, config: ReconstructionConfig):
         return predicted
     rise = height_over_roof(plain.frame.to_local(predicted), roof_points)
     return predicted if config.predicted.marks_a_cut(rise) else None
+
+
+def _footprint_faces(polygons: list) -> list:
+    """The faces of a model whose plans make its footprint: its ground faces; for a model with
+    none (a part reaching below the ground leaves its bottom labelled roof: Building3D 10011
+    completed), its downward faces, whose union is a closed solid's plan all the same."""
+    return [p for p in polygons if p.label == "ground"] or [p for p in polygons if p.normal[2] < -_DOWN_FACING]
+
+
+def _flag_if_the_completion_extends(cloud, plain, config: ReconstructionConfig) -> None:
+    """Flag ``plain`` ``"completion_extends"`` where the airborne completion model puts its
+    points well beyond the model's footprint (`policy.CompletionPolicy.checks_extent`); the
+    model stays as it is. Nothing happens without that model installed."""
+    from .complete import default_model_path, predict_missing
+
+    policy = config.completion_policy
+    path = default_model_path(policy.airborne_model)
+    if not path.exists():
+        return
+    observed = as_points(cloud, name="cloud")
+    if len(observed) > 20000:
+        # The spacing, and so the distance to the scanned surface, of the same sample.
+        observed = observed[np.random.default_rng(config.seed).choice(len(observed), 20000, replace=False)]
+    predicted = predict_missing(observed, str(path), seed=config.seed)
+    faces = _footprint_faces(plain.polygons)
+    footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
+    share = predictions_outside(predicted, observed, footprint, config.predicted.keep_out, policy.outside_margin, seed=config.seed)
+    if policy.extends(share):
+        plain.flags.append("completion_extends")
+        plain.completion = (f"the airborne completion model puts {share:.0%} of its points beyond the model's footprint: "
+                            "a part may be missing; not completed")
 
 
 def _warn_if_doubtful(flags: list, fit: FitReport) -> None:
@@ -719,11 +757,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                        if n_scanned > n_observed else np.zeros(len(model.polygons)))
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
     guessed_faces = int(np.sum(predicted_share > 0.5)) if scatter > config.predicted.trusted_scatter else 0
-    # The footprint the gate checks: the ground faces' plans; for a model with none (a part
-    # reaching below the ground leaves its bottom labelled roof: Building3D 10011 completed),
-    # its downward faces', whose union is a closed solid's plan all the same.
-    ground_rings = [p.outer[:, :2] for p in model.polygons if p.label == "ground"] or [
-        p.outer[:, :2] for p in model.polygons if p.normal[2] < -_DOWN_FACING]
+    ground_rings = [p.outer[:, :2] for p in _footprint_faces(model.polygons)]
     plan = plan_footprint(ground_rings) if model.watertight and ground_rings else None
     flags = (config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces, ground_rings,
                                   outline_area=wall_report.outline_area, footprint_given=footprint is not None, footprint=plan)

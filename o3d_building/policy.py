@@ -18,7 +18,10 @@ add planes the building does not have). The scan's model without completion says
   points as a smaller building, and only the outline shows the cut.
 
 An airborne scan is completed by the network trained on real roofs (`CompletionPolicy.model_for`,
-`complete.AIRBORNE_MODEL`), any other by the default one.
+`complete.AIRBORNE_MODEL`), any other by the default one. An airborne scan that shows none of these
+is still asked of that network: where it puts its points well beyond the model's footprint, the
+model is flagged ``"completion_extends"`` and left as it is (`CompletionPolicy.checks_extent`): a
+part cut off and an L's notch look alike in the points, the network fills both.
 
 Only then is the scan completed and reconstructed again. Which model is kept depends on the hole:
 
@@ -42,7 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill"]
+__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill",
+           "predictions_outside"]
 
 # `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
 _ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
@@ -154,6 +158,22 @@ class CompletionPolicy:
         within 5% of the uncropped scan's volume: Building3D first (tuning) half 18% with the
         synthetic-trained model -> 29% with this one, second (held-out) 25% -> 36%, City3D
         17% -> 31%, 14% -> 31% (the true missing points: 73, 78, 52, 56%).
+    check_extent : bool
+        Ask `airborne_model` of an airborne scan's closed model that nothing else sent to
+        completion (`checks_extent`), and flag it ``"completion_extends"`` where more than
+        ``max_outside`` of the network's points lie off the scanned surface and outside the
+        model's footprint grown by ``outside_margin`` (metres; `predictions_outside`). One
+        network call (about 10 ms); the model is not changed. Not where the caller gave the
+        footprint: it says where the building ends.
+    max_outside, outside_margin : float
+        Chosen on the tuning halves of the five-view real crops (`benchmarks/results/
+        incomplete_real_views.md`, ``ours_auto`` before the check): of the closed crops more than
+        5% off that carried no flag, Building3D 34 of 38 and City3D 9 of 34 flagged, none of the
+        14 + 1 right unflagged crops nor of the 17 + 23 unflagged whole buildings. Held-out
+        halves: 36 of 44 and 12 of 35; none of the right crops, but 5 of the 19 unflagged whole
+        Building3D buildings (L-shaped: the network, trained on crops, fills the notch) and
+        none of the 20 City3D. Completing the flagged crops instead would bring 15-17 of 34-36
+        (Building3D) within 5% but fill those five Ls: flagged, not completed.
     """
 
     min_within: float = 0.9
@@ -165,6 +185,9 @@ class CompletionPolicy:
     select_seconds: float = 2.0
     complete_cut_outlines: bool = True
     airborne_model: str = "cpu_roof.onnx"
+    check_extent: bool = True
+    max_outside: float = 0.05
+    outside_margin: float = 1.0
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -240,6 +263,17 @@ class CompletionPolicy:
             return given
         path = default_model_path(self.airborne_model)
         return str(path) if path.exists() else given
+
+    def checks_extent(self, result) -> bool:
+        """Whether `check_extent` applies: a closed model of an airborne scan (walls not seen,
+        roof seen) that nothing sent to completion (`reason` None) and an `airborne_model` to ask."""
+        return (self.check_extent and bool(self.airborne_model) and result is not None and result.watertight
+                and result.walls.lacks_walls and not result.roof.lacks_roof and self.reason(result) is None)
+
+    def extends(self, share_outside: float) -> bool:
+        """Whether a completion with this share of its points outside the model's footprint
+        (`predictions_outside`) says the building reaches beyond the model."""
+        return share_outside > self.max_outside
 
     def roof_shown(self, result) -> bool:
         """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
@@ -380,9 +414,11 @@ class QualityGate:
         return out
 
 
-def plan_footprint(ground_rings: list):
-    """A model's plan footprint: the union (shapely) of its ground faces' (K, 2) rings."""
-    return _union(ground_rings or [])
+def plan_footprint(ground_rings: list, holes: list | None = None):
+    """A model's plan footprint: the union (shapely) of its ground faces' (K, 2) rings; with
+    ``holes`` (per ring, the list of its faces' hole rings, (M, 2) each), without them (a
+    courtyard). Default: holes filled."""
+    return _union(ground_rings or [], holes)
 
 
 def outline_fill(footprint, outline_area: float) -> float:
@@ -397,12 +433,52 @@ def outline_fill(footprint, outline_area: float) -> float:
     return filled_area(footprint) / outline_area
 
 
-def _union(rings: list):
-    """The union of plan polygons given as (K, 2) rings, each mended first (buffer(0): a face's
-    ring that touches itself, a pinched candidate face)."""
+def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, keep_out: float, margin: float,
+                        seed: int = 0) -> float:
+    """The share of a completion's points that lie off the scanned surface and outside a model's
+    footprint.
+
+    Parameters
+    ----------
+    predicted : (M, 3) float64
+        The completion's points; ``observed`` (N, 3) the scanned ones, the same frame (metres).
+    footprint : shapely geometry
+        The model's plan footprint with its holes (`plan_footprint`), the same frame: a
+        prediction over a courtyard is outside (a roof cropped from the top can leave one).
+    keep_out : float
+        A prediction within this many observed point spacings (the median distance from a point
+        to its nearest neighbour, on a sample drawn with ``seed``) of an observed point lies on
+        the scanned surface and counts as inside.
+    margin : float
+        The footprint is grown by this (metres) first.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 0 for no predictions.
+    """
+    import shapely
+    from scipy.spatial import cKDTree
+
+    if len(predicted) == 0:
+        return 0.0
+    tree = cKDTree(observed)
+    probe = observed if len(observed) <= 2000 else observed[np.random.default_rng(seed).choice(len(observed), 2000, replace=False)]
+    spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
+    distance, _ = tree.query(predicted, k=1)
+    outside = ~shapely.contains_xy(footprint.buffer(margin), predicted[:, 0], predicted[:, 1])
+    return float(np.mean(outside & (distance > keep_out * spacing)))
+
+
+def _union(rings: list, holes: list | None = None):
+    """The union of plan polygons given as (K, 2) rings (with ``holes``: each ring's list of hole
+    rings), each mended first (buffer(0): a face's ring that touches itself, a pinched candidate
+    face)."""
     import shapely
 
-    return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
+    holes = holes if holes is not None else [[]] * len(rings)
+    return shapely.union_all([shapely.Polygon(r, [h for h in inner if len(h) >= 3]).buffer(0)
+                              for r, inner in zip(rings, holes) if len(r) >= 3])
 
 
 def plan_rings(geometry) -> list:

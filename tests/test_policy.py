@@ -227,7 +227,8 @@ def test_an_airborne_roof_whose_outline_looks_cut_is_completed_by_the_airborne_m
     """Building3D 100 (the tuning half) without the 25% of its points nearest PF-Net's first
     viewpoint: the scan's own model is 22% small and flagged ``outline_oblique``; ``"auto"``
     completes it with the network trained on real roofs and comes back within 5%, flagged as a
-    shape from the completion. Without the rule, the first model stands."""
+    shape from the completion. Without the rule, the first model stands (flagged
+    ``completion_extends``: the network sees the part cut off)."""
     from o3d_building.complete import AIRBORNE_MODEL
 
     from .conftest import shared_folder
@@ -246,7 +247,8 @@ def test_an_airborne_roof_whose_outline_looks_cut_is_completed_by_the_airborne_m
     assert "shape_from_completion" in auto.flags
     off = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=CompletionPolicy(complete_cut_outlines=False)),
                          return_result=True)
-    assert off.volume == pytest.approx(plain.volume) and off.completion == ""
+    assert off.volume == pytest.approx(plain.volume) and off.completion.endswith("not completed")
+    assert "completion_extends" in off.flags  # the network still sees the cut-off part
 
 
 def test_the_airborne_model_completes_an_airborne_scan_whose_outline_looks_cut_unless_the_caller_names_one():
@@ -282,3 +284,50 @@ def test_a_model_whose_bottom_is_not_labelled_ground_still_has_its_outline_check
     result = ob.reconstruct(points, return_result=True)
     assert result.watertight and np.isfinite(result.outline_fill)
     assert "outline_oblique" in result.flags and len(result.oblique_edges) > 0
+
+
+def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_left_as_it_is():
+    """Building3D 10023 (the tuning half) without the 25% of its points nearest a viewpoint above
+    it: the model keeps the outline but leaves a courtyard where the roof's middle was cut out,
+    35% small, and no check flagged it; the airborne network puts most of its points over that
+    courtyard: ``completion_extends``, the same model. The whole scan is not flagged."""
+    from o3d_building.complete import AIRBORNE_MODEL
+
+    from .conftest import shared_folder
+
+    if not default_model_path(AIRBORNE_MODEL).exists():
+        pytest.skip("no bundled airborne model")
+    points = np.asarray(ob.read_point_cloud(shared_folder("building3d") / "xyz" / "10023.xyz").points)
+    whole = ob.reconstruct(points, return_result=True)
+    assert whole.watertight and whole.flags == [] and whole.completion == ""
+    scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, viewpoints=np.array([[0.0, 0.0, 1.0]]))
+    unchecked = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=CompletionPolicy(check_extent=False)),
+                               return_result=True)
+    assert unchecked.watertight and unchecked.flags == [] and unchecked.volume < 0.75 * whole.volume
+    checked = ob.reconstruct(kept.points, return_result=True)
+    assert checked.flags == ["completion_extends"] and "beyond the model's footprint" in checked.completion
+    assert checked.volume == pytest.approx(unchecked.volume) and len(checked.polygons) == len(unchecked.polygons)
+    with pytest.warns(ob.DoubtfulModelWarning, match="completion_extends"):
+        ob.reconstruct(kept.points)
+
+
+def test_predictions_outside_counts_those_off_the_scan_beyond_the_footprint_or_over_a_courtyard():
+    from o3d_building.policy import plan_footprint, predictions_outside
+
+    ring = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    courtyard = np.array([[3.0, 3.0], [3.0, 7.0], [7.0, 7.0], [7.0, 3.0]])
+    filled, open_ = plan_footprint([ring]), plan_footprint([ring], [[courtyard]])
+    assert filled.area == pytest.approx(100.0) and open_.area == pytest.approx(84.0)
+    observed = np.array([[x, y, 3.0] for x in np.arange(0.0, 10.5, 0.5) for y in np.arange(0.0, 10.5, 0.5)
+                         if not (3.1 < x < 6.9 and 3.1 < y < 6.9)])
+    predicted = np.array([[5.0, 5.0, 3.0],    # over the courtyard, 2 m from its edge and the points
+                          [13.0, 5.0, 3.0],   # beyond the footprint grown by 1 m
+                          [10.5, 5.0, 3.0],   # within the margin, 0.5 m from the nearest point
+                          [2.0, 2.0, 3.0]])   # on the scanned roof
+    assert predictions_outside(predicted, observed, filled, keep_out=0.6, margin=1.0) == pytest.approx(0.25)
+    assert predictions_outside(predicted, observed, open_, keep_out=0.6, margin=1.0) == pytest.approx(0.5)
+    assert predictions_outside(predicted, observed, open_, keep_out=0.6, margin=0.0) == pytest.approx(0.75)
+    # A prediction near a scanned point lies on the scanned surface, wherever the model ends.
+    assert predictions_outside(predicted, np.vstack([observed, [[13.0, 5.2, 3.0]]]), filled, 0.6, 1.0) == 0.0
+    assert predictions_outside(np.zeros((0, 3)), observed, filled, 0.6, 1.0) == 0.0
