@@ -116,8 +116,9 @@ class ReconstructionConfig:
         When a closed model is doubtful against its points (``ReconstructionResult.flags``).
     completion_model : str or None
         Path of the generator's ``.onnx``. None: the bundled ones, `complete.DEFAULT_MODEL`,
-        and with ``"auto"`` `complete.AIRBORNE_MODEL` for an airborne scan whose outline looks
-        cut (`policy.CompletionPolicy.model_for`).
+        and `complete.AIRBORNE_MODEL` for an airborne scan: with ``"auto"`` one whose outline
+        looks cut (`policy.CompletionPolicy.model_for`), with True one whose planes hold hardly
+        any wall (`policy.CompletionPolicy.model_for_planes`).
     predicted : PredictedConfig
         How predicted points (``reconstruct(..., predicted=)`` or ``complete=True``) become
         support: dropped where the scan saw the surface, snapped onto observed planes, densified
@@ -592,13 +593,6 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     start = time.perf_counter()
     world = as_points(cloud, name="cloud")
     given = check_predicted(predicted, world, config.predicted) if predicted is not None else np.zeros((0, 3))
-    if config.complete is True:
-        from .complete import predict_missing
-
-        t = time.perf_counter()
-        given = np.concatenate([given, predict_missing(world, config.completion_model, seed=config.seed)])
-        timings["complete"] = time.perf_counter() - t
-        start = time.perf_counter()
     if len(world) < config.planes.min_support + 3:
         raise EmptyInputError(f"cloud has {len(world)} points; at least {config.planes.min_support + 3} are needed")
     frame = Recentred.around(world)
@@ -618,6 +612,14 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     t = time.perf_counter()
     planes = detect_planes(points, normals, spacing, config.planes, seed=config.seed)
     timings["planes"] = time.perf_counter() - t
+    if config.complete is True:
+        from .complete import predict_missing
+
+        # After the planes: they tell an airborne scan, which the network trained on roofs completes.
+        t = time.perf_counter()
+        model = config.completion_policy.model_for_planes(planes, len(points), config.completion_model)
+        given = np.concatenate([given, predict_missing(world, model, seed=config.seed)])
+        timings["complete"] = time.perf_counter() - t
     n_observed = len(points)
     predictions_kept = 0
     kept_predictions = np.zeros((0, 3))

@@ -48,6 +48,8 @@ import numpy as np
 __all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill",
            "predictions_outside"]
 
+# A plane within 10 degrees of vertical is a wall (`CompletionPolicy.model_for_planes`).
+_NEAR_VERTICAL = float(np.sin(np.radians(10.0)))
 # `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
 _ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
 
@@ -174,6 +176,16 @@ class CompletionPolicy:
         Building3D buildings (L-shaped: the network, trained on crops, fills the notch) and
         none of the 20 City3D. Completing the flagged crops instead would bring 15-17 of 34-36
         (Building3D) within 5% but fill those five Ls: flagged, not completed.
+    max_airborne_walls : float
+        ``complete=True`` without a caller's model completes a scan whose near-vertical planes
+        (within 10 degrees) hold under this share of its thinned points with `airborne_model`
+        (`model_for_planes`). Measured on the incomplete benchmark's scans: every synthetic
+        scan with walls (210, every pattern) 0.21 and more, the roof-gone ones 0.97; the 465
+        five-view real crops 0 (Building3D) and at most 0.29 (City3D, median 0). On those crops
+        the airborne model through ``predicted=`` brings 29 / 36 / 31 / 31% within 5% of the
+        whole scan's volume (Building3D first, second half, City3D first, second), the default
+        model 18 / 25 / 17 / 14% (`benchmarks/results/incomplete_real_views.md`, ``ours_roof``
+        and ``ours``).
     """
 
     min_within: float = 0.9
@@ -188,6 +200,7 @@ class CompletionPolicy:
     check_extent: bool = True
     max_outside: float = 0.05
     outside_margin: float = 1.0
+    max_airborne_walls: float = 0.1
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -260,9 +273,24 @@ class CompletionPolicy:
         from .complete import default_model_path
 
         if given is not None or not self.airborne_model or not self.outline_cut(plain):
-            return given
+            # The default named: the completed reconstruction (``complete=True``) would
+            # otherwise choose by its planes (`model_for_planes`).
+            return given if given is not None else str(default_model_path())
         path = default_model_path(self.airborne_model)
-        return str(path) if path.exists() else given
+        return str(path) if path.exists() else str(default_model_path())
+
+    def model_for_planes(self, planes: list, n_points: int, given=None):
+        """``complete=True``'s model: ``given`` (the caller's) when there is one; else
+        `airborne_model`, when installed, for a scan whose near-vertical planes hold under
+        ``max_airborne_walls`` of its ``n_points`` (thinned) points (`planes.Plane` list, as
+        detected); else None (the default model)."""
+        from .complete import default_model_path
+
+        if given is not None or not self.airborne_model or n_points <= 0:
+            return given
+        walls = sum(len(p.inliers) for p in planes if abs(p.normal[2]) < _NEAR_VERTICAL)
+        path = default_model_path(self.airborne_model)
+        return str(path) if walls < self.max_airborne_walls * n_points and path.exists() else None
 
     def checks_extent(self, result) -> bool:
         """Whether `check_extent` applies: a closed model of an airborne scan (walls not seen,

@@ -267,8 +267,8 @@ def test_the_airborne_model_completes_an_airborne_scan_whose_outline_looks_cut_u
         assert policy.model_for(result(flags=("outline_unfilled",))) == str(default_model_path(AIRBORNE_MODEL))
     assert policy.model_for(cut, "mine.onnx") == "mine.onnx"
     for other in (result(lacks_walls=False), result(lacks_roof=True), result(flags=("misses_points",)), None):
-        assert policy.model_for(other) is None
-    assert CompletionPolicy(airborne_model="").model_for(cut) is None
+        assert policy.model_for(other) == str(default_model_path())
+    assert CompletionPolicy(airborne_model="").model_for(cut) == str(default_model_path())
     assert CompletionPolicy(complete_cut_outlines=False).outline_cut(cut) == []
 
 
@@ -331,3 +331,39 @@ def test_predictions_outside_counts_those_off_the_scan_beyond_the_footprint_or_o
     # A prediction near a scanned point lies on the scanned surface, wherever the model ends.
     assert predictions_outside(predicted, np.vstack([observed, [[13.0, 5.2, 3.0]]]), filled, 0.6, 1.0) == 0.0
     assert predictions_outside(np.zeros((0, 3)), observed, filled, 0.6, 1.0) == 0.0
+
+
+def test_complete_true_takes_the_airborne_model_for_a_scan_whose_planes_hold_hardly_any_wall():
+    from o3d_building.complete import AIRBORNE_MODEL
+    from o3d_building.planes import Plane
+
+    policy = CompletionPolicy()
+    roof = Plane(np.array([0.0, 0.6, 0.8]), -3.0, np.arange(900))
+    wall = Plane(np.array([1.0, 0.0, 0.0]), 0.0, np.arange(900, 1000))  # 10% of 1000 points
+    sloped = Plane(np.array([0.0, 0.98, 0.2]), 0.0, np.arange(900, 1000))  # 78 degrees: not a wall
+    assert policy.model_for_planes([roof, wall], 1000, "mine.onnx") == "mine.onnx"
+    assert policy.model_for_planes([roof, wall], 1000) is None
+    assert CompletionPolicy(airborne_model="").model_for_planes([roof], 1000) is None
+    if not default_model_path(AIRBORNE_MODEL).exists():
+        pytest.skip("no bundled airborne model")
+    airborne = str(default_model_path(AIRBORNE_MODEL))
+    assert policy.model_for_planes([roof, wall], 1001) == airborne
+    assert policy.model_for_planes([roof, sloped], 1000) == airborne
+    # Through reconstruct: an airborne crop (Building3D 100, the tuning half) completed with it,
+    # a walled synthetic crop with the default.
+    from .conftest import shared_folder
+
+    points = np.asarray(ob.read_point_cloud(shared_folder("building3d") / "xyz" / "100.xyz").points)
+    scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
+    kept, _ = synthetic.crop_viewpoint(scan, 0.25, viewpoints=synthetic.PFNET_VIEWPOINTS[:1])
+    chosen = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=True), return_result=True)
+    named = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=True, completion_model=airborne), return_result=True)
+    assert len(chosen.predictions) > 0
+    np.testing.assert_allclose(chosen.predictions, named.predictions)
+    building = synthetic.make_building("gable", seed=3, offset=OFFSET)
+    walled, _ = synthetic.crop_pattern(synthetic.sample_surface(building, 8000, seed=3, noise=0.02, include_ground=False),
+                                       building, "viewpoint", seed=3, fraction=0.25)
+    chosen = ob.reconstruct(walled.points, ob.ReconstructionConfig(complete=True), return_result=True)
+    default = ob.reconstruct(walled.points, ob.ReconstructionConfig(complete=True, completion_model=str(default_model_path())),
+                             return_result=True)
+    np.testing.assert_allclose(chosen.predictions, default.predictions)
