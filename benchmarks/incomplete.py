@@ -17,6 +17,8 @@ Rows: ``plain`` (no completion), each completion model found in ``models/`` thro
 airborne scans, and ``ours_roof_seed1`` its second training seed), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
 the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
 model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others),
+``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
+whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
 ``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
 and ``oracle_dense`` (all of them).
 
@@ -69,7 +71,7 @@ def _models() -> dict:
     return found
 
 
-def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None) -> dict:
+def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False) -> dict:
     start = time.perf_counter()
     try:
         # Every row but ours_auto without the library's default completion: plain is the scan
@@ -80,6 +82,8 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
         if auto is not None:
             # "default": the library's own choice of model, as a user gets it.
             config = ob.ReconstructionConfig(complete="auto", completion_model=None if auto == "default" else str(auto.path))
+        if always:
+            config = ob.ReconstructionConfig(complete=True)
         result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
@@ -203,7 +207,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-ROW_ORDER = ("plain", "ours_auto", "ours_seed1_auto", "ours_no_attention_auto", "ours_no_geometric_loss_auto",
+ROW_ORDER = ("plain", "ours_auto", "ours_true", "ours_seed1_auto", "ours_no_attention_auto", "ours_no_geometric_loss_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours", "ours_seed1", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
              "ours_pfnet_like_seed1", "cpu_2025", "oracle256", "oracle_dense")
@@ -279,6 +283,7 @@ def main(argv=None) -> None:
                 # complete="auto" (the default path) with each model: what a user of each gets.
                 **{f"{name}_auto": {"auto": model} for name, model in models.items() if not name.startswith("ours_roof")},
                 "ours_auto": {"auto": "default"},
+                "ours_true": {"always": True},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}
