@@ -14,7 +14,8 @@ Rows: ``plain`` (no completion), each completion model found in ``models/`` thro
 ``predicted=`` door, always (``ours`` = ``cpu_mix.onnx``, trained on these patterns;
 ``ours_no_attention``, ``ours_no_geometric_loss``, ``ours_pfnet_like`` = its ablation rows;
 ``cpu_2025`` = the earlier ``cpu.onnx``; ``ours_roof`` = ``cpu_roof.onnx``, the network for
-airborne scans, and ``ours_roof_seed1`` its second training seed), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
+airborne scans, ``ours_roof_seed1`` its second training seed, ``ours_roof_no_attention`` and
+``ours_roof_no_geometric_loss`` its ablation rows), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
 the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
 model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others),
 ``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
@@ -57,7 +58,10 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           # Second training seeds (the seed spread of a row).
           "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx",
           # The network for airborne scans, trained on the real roofs' tuning halves (training/config.py cpu_roof).
-          "ours_roof": "cpu_roof.onnx", "ours_roof_seed1": "ablations/cpu_roof_seed1.onnx"}
+          "ours_roof": "cpu_roof.onnx", "ours_roof_seed1": "ablations/cpu_roof_seed1.onnx",
+          # Its ablation rows (the same config, one part of the paper's method off).
+          "ours_roof_no_attention": "ablations/cpu_roof_no_attention.onnx",
+          "ours_roof_no_geometric_loss": "ablations/cpu_roof_no_geometric_loss.onnx"}
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
 
