@@ -29,9 +29,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from scipy.spatial import cKDTree  # noqa: E402
-
+from completion import region_metrics  # noqa: E402  (benchmarks/completion.py: the same convention)
 from o3d_building.complete import CompletionModel  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -43,19 +43,12 @@ MODELS = {"cpu_2025": "cpu.onnx", "cpu_mix": "cpu_mix.onnx", "cpu_roof": "cpu_ro
           "cpu_roof_pfnet_like": "ablations/cpu_roof_pfnet_like.onnx"}
 
 
-def region_cd(prediction: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
-    """(Gt->Pre, Pre->Gt) for one sample: mean squared nearest-neighbour distance x 1000, (M, 3) each."""
-    gt_pre = float(np.mean(cKDTree(prediction).query(truth)[0] ** 2) * 1000)
-    pre_gt = float(np.mean(cKDTree(truth).query(prediction)[0] ** 2) * 1000)
-    return gt_pre, pre_gt
-
-
 def model_rows(samples: dict, models: dict) -> dict:
     """Per model, the per-sample (Gt->Pre, Pre->Gt) of a split's samples."""
     out = {}
     for name, model in models.items():
         _, fine = model.predict_normalised(samples["high"], samples["low"])
-        out[name] = [region_cd(fine[i].astype(np.float64), samples["fine"][i].astype(np.float64)) for i in range(len(fine))]
+        out[name] = [region_metrics(fine[i].astype(np.float64), samples["fine"][i].astype(np.float64)) for i in range(len(fine))]
     return out
 
 

@@ -104,13 +104,14 @@ def thin_cloud(points: np.ndarray, config: OptimizeConfig = OptimizeConfig(), se
     return np.asarray(cloud.voxel_down_sample(spacing).points)
 
 
-def point_spacing(points: np.ndarray, sample: int = 2000, seed: int = 0) -> float:
-    """Median distance from a point to its nearest neighbour (metres), on a random sample."""
+def point_spacing(points: np.ndarray, sample: int = 2000, seed: int = 0, tree=None) -> float:
+    """Median distance from a point to its nearest neighbour (metres), on a random sample;
+    ``tree``: a `scipy.spatial.cKDTree` of ``points`` the caller already built."""
     from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(seed)
     probe = points if len(points) <= sample else points[rng.choice(len(points), sample, replace=False)]
-    distances, _ = cKDTree(points).query(probe, k=2)
+    distances, _ = (tree if tree is not None else cKDTree(points)).query(probe, k=2)
     return float(np.median(distances[:, 1]))
 
 

@@ -461,10 +461,7 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
             if plain is None:
                 raise plain_error from None
             completed = None
-        observed = as_points(cloud, name="cloud")
-        if len(observed) > 20000:
-            observed = observed[np.random.default_rng(config.seed).choice(len(observed), 20000, replace=False)]
-        result = policy.choose(plain, completed, observed)
+        result = policy.choose(plain, completed, _observed_sample(cloud, config.seed))
         if plain is None and not result.watertight:
             raise plain_error  # the completion did not rescue a scan that failed on its own
         if result is plain and plain is not None:
@@ -501,6 +498,15 @@ def _predictions_if_cut(cloud, plain, config: ReconstructionConfig):
     return predicted if config.predicted.marks_a_cut(rise) else None
 
 
+def _observed_sample(cloud, seed: int, size: int = 20000) -> np.ndarray:
+    """The scanned points the policy measures models against: all of them, or ``size`` drawn at
+    random (seeded) from a denser cloud."""
+    observed = as_points(cloud, name="cloud")
+    if len(observed) > size:
+        observed = observed[np.random.default_rng(seed).choice(len(observed), size, replace=False)]
+    return observed
+
+
 def _footprint_faces(polygons: list) -> list:
     """The faces of a model whose plans make its footprint: its ground faces; for a model with
     none (a part reaching below the ground leaves its bottom labelled roof: Building3D 10011
@@ -518,10 +524,8 @@ def _flag_if_the_completion_extends(cloud, plain, config: ReconstructionConfig) 
     path = default_model_path(policy.airborne_model)
     if not path.exists():
         return
-    observed = as_points(cloud, name="cloud")
-    if len(observed) > 20000:
-        # The spacing, and so the distance to the scanned surface, of the same sample.
-        observed = observed[np.random.default_rng(config.seed).choice(len(observed), 20000, replace=False)]
+    # The spacing, and so the distance to the scanned surface, are those of the same sample.
+    observed = _observed_sample(cloud, config.seed)
     predicted = predict_missing(observed, str(path), seed=config.seed)
     faces = _footprint_faces(plain.polygons)
     footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])

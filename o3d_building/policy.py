@@ -488,11 +488,12 @@ def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, 
     import shapely
     from scipy.spatial import cKDTree
 
+    from .optimize import point_spacing
+
     if len(predicted) == 0:
         return 0.0
     tree = cKDTree(observed)
-    probe = observed if len(observed) <= 2000 else observed[np.random.default_rng(seed).choice(len(observed), 2000, replace=False)]
-    spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
+    spacing = point_spacing(observed, seed=seed, tree=tree)
     distance, _ = tree.query(predicted, k=1)
     outside = ~shapely.contains_xy(footprint.buffer(margin), predicted[:, 0], predicted[:, 1])
     return float(np.mean(outside & (distance > keep_out * spacing)))
