@@ -18,6 +18,8 @@ airborne scans, ``ours_roof_seed1`` its second training seed, ``ours_roof_no_att
 ``ours_roof_no_geometric_loss`` its ablation rows), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
 the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
 model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others),
+``ours_auto_extending`` (the default path with ``CompletionPolicy(complete_extending=True)``: a model
+flagged ``completion_extends`` is completed with the airborne model's points),
 ``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
 whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
 ``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
@@ -35,6 +37,7 @@ import argparse
 import csv
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +78,8 @@ def _models() -> dict:
     return found
 
 
-def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False) -> dict:
+def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False,
+         policy=None) -> dict:
     start = time.perf_counter()
     try:
         # Every row but ours_auto without the library's default completion: plain is the scan
@@ -88,6 +92,8 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
             config = ob.ReconstructionConfig(complete="auto", completion_model=None if auto == "default" else str(auto.path))
         if always:
             config = ob.ReconstructionConfig(complete=True)
+        if policy is not None:
+            config = replace(config, completion_policy=policy)
         result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
@@ -211,7 +217,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-ROW_ORDER = ("plain", "ours_auto", "ours_true", "ours_seed1_auto", "ours_no_attention_auto", "ours_no_geometric_loss_auto",
+ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_seed1_auto", "ours_no_attention_auto", "ours_no_geometric_loss_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours", "ours_seed1", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
              "ours_pfnet_like_seed1", "cpu_2025", "oracle256", "oracle_dense")
@@ -287,6 +293,7 @@ def main(argv=None) -> None:
                 # complete="auto" (the default path) with each model: what a user of each gets.
                 **{f"{name}_auto": {"auto": model} for name, model in models.items() if not name.startswith("ours_roof")},
                 "ours_auto": {"auto": "default"},
+                "ours_auto_extending": {"auto": "default", "policy": ob.CompletionPolicy(complete_extending=True)},
                 "ours_true": {"always": True},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}

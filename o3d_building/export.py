@@ -112,7 +112,9 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
     faces, metres in the input's vertical frame, after 3DBAG's ``b3_h_dak_50p`` /
     ``b3_h_dak_70p``), ``b3_h_maaiveld`` (the model's ground height), and the share of faces
     inferred rather than seen (``o3d_building_inferred_share``: faces resting mainly on
-    virtual or predicted support, or on none). ``timed=False`` leaves ``seconds`` out: the one
+    virtual or predicted support, or on none), ``o3d_building_completion_outside`` (the share
+    of the airborne completion model's points beyond the footprint, where `"auto"` measured
+    it: `pipeline.ReconstructionResult.completion_outside`). ``timed=False`` leaves ``seconds`` out: the one
     attribute that differs between two runs of the same input, so that their files are
     byte-identical.
     """
@@ -136,6 +138,11 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
     inferred = np.asarray(getattr(model, "inferred_share", []), dtype=float)
     if len(inferred) == len(model.polygons) and len(inferred):
         attributes["o3d_building_inferred_share"] = round(float(np.mean(inferred > 0.5)), 3)
+    outside = float(getattr(model, "completion_outside", float("nan")))
+    if np.isfinite(outside):
+        # The airborne completion model's points beyond the model's footprint: over
+        # `policy.CompletionPolicy.max_outside` the flag "completion_extends".
+        attributes["o3d_building_completion_outside"] = round(outside, 3)
     if flags:
         attributes["o3d_building_flags"] = flags
     return attributes

@@ -255,6 +255,13 @@ class ReconstructionResult:
         axes (`outline.oblique_edges`), each edge's two plan (x, y) ends in the input's frame
         (of the z-up cloud where ``up`` is not ``"z"``): where to look when the model is flagged
         ``"outline_oblique"``, a crop's edge or walls at odd angles. Empty for an open model.
+    completion_outside : float
+        With ``complete="auto"`` on an airborne scan's model that nothing else sent to
+        completion (`policy.CompletionPolicy.checks_extent`): the share of the airborne
+        completion model's points off the scan and outside the scan's own model's footprint
+        (`policy.predictions_outside`); above `policy.CompletionPolicy.max_outside` the model
+        is flagged ``"completion_extends"``. A completed model kept in its place carries the
+        share of the model it replaced. NaN where not measured.
     """
 
     mesh: object
@@ -282,6 +289,7 @@ class ReconstructionResult:
     up: str = "z"
     outline_fill: float = float("nan")
     oblique_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    completion_outside: float = float("nan")
 
     @property
     def predicted_faces(self) -> int:
@@ -441,6 +449,11 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
         plain, plain_error = None, error
     reason = policy.reason(plain)
     predicted = None
+    if reason is None and footprint is None and policy.checks_extent(plain):
+        # A footprint the caller gave is where the building ends, whatever a network sees.
+        extending = _flag_if_the_completion_extends(cloud, plain, config)
+        if extending is not None and policy.complete_extending:
+            reason, predicted = plain.completion, extending
     if reason is not None and policy.roof_shown(plain):
         # The walls showed the roof: only a cut (the network's points well above it) overturns
         # it, and the predictions alone tell, before any second reconstruction.
@@ -468,11 +481,9 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
             plain.completion = f"{reason}; completion tried, not kept"
         else:
             result.flags = [*policy.carried_flags(plain, result), *result.flags]
+            result.completion_outside = plain.completion_outside if plain is not None else float("nan")
     else:
         result = plain
-        if footprint is None and policy.checks_extent(plain):
-            # A footprint the caller gave is where the building ends, whatever a network sees.
-            _flag_if_the_completion_extends(cloud, plain, config)
     if return_result:
         return result
     if not result.watertight:
@@ -514,26 +525,30 @@ def _footprint_faces(polygons: list) -> list:
     return [p for p in polygons if p.label == "ground"] or [p for p in polygons if p.normal[2] < -_DOWN_FACING]
 
 
-def _flag_if_the_completion_extends(cloud, plain, config: ReconstructionConfig) -> None:
+def _flag_if_the_completion_extends(cloud, plain, config: ReconstructionConfig):
     """Flag ``plain`` ``"completion_extends"`` where the airborne completion model puts its
     points well beyond the model's footprint (`policy.CompletionPolicy.checks_extent`); the
-    model stays as it is. Nothing happens without that model installed."""
+    model stays as it is. Returns those points ((M, 3), the cloud's frame) when flagged, else
+    None; nothing happens without that model installed."""
     from .complete import default_model_path, predict_missing
 
     policy = config.completion_policy
     path = default_model_path(policy.airborne_model)
     if not path.exists():
-        return
+        return None
     # The spacing, and so the distance to the scanned surface, are those of the same sample.
     observed = _observed_sample(cloud, config.seed)
     predicted = predict_missing(observed, str(path), seed=config.seed)
     faces = _footprint_faces(plain.polygons)
     footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
     share = predictions_outside(predicted, observed, footprint, config.predicted.keep_out, policy.outside_margin, seed=config.seed)
+    plain.completion_outside = share
     if policy.extends(share):
         plain.flags.append("completion_extends")
         plain.completion = (f"the airborne completion model puts {share:.0%} of its points beyond the model's footprint: "
-                            "a part may be missing; not completed")
+                            "a part may be missing" + ("" if policy.complete_extending else "; not completed"))
+        return predicted
+    return None
 
 
 def _warn_if_doubtful(flags: list, fit: FitReport) -> None:

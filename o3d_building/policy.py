@@ -175,7 +175,15 @@ class CompletionPolicy:
         halves: 36 of 44 and 12 of 35; none of the right crops, but 5 of the 19 unflagged whole
         Building3D buildings (L-shaped: the network, trained on crops, fills the notch) and
         none of the 20 City3D. Completing the flagged crops instead would bring 15-17 of 34-36
-        (Building3D) within 5% but fill those five Ls: flagged, not completed.
+        (Building3D) within 5% but fill those five Ls: flagged, not completed by default
+        (`complete_extending`).
+    complete_extending : bool
+        Complete a model flagged ``"completion_extends"`` with the airborne model's points (the
+        ones the check drew, through ``predicted=``) and keep the completed model when it is
+        closed and about as true to the observed points (`choose`); it then carries
+        ``"shape_from_completion"`` where the volume changed by more than ``flag_change``.
+        Off by default: it fills an L's notch as readily as a cut-off part (the flag cannot tell
+        them apart; see ``max_outside``). For a user who knows the scans were cropped.
     max_airborne_walls : float
         ``complete=True`` without a caller's model completes a scan whose near-vertical planes
         (within 10 degrees) hold under this share of its thinned points with `airborne_model`
@@ -201,6 +209,7 @@ class CompletionPolicy:
     max_outside: float = 0.05
     outside_margin: float = 1.0
     max_airborne_walls: float = 0.1
+    complete_extending: bool = False
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -233,7 +242,7 @@ class CompletionPolicy:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
             return plain
-        if self.outline_cut(plain):
+        if self.outline_cut(plain) or "completion_extends" in plain.flags:
             # An airborne roof with a part cut off explains its points as a smaller building:
             # the share of points explained says nothing, the completion gives the rest.
             return completed

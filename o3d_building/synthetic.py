@@ -34,6 +34,8 @@ __all__ = [
     "crop_roof",
     "crop_band",
     "crop_pattern",
+    "point_labels",
+    "thin_walls",
     "PATTERNS",
     "Tile",
     "make_tile",
@@ -631,14 +633,21 @@ def crop_pattern(scan: Scan, building: SyntheticBuilding, pattern: str, seed: in
     if pattern == "band":
         return crop_band(scan, fraction, seed=seed)
     if pattern == "airborne_part":
-        rng = np.random.default_rng(seed)
-        labels = np.array([p.label for p in building.polygons])[np.maximum(scan.polygon_ids, 0)]
-        keep = (labels != "wall") | (rng.random(len(scan)) < 0.02)
-        airborne = scan.subset(keep)
-        kept, removed = crop_viewpoint(airborne, fraction, seed=seed)
-        removed_labels = np.array([p.label for p in building.polygons])[np.maximum(removed.polygon_ids, 0)]
-        return kept, removed.subset(removed_labels == "roof")
+        kept, removed = crop_viewpoint(thin_walls(scan, building, seed=seed), fraction, seed=seed)
+        return kept, removed.subset(point_labels(removed, building) == "roof")
     raise ValueError(f"unknown pattern {pattern!r}; one of {PATTERNS}")
+
+
+def point_labels(scan: Scan, building: SyntheticBuilding) -> np.ndarray:
+    """(N,) the label of each point's polygon (``"wall"``, ``"roof"``, ...)."""
+    return np.array([p.label for p in building.polygons])[np.maximum(scan.polygon_ids, 0)]
+
+
+def thin_walls(scan: Scan, building: SyntheticBuilding, keep: float = 0.02, seed: int = 0) -> Scan:
+    """An airborne scan of a complete one: every roof (and ground) point, ``keep`` of the wall
+    points drawn at random."""
+    rng = np.random.default_rng(seed)
+    return scan.subset((point_labels(scan, building) != "wall") | (rng.random(len(scan)) < keep))
 
 
 @dataclass

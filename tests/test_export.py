@@ -97,6 +97,19 @@ def test_cityjson_says_how_much_of_its_points_outline_the_model_builds_on(gable_
     assert 0.9 <= attributes["o3d_building_outline_fill"] == round(gable_result.outline_fill, 3) <= 1.05
 
 
+def test_cityjson_says_how_far_the_airborne_completion_reaches_beyond_the_footprint(gable_result):
+    """The share `"auto"` measured (`ReconstructionResult.completion_outside`), where it measured
+    one: the sample gable has walls, so none; an airborne model's share is written rounded."""
+    from dataclasses import replace
+
+    assert np.isnan(gable_result.completion_outside)
+    assert "o3d_building_completion_outside" not in to_cityjson(gable_result)["CityObjects"]["building"]["attributes"]
+    measured = replace(gable_result, completion_outside=0.12345, flags=["completion_extends"])
+    attributes = to_cityjson(measured)["CityObjects"]["building"]["attributes"]
+    assert attributes["o3d_building_completion_outside"] == 0.123
+    assert attributes["o3d_building_flags"] == ["completion_extends"] and attributes["status"] == "doubtful"
+
+
 def test_empty_model_is_a_clear_error():
     with pytest.raises(ValueError, match="no polygons"):
         to_cityjson([])

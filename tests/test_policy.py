@@ -290,7 +290,9 @@ def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_le
     """Building3D 10023 (the tuning half) without the 25% of its points nearest a viewpoint above
     it: the model keeps the outline but leaves a courtyard where the roof's middle was cut out,
     35% small, and no check flagged it; the airborne network puts most of its points over that
-    courtyard: ``completion_extends``, the same model. The whole scan is not flagged."""
+    courtyard: ``completion_extends``, the same model. The whole scan is not flagged. With
+    ``complete_extending`` the crop is completed with those points and comes back within 10%
+    of the whole scan's volume (measured: 95%), flagged ``shape_from_completion``."""
     from o3d_building.complete import AIRBORNE_MODEL
 
     from .conftest import shared_folder
@@ -308,8 +310,14 @@ def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_le
     checked = ob.reconstruct(kept.points, return_result=True)
     assert checked.flags == ["completion_extends"] and "beyond the model's footprint" in checked.completion
     assert checked.volume == pytest.approx(unchecked.volume) and len(checked.polygons) == len(unchecked.polygons)
+    assert checked.completion_outside > 0.5 and whole.completion_outside < 0.05 and np.isnan(unchecked.completion_outside)
     with pytest.warns(ob.DoubtfulModelWarning, match="completion_extends"):
         ob.reconstruct(kept.points)
+    completed = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=CompletionPolicy(complete_extending=True)),
+                               return_result=True)
+    assert completed.watertight and completed.flags == ["shape_from_completion"] and completed.predictions_kept > 0
+    assert completed.volume == pytest.approx(whole.volume, rel=0.1)
+    assert completed.completion_outside == pytest.approx(checked.completion_outside)
 
 
 def test_predictions_outside_counts_those_off_the_scan_beyond_the_footprint_or_over_a_courtyard():

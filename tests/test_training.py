@@ -224,3 +224,28 @@ def test_real_roof_samples_train_on_the_tuning_halves_and_test_on_the_held_out_o
     assert np.all(sample["fine_normals"][:, 2] >= -1e-6)
     assert not np.allclose(make_sample(config, 6)["fine"], sample["fine"])
     assert np.array_equal(make_sample(config, 5)["fine"], sample["fine"])
+
+
+def test_whole_samples_put_the_truth_on_the_input_and_leave_other_configs_as_they_were():
+    """``whole_share``: a sample left whole (a real roof, or a synthetic airborne scan) has its
+    truth on the scanned roof itself, within the input's spacing; a crop's truth lies where
+    the input has no points. With the share 0 the samples are those drawn before it existed."""
+    from training import data
+
+    from .conftest import shared_folder
+
+    shared_folder("building3d")
+    small = dict(n_points=512, n_high=128, n_low=64, n_coarse=16, n_fine=64)
+
+    def gap(sample):
+        # Median distance from a truth point to the nearest input point (unit-sphere frame).
+        d = np.linalg.norm(sample["fine"][:, None, :] - sample["high"][None, :, :3], axis=2)
+        return float(np.median(d.min(axis=1)))
+
+    for real in (1.0, 0.0):
+        whole = get_config("cpu_roof", real_roofs=real, whole_share=1.0, **small)
+        cropped = get_config("cpu_roof", real_roofs=real, whole_share=0.0, **small)
+        assert gap(make_sample(whole, 5)) < 0.05 < gap(make_sample(cropped, 5))
+        truth = make_sample(whole, 5)
+        assert truth["fine"].shape == (64, 3) and np.all(np.isfinite(truth["fine_normals"]))
+    assert get_config("cpu_roof").whole_share == 0.0 and get_config("cpu_roof_whole").whole_share == 0.25

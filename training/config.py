@@ -91,6 +91,10 @@ class TrainConfig:
     # training, held-out halves for test) instead of synthetic buildings, and their crop share.
     real_roofs: float = 0.0
     real_fraction: tuple = (0.1, 0.4)
+    # Share of samples left whole (real roofs and, with the airborne_part pattern, synthetic
+    # airborne scans), the truth drawn from the whole roof: where nothing is missing the
+    # network learns to put its points on the scanned roof, not beyond it (an L's notch).
+    whole_share: float = 0.0
     n_train: int = 2000
     n_val: int = 200
     n_test: int = 200
@@ -134,6 +138,14 @@ CONFIGS = {
                             n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=30.0,
                             patterns=(("airborne_part", 1.0),), airborne_fraction=(0.1, 0.4), frame="partial",
                             real_roofs=0.75),
+    # cpu_roof_whole: cpu_roof with one sample in four left whole (`whole_share`): the extent
+    # check (`policy.CompletionPolicy.check_extent`) flagged whole L-shaped and courtyard
+    # buildings, whose notch the crop-trained network fills.
+    "cpu_roof_whole": TrainConfig("cpu_roof_whole", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
+                                  widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
+                                  n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=30.0,
+                                  patterns=(("airborne_part", 1.0),), airborne_fraction=(0.1, 0.4), frame="partial",
+                                  real_roofs=0.75, whole_share=0.25),
     "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
                          n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
 }

@@ -49,7 +49,11 @@ def make_sample(config: TrainConfig, building_seed: int, fraction: float | None 
     building = synthetic.make_building(kind, seed=building_seed)
     scan = synthetic.sample_surface(building, config.n_points, seed=building_seed, include_ground=False)
     if config.patterns:
-        kept, removed = _crop_by_pattern(config, scan, building, rng, building_seed, mode)
+        if _left_whole(config, rng):
+            kept = synthetic.thin_walls(scan, building, seed=building_seed)
+            removed = kept.subset(synthetic.point_labels(kept, building) == "roof")
+        else:
+            kept, removed = _crop_by_pattern(config, scan, building, rng, building_seed, mode)
         frame_points = kept.points if config.frame == "partial" else scan.points
         _, centre, scale = normalise(frame_points)
         points = (scan.points - centre) / scale
@@ -168,7 +172,10 @@ def _make_real_sample(config: TrainConfig, building_seed: int, rng, dense: bool)
     # here the corner's azimuth and height vary, and one crop in five is from the top.
     azimuth, height = rng.uniform(0.0, 2.0 * np.pi), rng.uniform(0.3, 1.5)
     view = np.array([[0.0, 0.0, 1.0]]) if rng.random() < 0.2 else np.array([[np.cos(azimuth), np.sin(azimuth), height]])
-    kept, removed = synthetic.crop_viewpoint(scan, float(rng.uniform(*config.real_fraction)), viewpoints=view)
+    if _left_whole(config, rng):
+        kept = removed = scan
+    else:
+        kept, removed = synthetic.crop_viewpoint(scan, float(rng.uniform(*config.real_fraction)), viewpoints=view)
     frame_points = kept.points if config.frame == "partial" else scan.points
     _, centre, scale = normalise(frame_points)
     kept = synthetic.Scan((kept.points - centre) / scale, kept.normals, kept.polygon_ids)
@@ -176,6 +183,12 @@ def _make_real_sample(config: TrainConfig, building_seed: int, rng, dense: bool)
     # A real roof has no denser truth than its own points.
     return _network_sample(config, (scan.points - centre) / scale, kept.points, removed, building_seed,
                            dense_truth=(scan.points - centre) / scale if dense else None)
+
+
+def _left_whole(config: TrainConfig, rng) -> bool:
+    """Whether a sample stays whole (`TrainConfig.whole_share`); draws nothing when the share is 0,
+    so that the other configs' samples are those they always were."""
+    return config.whole_share > 0 and rng.random() < config.whole_share
 
 
 def _crop_classic(config: TrainConfig, scan, building, rng, building_seed: int, fraction, mode):
@@ -217,7 +230,8 @@ def _pattern_key(config: TrainConfig) -> str:
     import hashlib
 
     text = repr((config.patterns, config.pattern_fraction, config.band_width, config.airborne_fraction, config.frame)
-                + ((config.real_roofs, config.real_fraction, VAL_EVERY) if config.real_roofs else ()))
+                + ((config.real_roofs, config.real_fraction, VAL_EVERY) if config.real_roofs else ())
+                + ((config.whole_share,) if config.whole_share else ()))
     return "_" + hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
