@@ -176,7 +176,10 @@ class CompletionPolicy:
         Building3D buildings (L-shaped: the network, trained on crops, fills the notch) and
         none of the 20 City3D. Completing the flagged crops instead would bring 15-17 of 34-36
         (Building3D) within 5% but fill those five Ls: flagged, not completed by default
-        (`complete_extending`).
+        (`complete_extending`). `benchmarks/extent_check.py` measures the check for every
+        airborne model and threshold: no other threshold, second seed, ablation row, agreement
+        of two of them, or a network trained with whole roofs too separates the Ls from the
+        cut-off parts (`benchmarks/results/extent_check.md`).
     complete_extending : bool
         Complete a model flagged ``"completion_extends"`` with the airborne model's points (the
         ones the check drew, through ``predicted=``) and keep the completed model when it is

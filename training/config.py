@@ -138,9 +138,12 @@ CONFIGS = {
                             n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=30.0,
                             patterns=(("airborne_part", 1.0),), airborne_fraction=(0.1, 0.4), frame="partial",
                             real_roofs=0.75),
-    # cpu_roof_whole: cpu_roof with one sample in four left whole (`whole_share`): the extent
-    # check (`policy.CompletionPolicy.check_extent`) flagged whole L-shaped and courtyard
-    # buildings, whose notch the crop-trained network fills.
+    # cpu_roof_whole: cpu_roof with one sample in four left whole (`whole_share`), tried so that
+    # the extent check (`policy.CompletionPolicy.check_extent`) would stop flagging whole
+    # L-shaped and courtyard buildings, whose notch the crop-trained network fills. It did not:
+    # at the 5% threshold 52 of 100 whole synthetic airborne buildings flagged against 21, the
+    # held-out whole Building3D 7 against 5 (`benchmarks/results/extent_check.md`); kept as a
+    # row there (models/ablations/cpu_roof_whole.onnx), not used by the runtime.
     "cpu_roof_whole": TrainConfig("cpu_roof_whole", n_points=2048, n_high=256, n_low=128, n_coarse=32, n_fine=256,
                                   widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
                                   n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=30.0,

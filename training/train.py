@@ -20,7 +20,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from training.config import TrainConfig, get_config  # noqa: E402
+from training.config import CONFIGS, TrainConfig, get_config  # noqa: E402
 from training.data import load_split  # noqa: E402
 from training.losses import adversarial, chamfer_distance, geometric  # noqa: E402
 from training.model import Discriminator, Generator  # noqa: E402
@@ -170,7 +170,7 @@ def load_generator(checkpoint: Path) -> Generator:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--config", default="cpu", choices=["tiny", "cpu", "cpu_mix", "cpu_roof", "paper"])
+    parser.add_argument("--config", default="cpu", choices=list(CONFIGS))
     parser.add_argument("--variant", default="ours", choices=["ours", "no_attention", "no_geometric_loss", "pfnet_like"])
     parser.add_argument("--minutes", type=float, default=None, help="wall-clock budget (overrides the config)")
     parser.add_argument("--epochs", type=int, default=None)
