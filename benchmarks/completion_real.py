@@ -40,7 +40,8 @@ MODELS = {"cpu_2025": "cpu.onnx", "cpu_mix": "cpu_mix.onnx", "cpu_roof": "cpu_ro
           "cpu_roof_seed1": "ablations/cpu_roof_seed1.onnx",
           "cpu_roof_no_attention": "ablations/cpu_roof_no_attention.onnx",
           "cpu_roof_no_geometric_loss": "ablations/cpu_roof_no_geometric_loss.onnx",
-          "cpu_roof_pfnet_like": "ablations/cpu_roof_pfnet_like.onnx"}
+          "cpu_roof_pfnet_like": "ablations/cpu_roof_pfnet_like.onnx",
+          "cpu_roof_whole": "ablations/cpu_roof_whole.onnx"}
 
 
 def model_rows(samples: dict, models: dict) -> dict:

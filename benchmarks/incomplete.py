@@ -15,7 +15,7 @@ Rows: ``plain`` (no completion), each completion model found in ``models/`` thro
 ``ours_no_attention``, ``ours_no_geometric_loss``, ``ours_pfnet_like`` = its ablation rows;
 ``cpu_2025`` = the earlier ``cpu.onnx``; ``ours_roof`` = ``cpu_roof.onnx``, the network for
 airborne scans, ``ours_roof_seed1`` its second training seed, ``ours_roof_no_attention`` and
-``ours_roof_no_geometric_loss`` its ablation rows), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
+``ours_roof_no_geometric_loss``, ``ours_roof_pfnet_like`` its ablation rows), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
 the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
 model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others),
 ``ours_auto_extending`` (the default path with ``CompletionPolicy(complete_extending=True)``: a model
@@ -64,7 +64,8 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_roof": "cpu_roof.onnx", "ours_roof_seed1": "ablations/cpu_roof_seed1.onnx",
           # Its ablation rows (the same config, one part of the paper's method off).
           "ours_roof_no_attention": "ablations/cpu_roof_no_attention.onnx",
-          "ours_roof_no_geometric_loss": "ablations/cpu_roof_no_geometric_loss.onnx"}
+          "ours_roof_no_geometric_loss": "ablations/cpu_roof_no_geometric_loss.onnx",
+          "ours_roof_pfnet_like": "ablations/cpu_roof_pfnet_like.onnx"}
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
 

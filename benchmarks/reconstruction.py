@@ -211,8 +211,12 @@ def main(argv=None) -> None:
     parser.add_argument("--complete", choices=["off", "auto", "on"], default="auto",
                         help="ReconstructionConfig.complete (default auto, the library's; others write reconstruction_complete_<mode>.*)")
     parser.add_argument("--completion-model", default=None, help="generator .onnx (default: the bundled one)")
+    parser.add_argument("--complete-extending", action="store_true",
+                        help="CompletionPolicy(complete_extending=True) (writes reconstruction_complete_extending.*)")
     args = parser.parse_args(argv)
     COMPLETE.update(complete={"auto": "auto", "on": True, "off": False}[args.complete], completion_model=args.completion_model)
+    if args.complete_extending:
+        COMPLETE.update(completion_policy=ob.CompletionPolicy(complete_extending=True))
     seeds = range(2) if args.quick else range(args.seeds)
     limit = 3 if args.quick else 10**6
     warm = synthetic.sample_surface(synthetic.make_building("gable", seed=99), 5000, seed=0)
@@ -223,7 +227,8 @@ def main(argv=None) -> None:
     fields = []
     for row in rows:
         fields += [k for k in row if k not in fields]
-    suffix = ("_quick" if args.quick else "") + (f"_complete_{args.complete}" if args.complete != "auto" else "")
+    suffix = (("_quick" if args.quick else "") + (f"_complete_{args.complete}" if args.complete != "auto" else "")
+              + ("_complete_extending" if args.complete_extending else ""))
     with open(RESULTS / f"reconstruction{suffix}.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
@@ -233,7 +238,8 @@ def main(argv=None) -> None:
         "# Reconstruction benchmark\n\n"
         f"`python benchmarks/reconstruction.py{' --quick' if args.quick else ''}"
         f"{f' --complete {args.complete}' if args.complete != 'auto' else ''}"
-        f"{f' --completion-model {args.completion_model}' if args.completion_model else ''}` on this machine "
+        f"{f' --completion-model {args.completion_model}' if args.completion_model else ''}"
+        f"{' --complete-extending' if args.complete_extending else ''}` on this machine "
         f"({time.strftime('%Y-%m-%d')}, {time.perf_counter() - start:.0f} s in all). Synthetic: "
         f"{len(seeds)} seeds x {len(synthetic.KINDS)} kinds; complete = 20000 uniform points, 2 cm noise; "
         "airborne = 8000 points, roofs dense, walls at 2% density, 3 cm noise, no ground. "
