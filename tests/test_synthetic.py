@@ -158,3 +158,15 @@ def test_every_incomplete_pattern_removes_what_it_names(pattern):
         assert np.mean(kept_labels == "wall") < 0.1
     if pattern == "band":
         assert 0.01 < len(removed) / len(scan) < 0.3
+
+
+def test_thin_walls_keeps_every_roof_point_and_a_sample_of_the_walls():
+    building = synthetic.make_building("gable", seed=4)
+    scan = synthetic.sample_surface(building, 20000, seed=4, include_ground=False)
+    labels = synthetic.point_labels(scan, building)
+    airborne = synthetic.thin_walls(scan, building, keep=0.02, seed=5)
+    kept_labels = synthetic.point_labels(airborne, building)
+    assert np.sum(kept_labels == "roof") == np.sum(labels == "roof")
+    walls = np.sum(labels == "wall")
+    assert 0.01 * walls < np.sum(kept_labels == "wall") < 0.03 * walls
+    assert np.array_equal(synthetic.thin_walls(scan, building, seed=5).points, airborne.points)

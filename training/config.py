@@ -92,8 +92,8 @@ class TrainConfig:
     real_roofs: float = 0.0
     real_fraction: tuple = (0.1, 0.4)
     # Share of samples left whole (real roofs and, with the airborne_part pattern, synthetic
-    # airborne scans), the truth drawn from the whole roof: where nothing is missing the
-    # network learns to put its points on the scanned roof, not beyond it (an L's notch).
+    # airborne scans), the truth drawn from the whole roof, meant to teach the network to put
+    # its points on the scanned roof where nothing is missing (see cpu_roof_whole: it did not).
     whole_share: float = 0.0
     n_train: int = 2000
     n_val: int = 200
