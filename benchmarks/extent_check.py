@@ -40,8 +40,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import o3d_building as ob  # noqa: E402
 from incomplete import real_cases  # noqa: E402
 from o3d_building import pipeline, synthetic  # noqa: E402
-from o3d_building.complete import CompletionModel, default_model_path, predict_missing  # noqa: E402
-from o3d_building.policy import plan_footprint, predictions_outside  # noqa: E402
+from o3d_building.complete import CompletionModel, default_model_path  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = ROOT.parent / "shared" / "data"
@@ -51,14 +50,10 @@ THRESHOLDS = (0.02, 0.05, 0.1, 0.15)
 
 
 def shares(points: np.ndarray, result, models: dict, config: ob.ReconstructionConfig) -> list[float]:
-    """Each model's share of points off the scan and beyond ``result``'s footprint, as the
-    pipeline's check measures it (the same sample, seed and footprint)."""
-    policy = config.completion_policy
+    """Each model's share of points off the scan and beyond ``result``'s footprint: the
+    pipeline's own measure (`pipeline._extent_share`, on the same sample of the points)."""
     observed = pipeline._observed_sample(points, config.seed)
-    faces = pipeline._footprint_faces(result.polygons)
-    footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
-    return [predictions_outside(predict_missing(observed, model, seed=config.seed), observed, footprint, config.predicted.keep_out,
-                                policy.outside_margin, seed=config.seed) for model in models.values()]
+    return [pipeline._extent_share(observed, result.polygons, model, config)[1] for model in models.values()]
 
 
 def cases(limit: int):
@@ -71,8 +66,9 @@ def cases(limit: int):
     for label, files in (("city3d", sorted((DATA / "city3d").glob("*.ply"))),
                          ("building3d", sorted((DATA / "building3d" / "xyz").glob("*.xyz")))):
         half = len(files) // 2
-        for i, path in enumerate(files[:limit] + files[half:half + limit] if limit < half else files):
-            index = files.index(path)
+        # The first ``limit`` of each half (every file when ``limit`` covers a half).
+        for index in (range(len(files)) if limit >= half else [*range(limit), *range(half, half + limit)]):
+            path = files[index]
             yield (f"{label}_{'first' if index < half else 'second'}_whole", path.stem, None,
                    np.asarray(ob.read_point_cloud(str(path)).points), None)
     for set_, _, kind, view, kept, _, _, volume, _ in real_cases(limit, 5):

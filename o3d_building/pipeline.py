@@ -530,18 +530,13 @@ def _flag_if_the_completion_extends(cloud, plain, config: ReconstructionConfig):
     points well beyond the model's footprint (`policy.CompletionPolicy.checks_extent`); the
     model stays as it is. Returns those points ((M, 3), the cloud's frame) when flagged, else
     None; nothing happens without that model installed."""
-    from .complete import default_model_path, predict_missing
+    from .complete import default_model_path
 
     policy = config.completion_policy
     path = default_model_path(policy.airborne_model)
     if not path.exists():
         return None
-    # The spacing, and so the distance to the scanned surface, are those of the same sample.
-    observed = _observed_sample(cloud, config.seed)
-    predicted = predict_missing(observed, str(path), seed=config.seed)
-    faces = _footprint_faces(plain.polygons)
-    footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
-    share = predictions_outside(predicted, observed, footprint, config.predicted.keep_out, policy.outside_margin, seed=config.seed)
+    predicted, share = _extent_share(_observed_sample(cloud, config.seed), plain.polygons, str(path), config)
     plain.completion_outside = share
     if policy.extends(share):
         plain.flags.append("completion_extends")
@@ -549,6 +544,22 @@ def _flag_if_the_completion_extends(cloud, plain, config: ReconstructionConfig):
                             "a part may be missing" + ("" if policy.complete_extending else "; not completed"))
         return predicted
     return None
+
+
+def _extent_share(observed: np.ndarray, polygons: list, model, config: ReconstructionConfig) -> tuple[np.ndarray, float]:
+    """A completion model's points for ``observed`` ((N, 3), the scanned points or the policy's
+    sample of them, `_observed_sample`) and the share of them off the scan and beyond the plan
+    footprint of ``polygons`` (a model's, the same frame), courtyards open
+    (`policy.predictions_outside`). ``model``: a path or a loaded `complete.CompletionModel`."""
+    from .complete import predict_missing
+
+    # The spacing, and so the distance to the scanned surface, are those of the same sample.
+    predicted = predict_missing(observed, model, seed=config.seed)
+    faces = _footprint_faces(polygons)
+    footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
+    share = predictions_outside(predicted, observed, footprint, config.predicted.keep_out,
+                                config.completion_policy.outside_margin, seed=config.seed)
+    return predicted, share
 
 
 def _warn_if_doubtful(flags: list, fit: FitReport) -> None:
