@@ -441,8 +441,10 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
     """``complete="auto"``: the scan's own model, completed only when it shows a hole."""
     policy = config.completion_policy
     plain_error = None
+    prepared = None
     try:
-        plain = _reconstruct(cloud, replace(config, complete=False), True, footprint, None)
+        prepared = _prepare(as_points(cloud, name="cloud"), config)
+        plain = _reconstruct(cloud, replace(config, complete=False), True, footprint, None, prepared)
     except ArrangementTooLarge:
         raise  # predicted points only add planes: the completed arrangement is larger still
     except (NotEnoughPlanesError, ReconstructionFailed) as error:
@@ -465,8 +467,13 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
         try:
             select = replace(config.select, time_limit=min(config.select.time_limit, policy.select_seconds))
             model = policy.model_for(plain, config.completion_model)
-            completed = _reconstruct(cloud, replace(config, complete=predicted is None, select=select, completion_model=model),
-                                     True, footprint, predicted)
+            # The scan's own model showed a hole: its outline does not give the whole building,
+            # which `predicted.roofless_walls` takes it to (measured with it on here: 3 of the 210
+            # synthetic scans worse by more than a point, none better; two were bands that took a
+            # wing's end or a courtyard's walls).
+            settings = replace(config.predicted, roofless_margin=None)
+            completed = _reconstruct(cloud, replace(config, complete=predicted is None, select=select, completion_model=model,
+                                                    predicted=settings), True, footprint, predicted, prepared)
             completed.completion = reason
         except (NotEnoughPlanesError, ReconstructionFailed, ModelFileError):
             # No completion model installed, or none helps: the scan's own result (or failure,
@@ -617,12 +624,23 @@ def _under_shown_roof(predicted: np.ndarray, scatter: float, points: np.ndarray,
     return predicted[rise <= -settings.shown_roof_band], replace(settings, max_free_planes=0), False
 
 
-def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footprint, predicted):
-    """`reconstruct`'s steps; `reconstruct` types what escapes them."""
-    timings = {}
+@dataclass
+class _Prepared:
+    """The scanned cloud's first two steps (optimise, planes), which both passes of
+    ``complete="auto"`` share: the completion joins after the planes. Local frame, metres."""
+
+    frame: Recentred
+    local: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    spacing: float
+    planes: list
+    timings: dict
+
+
+def _prepare(world: np.ndarray, config: ReconstructionConfig) -> _Prepared:
+    """Recentre, check, optimise ``world`` ((N, 3), the input's frame) and detect its planes."""
     start = time.perf_counter()
-    world = as_points(cloud, name="cloud")
-    given = check_predicted(predicted, world, config.predicted) if predicted is not None else np.zeros((0, 3))
     if len(world) < config.planes.min_support + 3:
         raise EmptyInputError(f"cloud has {len(world)} points; at least {config.planes.min_support + 3} are needed")
     frame = Recentred.around(world)
@@ -637,11 +655,22 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
             "so no volume can be enclosed"
         )
     points, normals, spacing = optimize_cloud(local, config.optimize, seed=config.seed)
-    timings["optimize"] = time.perf_counter() - start
-
-    t = time.perf_counter()
+    optimized = time.perf_counter()
     planes = detect_planes(points, normals, spacing, config.planes, seed=config.seed)
-    timings["planes"] = time.perf_counter() - t
+    return _Prepared(frame, local, points, normals, spacing, planes,
+                     {"optimize": optimized - start, "planes": time.perf_counter() - optimized})
+
+
+def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footprint, predicted, prepared: _Prepared | None = None):
+    """`reconstruct`'s steps; `reconstruct` types what escapes them. ``prepared``: the first
+    two steps, done already for this cloud and config (`_prepare`)."""
+    world = as_points(cloud, name="cloud")
+    given = check_predicted(predicted, world, config.predicted) if predicted is not None else np.zeros((0, 3))
+    prepared = prepared if prepared is not None else _prepare(world, config)
+    # Later steps make new arrays and plane lists: the shared ones stay as they are.
+    frame, local, points, normals, spacing, planes = (prepared.frame, prepared.local, prepared.points, prepared.normals,
+                                                      prepared.spacing, prepared.planes)
+    timings = dict(prepared.timings)
     if config.complete is True:
         from .complete import predict_missing
 

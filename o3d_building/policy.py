@@ -48,8 +48,6 @@ import numpy as np
 __all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill",
            "predictions_outside"]
 
-# A plane within 10 degrees of vertical is a wall (`CompletionPolicy.model_for_planes`).
-_NEAR_VERTICAL = float(np.sin(np.radians(10.0)))
 # `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
 _ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
 
@@ -300,9 +298,10 @@ class CompletionPolicy:
 
         if given is not None or not self.airborne_model or n_points <= 0:
             return given
-        walls = sum(len(p.inliers) for p in planes if abs(p.normal[2]) < _NEAR_VERTICAL)
+        from .predicted import wall_share
+
         path = default_model_path(self.airborne_model)
-        return str(path) if walls < self.max_airborne_walls * n_points and path.exists() else None
+        return str(path) if wall_share(planes, n_points) < self.max_airborne_walls and path.exists() else None
 
     def checks_extent(self, result) -> bool:
         """Whether `check_extent` applies: a closed model of an airborne scan (walls not seen,

@@ -6,6 +6,9 @@ the observed density. This stage makes them count, in numpy, in the recentred lo
 
 1. *Drop* predictions that lie on an observed surface (within ``keep_out`` spacings of an
    observed point): nothing is missing there, so the number kept follows the missing share.
+   Where the predictions beyond the observed cloud's plan make a wall with no roof above it,
+   the scan saw its roof whole: drop its predictions at wall height (`roofless_walls`), as
+   a building's walls stand under its roof's edge, which the outline gives.
 2. *Snap* each remaining prediction onto the nearest observed plane extended into the hole,
    when within ``snap_distance`` (the paper's geometric constraint, carried into the runtime):
    a seen wall or roof face goes on across the hole rather than stopping at its edge.
@@ -26,7 +29,8 @@ import numpy as np
 
 from .errors import EmptyInputError, PredictedPointsError
 
-__all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "prediction_scatter", "predicted_support"]
+__all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "prediction_scatter", "predicted_support",
+           "roofless_walls", "wall_share"]
 
 
 @dataclass(frozen=True)
@@ -78,10 +82,41 @@ class PredictedConfig:
         the two such crops had 89% and 93% of their predictions over 1 m above, the 13 scans
         without their roof at most 68%.
     trusted_scatter : float
-        Predictions as precise as a scan are trusted over the walls: the rule above does not
-        apply when their median local scatter (`prediction_scatter`) is at most this (metres).
+        Predictions as precise as a scan are trusted over the walls: the rule above (and
+        `roofless_walls`) does not apply when their median local scatter
+        (`prediction_scatter`) is at most this (metres).
         Tuning scans (4 kinds x 2 seeds x crop 25%, crop 40%, wall gone): the true missing
         points 0.015-0.037 m (0.18 on one 40% crop), the bundled network's 0.10-0.38 m.
+    roofless_margin : float or None
+        `roofless_walls`: predictions farther than this (metres) outside the plan convex hull
+        of the observed points are beyond the scan. None keeps them all.
+    roof_drop : float
+        ... and one of them lies under no roof where it is more than this (metres) below the
+        highest of the ``roof_neighbours`` observed points nearest it in plan.
+    roofed_share : float
+        When fewer than this share of the predictions beyond the scan rise to the roof there,
+        they are all dropped (a wall beyond the roof's edge, as a network predicts for a wall
+        the scan missed); when more do, a crop took a part of the building, walls and roof, and
+        they are all kept. Measured with the bundled ``cpu_mix`` network on the synthetic test
+        scans of `benchmarks/incomplete.py` (tuned on each kind's first seed, 3 000 000 + 100 k):
+        a wall or two walls gone 0.00-0.21 of them rise to the roof (0.38 on a held-out seed), a
+        crop with a part of the building outside the scan 0.59-1.00.
+    roof_neighbours : int
+    roof_probe : float
+        ... a prediction beyond the scan counts as roof too where the seen roof falls by more
+        than ``roof_drop`` from its edge to this far (metres) inward: the edge is a ridge or a
+        cut across a slope that went on down beyond it (an occlusion band that took a roof
+        face turned to the scanner), not an eave.
+    roofless_min_walls : float
+        The rule is for scans that see their walls (terrestrial, mobile, photogrammetric): it
+        applies where near-vertical planes hold at least this share of the observed points
+        (`wall_share`). On a crop of an airborne roof the networks' points beyond the scan lie
+        more than 0.5 m below the roof near them as often as not: height there says nothing
+        of a wall. The real airborne scans hold up to 0.217 in walls (City3D 52; their
+        five-view crops up to 0.215, five buildings' over 0.1); on 22 crops of those five,
+        with 0.1 here, the rule made 6 worse by more than 10 points of volume (12.ply view 2
+        with ``cpu_mix``: -14% to -100%) and 3 better. The synthetic test scans hold 0.21
+        and more (one of 210 under 0.28).
     """
 
     keep_out: float = 3.0
@@ -98,6 +133,12 @@ class PredictedConfig:
     cut_top_rise: float = 1.0
     cut_top_share: float = 0.8
     trusted_scatter: float = 0.06
+    roofless_margin: float | None = 0.3
+    roof_drop: float = 0.5
+    roofed_share: float = 0.5
+    roof_neighbours: int = 20
+    roof_probe: float = 2.0
+    roofless_min_walls: float = 0.25
 
     def marks_a_cut(self, rise: np.ndarray) -> bool:
         """Whether predictions ``rise`` metres above a roof inferred from the walls' sloped tops
@@ -260,6 +301,9 @@ def predicted_support(
     observed_tree = cKDTree(observed)
     near, _ = observed_tree.query(predicted, k=1)
     kept = predicted[near > config.keep_out * spacing]
+    # The rule is for a network's scatter: points as precise as a scan are where they are.
+    if wall_share(planes, len(observed)) >= config.roofless_min_walls and prediction_scatter(predicted) > config.trusted_scatter:
+        kept = kept[~roofless_walls(kept, observed, config)]
     if len(kept) == 0:
         return empty
 
@@ -332,6 +376,74 @@ def predicted_support(
     off_seen &= _inside_hull(points, np.concatenate([observed, kept]))
     return PredictedSupport(points[off_seen], out_normals[off_seen], plane_of[owner][off_seen], owner[off_seen],
                             kept, normals, step, plane_of, n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()))
+
+
+# Planes within 10 degrees of vertical are walls.
+_NEAR_VERTICAL = float(np.sin(np.radians(10.0)))
+
+
+def wall_share(planes: list, n_points: int) -> float:
+    """The share of ``n_points`` (a cloud's) that its near-vertical planes (`planes.Plane`
+    list, inliers indexing that cloud) hold: under about a tenth, an airborne scan."""
+    if n_points <= 0:
+        return 0.0
+    return sum(len(p.inliers) for p in planes if abs(p.normal[2]) < _NEAR_VERTICAL) / n_points
+
+
+def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: PredictedConfig = PredictedConfig()) -> np.ndarray:
+    """Which predictions make walls under a roof the scan saw whole.
+
+    Parameters
+    ----------
+    predicted : (P, 3) float64
+        A completion's points, local frame, z up (metres).
+    observed : (N, 3) float64
+        The observed cloud, same frame.
+
+    Returns
+    -------
+    (P,) bool
+        Where fewer than ``config.roofed_share`` of the predictions farther than
+        ``config.roofless_margin`` outside the plan convex hull of ``observed`` rise to within
+        ``config.roof_drop`` of the highest observed point near them in plan, True for those
+        beyond the hull and for every prediction lower than that (at wall height); otherwise
+        all False.
+        A network asked to complete a scan without a wall puts that wall's points on both
+        sides of the roof's edge, some beyond the roof. A true wall stands under the roof's
+        edge, which the outline gives (`walls.infer_walls`); the scatter would move it
+        outward or inward. A crop that took a part of the building, walls and roof, leaves
+        predictions at roof height beyond the scan: they are all kept.
+    """
+    from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+    none = np.zeros(len(predicted), dtype=bool)
+    if config.roofless_margin is None or len(predicted) == 0 or len(observed) < 3:
+        return none
+    try:
+        equations = ConvexHull(observed[:, :2]).equations  # (H, 3): n . xy + d <= 0 inside
+    except QhullError:  # the observed points lie on a line in plan: no area to test against
+        return none
+    outside = np.max(predicted[:, :2] @ equations[:, :2].T + equations[:, 2], axis=1)  # metres past the hull's edge
+    beyond = outside > config.roofless_margin
+    if not beyond.any():
+        return none
+    plan = cKDTree(observed[:, :2])
+    k = min(config.roof_neighbours, len(observed))
+
+    def top_near(xy):
+        nearest = plan.query(xy, k=k)[1].reshape(len(xy), -1)
+        return observed[nearest, 2].max(axis=1), observed[nearest, :2].mean(axis=1)
+
+    roof_there, centre = top_near(predicted[:, :2])
+    under = predicted[:, 2] <= roof_there - config.roof_drop
+    # Where the seen roof falls away inward from its edge (a ridge, a cut across a slope that
+    # went on down beyond), a prediction beyond it may lie lower and still be roof.
+    inward = centre[beyond] - predicted[beyond, :2]
+    inward /= np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-9)
+    falls = top_near(centre[beyond] + config.roof_probe * inward)[0] < roof_there[beyond] - config.roof_drop
+    roofed = ~under[beyond] | falls
+    # The wall the network scattered across the roof's edge: beyond it, and under the roof near it.
+    return (beyond | (under & (outside > -config.roof_probe))) if np.mean(roofed) < config.roofed_share else none
 
 
 def _inside_hull(points: np.ndarray, reference: np.ndarray) -> np.ndarray:

@@ -250,3 +250,27 @@ def test_the_completed_reconstruction_s_selections_get_the_policy_s_time_limit(m
     plain, completed = limits[n_plain:2 * n_plain], limits[2 * n_plain:]
     assert plain == limits[:n_plain] and all(limit > 0.7 for limit in plain)
     assert completed and all(limit <= 0.7 for limit in completed)
+
+
+def test_complete_auto_optimises_and_finds_planes_once_for_both_passes(monkeypatch):
+    """The completion joins after the planes: ``complete="auto"``'s second pass takes the first
+    pass's optimised cloud and planes instead of redoing them, and gives the model it gave
+    when it redid them (the same seed, the same steps)."""
+    from o3d_building import pipeline
+
+    building = synthetic.make_building("flat", seed=3_000_001, offset=(5e5, 6.5e6, 30.0))
+    scan = synthetic.sample_surface(building, 15000, seed=3_000_001, noise=0.02, include_ground=False)
+    kept, _ = synthetic.crop_pattern(scan, building, "viewpoint", seed=3_000_001, fraction=0.25)
+    calls = []
+    optimize = pipeline.optimize_cloud
+    monkeypatch.setattr(pipeline, "optimize_cloud", lambda *a, **k: calls.append(1) or optimize(*a, **k))
+    result = ob.reconstruct(kept.points, return_result=True)
+    assert "hole" in result.completion and "not kept" not in result.completion  # completed, and kept
+    assert len(calls) == 1
+    # What the second pass would have made of its own optimisation.
+    from o3d_building.predicted import PredictedConfig
+
+    second = ob.ReconstructionConfig(complete=True, select=ob.SelectConfig(time_limit=2.0), predicted=PredictedConfig(roofless_margin=None))
+    redone = pipeline._reconstruct(kept.points, second, True, None, None)
+    assert len(calls) == 2
+    assert len(redone.polygons) == len(result.polygons) and redone.volume == pytest.approx(result.volume, rel=1e-9)

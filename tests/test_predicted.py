@@ -178,3 +178,66 @@ def test_faces_on_a_network_s_scattered_predictions_are_flagged_and_scan_like_on
     assert scattered.volume == pytest.approx(building.volume, rel=0.02)
     quiet = ob.ReconstructionConfig(quality=ob.QualityGate(flag_predicted_faces=False))
     assert "rests_on_predictions" not in ob.reconstruct(kept.points, quiet, return_result=True, predicted=guess).flags
+
+
+def _scattered_wall(seed):
+    """A gable house without one wall, and 256 points of that wall pushed out by a network-like
+    scatter (1.0 +- 0.4 m along the wall's outward normal, 0.3 m along it): most lie beyond the
+    roof's edge."""
+    building = synthetic.make_building("gable", seed=seed, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 12000, seed=seed, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_pattern(scan, building, "wall", seed=seed)
+    wall = removed.points[farthest_point_sample(removed.points, 256, 0)]
+    centred = wall - wall.mean(axis=0)
+    normal = np.linalg.svd(centred, full_matrices=False)[2][-1]
+    normal[2] = 0.0
+    normal /= np.linalg.norm(normal)
+    if normal @ (wall.mean(axis=0) - kept.points.mean(axis=0)) < 0:
+        normal = -normal
+    rng = np.random.default_rng(seed)
+    predicted = wall + normal * rng.normal(1.0, 0.4, (len(wall), 1)) + rng.normal(0.0, 0.3, wall.shape)
+    return building, kept.points, predicted
+
+
+def test_predicted_walls_beyond_a_roof_the_scan_saw_whole_are_dropped():
+    """A wall under a roof the scan saw whole stands at the roof's edge (the outline gives it):
+    scattered predictions of it, mostly beyond the roof, are all dropped (`roofless_walls`),
+    and the model is the plain one's; taken in, they push that wall out."""
+    building, kept, predicted = _scattered_wall(3_000_201)
+    plain = ob.reconstruct(kept, ob.ReconstructionConfig(complete=False), return_result=True)
+    result = ob.reconstruct(kept, ob.ReconstructionConfig(complete=False), return_result=True, predicted=predicted)
+    taken = ob.reconstruct(kept, ob.ReconstructionConfig(complete=False, predicted=PredictedConfig(roofless_margin=None)),
+                           return_result=True, predicted=predicted)
+    assert abs(plain.volume / building.volume - 1) < 0.03
+    assert result.watertight and abs(result.volume / building.volume - 1) < 0.03
+    assert len(result.polygons) == building.n_polygons
+    assert result.predictions_kept < 20
+    assert taken.volume / building.volume - 1 > 0.03
+
+
+def test_predictions_at_roof_height_beyond_the_scan_are_a_crop_and_kept():
+    """The same rule leaves a crop's predictions alone: beyond the scan, they rise to the roof."""
+    from o3d_building.predicted import roofless_walls
+
+    rng = np.random.default_rng(0)
+    # A flat roof at z = 6 over x in [0, 10] (seen up to x = 6) and its wall at x = 0 (a third of the points).
+    gx, gy = np.meshgrid(np.arange(0, 6, 0.2), np.arange(0, 8, 0.2))
+    roof = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 6.0)])
+    observed = np.concatenate([roof, np.column_stack([np.zeros(600), rng.uniform(0, 8, 600), rng.uniform(0, 6, 600)])])
+    cut_roof = np.column_stack([rng.uniform(6, 10, 150), rng.uniform(0, 8, 150), rng.normal(6, 0.2, 150)])
+    cut_wall = np.column_stack([rng.normal(10, 0.2, 100), rng.uniform(0, 8, 100), rng.uniform(0, 6, 100)])
+    assert not roofless_walls(np.concatenate([cut_roof, cut_wall]), observed).any()
+    # A wall alone beyond the roof's edge: dropped, and so is the wall-height scatter under the roof.
+    stray = np.column_stack([rng.normal(6.8, 0.3, 100), rng.uniform(0, 8, 100), rng.uniform(0, 5, 100)])
+    assert roofless_walls(stray, observed).all()
+    # In the door it is for scans with walls: an airborne roof's (no wall plane) keeps them.
+    roof_plane = Plane(np.array([0.0, 0.0, 1.0]), -6.0, np.arange(len(roof)))
+    wall_plane = Plane(np.array([1.0, 0.0, 0.0]), 0.0, np.arange(len(roof), len(observed)))
+    walled = predicted_support(stray, observed, 0.2, [roof_plane, wall_plane])
+    airborne = predicted_support(stray, roof, 0.2, [roof_plane])
+    assert walled.n_kept == 0
+    assert airborne.n_kept > 50
+    # ... and for a network's scatter: points as precise as a scan (a wall 1 m beyond) are kept.
+    gy, gz = np.meshgrid(np.arange(0, 8, 0.5), np.arange(0, 5, 0.5))
+    precise = np.column_stack([np.full(gy.size, 6.8), gy.ravel(), gz.ravel()])
+    assert predicted_support(precise, observed, 0.2, [roof_plane, wall_plane]).n_kept == len(precise)
