@@ -7,8 +7,9 @@ the observed density. This stage makes them count, in numpy, in the recentred lo
 1. *Drop* predictions that lie on an observed surface (within ``keep_out`` spacings of an
    observed point): nothing is missing there, so the number kept follows the missing share.
    Where the predictions beyond the observed cloud's plan make a wall with no roof above it,
-   the scan saw its roof whole: drop its predictions at wall height (`roofless_walls`), as
-   a building's walls stand under its roof's edge, which the outline gives.
+   the scan saw its roof whole: drop them and the wall-height ones near the roof's edge
+   (`roofless_walls`), as a building's walls stand under its roof's edge, which the outline
+   gives.
 2. *Snap* each remaining prediction onto the nearest observed plane extended into the hole,
    when within ``snap_distance`` (the paper's geometric constraint, carried into the runtime):
    a seen wall or roof face goes on across the hole rather than stopping at its edge.
@@ -107,6 +108,11 @@ class PredictedConfig:
         than ``roof_drop`` from its edge to this far (metres) inward: the edge is a ridge or a
         cut across a slope that went on down beyond it (an occlusion band that took a roof
         face turned to the scanner), not an eave.
+    wall_reach : float
+        How far inside the hull's edge (metres) the wall-height predictions go with the ones
+        beyond it: a network's scatter of one wall straddles the roof's edge by a metre or
+        more, and predictions deeper in may fill an inner wall (a courtyard's) that the
+        outline does not give.
     roofless_min_walls : float
         The rule is for scans that see their walls (terrestrial, mobile, photogrammetric): it
         applies where near-vertical planes hold at least this share of the observed points
@@ -138,6 +144,7 @@ class PredictedConfig:
     roofed_share: float = 0.5
     roof_neighbours: int = 20
     roof_probe: float = 2.0
+    wall_reach: float = 2.0
     roofless_min_walls: float = 0.25
 
     def marks_a_cut(self, rise: np.ndarray) -> bool:
@@ -404,10 +411,11 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
     -------
     (P,) bool
         Where fewer than ``config.roofed_share`` of the predictions farther than
-        ``config.roofless_margin`` outside the plan convex hull of ``observed`` rise to within
-        ``config.roof_drop`` of the highest observed point near them in plan, True for those
-        beyond the hull and for every prediction lower than that (at wall height); otherwise
-        all False.
+        ``config.roofless_margin`` outside the plan convex hull of ``observed`` count as roof
+        (within ``config.roof_drop`` of the highest observed point near them in plan, or past
+        a seen roof that falls away inward: ``config.roof_probe``), True for those beyond the
+        hull and for the predictions lower than that within ``config.wall_reach`` inside the
+        hull's edge (the same wall's scatter); otherwise all False.
         A network asked to complete a scan without a wall puts that wall's points on both
         sides of the roof's edge, some beyond the roof. A true wall stands under the roof's
         edge, which the outline gives (`walls.infer_walls`); the scatter would move it
@@ -443,7 +451,7 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
     falls = top_near(centre[beyond] + config.roof_probe * inward)[0] < roof_there[beyond] - config.roof_drop
     roofed = ~under[beyond] | falls
     # The wall the network scattered across the roof's edge: beyond it, and under the roof near it.
-    return (beyond | (under & (outside > -config.roof_probe))) if np.mean(roofed) < config.roofed_share else none
+    return (beyond | (under & (outside > -config.wall_reach))) if np.mean(roofed) < config.roofed_share else none
 
 
 def _inside_hull(points: np.ndarray, reference: np.ndarray) -> np.ndarray:
