@@ -100,8 +100,9 @@ class PredictedConfig:
         the scan missed); when more do, a crop took a part of the building, walls and roof, and
         they are all kept. Measured with the bundled ``cpu_mix`` network on the synthetic test
         scans of `benchmarks/incomplete.py` (tuned on each kind's first seed, 3 000 000 + 100 k):
-        a wall or two walls gone 0.00-0.21 of them rise to the roof (0.38 on a held-out seed), a
-        crop with a part of the building outside the scan 0.59-1.00.
+        a wall or two walls gone 0.00-0.21 of them rise to the roof (0.38 on a held-out seed,
+        1.00 on a wall-gone scan with only 9 beyond), a crop with a part of the building
+        outside the scan 0.59-1.00.
     roof_neighbours : int
     roof_probe : float
         ... a prediction beyond the scan counts as roof too where the seen roof falls by more
