@@ -89,8 +89,9 @@ class PredictedConfig:
         Tuning scans (4 kinds x 2 seeds x crop 25%, crop 40%, wall gone): the true missing
         points 0.015-0.037 m (0.18 on one 40% crop), the bundled network's 0.10-0.38 m.
     roofless_margin : float or None
-        `roofless_walls`: predictions farther than this (metres) outside the plan convex hull
-        of the observed points are beyond the scan. None keeps them all.
+        `roofless_walls`: predictions farther than this (metres) outside the plan outline of
+        the observed points (`outline.roof_outline`: concave, holes allowed) are beyond the
+        scan. None keeps them all.
     roof_drop : float
         ... and one of them lies under no roof where it is more than this (metres) below the
         highest of the ``roof_neighbours`` observed points nearest it in plan.
@@ -100,20 +101,22 @@ class PredictedConfig:
         the scan missed); when more do, a crop took a part of the building, walls and roof, and
         they are all kept. Measured with the bundled ``cpu_mix`` network on the synthetic test
         scans of `benchmarks/incomplete.py` (tuned on each kind's first seed, 3 000 000 + 100 k):
-        a wall or two walls gone 0.00-0.21 of them rise to the roof (0.38 on a held-out seed,
-        1.00 on a wall-gone scan with only 9 beyond), a crop with a part of the building
-        outside the scan 0.59-1.00.
+        a wall or two walls gone 0.00-0.33 of them rise to the roof (held-out seeds up to 0.44,
+        and 0.51, 0.69 and 1.00 on three wall-gone scans, one with 10 beyond), a crop of 25%
+        or 40% 0.91-1.00 (held out 0.75-1.00, and 0.42 on one crop 40%), a crop of 10%
+        0.00-0.91.
     roof_neighbours : int
     roof_probe : float
         ... a prediction beyond the scan counts as roof too where the seen roof falls by more
-        than ``roof_drop`` from its edge to this far (metres) inward: the edge is a ridge or a
-        cut across a slope that went on down beyond it (an occlusion band that took a roof
-        face turned to the scanner), not an eave.
+        than ``roof_drop`` from the outline's edge nearest it to this far (metres) inward,
+        square to that edge: the edge is a ridge or a cut across a slope that went on down
+        beyond it (an occlusion band that took a roof face turned to the scanner), not an eave
+        or a gable end (along which the roof neither rises nor falls).
     wall_reach : float
-        How far inside the hull's edge (metres) the wall-height predictions go with the ones
+        How far inside the outline's edge (metres) the wall-height predictions go with the ones
         beyond it: a network's scatter of one wall straddles the roof's edge by a metre or
-        more, and predictions deeper in may fill an inner wall (a courtyard's) that the
-        outline does not give.
+        more, and predictions deeper in may fill an inner wall that the outline does not give
+        (around a courtyard smaller than its holes, `outline.OutlineConfig.min_hole_area`).
     roofless_min_walls : float
         The rule is for scans that see their walls (terrestrial, mobile, photogrammetric): it
         applies where near-vertical planes hold at least this share of the observed points
@@ -124,6 +127,11 @@ class PredictedConfig:
         with 0.1 here, the rule made 6 worse by more than 10 points of volume (12.ply view 2
         with ``cpu_mix``: -14% to -100%) and 3 better. The synthetic test scans hold 0.21
         and more (one of 210 under 0.28).
+    roofless_max_walls : float
+        ... and at most this share: where walls hold more, the scan did not see its roof (the
+        synthetic test scans without their roof 0.97-0.99, all the others at most 0.97: one
+        crop 40%; the next 0.94), and its walls' points ring the roof's plan with holes that
+        the roof's predictions fill.
     """
 
     keep_out: float = 3.0
@@ -147,6 +155,7 @@ class PredictedConfig:
     roof_probe: float = 2.0
     wall_reach: float = 2.0
     roofless_min_walls: float = 0.25
+    roofless_max_walls: float = 0.95
 
     def marks_a_cut(self, rise: np.ndarray) -> bool:
         """Whether predictions ``rise`` metres above a roof inferred from the walls' sloped tops
@@ -310,8 +319,10 @@ def predicted_support(
     near, _ = observed_tree.query(predicted, k=1)
     kept = predicted[near > config.keep_out * spacing]
     # The rule is for a network's scatter: points as precise as a scan are where they are.
-    if wall_share(planes, len(observed)) >= config.roofless_min_walls and prediction_scatter(predicted) > config.trusted_scatter:
-        kept = kept[~roofless_walls(kept, observed, config)]
+    walls = wall_share(planes, len(observed))
+    if (config.roofless_min_walls <= walls <= config.roofless_max_walls
+            and prediction_scatter(predicted) > config.trusted_scatter):
+        kept = kept[~roofless_walls(kept, observed, config, seed=seed)]
     if len(kept) == 0:
         return empty
 
@@ -398,7 +409,8 @@ def wall_share(planes: list, n_points: int) -> float:
     return sum(len(p.inliers) for p in planes if abs(p.normal[2]) < _NEAR_VERTICAL) / n_points
 
 
-def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: PredictedConfig = PredictedConfig()) -> np.ndarray:
+def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: PredictedConfig = PredictedConfig(),
+                   seed: int = 0) -> np.ndarray:
     """Which predictions make walls under a roof the scan saw whole.
 
     Parameters
@@ -407,32 +419,39 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
         A completion's points, local frame, z up (metres).
     observed : (N, 3) float64
         The observed cloud, same frame.
+    seed : int
+        Seeds the sample of observed points whose plan outline (`outline.roof_outline`, holes
+        allowed) tells where the scan ends (`_OUTLINE_SAMPLE`).
 
     Returns
     -------
     (P,) bool
         Where fewer than ``config.roofed_share`` of the predictions farther than
-        ``config.roofless_margin`` outside the plan convex hull of ``observed`` count as roof
-        (within ``config.roof_drop`` of the highest observed point near them in plan, or past
-        a seen roof that falls away inward: ``config.roof_probe``), True for those beyond the
-        hull and for the predictions lower than that within ``config.wall_reach`` inside the
-        hull's edge (the same wall's scatter); otherwise all False.
+        ``config.roofless_margin`` outside the outline count as roof (within
+        ``config.roof_drop`` of the highest observed point near them in plan, or past a seen
+        roof that falls away inward from the outline's edge: ``config.roof_probe``), True for
+        those beyond the outline and for the predictions lower than that within
+        ``config.wall_reach`` inside its edge (the same wall's scatter); otherwise all False.
         A network asked to complete a scan without a wall puts that wall's points on both
         sides of the roof's edge, some beyond the roof. A true wall stands under the roof's
         edge, which the outline gives (`walls.infer_walls`); the scatter would move it
         outward or inward. A crop that took a part of the building, walls and roof, leaves
-        predictions at roof height beyond the scan: they are all kept.
+        predictions at roof height beyond the scan: they are all kept. The outline, not the
+        convex hull: a wall missing in a U's or an L's notch, or around a courtyard, has its
+        scatter inside the hull but outside the outline.
     """
-    from scipy.spatial import ConvexHull, QhullError, cKDTree
+    import shapely
+    from scipy.spatial import cKDTree
 
     none = np.zeros(len(predicted), dtype=bool)
     if config.roofless_margin is None or len(predicted) == 0 or len(observed) < 3:
         return none
-    try:
-        equations = ConvexHull(observed[:, :2]).equations  # (H, 3): n . xy + d <= 0 inside
-    except QhullError:  # the observed points lie on a line in plan: no area to test against
+    outline = _plan_outline(observed, seed)
+    if outline is None:  # the observed points lie on a line in plan: no area to test against
         return none
-    outside = np.max(predicted[:, :2] @ equations[:, :2].T + equations[:, 2], axis=1)  # metres past the hull's edge
+    plan_points = shapely.points(predicted[:, :2])
+    edge_distance = shapely.distance(outline.boundary, plan_points)
+    outside = np.where(shapely.contains_xy(outline, predicted[:, 0], predicted[:, 1]), -edge_distance, edge_distance)
     beyond = outside > config.roofless_margin
     if not beyond.any():
         return none
@@ -441,18 +460,40 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
 
     def top_near(xy):
         nearest = plan.query(xy, k=k)[1].reshape(len(xy), -1)
-        return observed[nearest, 2].max(axis=1), observed[nearest, :2].mean(axis=1)
+        return observed[nearest, 2].max(axis=1)
 
-    roof_there, centre = top_near(predicted[:, :2])
+    roof_there = top_near(predicted[:, :2])
     under = predicted[:, 2] <= roof_there - config.roof_drop
-    # Where the seen roof falls away inward from its edge (a ridge, a cut across a slope that
-    # went on down beyond), a prediction beyond it may lie lower and still be roof.
-    inward = centre[beyond] - predicted[beyond, :2]
+    # Where the seen roof falls away inward from the outline's edge (a ridge, a cut across a
+    # slope that went on down beyond), a prediction beyond it may lie lower and still be roof.
+    # Inward is square to the edge: along a gable end the roof neither rises nor falls.
+    edge = shapely.get_coordinates(shapely.shortest_line(outline.boundary, plan_points[beyond]))[0::2]
+    inward = edge - predicted[beyond, :2]
     inward /= np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-9)
-    falls = top_near(centre[beyond] + config.roof_probe * inward)[0] < roof_there[beyond] - config.roof_drop
+    falls = top_near(edge + config.roof_probe * inward) < roof_there[beyond] - config.roof_drop
     roofed = ~under[beyond] | falls
     # The wall the network scattered across the roof's edge: beyond it, and under the roof near it.
     return (beyond | (under & (outside > -config.wall_reach))) if np.mean(roofed) < config.roofed_share else none
+
+
+# The outline's cost grows with the point count; a sample of a few thousand keeps its shape
+# (as `walls.infer_walls` does).
+_OUTLINE_SAMPLE = 3000
+
+
+def _plan_outline(observed: np.ndarray, seed: int = 0):
+    """`outline.roof_outline` of (N, 3) points' plan (at most `_OUTLINE_SAMPLE` of them,
+    seeded), or None where they have no area in plan."""
+    from .errors import BuildingError
+    from .outline import roof_outline
+
+    plan = observed[:, :2]
+    if len(plan) > _OUTLINE_SAMPLE:
+        plan = plan[np.random.default_rng(seed).choice(len(plan), _OUTLINE_SAMPLE, replace=False)]
+    try:
+        return roof_outline(plan)
+    except BuildingError:
+        return None
 
 
 def _inside_hull(points: np.ndarray, reference: np.ndarray) -> np.ndarray:

@@ -241,3 +241,34 @@ def test_predictions_at_roof_height_beyond_the_scan_are_a_crop_and_kept():
     gy, gz = np.meshgrid(np.arange(0, 8, 0.5), np.arange(0, 5, 0.5))
     precise = np.column_stack([np.full(gy.size, 6.8), gy.ravel(), gz.ravel()])
     assert predicted_support(precise, observed, 0.2, [roof_plane, wall_plane]).n_kept == len(precise)
+
+
+def test_scatter_of_a_wall_missing_in_a_notch_is_dropped_though_inside_the_convex_hull():
+    """An L's inner wall is inside the plan convex hull of the scan: the outline tells that its
+    scatter lies beyond the roof (`roofless_walls`); a scan without its roof keeps them."""
+    from o3d_building.predicted import roofless_walls
+
+    rng = np.random.default_rng(1)
+    gx, gy = np.meshgrid(np.arange(0, 10, 0.2), np.arange(0, 10, 0.2))
+    in_l = (gx.ravel() <= 4) | (gy.ravel() <= 4)
+    roof = np.column_stack([gx.ravel()[in_l], gy.ravel()[in_l], np.full(in_l.sum(), 6.0)])
+    # Walls on the outer edges; the notch's wall at x = 4 (y from 4 to 10) was not scanned.
+    edges = [((0, 0), (10, 0)), ((10, 0), (10, 4)), ((10, 4), (4, 4)), ((4, 10), (0, 10)), ((0, 10), (0, 0))]
+    walls = []
+    for (ax, ay), (bx, by) in edges:
+        t, z = rng.uniform(0, 1, 400), rng.uniform(0, 6, 400)
+        walls.append(np.column_stack([ax + t * (bx - ax), ay + t * (by - ay), z]))
+    observed = np.concatenate([roof, *walls])
+    stray = np.column_stack([rng.normal(4.8, 0.3, 120), rng.uniform(5, 8, 120), rng.uniform(0, 5, 120)])
+    from scipy.spatial import ConvexHull
+
+    equations = ConvexHull(observed[:, :2]).equations
+    assert np.all(stray[:, :2] @ equations[:, :2].T + equations[:, 2] < 0)  # all inside the convex hull
+    assert roofless_walls(stray, observed).mean() > 0.95
+    # The roof unseen: walls hold nearly all the points and the predictions fill the roof.
+    roof_plane = Plane(np.array([0.0, 0.0, 1.0]), -6.0, np.arange(len(roof)))
+    wall_plane = Plane(np.array([1.0, 0.0, 0.0]), 0.0, np.arange(len(roof), len(observed)))
+    walls_only = observed[len(roof):]
+    kept = predicted_support(stray, walls_only, 0.2, [Plane(np.array([1.0, 0.0, 0.0]), 0.0, np.arange(len(walls_only)))])
+    assert kept.n_kept > 100
+    assert predicted_support(stray, observed, 0.2, [roof_plane, wall_plane]).n_kept < 10
