@@ -95,16 +95,25 @@ class Segment:
         return np.array([d[1], -d[0]])
 
 
-def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig(), fill_holes: bool = False):
+# Plan points a stage draws its outline from, at most (`roof_outline`'s ``sample``).
+HULL_SAMPLE = 3000
+
+
+def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig(), fill_holes: bool = False,
+                 sample: int | None = None, seed: int = 0):
     """Concave hull (shapely Polygon, holes allowed) of (N, 2) plan points, simplified.
 
     ``fill_holes``: the points ring an interior (walls seen from outside), so every hole is
     filled before the closing; a thin ring of a low wing's sparse wall points would vanish in
-    the closing and take the wing with it."""
+    the closing and take the wing with it. ``sample``: the hull of at most this many of the
+    points, drawn at random (``seed``): its cost grows with the point count, and a sample of
+    a few thousand keeps its shape."""
     import shapely
     import shapely.affinity
     import shapely.geometry
 
+    if sample is not None and len(xy) > sample:
+        xy = xy[np.random.default_rng(seed).choice(len(xy), sample, replace=False)]
     hull = shapely.concave_hull(shapely.multipoints(xy), ratio=config.hull_ratio, allow_holes=True)
     if hull.geom_type == "MultiPolygon":
         hull = max(hull.geoms, key=lambda g: g.area)

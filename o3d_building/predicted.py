@@ -421,7 +421,7 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
         The observed cloud, same frame.
     seed : int
         Seeds the sample of observed points whose plan outline (`outline.roof_outline`, holes
-        allowed) tells where the scan ends (`_OUTLINE_SAMPLE`).
+        allowed) tells where the scan ends (`_plan_outline`).
 
     Returns
     -------
@@ -476,22 +476,14 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
     return (beyond | (under & (outside > -config.wall_reach))) if np.mean(roofed) < config.roofed_share else none
 
 
-# The outline's cost grows with the point count; a sample of a few thousand keeps its shape
-# (as `walls.infer_walls` does).
-_OUTLINE_SAMPLE = 3000
-
-
 def _plan_outline(observed: np.ndarray, seed: int = 0):
-    """`outline.roof_outline` of (N, 3) points' plan (at most `_OUTLINE_SAMPLE` of them,
-    seeded), or None where they have no area in plan."""
+    """`outline.roof_outline` of (N, 3) points' plan (a sample of them, as `walls.infer_walls`
+    takes), or None where they have no area in plan."""
     from .errors import BuildingError
-    from .outline import roof_outline
+    from .outline import HULL_SAMPLE, roof_outline
 
-    plan = observed[:, :2]
-    if len(plan) > _OUTLINE_SAMPLE:
-        plan = plan[np.random.default_rng(seed).choice(len(plan), _OUTLINE_SAMPLE, replace=False)]
     try:
-        return roof_outline(plan)
+        return roof_outline(observed[:, :2], sample=HULL_SAMPLE, seed=seed)
     except BuildingError:
         return None
 

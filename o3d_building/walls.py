@@ -23,12 +23,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import BuildingError
-from .outline import OutlineConfig, Segment, filled_area, footprint_polygon, regularise, roof_outline
+from .outline import HULL_SAMPLE, OutlineConfig, Segment, filled_area, footprint_polygon, regularise, roof_outline
 from .planes import Plane
 
 __all__ = ["WallConfig", "WallReport", "infer_walls", "estimate_ground"]
-
-_HULL_SAMPLE = 3000
 
 
 @dataclass(frozen=True)
@@ -400,11 +398,7 @@ def _hole_edge(points: np.ndarray, planes: list, vertical: list, segment: Segmen
 def _points_outline(points: np.ndarray, spacing: float, config: WallConfig, seed: int):
     """The plan outline of (N, 3) points (local frame): `outline.roof_outline` of a sample,
     grown by ``edge_margin`` point spacings."""
-    # The hull's cost grows with the point count; a sample of a few thousand keeps its shape.
-    plan = points[:, :2]
-    if len(plan) > _HULL_SAMPLE:
-        plan = plan[np.random.default_rng(seed).choice(len(plan), _HULL_SAMPLE, replace=False)]
-    polygon = roof_outline(plan, config.outline)
+    polygon = roof_outline(points[:, :2], config.outline, sample=HULL_SAMPLE, seed=seed)
     if config.outline.edge_margin > 0:
         polygon = polygon.buffer(config.outline.edge_margin * _plan_spacing(polygon, len(points), spacing), join_style="mitre")
     return polygon
