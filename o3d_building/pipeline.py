@@ -22,7 +22,8 @@ from .planes import PlaneConfig, detect_planes
 from .polygons import to_open3d_mesh
 from .policy import (CompletionPolicy, FitReport, QualityGate, model_fit, outline_fill, plan_footprint, plan_rings,
                      predictions_outside)
-from .predicted import PredictedConfig, check_predicted, height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share
+from .predicted import (PredictedConfig, check_predicted, height_over_roof, join_predicted, polygon_support, prediction_scatter,
+                        predicted_support, support_share, wall_share)
 from .roof import RoofConfig, RoofReport, infer_roof
 from .select import SelectConfig, SolverReport, select_faces
 from .split import SplitConfig, check_one_building
@@ -671,6 +672,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     frame, local, points, normals, spacing, planes = (prepared.frame, prepared.local, prepared.points, prepared.normals,
                                                       prepared.spacing, prepared.planes)
     timings = dict(prepared.timings)
+    # The scan's own walls, before predicted or inferred ones join: how much of its surface it saw.
+    scanned_walls = wall_share(planes, len(points))
     if config.complete is True:
         from .complete import predict_missing
 
@@ -821,7 +824,8 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
     ground_rings = [p.outer[:, :2] for p in _footprint_faces(model.polygons)]
     plan = plan_footprint(ground_rings) if model.watertight and ground_rings else None
     flags = (config.quality.flags(fit, points[:n_observed], model.vertices, roof_report, guessed_faces, ground_rings,
-                                  outline_area=wall_report.outline_area, footprint_given=footprint is not None, footprint=plan)
+                                  outline_area=wall_report.outline_area, footprint_given=footprint is not None, footprint=plan,
+                                  wall_share=scanned_walls)
              if model.watertight else [])
     if not return_result:
         _warn_if_doubtful(flags, fit)

@@ -352,6 +352,21 @@ class QualityGate:
     ----------
     min_within : float
         ``"misses_points"`` below this share of observed points within two spacings.
+    min_within_walled, walled_share : float
+        ... and below ``min_within_walled`` for a scan that saw its walls (near-vertical planes
+        hold at least ``walled_share`` of its points, `predicted.wall_share`): it saw the
+        building's whole surface but a part, so a model that leaves a tenth of the points
+        away missed a part the points show (a courtyard filled, a wing cut off). 0.9, the
+        share below which ``complete="auto"`` takes a model to miss points
+        (`CompletionPolicy.min_within`). On the incomplete benchmark's synthetic test scans
+        (every row, 3 780 models, `benchmarks/results/incomplete.csv`) no closed model within
+        5% of the true volume and unflagged explains under 0.95 of its points; of the closed,
+        unflagged models more than 5% off, 1 of 21 on the tuning seeds (each kind's first)
+        and 22 of 115 on the others explain under 0.9 (0.95: 5 and 34). The real airborne
+        scans, whose roofs carry chimneys, dormers and trees (15 of the 74 unflagged models
+        with the default energy explain under 0.95 of their points, 1 under 0.9:
+        `benchmarks/results/reconstruction.csv`), hold at most 0.22 in walls and keep
+        ``min_within``. 0.25: `predicted.PredictedConfig.roofless_min_walls`.
     max_rms : float
         ``"rms_over_1m"`` above this RMS (metres) of the observed points to the model.
     min_footprint : float
@@ -400,6 +415,8 @@ class QualityGate:
     """
 
     min_within: float = 0.8
+    min_within_walled: float = 0.9
+    walled_share: float = 0.25
     max_rms: float = 1.0
     min_footprint: float = 0.6
     min_height: float = 0.6
@@ -411,14 +428,16 @@ class QualityGate:
 
     def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
               ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False,
-              footprint=None) -> list[str]:
+              footprint=None, wall_share: float = 0.0) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
         one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
         ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
         the (K, 2) plan rings of its ground faces; ``outline_area`` the area inside the scan's
         outline (`walls.WallReport.outline_area`; 0: none); ``footprint_given``: the caller gave
         the outline, whose shape is then no evidence; ``footprint`` the ground faces' union
-        when the caller has it (`plan_footprint`; default: made from ``ground_rings``)."""
+        when the caller has it (`plan_footprint`; default: made from ``ground_rings``);
+        ``wall_share`` the share of the scan's points on its near-vertical planes
+        (`predicted.wall_share`)."""
         from scipy.spatial import ConvexHull, QhullError
 
         from .outline import oblique_share
@@ -428,7 +447,8 @@ class QualityGate:
             out.append("roof_guessed")
         if self.flag_predicted_faces and guessed_faces > 0:
             out.append("rests_on_predictions")
-        if np.isfinite(fit.within) and fit.within < self.min_within:
+        min_within = self.min_within_walled if wall_share >= self.walled_share else self.min_within
+        if np.isfinite(fit.within) and fit.within < min_within:
             out.append("misses_points")
         if np.isfinite(fit.rms) and fit.rms > self.max_rms:
             out.append("rms_over_1m")

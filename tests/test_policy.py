@@ -136,6 +136,22 @@ def test_a_model_doubtful_against_its_points_is_flagged():
     assert {"misses_points", "too_low"} <= set(gate.flags(fit, points, sliver))
 
 
+def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():
+    """A scan that saw its walls saw the whole surface but a part: its model misses points
+    below 0.9 of them explained; an airborne roof's (trees, chimneys) only below 0.8."""
+    from o3d_building.policy import QualityGate
+
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    # A part the model left out: 450 points 20 m away (0.87 of the points explained).
+    cloud = np.concatenate([points, points[:450] + [20.0, 0.0, 0.0]])
+    fit = model_fit(cloud, building.vertices, building.triangles, 0.2)
+    assert 0.85 < fit.within < 0.9
+    gate = QualityGate()
+    assert "misses_points" in gate.flags(fit, cloud, building.vertices, wall_share=0.5)
+    assert "misses_points" not in gate.flags(fit, cloud, building.vertices, wall_share=0.1)
+
+
 def test_surface_support_is_the_share_of_a_surface_near_points():
     from o3d_building.policy import surface_support
 
