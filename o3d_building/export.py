@@ -220,10 +220,12 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
     if getattr(model, "n_predicted", 0):
         extra.setdefault("o3d_building_predicted_faces", int(model.predicted_faces))
     if getattr(model, "predictions_given", 0):
-        # How many of a completion's points were used: those on seen surfaces, or on a roof
-        # the walls show, are dropped (`pipeline.ReconstructionResult.predictions_kept`).
+        # How many of a completion's points were used: those on seen surfaces, on a roof the
+        # walls show, or scattered about a wall under a roof the scan saw whole, are dropped
+        # (`pipeline.ReconstructionResult.predictions_kept`, ``predictions_as_walls``).
         extra.setdefault("o3d_building_predictions_given", int(model.predictions_given))
         extra.setdefault("o3d_building_predictions_kept", int(model.predictions_kept))
+        extra.setdefault("o3d_building_predictions_as_walls", int(getattr(model, "predictions_as_walls", 0)))
     roof = getattr(model, "roof", None)
     if roof is not None and roof.lacks_roof:
         extra.setdefault("o3d_building_roof_inferred", roof.from_walls or "none")

@@ -220,6 +220,9 @@ class ReconstructionResult:
         Predictions kept after those on seen surfaces (and, where the walls show the roof,
         those on or above it: `RoofReport.cut_top`) were dropped, before densification: it
         follows the missing share.
+    predictions_as_walls : int
+        Of the dropped predictions, those taken for a wall's scatter under a roof the scan saw
+        whole (`predicted.roofless_walls`): the outline gave that wall instead.
     predictions : (K, 3) float64
         Those kept predictions (snapped where snapped), in the input's frame.
     predicted_share : (F,) float64
@@ -281,6 +284,7 @@ class ReconstructionResult:
     n_predicted: int = 0
     predictions_given: int = 0
     predictions_kept: int = 0
+    predictions_as_walls: int = 0
     predictions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     predicted_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
     inferred_share: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -683,7 +687,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         given = np.concatenate([given, predict_missing(world, model, seed=config.seed)])
         timings["complete"] = time.perf_counter() - t
     n_observed = len(points)
-    predictions_kept = 0
+    predictions_kept = predictions_as_walls = 0
     kept_predictions = np.zeros((0, 3))
     cut_top = False
     scatter = float("inf")
@@ -702,6 +706,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                                                             seed=config.seed, config=predicted_config)
         timings["predicted"] = time.perf_counter() - t
         predictions_kept = support_p.n_kept
+        predictions_as_walls = support_p.n_as_walls
         kept_predictions = frame.to_world(support_p.centres)
 
     if all(abs(p.normal[2]) < 0.1 for p in planes) and len(planes) < _MIN_PLANES:
@@ -852,6 +857,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         n_predicted=n_scanned - n_observed,
         predictions_given=len(given),
         predictions_kept=predictions_kept,
+        predictions_as_walls=predictions_as_walls,
         predictions=kept_predictions,
         predicted_share=predicted_share,
         inferred_share=support_share(support, np.arange(len(points)) >= n_observed, unsupported=1.0),

@@ -183,6 +183,9 @@ class PredictedSupport:
         The observed plane each kept prediction was snapped to, -1 when free.
     n_given, n_kept, n_snapped : int
         Predictions given, kept after the drop, and of those snapped onto an observed plane.
+    n_as_walls : int
+        Predictions dropped as a wall's scatter under a roof the scan saw whole
+        (`roofless_walls`), among those not on an observed surface.
     """
 
     points: np.ndarray
@@ -196,6 +199,7 @@ class PredictedSupport:
     n_given: int = 0
     n_kept: int = 0
     n_snapped: int = 0
+    n_as_walls: int = 0
 
 
 def check_predicted(predicted, observed_world: np.ndarray, config: PredictedConfig = PredictedConfig()) -> np.ndarray:
@@ -322,7 +326,9 @@ def predicted_support(
     walls = wall_share(planes, len(observed))
     if (config.roofless_min_walls <= walls <= config.roofless_max_walls
             and prediction_scatter(predicted) > config.trusted_scatter):
-        kept = kept[~roofless_walls(kept, observed, config, seed=seed)]
+        as_walls = roofless_walls(kept, observed, config, seed=seed)
+        kept = kept[~as_walls]
+        empty.n_as_walls = int(as_walls.sum())
     if len(kept) == 0:
         return empty
 
@@ -394,7 +400,8 @@ def predicted_support(
     # points.
     off_seen &= _inside_hull(points, np.concatenate([observed, kept]))
     return PredictedSupport(points[off_seen], out_normals[off_seen], plane_of[owner][off_seen], owner[off_seen],
-                            kept, normals, step, plane_of, n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()))
+                            kept, normals, step, plane_of, n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()),
+                            n_as_walls=empty.n_as_walls)
 
 
 # Planes within 10 degrees of vertical are walls.

@@ -136,6 +136,7 @@ def test_cityjson_says_which_faces_rest_on_predicted_points_and_validates(tmp_pa
     attributes = building_json["attributes"]
     assert attributes["o3d_building_predicted_faces"] == result.predicted_faces >= 1
     assert attributes["o3d_building_predictions_given"] == 256 >= attributes["o3d_building_predictions_kept"] == result.predictions_kept
+    assert attributes["o3d_building_predictions_as_walls"] == 0  # the true points are as precise as a scan
     assert "o3d_building_roof_cut_top" not in attributes
     jsonschema.Draft7Validator(json.loads(SCHEMA.read_text())).validate(document)
 

@@ -212,6 +212,7 @@ def test_predicted_walls_beyond_a_roof_the_scan_saw_whole_are_dropped():
     assert result.watertight and abs(result.volume / building.volume - 1) < 0.03
     assert len(result.polygons) == building.n_polygons
     assert result.predictions_kept < 20
+    assert result.predictions_as_walls > 200 and taken.predictions_as_walls == 0
     assert taken.volume / building.volume - 1 > 0.03
 
 
