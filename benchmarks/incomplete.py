@@ -22,6 +22,10 @@ model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix
 flagged ``completion_extends`` is completed with the airborne model's points),
 ``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
 whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
+``ours_no_snap``, ``ours_no_wall_drop``, ``ours_unrefined`` (ours through the door with its run-time
+refinement off in part: no snapping onto observed planes; no drop of a wall's scatter under a roof
+the scan saw whole; none of those, nor the drops of predictions on seen surfaces and on a roof
+the walls show),
 ``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
 and ``oracle_dense`` (all of them).
 
@@ -80,7 +84,7 @@ def _models() -> dict:
 
 
 def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False,
-         policy=None) -> dict:
+         policy=None, door=None) -> dict:
     start = time.perf_counter()
     try:
         # Every row but ours_auto without the library's default completion: plain is the scan
@@ -95,6 +99,8 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
             config = ob.ReconstructionConfig(complete=True)
         if policy is not None:
             config = replace(config, completion_policy=policy)
+        if door is not None:
+            config = replace(config, predicted=door)
         result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
@@ -221,7 +227,7 @@ def summarise(rows: list[dict]) -> list[dict]:
 ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_seed1_auto", "ours_no_attention_auto", "ours_no_geometric_loss_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours", "ours_seed1", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
-             "ours_pfnet_like_seed1", "cpu_2025", "oracle256", "oracle_dense")
+             "ours_pfnet_like_seed1", "cpu_2025", "ours_no_snap", "ours_no_wall_drop", "ours_unrefined", "oracle256", "oracle_dense")
 
 
 def _grid(title: str, rows: list, columns: list, text) -> list[str]:
@@ -296,6 +302,15 @@ def main(argv=None) -> None:
                 "ours_auto": {"auto": "default"},
                 "ours_auto_extending": {"auto": "default", "policy": ob.CompletionPolicy(complete_extending=True)},
                 "ours_true": {"always": True},
+                # The run-time geometric refinement of the door, part by part off (ours' points):
+                # no snapping onto observed planes, no drop of the scatter of a wall under a
+                # roof the scan saw whole; and none of those nor the drops of points on seen
+                # surfaces and on a roof the walls show: the points as they come, densified.
+                **({"ours_no_snap": {"model": models["ours"], "door": ob.PredictedConfig(snap_distance=0.0)},
+                    "ours_no_wall_drop": {"model": models["ours"], "door": ob.PredictedConfig(roofless_margin=None)},
+                    "ours_unrefined": {"model": models["ours"], "door": ob.PredictedConfig(
+                        snap_distance=0.0, roofless_margin=None, keep_out=0.0, shown_roof_band=None)}}
+                   if "ours" in models else {}),
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}
