@@ -64,6 +64,8 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "cpu_2025": "cpu.onnx",
           # Second training seeds (the seed spread of a row).
           "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx",
+          "ours_no_attention_seed1": "ablations/cpu_mix_no_attention_seed1.onnx",
+          "ours_no_geometric_loss_seed1": "ablations/cpu_mix_no_geometric_loss_seed1.onnx",
           # The network for airborne scans, trained on the real roofs' tuning halves (training/config.py cpu_roof).
           "ours_roof": "cpu_roof.onnx", "ours_roof_seed1": "ablations/cpu_roof_seed1.onnx",
           # Its ablation rows (the same config, one part of the paper's method off).
@@ -224,9 +226,11 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_seed1_auto", "ours_no_attention_auto", "ours_no_geometric_loss_auto",
+ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_seed1_auto", "ours_no_attention_auto",
+             "ours_no_attention_seed1_auto", "ours_no_geometric_loss_auto", "ours_no_geometric_loss_seed1_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
-             "ours", "ours_seed1", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
+             "ours", "ours_seed1", "ours_no_attention", "ours_no_attention_seed1", "ours_no_geometric_loss",
+             "ours_no_geometric_loss_seed1", "ours_pfnet_like",
              "ours_pfnet_like_seed1", "cpu_2025", "ours_no_snap", "ours_no_wall_drop", "ours_unrefined", "oracle256", "oracle_dense")
 
 
