@@ -45,6 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .predicted import WALLED_SHARE
+
 __all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill",
            "predictions_outside"]
 
@@ -366,7 +368,7 @@ class QualityGate:
         scans, whose roofs carry chimneys, dormers and trees (15 of the 74 unflagged models
         with the default energy explain under 0.95 of their points, 1 under 0.9:
         `benchmarks/results/reconstruction.csv`), hold at most 0.22 in walls and keep
-        ``min_within``. 0.25: `predicted.PredictedConfig.roofless_min_walls`.
+        ``min_within``. 0.25: `predicted.WALLED_SHARE`, as for `predicted.roofless_walls`.
     max_rms : float
         ``"rms_over_1m"`` above this RMS (metres) of the observed points to the model.
     min_footprint : float
@@ -416,7 +418,7 @@ class QualityGate:
 
     min_within: float = 0.8
     min_within_walled: float = 0.9
-    walled_share: float = 0.25
+    walled_share: float = WALLED_SHARE
     max_rms: float = 1.0
     min_footprint: float = 0.6
     min_height: float = 0.6

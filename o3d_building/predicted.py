@@ -24,11 +24,16 @@ The points it returns are marked, so the result can say which faces rest on pred
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .errors import EmptyInputError, PredictedPointsError
+
+# A scan whose near-vertical planes hold at least this share of its points saw its walls
+# (terrestrial, mobile, photogrammetric); the real airborne scans hold at most 0.22
+# (`PredictedConfig.roofless_min_walls`, `policy.QualityGate.walled_share`).
+WALLED_SHARE = 0.25
 
 __all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "prediction_scatter", "predicted_support",
            "roofless_walls", "wall_share"]
@@ -154,7 +159,7 @@ class PredictedConfig:
     roof_neighbours: int = 20
     roof_probe: float = 2.0
     wall_reach: float = 2.0
-    roofless_min_walls: float = 0.25
+    roofless_min_walls: float = WALLED_SHARE
     roofless_max_walls: float = 0.95
 
     def marks_a_cut(self, rise: np.ndarray) -> bool:
@@ -328,9 +333,11 @@ def predicted_support(
             and prediction_scatter(predicted) > config.trusted_scatter):
         as_walls = roofless_walls(kept, observed, config, seed=seed)
         kept = kept[~as_walls]
-        empty.n_as_walls = int(as_walls.sum())
+        n_as_walls = int(as_walls.sum())
+    else:
+        n_as_walls = 0
     if len(kept) == 0:
-        return empty
+        return replace(empty, n_as_walls=n_as_walls)
 
     # Snap onto the nearest observed plane whose inlier extent, grown by snap_reach, holds the point.
     lo, hi = observed.min(axis=0), observed.max(axis=0)
@@ -401,7 +408,7 @@ def predicted_support(
     off_seen &= _inside_hull(points, np.concatenate([observed, kept]))
     return PredictedSupport(points[off_seen], out_normals[off_seen], plane_of[owner][off_seen], owner[off_seen],
                             kept, normals, step, plane_of, n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()),
-                            n_as_walls=empty.n_as_walls)
+                            n_as_walls=n_as_walls)
 
 
 # Planes within 10 degrees of vertical are walls.
@@ -529,7 +536,6 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
     n_observed : int
         ``points[n_observed:]`` are predicted.
     """
-    from dataclasses import replace
 
     from .errors import NotEnoughPlanesError
     from .planes import Plane, detect_planes
