@@ -66,6 +66,9 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx",
           "ours_no_attention_seed1": "ablations/cpu_mix_no_attention_seed1.onnx",
           "ours_no_geometric_loss_seed1": "ablations/cpu_mix_no_geometric_loss_seed1.onnx",
+          # The same network trained about four times as many steps (69 of 80 epochs in 60 min:
+          # train.py --config cpu_mix --epochs 80 --minutes 60 --run cpu_mix_long).
+          "ours_long": "ablations/cpu_mix_long.onnx",
           # The network for airborne scans, trained on the real roofs' tuning halves (training/config.py cpu_roof).
           "ours_roof": "cpu_roof.onnx", "ours_roof_seed1": "ablations/cpu_roof_seed1.onnx",
           # Its ablation rows (the same config, one part of the paper's method off).
@@ -86,14 +89,17 @@ def _models() -> dict:
 
 
 def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False,
-         policy=None, door=None) -> dict:
+         policy=None, door=None, draw=0, seed=0) -> dict:
+    """One scan through one row. ``draw`` seeds the sampling of the network's input
+    (`complete.predict_missing`); ``seed`` is the whole pipeline's (`ReconstructionConfig.seed`,
+    which seeds the completion's input too)."""
     start = time.perf_counter()
     try:
         # Every row but ours_auto without the library's default completion: plain is the scan
         # alone, the door rows take exactly the points they are given.
         config = ob.ReconstructionConfig(complete=False)
         if model is not None:
-            predicted = predict_missing(cloud, model)
+            predicted = predict_missing(cloud, model, seed=draw)
         if auto is not None:
             # "default": the library's own choice of model, as a user gets it.
             config = ob.ReconstructionConfig(complete="auto", completion_model=None if auto == "default" else str(auto.path))
@@ -103,6 +109,8 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
             config = replace(config, completion_policy=policy)
         if door is not None:
             config = replace(config, predicted=door)
+        if seed:
+            config = replace(config, seed=seed)
         result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
@@ -229,7 +237,9 @@ def summarise(rows: list[dict]) -> list[dict]:
 ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_seed1_auto", "ours_no_attention_auto",
              "ours_no_attention_seed1_auto", "ours_no_geometric_loss_auto", "ours_no_geometric_loss_seed1_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
-             "ours", "ours_seed1", "ours_no_attention", "ours_no_attention_seed1", "ours_no_geometric_loss",
+             "ours_auto_pipeline_seed1", "ours_auto_pipeline_seed2", "plain_pipeline_seed1",
+             "ours_long_auto", "ours", "ours_draw1", "ours_draw2", "ours_long", "ours_long_draw1", "ours_long_draw2",
+             "ours_seed1", "ours_no_attention", "ours_no_attention_seed1", "ours_no_geometric_loss",
              "ours_no_geometric_loss_seed1", "ours_pfnet_like",
              "ours_pfnet_like_seed1", "cpu_2025", "ours_no_snap", "ours_no_wall_drop", "ours_unrefined", "oracle256", "oracle_dense")
 
@@ -315,6 +325,11 @@ def main(argv=None) -> None:
                     "ours_unrefined": {"model": models["ours"], "door": ob.PredictedConfig(
                         snap_distance=0.0, roofless_margin=None, keep_out=0.0, shown_roof_band=None)}}
                    if "ours" in models else {}),
+                # The spread of one trained network: its input sampled with other seeds (draws),
+                # and the default path and the plain scan with another pipeline seed.
+                **{f"{row}_draw{k}": {"model": models[row], "draw": k} for row in ("ours", "ours_long") if row in models for k in (1, 2)},
+                **{f"ours_auto_pipeline_seed{k}": {"auto": "default", "seed": k} for k in (1, 2)},
+                "plain_pipeline_seed1": {"seed": 1},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}

@@ -249,3 +249,21 @@ def test_whole_samples_put_the_truth_on_the_input_and_leave_other_configs_as_the
         truth = make_sample(whole, 5)
         assert truth["fine"].shape == (64, 3) and np.all(np.isfinite(truth["fine_normals"]))
     assert get_config("cpu_roof").whole_share == 0.0 and get_config("cpu_roof_whole").whole_share == 0.25
+
+
+def test_a_run_export_carries_that_runs_own_training(monkeypatch, tmp_path):
+    """export.py --run writes the exported run's epochs and best validation CD into the card
+    (its ``training`` entry is the config's four rows, which a --run export is none of)."""
+    import json
+
+    import training.export as export_module
+
+    runs, models = tmp_path / "runs", tmp_path / "models"
+    summary = train(get_config("tiny", epochs=2, minutes=30.0), runs / "tiny_other", quiet=True)
+    monkeypatch.setattr(export_module, "RUNS", runs)
+    monkeypatch.setattr(export_module, "MODELS", models)
+    export_module.main(["--config", "tiny", "--run", "tiny_other", "--name", "other"])
+    card = json.loads((models / "other.json").read_text())
+    assert card["run"]["folder"] == "tiny_other" and card["run"]["epochs"] == summary["epochs"] == 2
+    assert card["run"]["best_val_cd"] == pytest.approx(summary["best_val_cd"], rel=1e-5)
+    assert card["training"]["ours"] == {}  # no tiny_ours run here: the config's rows are not this run

@@ -109,6 +109,9 @@ def main(argv=None) -> None:
         "data_seeds": {split: [split_seeds(config, split).start, split_seeds(config, split).stop] for split in ("train", "val", "test")},
         "parameters": int(sum(p.numel() for p in generator.parameters())),
         "file_bytes": path.stat().st_size,
+        # The exported run's own training (``training`` is the config's four rows, as the
+        # completion benchmark's table is: a --run export is none of them, or another seed).
+        "run": {"folder": run.name, **_log_summary(run)},
         "training": logs,
         "onnx_max_abs_difference": difference,
         "opset": 17,
