@@ -3,8 +3,9 @@
 Writes ``models/<name>.onnx`` (opset 17, dynamic batch and point counts; the graph is the
 eval-mode generator: softmax(logit / tau) attention, ``amax`` pooling, no sampling or
 eigen-decomposition inside) and ``models/<name>.json`` (config, data seeds, parameter count,
-file size, training time, sha256, and the test metrics of every trained variant). Before
-writing the card, onnxruntime is checked against torch on the test set (max abs difference).
+file size, the exported run's own training (``run``), the config's four rows' training time and
+test metrics, sha256). Before writing the card, onnxruntime is checked against torch on the test
+set (max abs difference).
 """
 
 from __future__ import annotations
