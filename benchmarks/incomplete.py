@@ -75,6 +75,10 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_roof_no_attention": "ablations/cpu_roof_no_attention.onnx",
           "ours_roof_no_geometric_loss": "ablations/cpu_roof_no_geometric_loss.onnx",
           "ours_roof_pfnet_like": "ablations/cpu_roof_pfnet_like.onnx"}
+# Door rows also run at draws 1 and 2 (their network's input sampled with seeds 1 and 2, rows
+# <name>_draw1 and <name>_draw2): one draw cannot tell two networks apart (incomplete.md).
+DRAW_ROWS = ("ours", "ours_long")
+DRAWS = (1, 2)
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
 
@@ -327,7 +331,7 @@ def main(argv=None) -> None:
                    if "ours" in models else {}),
                 # The spread of one trained network: its input sampled with other seeds (draws),
                 # and the default path and the plain scan with another pipeline seed.
-                **{f"{row}_draw{k}": {"model": models[row], "draw": k} for row in ("ours", "ours_long") if row in models for k in (1, 2)},
+                **{f"{row}_draw{k}": {"model": models[row], "draw": k} for row in DRAW_ROWS if row in models for k in DRAWS},
                 **{f"ours_auto_pipeline_seed{k}": {"auto": "default", "seed": k} for k in (1, 2)},
                 "plain_pipeline_seed1": {"seed": 1},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
