@@ -66,7 +66,7 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_seed1": "ablations/cpu_mix_seed1.onnx", "ours_pfnet_like_seed1": "ablations/cpu_mix_pfnet_like_seed1.onnx",
           "ours_no_attention_seed1": "ablations/cpu_mix_no_attention_seed1.onnx",
           "ours_no_geometric_loss_seed1": "ablations/cpu_mix_no_geometric_loss_seed1.onnx",
-          # The same network trained about four times as many steps (69 of 80 epochs in 60 min:
+          # The same network trained 3.5 times as many epochs (69 of 80 in 60 min:
           # train.py --config cpu_mix --epochs 80 --minutes 60 --run cpu_mix_long).
           "ours_long": "ablations/cpu_mix_long.onnx",
           # The network for airborne scans, trained on the real roofs' tuning halves (training/config.py cpu_roof).
