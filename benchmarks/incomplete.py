@@ -67,8 +67,13 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_no_attention_seed1": "ablations/cpu_mix_no_attention_seed1.onnx",
           "ours_no_geometric_loss_seed1": "ablations/cpu_mix_no_geometric_loss_seed1.onnx",
           # The same network trained 3.5 times as many epochs (69 of 80 in 60 min:
-          # train.py --config cpu_mix --epochs 80 --minutes 60 --run cpu_mix_long).
+          # train.py --config cpu_mix --epochs 80 --minutes 60 --run cpu_mix_long), and its
+          # ablation rows trained as long (the same 69 epochs of the 80-epoch schedule:
+          # train.py --config cpu_mix --variant V --epochs 80 --stop-epoch 69 --run cpu_mix_V_long).
           "ours_long": "ablations/cpu_mix_long.onnx",
+          "ours_no_attention_long": "ablations/cpu_mix_no_attention_long.onnx",
+          "ours_no_geometric_loss_long": "ablations/cpu_mix_no_geometric_loss_long.onnx",
+          "ours_pfnet_like_long": "ablations/cpu_mix_pfnet_like_long.onnx",
           # The network for airborne scans, trained on the real roofs' tuning halves (training/config.py cpu_roof).
           "ours_roof": "cpu_roof.onnx", "ours_roof_seed1": "ablations/cpu_roof_seed1.onnx",
           # Its ablation rows (the same config, one part of the paper's method off).
@@ -77,7 +82,7 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_roof_pfnet_like": "ablations/cpu_roof_pfnet_like.onnx"}
 # Door rows also run at draws 1 and 2 (their network's input sampled with seeds 1 and 2, rows
 # <name>_draw1 and <name>_draw2): one draw cannot tell two networks apart (incomplete.md).
-DRAW_ROWS = ("ours", "ours_long")
+DRAW_ROWS = ("ours", "ours_long", "ours_no_attention_long", "ours_no_geometric_loss_long", "ours_pfnet_like_long")
 DRAWS = (1, 2)
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
@@ -243,6 +248,8 @@ ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_see
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours_auto_pipeline_seed1", "ours_auto_pipeline_seed2", "plain_pipeline_seed1",
              "ours_long_auto", "ours", "ours_draw1", "ours_draw2", "ours_long", "ours_long_draw1", "ours_long_draw2",
+             *(f"ours_{part}_long{draw}" for part in ("no_attention", "no_geometric_loss", "pfnet_like")
+               for draw in ("", "_draw1", "_draw2")),
              "ours_seed1", "ours_no_attention", "ours_no_attention_seed1", "ours_no_geometric_loss",
              "ours_no_geometric_loss_seed1", "ours_pfnet_like",
              "ours_pfnet_like_seed1", "cpu_2025", "ours_no_snap", "ours_no_wall_drop", "ours_unrefined", "oracle256", "oracle_dense")

@@ -1,5 +1,7 @@
 """Training code (torch): the tiny config trains, exports, and matches onnxruntime."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -45,6 +47,18 @@ def test_tiny_training_lowers_the_loss(tiny, tmp_path):
     assert summary["epochs"] == 6
     assert min(rec[-2:]) < rec[0]
     assert (tmp_path / "run" / "best.pt").exists() and (tmp_path / "run" / "curves.png").stat().st_size > 1000
+
+
+def test_a_stopped_run_is_the_full_schedules_run_cut_at_that_epoch(tmp_path):
+    """stop_epoch ends the run early without shortening its schedules: its epochs are the
+    first epochs of the run that goes to the end (what a time budget would have cut)."""
+    full = get_config("tiny", epochs=3, minutes=30.0)
+    train(full, tmp_path / "full", quiet=True)
+    summary = train(replace(full, stop_epoch=2), tmp_path / "stopped", quiet=True)
+    rows = {name: [r.split(",")[1:6] for r in (tmp_path / name / "log.csv").read_text().splitlines()[1:]]
+            for name in ("full", "stopped")}
+    assert summary["epochs"] == 2 and len(rows["full"]) == 3
+    assert rows["stopped"] == rows["full"][:2]
 
 
 def test_attention_is_a_distribution_and_deterministic_in_eval(tiny):
@@ -131,7 +145,6 @@ def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
 def test_checkpoint_from_before_the_latent_norm_loads_as_trained(tiny, tmp_path):
     """Runs saved before TrainConfig.latent_norm, fc_norm and lr_warmup existed have no such
     keys: they were trained without them, and must load (and predict) as that design."""
-    from dataclasses import replace
 
     from training.train import load_generator
 
@@ -148,8 +161,6 @@ def test_checkpoint_from_before_the_latent_norm_loads_as_trained(tiny, tmp_path)
 
 
 def test_fc_norm_puts_a_norm_in_each_fully_connected_layer(tiny):
-    from dataclasses import replace
-
     generator = Generator(replace(tiny, fc_norm=True))
     heads = (generator.fuse, generator.coarse, generator.detail)
     assert all(any(isinstance(m, torch.nn.BatchNorm1d) for m in head) for head in heads)
@@ -157,8 +168,6 @@ def test_fc_norm_puts_a_norm_in_each_fully_connected_layer(tiny):
 
 
 def test_learning_rate_warms_up_then_follows_torchs_cosine(tiny):
-    from dataclasses import replace
-
     from training.train import learning_rate_scale
 
     config, batches = replace(tiny, epochs=8, lr_warmup=1.0, lr_final=0.05), 10
@@ -181,7 +190,6 @@ def test_latent_norm_leaves_no_unit_of_v_off_for_every_building(tiny):
     """Without the norm, V's inputs (max-pooled, all positive, alike from building to building)
     put a unit of V either on for every building or off for every one, and an off unit never
     learns; the norm centres each input feature over the batch."""
-    from dataclasses import replace
 
     config = replace(get_config("tiny"), widths=(16, 32, 64, 128, 256), fusion_width=256)
     batch = load_split(tiny, "train")

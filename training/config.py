@@ -7,6 +7,7 @@ layer and the point counts so that a useful model trains on two cores.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
+from typing import Optional
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,10 @@ class TrainConfig:
     epochs: int = 60
     lr: float = 1e-3
     minutes: float = 30.0  # wall-clock budget; training stops at whichever comes first
+    # Epochs run before stopping (None: all of ``epochs``). The schedules (cosine, coarse ramp,
+    # adversarial start) still span ``epochs``, so a stopped run is the run a time budget cut at
+    # that epoch, but the same on a loaded machine: rows compared at equal epochs use it.
+    stop_epoch: Optional[int] = None
     seed: int = 0
     train_seed: int = 0  # building seeds: train [0, n_train), val and test disjoint above
     val_seed: int = 1_000_000

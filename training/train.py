@@ -76,7 +76,7 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False) -> dict:
     batches = max(n_train // config.batch, 1)
     train_start = time.perf_counter()
     for epoch in range(config.epochs):
-        if time.perf_counter() - train_start > config.minutes * 60:
+        if time.perf_counter() - train_start > config.minutes * 60 or epoch == config.stop_epoch:
             break
         generator.train()
         discriminator.train()
@@ -174,6 +174,8 @@ def main(argv=None) -> None:
     parser.add_argument("--variant", default="ours", choices=["ours", "no_attention", "no_geometric_loss", "pfnet_like"])
     parser.add_argument("--minutes", type=float, default=None, help="wall-clock budget (overrides the config)")
     parser.add_argument("--epochs", type=int, default=None)
+    parser.add_argument("--stop-epoch", type=int, default=None,
+                        help="stop after this many epochs of the --epochs schedule (see TrainConfig.stop_epoch)")
     parser.add_argument("--tau", type=float, default=None, help="attention temperature (overrides the config)")
     parser.add_argument("--attention-gate", action=argparse.BooleanOptionalAction, default=None,
                         help="gated attention (see model.CMLP; the config's default is gated)")
@@ -194,7 +196,7 @@ def main(argv=None) -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch threads (two runs side by side: 1 each)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
-    given = (("minutes", args.minutes), ("epochs", args.epochs), ("tau", args.tau), ("seed", args.seed),
+    given = (("minutes", args.minutes), ("epochs", args.epochs), ("stop_epoch", args.stop_epoch), ("tau", args.tau), ("seed", args.seed),
              ("fusion", args.fusion), ("resolutions", args.resolutions), ("lr_warmup", args.lr_warmup),
              ("w_geo", args.w_geo))
     overrides = {k: v for k, v in given if v is not None}
