@@ -210,7 +210,8 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, default=10, help="seeds a kind (10 kinds)")
     parser.add_argument("--complete", choices=["off", "auto", "on"], default="auto",
                         help="ReconstructionConfig.complete (default auto, the library's; others write reconstruction_complete_<mode>.*)")
-    parser.add_argument("--completion-model", default=None, help="generator .onnx (default: the bundled one)")
+    parser.add_argument("--completion-model", default=None,
+                        help="generator .onnx (default: the bundled one; another writes reconstruction_model_<its stem>.*)")
     parser.add_argument("--complete-extending", action="store_true",
                         help="CompletionPolicy(complete_extending=True) (writes reconstruction_complete_extending.*)")
     args = parser.parse_args(argv)
@@ -228,7 +229,8 @@ def main(argv=None) -> None:
     for row in rows:
         fields += [k for k in row if k not in fields]
     suffix = (("_quick" if args.quick else "") + (f"_complete_{args.complete}" if args.complete != "auto" else "")
-              + ("_complete_extending" if args.complete_extending else ""))
+              + ("_complete_extending" if args.complete_extending else "")
+              + (f"_model_{Path(args.completion_model).stem}" if args.completion_model else ""))
     with open(RESULTS / f"reconstruction{suffix}.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
