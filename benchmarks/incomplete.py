@@ -82,7 +82,8 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           "ours_roof_pfnet_like": "ablations/cpu_roof_pfnet_like.onnx"}
 # Door rows also run at draws 1 and 2 (their network's input sampled with seeds 1 and 2, rows
 # <name>_draw1 and <name>_draw2): one draw cannot tell two networks apart (incomplete.md).
-DRAW_ROWS = ("ours", "ours_long", "ours_no_attention_long", "ours_no_geometric_loss_long", "ours_pfnet_like_long")
+DRAW_ROWS = ("ours", "ours_no_attention", "ours_no_geometric_loss", "ours_pfnet_like",
+             "ours_long", "ours_no_attention_long", "ours_no_geometric_loss_long", "ours_pfnet_like_long")
 DRAWS = (1, 2)
 SEED0 = 3_000_000
 OFFSET = (5e5, 6.5e6, 30.0)
@@ -250,8 +251,9 @@ ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_see
              "ours_long_auto", "ours", "ours_draw1", "ours_draw2", "ours_long", "ours_long_draw1", "ours_long_draw2",
              *(f"ours_{part}_long{draw}" for part in ("no_attention", "no_geometric_loss", "pfnet_like")
                for draw in ("", "_draw1", "_draw2")),
-             "ours_seed1", "ours_no_attention", "ours_no_attention_seed1", "ours_no_geometric_loss",
-             "ours_no_geometric_loss_seed1", "ours_pfnet_like",
+             "ours_seed1", "ours_no_attention", "ours_no_attention_draw1", "ours_no_attention_draw2", "ours_no_attention_seed1",
+             "ours_no_geometric_loss", "ours_no_geometric_loss_draw1", "ours_no_geometric_loss_draw2",
+             "ours_no_geometric_loss_seed1", "ours_pfnet_like", "ours_pfnet_like_draw1", "ours_pfnet_like_draw2",
              "ours_pfnet_like_seed1", "cpu_2025", "ours_no_snap", "ours_no_wall_drop", "ours_unrefined", "oracle256", "oracle_dense")
 
 
