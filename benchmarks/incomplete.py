@@ -248,7 +248,7 @@ ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_see
              "ours_no_attention_seed1_auto", "ours_no_geometric_loss_auto", "ours_no_geometric_loss_seed1_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours_auto_pipeline_seed1", "ours_auto_pipeline_seed2", "plain_pipeline_seed1",
-             "ours_long_auto", "ours", "ours_draw1", "ours_draw2", "ours_long", "ours_long_draw1", "ours_long_draw2",
+             "ours_long_auto", "ours_no_geometric_loss_long_auto", "ours_pfnet_like_long_auto", "ours", "ours_draw1", "ours_draw2", "ours_long", "ours_long_draw1", "ours_long_draw2",
              *(f"ours_{part}_long{draw}" for part in ("no_attention", "no_geometric_loss", "pfnet_like")
                for draw in ("", "_draw1", "_draw2")),
              "ours_seed1", "ours_no_attention", "ours_no_attention_draw1", "ours_no_attention_draw2", "ours_no_attention_seed1",
