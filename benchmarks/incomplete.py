@@ -250,13 +250,10 @@ ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_see
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours_auto_pipeline_seed1", "ours_auto_pipeline_seed2", "plain_pipeline_seed1",
              "ours_long_auto", "ours_no_geometric_loss_long_auto", "ours_pfnet_like_long_auto",
-             "ours", "ours_draw1", "ours_draw2", "ours_long", "ours_long_draw1", "ours_long_draw2",
-             *(f"ours_{part}_long{draw}" for part in ("no_attention", "no_geometric_loss", "pfnet_like")
-               for draw in ("", "_draw1", "_draw2")),
-             "ours_seed1", "ours_no_attention", "ours_no_attention_draw1", "ours_no_attention_draw2", "ours_no_attention_seed1",
-             "ours_no_geometric_loss", "ours_no_geometric_loss_draw1", "ours_no_geometric_loss_draw2",
-             "ours_no_geometric_loss_seed1", "ours_pfnet_like", "ours_pfnet_like_draw1", "ours_pfnet_like_draw2",
-             "ours_pfnet_like_seed1", "cpu_2025", "ours_no_snap", "ours_no_wall_drop", "ours_unrefined", "oracle256", "oracle_dense")
+             # Each door row at draw 0, then at the other draws (DRAWS), in DRAW_ROWS' order.
+             *(f"{row}{suffix}" for row in DRAW_ROWS for suffix in ("", *(f"_draw{k}" for k in DRAWS))),
+             "ours_seed1", "ours_no_attention_seed1", "ours_no_geometric_loss_seed1", "ours_pfnet_like_seed1",
+             "cpu_2025", "ours_no_snap", "ours_no_wall_drop", "ours_unrefined", "oracle256", "oracle_dense")
 
 
 def _grid(title: str, rows: list, columns: list, text) -> list[str]:

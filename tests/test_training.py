@@ -145,7 +145,6 @@ def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
 def test_checkpoint_from_before_the_latent_norm_loads_as_trained(tiny, tmp_path):
     """Runs saved before TrainConfig.latent_norm, fc_norm and lr_warmup existed have no such
     keys: they were trained without them, and must load (and predict) as that design."""
-
     from training.train import load_generator
 
     torch.manual_seed(4)
@@ -190,7 +189,6 @@ def test_latent_norm_leaves_no_unit_of_v_off_for_every_building(tiny):
     """Without the norm, V's inputs (max-pooled, all positive, alike from building to building)
     put a unit of V either on for every building or off for every one, and an off unit never
     learns; the norm centres each input feature over the batch."""
-
     config = replace(get_config("tiny"), widths=(16, 32, 64, 128, 256), fusion_width=256)
     batch = load_split(tiny, "train")
     high, low = torch.from_numpy(batch["high"]), torch.from_numpy(batch["low"])

@@ -196,8 +196,8 @@ def main(argv=None) -> None:
     parser.add_argument("--threads", type=int, default=2, help="torch threads (two runs side by side: 1 each)")
     parser.add_argument("--run", default=None, help="run folder name under training/runs (default: <config>_<variant>)")
     args = parser.parse_args(argv)
-    given = (("minutes", args.minutes), ("epochs", args.epochs), ("stop_epoch", args.stop_epoch), ("tau", args.tau), ("seed", args.seed),
-             ("fusion", args.fusion), ("resolutions", args.resolutions), ("lr_warmup", args.lr_warmup),
+    given = (("minutes", args.minutes), ("epochs", args.epochs), ("stop_epoch", args.stop_epoch), ("tau", args.tau),
+             ("seed", args.seed), ("fusion", args.fusion), ("resolutions", args.resolutions), ("lr_warmup", args.lr_warmup),
              ("w_geo", args.w_geo))
     overrides = {k: v for k, v in given if v is not None}
     if args.attention_gate is not None:
