@@ -484,7 +484,7 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
     edge = shapely.get_coordinates(shapely.shortest_line(outline.boundary, plan_points[beyond]))[0::2]
     inward = edge - predicted[beyond, :2]
     inward /= np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-9)
-    falls = top_near(edge + config.roof_probe * inward) < roof_there[beyond] - config.roof_drop
+    falls = top_near(edge + config.roof_probe * inward) < top_near(edge) - config.roof_drop
     roofed = ~under[beyond] | falls
     # The wall the network scattered across the roof's edge: beyond it, and under the roof near it.
     return (beyond | (under & (outside > -config.wall_reach))) if np.mean(roofed) < config.roofed_share else none

@@ -166,7 +166,7 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
         supported = low[counts >= 3]
         if len(supported):
             z_min = min(z_min, float(supported[:, 2].min()))
-    heights = [(float(np.median(points[p.inliers, 2])), p) for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
+    heights = [(_scanned_height(points, p.inliers, n_observed), p) for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
     seen = [(h, p) for h, p in heights if n_observed is None or p.kind != "detected" or np.any(p.inliers < n_observed)]
     footprint = _hull_area(points[:, :2])
     for height, plane in heights:
@@ -185,6 +185,18 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
     if lowest_roof - z_min >= config.ground_gap:
         return z_min
     return z_min - config.default_wall_height
+
+
+def _scanned_height(points: np.ndarray, inliers: np.ndarray, n_observed: int | None) -> float:
+    """Median height (metres) of a plane's inliers, of its scanned ones where it has any: a
+    roof plane also takes in predicted points of a wall where it cuts it (the 256 true missing
+    points of a wall under an L's lower wing put that roof's median 4 m down, nearly at the
+    ground, and the ground 3 m under the scanned one)."""
+    if n_observed is not None:
+        scanned = inliers[inliers < n_observed]
+        if len(scanned):
+            inliers = scanned
+    return float(np.median(points[inliers, 2]))
 
 
 def _grid_on_segment(segment: Segment, heights_fn, ground_z: float, step: float) -> np.ndarray:

@@ -36,6 +36,20 @@ def test_predictions_on_seen_surfaces_are_dropped_and_holes_are_densified():
     assert 0.6 * 5000 < len(support.points) < 1.4 * 5000
 
 
+def test_true_missing_points_of_a_wall_under_a_lower_wing_leave_the_ground_where_it_was_scanned():
+    """256 true points of an L's missing long wall: the lower wing's roof plane takes some of
+    them in where it cuts that wall, 4 m down. Its height is its scanned points' (they had made
+    it a low roof, the scan roof-only and the ground 3 m too low: 31% too much volume)."""
+    building = synthetic.make_building("L", seed=3_000_502, offset=OFFSET)
+    scan = synthetic.sample_surface(building, 15000, seed=3_000_502, noise=0.02, include_ground=False)
+    kept, removed = synthetic.crop_pattern(scan, building, "wall", seed=3_000_502)
+    oracle = removed.points[farthest_point_sample(removed.points, 256, 3_000_502)]
+    result = ob.reconstruct(kept.points, ob.ReconstructionConfig(complete=False), return_result=True, predicted=oracle)
+    assert result.watertight
+    assert abs(result.volume / building.volume - 1) < 0.03
+    assert np.asarray(result.mesh.vertices)[:, 2].min() == pytest.approx(kept.points[:, 2].min(), abs=0.1)
+
+
 @pytest.mark.parametrize("kind,seed", [("flat", 3_000_001), ("L", 3_000_001), ("L", 3_000_002)])
 def test_true_missing_points_at_generator_size_close_a_cropped_corner(kind, seed):
     """PF-Net's 25% crop takes a roof edge with the walls' tops: these three come back 17-66%
@@ -180,10 +194,10 @@ def test_faces_on_a_network_s_scattered_predictions_are_flagged_and_scan_like_on
     assert "rests_on_predictions" not in ob.reconstruct(kept.points, quiet, return_result=True, predicted=guess).flags
 
 
-def _scattered_wall(seed):
+def _scattered_wall(seed, shift=1.0):
     """A gable house without one wall, and 256 points of that wall pushed out by a network-like
-    scatter (1.0 +- 0.4 m along the wall's outward normal, 0.3 m along it): most lie beyond the
-    roof's edge."""
+    scatter (``shift`` +- 0.4 m along the wall's outward normal, 0.3 m along it): most lie
+    beyond the roof's edge."""
     building = synthetic.make_building("gable", seed=seed, offset=OFFSET)
     scan = synthetic.sample_surface(building, 12000, seed=seed, noise=0.02, include_ground=False)
     kept, removed = synthetic.crop_pattern(scan, building, "wall", seed=seed)
@@ -195,15 +209,19 @@ def _scattered_wall(seed):
     if normal @ (wall.mean(axis=0) - kept.points.mean(axis=0)) < 0:
         normal = -normal
     rng = np.random.default_rng(seed)
-    predicted = wall + normal * rng.normal(1.0, 0.4, (len(wall), 1)) + rng.normal(0.0, 0.3, wall.shape)
+    predicted = wall + normal * rng.normal(shift, 0.4, (len(wall), 1)) + rng.normal(0.0, 0.3, wall.shape)
     return building, kept.points, predicted
 
 
-def test_predicted_walls_beyond_a_roof_the_scan_saw_whole_are_dropped():
+@pytest.mark.parametrize("seed, shift", [(3_000_201, 1.0), (3_000_202, 2.5)])
+def test_predicted_walls_beyond_a_roof_the_scan_saw_whole_are_dropped(seed, shift):
     """A wall under a roof the scan saw whole stands at the roof's edge (the outline gives it):
     scattered predictions of it, mostly beyond the roof, are all dropped (`roofless_walls`),
-    and the model is the plain one's; taken in, they push that wall out."""
-    building, kept, predicted = _scattered_wall(3_000_201)
+    and the model is the plain one's; taken in, they push that wall out. 3 000 202 lacks a
+    gable end, and its predictions lie 2.5 m beyond it (as the bundled network's do): along the
+    gable end the roof neither rises nor falls, though it does from the far side of their
+    neighbourhood, which had counted them as roof."""
+    building, kept, predicted = _scattered_wall(seed, shift)
     plain = ob.reconstruct(kept, ob.ReconstructionConfig(complete=False), return_result=True)
     result = ob.reconstruct(kept, ob.ReconstructionConfig(complete=False), return_result=True, predicted=predicted)
     taken = ob.reconstruct(kept, ob.ReconstructionConfig(complete=False, predicted=PredictedConfig(roofless_margin=None)),

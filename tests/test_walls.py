@@ -240,6 +240,27 @@ def test_a_plane_of_predictions_alone_does_not_move_the_ground():
     assert estimate_ground(points, [planes[0], predicted_roof], config, n_observed=len(walls_only)) == pytest.approx(0.0)
 
 
+def test_a_scanned_roof_plane_s_height_is_its_scanned_points_not_its_predicted_ones():
+    from o3d_building.planes import Plane
+    from o3d_building.walls import estimate_ground
+
+    # Scanned walls 0-6 m and a flat roof at 6 m; the roof plane also holds a completion's
+    # points near the ground (where it cuts a predicted wall, in a real case).
+    side = np.linspace(-5, 5, 40)
+    s, h = (a.ravel() for a in np.meshgrid(side, np.linspace(0, 6, 25)))
+    walls = np.concatenate([np.column_stack([np.full_like(s, x), s, h]) for x in (-5, 5)])
+    gx, gy = (a.ravel() for a in np.meshgrid(side, side))
+    roof = np.column_stack([gx, gy, np.full_like(gx, 6.0)])
+    low = np.column_stack([np.resize(gx, 2000), np.resize(gy, 2000), np.full(2000, 0.5)])
+    points = np.concatenate([walls, roof, low])
+    n_observed = len(walls) + len(roof)
+    planes = [Plane(np.array([1.0, 0.0, 0.0]), 5.0, np.arange(len(walls))),
+              Plane(np.array([0.0, 0.0, 1.0]), -6.0, np.arange(len(walls), len(points)))]
+    config = WallConfig()
+    assert estimate_ground(points, planes, config) == pytest.approx(-config.default_wall_height)
+    assert estimate_ground(points, planes, config, n_observed=n_observed) == pytest.approx(0.0)
+
+
 def test_the_scan_s_outline_area_leaves_a_completion_s_points_out():
     """`WallReport.outline_area` is what the quality gate holds the model's footprint to: the
     same for a cropped scan with and without predicted points (a network's scatter would grow
