@@ -69,8 +69,7 @@ MODELS = {"ours": "cpu_mix.onnx", "ours_no_attention": "ablations/cpu_mix_no_att
           # The same network trained 3.5 times as many epochs (69 of 80 in 60 min:
           # train.py --config cpu_mix --epochs 80 --minutes 60 --run cpu_mix_long), and its
           # ablation rows trained as long (the same 69 epochs of the 80-epoch schedule:
-          # train.py --config cpu_mix --variant V --epochs 80 --stop-epoch 69 --run cpu_mix_V_long;
-          # no_attention not trained yet).
+          # train.py --config cpu_mix --variant V --epochs 80 --stop-epoch 69 --run cpu_mix_V_long).
           "ours_long": "ablations/cpu_mix_long.onnx",
           "ours_no_attention_long": "ablations/cpu_mix_no_attention_long.onnx",
           "ours_no_geometric_loss_long": "ablations/cpu_mix_no_geometric_loss_long.onnx",
@@ -249,7 +248,7 @@ ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_see
              "ours_no_attention_seed1_auto", "ours_no_geometric_loss_auto", "ours_no_geometric_loss_seed1_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours_auto_pipeline_seed1", "ours_auto_pipeline_seed2", "plain_pipeline_seed1",
-             "ours_long_auto", "ours_no_geometric_loss_long_auto", "ours_pfnet_like_long_auto",
+             "ours_long_auto", "ours_no_attention_long_auto", "ours_no_geometric_loss_long_auto", "ours_pfnet_like_long_auto",
              # Each door row at draw 0, then at the other draws (DRAWS), in DRAW_ROWS' order.
              *(f"{row}{suffix}" for row in DRAW_ROWS for suffix in ("", *(f"_draw{k}" for k in DRAWS))),
              "ours_seed1", "ours_no_attention_seed1", "ours_no_geometric_loss_seed1", "ours_pfnet_like_seed1",

@@ -1,0 +1,118 @@
+"""Solver limits: how many face selections stop at their wall-clock limit, and what that does.
+
+Runs the reconstruction benchmark's buildings (`reconstruction.py`: synthetic complete and
+airborne, City3D, Building3D, both energies) with `scipy.optimize.milp` wrapped, so that every
+solve is logged: its time limit, status, branch-and-bound nodes, gap and seconds. Writes
+benchmarks/results/solver_limits.md: the solves that stopped at a limit, and the models whose
+polygon count, flags or fit differ from the committed `reconstruction.csv`. Run it beside
+other work to see what a busy machine does; the load average is recorded.
+
+    python benchmarks/solver_limits.py            # every building (~5 minutes on 2 cores, idle)
+    python benchmarks/solver_limits.py --quick    # 2 seeds a kind, a few real files
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.optimize
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import reconstruction as bench  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results"
+COMPARED = ("polygons", "watertight", "flags", "fit_within")
+
+
+class SolveLog:
+    """`scipy.optimize.milp` with every call recorded (`select.select_faces` imports it per call)."""
+
+    def __init__(self):
+        self.solves: list[dict] = []
+        self._milp = scipy.optimize.milp
+
+    def __enter__(self):
+        def logged(c, **kwargs):
+            start = time.perf_counter()
+            result = self._milp(c, **kwargs)
+            self.solves.append({"limit": kwargs.get("options", {}).get("time_limit"), "status": int(result.status),
+                                "nodes": result.get("mip_node_count"), "gap": result.get("mip_gap"),
+                                "seconds": time.perf_counter() - start, "variables": len(c)})
+            return result
+
+        scipy.optimize.milp = logged
+        return self
+
+    def __exit__(self, *exc):
+        scipy.optimize.milp = self._milp
+
+
+def _number(value) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
+def _differences(rows: list[dict]) -> list[str]:
+    committed = RESULTS / "reconstruction.csv"
+    if not committed.exists():
+        return ["(no committed reconstruction.csv to compare with)"]
+    key = lambda r: (r["set"], r["building"], r.get("energy", ""))  # noqa: E731
+    old = {key(r): r for r in csv.DictReader(open(committed))}
+    out = []
+    for row in rows:
+        before = old.get(key(row))
+        if before is None:
+            continue
+        now = {c: "" if row.get(c) is None else str(row.get(c)) for c in COMPARED}
+        changed = {c: (before.get(c, ""), now[c]) for c in COMPARED if before.get(c, "") != now[c]}
+        if changed:
+            out.append(f"| {' '.join(key(row))} | " + "; ".join(f"{c} {a} -> {b}" for c, (a, b) in changed.items()) + " |")
+    return out
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args(argv)
+    seeds = range(2) if args.quick else range(10)
+    limit = 3 if args.quick else 10**6
+    load_before = os.getloadavg()
+    start = time.perf_counter()
+    with SolveLog() as log:
+        rows = bench.synthetic_rows(seeds, "complete") + bench.synthetic_rows(seeds, "airborne") + bench.real_rows(limit)
+    minutes = (time.perf_counter() - start) / 60
+    load_after = os.getloadavg()
+    stopped = [s for s in log.solves if s["status"] != 0]
+    differences = _differences(rows)
+    lines = [f"# Solver limits ({time.strftime('%Y-%m-%d %H:%M')})", "",
+             f"Command: `python benchmarks/solver_limits.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
+             f"{len(rows)} models in {minutes:.1f} min; load average (1 min) {load_before[0]:.1f} at the start, "
+             f"{load_after[0]:.1f} at the end, on {os.cpu_count()} cores.", "",
+             f"{len(log.solves)} solves, {len(stopped)} stopped at their time limit "
+             f"(branch-and-bound nodes at the stop: {sorted({s['nodes'] for s in stopped if s['nodes'] is not None})}).", "",
+             "| time limit (s) | solves | stopped | median s of those that finished | max s of those that finished |",
+             "|---|---|---|---|---|"]
+    for limit_s in sorted({s["limit"] for s in log.solves}, key=lambda v: -1 if v is None else v):
+        group = [s for s in log.solves if s["limit"] == limit_s]
+        done = [s["seconds"] for s in group if s["status"] == 0]
+        lines.append(f"| {limit_s} | {len(group)} | {sum(1 for s in group if s['status'] != 0)} | "
+                     f"{np.median(done) if done else float('nan'):.3f} | {max(done) if done else float('nan'):.3f} |")
+    lines += ["", "Solves that stopped:", "", "| time limit (s) | variables | nodes | gap | seconds |", "|---|---|---|---|---|"]
+    lines += [f"| {s['limit']} | {s['variables']} | {s['nodes']} | {_number(s['gap'])} | {s['seconds']:.2f} |" for s in stopped]
+    lines += ["", f"Models that differ from the committed `reconstruction.csv` ({len(differences)} of {len(rows)}; "
+              f"compared: {', '.join(COMPARED)}):", "", "| model | change |", "|---|---|"] + differences
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    name = "solver_limits_quick.md" if args.quick else "solver_limits.md"
+    (RESULTS / name).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
