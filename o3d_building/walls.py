@@ -151,7 +151,7 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
 
     What the scan saw decides it where it can: with ``n_observed``, the points from there on (a
     completion's) do not lower the lowest point, a plane's height is its scanned inliers' median
-    where it has any, and the lowest roof plane is sought among the planes with scanned points
+    where its predicted ones pull it down by more than half ``ground_gap``, and the lowest roof plane is sought among the planes with scanned points
     (or inferred from them) first; planes of predictions alone count only when there are none
     (the completion gave the roof the scan lacked). A network's
     scatter at a wall's foot, taken for a low roof, had made a cropped block "roof-only" and
@@ -167,7 +167,8 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
         supported = low[counts >= 3]
         if len(supported):
             z_min = min(z_min, float(supported[:, 2].min()))
-    heights = [(_scanned_height(points, p.inliers, n_observed), p) for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
+    heights = [(_scanned_height(points, p.inliers, n_observed, 0.5 * config.ground_gap), p)
+               for p in planes if abs(p.normal[2]) > 0.3 and len(p.inliers)]
     seen = [(h, p) for h, p in heights if n_observed is None or p.kind != "detected" or np.any(p.inliers < n_observed)]
     footprint = _hull_area(points[:, :2])
     for height, plane in heights:
@@ -188,16 +189,22 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
     return z_min - config.default_wall_height
 
 
-def _scanned_height(points: np.ndarray, inliers: np.ndarray, n_observed: int | None) -> float:
-    """Median height (metres) of a plane's inliers, of its scanned ones where it has any: a
-    roof plane also takes in predicted points of a wall where it cuts it (the 256 true missing
-    points of a wall under an L's lower wing put that roof's median 4 m down, nearly at the
-    ground, and the ground 3 m under the scanned one)."""
-    if n_observed is not None:
-        scanned = inliers[inliers < n_observed]
-        if len(scanned):
-            inliers = scanned
-    return float(np.median(points[inliers, 2]))
+def _scanned_height(points: np.ndarray, inliers: np.ndarray, n_observed: int | None, pull: float) -> float:
+    """Median height (metres) of a plane's inliers; of its scanned ones where the predicted
+    ones pull it down by more than ``pull`` metres. A roof plane can take in predicted points
+    of a wall where it cuts it: the 256 true missing points of a wall under an L's lower wing
+    put that roof's median 4 m down, nearly at the ground, and the ground 3 m under the scanned
+    one. Not for every difference: on airborne crops whose lowest roof lies about
+    ``ground_gap`` above the lowest point, a centimetre either way flipped the ground by 3 m
+    (Building3D 10035, 10044: volume +1 over the whole scan's)."""
+    height = float(np.median(points[inliers, 2]))
+    if n_observed is None:
+        return height
+    scanned = inliers[inliers < n_observed]
+    if not len(scanned):
+        return height
+    scanned_height = float(np.median(points[scanned, 2]))
+    return scanned_height if scanned_height - height > pull else height
 
 
 def _grid_on_segment(segment: Segment, heights_fn, ground_z: float, step: float) -> np.ndarray:

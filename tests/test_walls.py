@@ -261,6 +261,25 @@ def test_a_scanned_roof_plane_s_height_is_its_scanned_points_not_its_predicted_o
     assert estimate_ground(points, planes, config, n_observed=n_observed) == pytest.approx(0.0)
 
 
+def test_predictions_that_pull_a_roof_plane_by_centimetres_leave_its_height_as_it_was():
+    from o3d_building.planes import Plane
+    from o3d_building.walls import estimate_ground
+
+    # An airborne crop's lowest roof at about ground_gap (2 m) over its lowest point: its scanned
+    # points just under, with a completion's roof points on it just over. Taking the scanned
+    # median alone would move the ground 3 m on a centimetre (Building3D 10035, 10044 crops).
+    side = np.linspace(-5, 5, 30)
+    gx, gy = (a.ravel() for a in np.meshgrid(side, side))
+    floor = np.column_stack([gx[:60], gy[:60], np.zeros(60)])
+    scanned_roof = np.column_stack([gx, gy, np.full_like(gx, 1.99)])
+    predicted_roof = np.column_stack([gx, gy, np.full_like(gx, 2.03)])
+    points = np.concatenate([floor, scanned_roof, predicted_roof])
+    n_observed = len(floor) + len(scanned_roof)
+    planes = [Plane(np.array([0.0, 0.0, 1.0]), -2.0, np.arange(len(floor), len(points)))]
+    config = WallConfig()
+    assert estimate_ground(points, planes, config, n_observed=n_observed) == pytest.approx(0.0)
+
+
 def test_the_scan_s_outline_area_leaves_a_completion_s_points_out():
     """`WallReport.outline_area` is what the quality gate holds the model's footprint to: the
     same for a cropped scan with and without predicted points (a network's scatter would grow
