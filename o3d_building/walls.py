@@ -150,12 +150,12 @@ def estimate_ground(points: np.ndarray, planes: list[Plane], config: WallConfig,
     used because the outlier filter removes sparse wall points first.
 
     What the scan saw decides it where it can: with ``n_observed``, the points from there on (a
-    completion's) do not lower the lowest point, a plane's height is its scanned inliers' median
-    where its predicted ones pull it down by more than half ``ground_gap``, and the lowest roof plane is sought among the planes with scanned points
-    (or inferred from them) first; planes of predictions alone count only when there are none
-    (the completion gave the roof the scan lacked). A network's
-    scatter at a wall's foot, taken for a low roof, had made a cropped block "roof-only" and
-    put its ground 3 m under the scanned one.
+    completion's) do not lower the lowest point; a plane's height is its scanned inliers' median
+    where its predicted ones pull it down by more than half ``ground_gap`` (`_scanned_height`);
+    and the lowest roof plane is sought among the planes with scanned points (or inferred from
+    them) first, planes of predictions alone counting only when there are none (the completion
+    gave the roof the scan lacked). A network's scatter at a wall's foot, taken for a low roof,
+    had made a cropped block "roof-only" and put its ground 3 m under the scanned one.
     """
     from scipy.spatial import cKDTree
 
