@@ -89,6 +89,10 @@ def main(argv=None) -> None:
         rows = bench.synthetic_rows(seeds, "complete") + bench.synthetic_rows(seeds, "airborne") + bench.real_rows(limit)
     minutes = (time.perf_counter() - start) / 60
     load_after = os.getloadavg()
+    if not log.solves:
+        # The wrapping reaches only a `milp` looked up on scipy.optimize at call time: a table of
+        # no solves would say "none stopped" about solves it never saw.
+        raise SystemExit("no MILP solve was logged: select.select_faces no longer looks up scipy.optimize.milp per call")
     stopped = [s for s in log.solves if s["status"] != 0]
     differences = _differences(rows)
     lines = [f"# Solver limits ({time.strftime('%Y-%m-%d %H:%M')})", "",

@@ -142,3 +142,25 @@ def test_attention_use_reads_the_gates_and_is_none_without_attention():
     assert use["scale_range"] == pytest.approx([1 + 0.5 * (low - 1), 1 + 0.5 * (high - 1)])
     assert -1.0 <= use["corr_curvature"] <= 1.0
     assert completion.attention_use(Generator(get_config("tiny", "no_attention")), samples) is None
+
+
+def test_solver_log_sees_every_selection_of_a_reconstruction():
+    # benchmarks/solver_limits.py counts the solves that stopped at their limit; a table of no
+    # solves would say "none stopped" about solves the wrapping never saw.
+    import sys
+
+    import o3d_building as ob
+    from o3d_building import synthetic
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "solver_limits.py"
+    sys.path.insert(0, str(path.parent))
+    spec = importlib.util.spec_from_file_location("solver_limits_benchmark", path)
+    limits = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(limits)
+    building = synthetic.make_building("gable", seed=3)
+    scan = synthetic.sample_surface(building, 6000, seed=3, noise=0.01, include_ground=False)
+    with limits.SolveLog() as log:
+        result = ob.reconstruct(scan.points, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert result.watertight
+    assert len(log.solves) == result.solver.attempts >= 1
+    assert all(s["status"] == 0 and s["limit"] > 0 and s["variables"] > 0 for s in log.solves)
