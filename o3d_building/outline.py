@@ -254,7 +254,8 @@ def regularise(polygon, config: OutlineConfig = OutlineConfig()) -> list[Segment
 
 def _close_corners(pieces: list) -> list:
     """Make consecutive pieces meet: at their lines' intersection, or by a connecting piece
-    where they are (near) parallel (a jog in the outline)."""
+    where they are (near) parallel (a jog in the outline). A piece that closes to a point is
+    left out."""
     count = len(pieces)
     if count < 2:
         return [(p[0], p[1]) for p in pieces]
@@ -275,7 +276,10 @@ def _close_corners(pieces: list) -> list:
             connectors[k] = (ends[k], starts[n])
     out = []
     for k in range(count):
-        out.append((starts[k], ends[k]))
+        # A short piece whose neighbours' lines meet on it closes to a point: a wall through
+        # it would take its direction from rounding.
+        if np.linalg.norm(ends[k] - starts[k]) > 1e-6:
+            out.append((starts[k], ends[k]))
         if k in connectors:
             out.append(connectors[k])
     return out

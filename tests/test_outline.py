@@ -105,3 +105,22 @@ def test_oblique_share_is_the_perimeter_off_the_main_axes_whatever_the_rotation(
     square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
     assert oblique_share([square * 5, square + 6], 10.0) == 0.0  # a courtyard's hole, axis-parallel
     assert oblique_share([], 10.0) == 0.0
+
+
+def test_a_piece_whose_neighbours_meet_on_it_is_left_out_of_the_closed_ring():
+    # Three lines through one corner (10, 0): the piece between them closes to a point, and a
+    # wall through a zero-length segment would have no direction (NaN normal).
+    from o3d_building.outline import _close_corners
+
+    diagonal = np.array([-1.0, 1.0]) / np.sqrt(2.0)
+    pieces = [[np.array([0.0, 0.0]), np.array([10.0, 0.0]), np.array([1.0, 0.0])],
+              [np.array([10.0, 0.2]), np.array([10.0, 1.0]), np.array([0.0, 1.0])],
+              [np.array([9.5, 0.5]), np.array([8.0, 2.0]), diagonal],
+              [np.array([0.0, 9.0]), np.array([0.0, 1.0]), np.array([0.0, -1.0])]]
+    ring = _close_corners(pieces)
+    assert len(ring) == 3
+    assert all(np.linalg.norm(b - a) > 1.0 for a, b in ring)
+    corners = np.array([a for a, _ in ring])
+    assert np.allclose(corners, [[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
+    # The ring stays closed: each segment ends where the next starts.
+    assert all(np.allclose(ring[k][1], ring[(k + 1) % 3][0]) for k in range(3))
