@@ -145,7 +145,12 @@ class CompletionPolicy:
         1 spent 9.8 s on a completion the policy did not keep, 7.3 s at 2 s (2.5 s without
         completion); 10005 6.1 s, 4.6 s at 2 s. Not 1 s: the full completed arrangement of the
         incomplete benchmark's crop 40% U 3000701 then stopped on a worse incumbent (with the
-        2025 model, volume error 0.07 -> 0.68), and five more test scans got worse.
+        2025 model, volume error 0.07 -> 0.68), and five more test scans got worse. Nor three
+        times as long (6 s an attempt, with the pipeline's 3 s and 2 s attempt limits tripled
+        for that pass), measured side by side with 2 s on the five-view real crops: 80 of 465
+        within 5% against 77, mean |volume error| 0.249 against 0.251, 29 completed selections
+        still at their limit against 37, 53% more time in all. Two runs at 2 s of the same
+        code differ by as much (78 and 78 within 5%, 40 of 465 crops different).
     complete_cut_outlines : bool
         Complete an airborne scan whose model's outline looks cut (`outline_cut`). On every real
         airborne building cropped by 25% from each of PF-Net's five viewpoints
