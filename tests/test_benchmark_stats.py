@@ -1,4 +1,5 @@
-"""The completion benchmark's seed statistics (benchmarks/completion.py: ratio_interval)."""
+"""The benchmarks' own helpers: the completion benchmark's seed statistics (benchmarks/completion.py:
+ratio_interval) and the solver log of benchmarks/solver_limits.py."""
 
 import importlib.util
 from pathlib import Path
@@ -144,16 +145,14 @@ def test_attention_use_reads_the_gates_and_is_none_without_attention():
     assert completion.attention_use(Generator(get_config("tiny", "no_attention")), samples) is None
 
 
-def test_solver_log_sees_every_selection_of_a_reconstruction():
+def test_solver_log_sees_every_selection_of_a_reconstruction(monkeypatch):
     # benchmarks/solver_limits.py counts the solves that stopped at their limit; a table of no
     # solves would say "none stopped" about solves the wrapping never saw.
-    import sys
-
     import o3d_building as ob
     from o3d_building import synthetic
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "solver_limits.py"
-    sys.path.insert(0, str(path.parent))
+    monkeypatch.syspath_prepend(str(path.parent))  # it imports reconstruction.py beside it
     spec = importlib.util.spec_from_file_location("solver_limits_benchmark", path)
     limits = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(limits)
