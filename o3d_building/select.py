@@ -2,9 +2,16 @@
 
 Variables: x_f (face kept, binary), y_e (segment used, binary: sum of its faces' x = 2 y_e, the
 "0 or 2 faces per edge" rule that makes the result closed and manifold) and s_e (segment is a
-sharp edge, continuous in [0, 1]: s_e >= x_f + x_g - 1 for every pair of non-coplanar faces at
-e; since s_e has a positive cost, the optimum sets it to the max of those, i.e. exactly the AND
-of the binaries, so it needs no integrality).
+sharp edge, continuous in [0, 1]). A kept segment is sharp unless its two faces lie on one
+plane, so for every face f at a segment whose faces span two or more planes,
+s_e >= x_f - (sum of x over the other faces of f's plane at e): a kept face whose plane-mate is
+not kept makes the edge sharp. Since s_e has a positive cost, the optimum sets it to the max of
+those, which at integer x is exactly "sharp", so it needs no integrality. PolyFit's rows,
+s_e >= x_f + x_g - 1 for each pair of non-coplanar faces, describe the same integer models; in
+the linear relaxation these rows are never weaker (of two faces f, g on different planes, one
+has its plane-mates' x at most 1 minus the other's) and at a half-kept segment much stronger
+(0.5 against 0), which is what lets HiGHS prove large arrangements optimal: on the 8 slowest
+selections of 60 real five-view crops, 0.06-1.8 s against 1.4 s to over 20 s, the same optima.
 
 HiGHS's time limit is checked between its own steps and can overrun; the solver therefore runs
 in a worker thread that the caller waits on for the configured wall-clock limit plus a grace
@@ -93,26 +100,35 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     seg_start = candidates.segment_face_start[:-1]
     multi = np.flatnonzero(sizes >= 2)
     n_multi = len(multi)
-    # Every pair of faces at a multi segment, grouped by the segment's face count (each group
-    # one array), then put in the order (segment, first face, second face).
-    pair_seg, pair_a, pair_b, pair_rank = [], [], [], []
-    for m in np.unique(sizes[multi]).tolist():
-        segs = np.flatnonzero(sizes[multi] == m)
-        faces = flat[seg_start[multi[segs]][:, None] + np.arange(m)]
-        first, second = np.triu_indices(m, 1)
-        pair_seg.append(np.repeat(segs, len(first)))
-        pair_a.append(faces[:, first].reshape(-1))
-        pair_b.append(faces[:, second].reshape(-1))
-        pair_rank.append(np.tile(np.arange(len(first)), len(segs)))
-    pair_seg, pair_a, pair_b, pair_rank = (np.concatenate(x) if x else np.zeros(0, dtype=np.int64)
-                                           for x in (pair_seg, pair_a, pair_b, pair_rank))
-    # One sharp indicator per segment that joins faces of different planes.
-    sharp = plane_of[pair_a] != plane_of[pair_b]
-    order = np.lexsort((pair_rank[sharp], pair_seg[sharp]))
-    pair_seg, pair_a, pair_b = pair_seg[sharp][order], pair_a[sharp][order], pair_b[sharp][order]
-    owners, sharp_var = np.unique(pair_seg, return_inverse=True)
+    counts = sizes[multi]
+    entries = np.repeat(seg_start[multi], counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    entry_segment = np.repeat(np.arange(n_multi), counts)
+    entry_face = flat[entries]
+    # The faces of one plane at one segment are plane-mates; a segment whose faces span two or
+    # more planes gets a sharp indicator, and each of its faces one row.
+    n_planes = int(plane_of.max()) + 1 if n_faces else 1
+    groups, group = np.unique(entry_segment * n_planes + plane_of[entry_face], return_inverse=True)
+    group = group.reshape(-1)
+    planes_at = np.bincount(groups // n_planes, minlength=n_multi)
+    owners = np.flatnonzero(planes_at >= 2)
     n_sharp = len(owners)
-    n_pairs = len(pair_a)
+    sharp_var = np.full(n_multi, -1)
+    sharp_var[owners] = np.arange(n_sharp)
+    sharp_entries = np.flatnonzero(planes_at[entry_segment] >= 2)
+    n_sharp_rows = len(sharp_entries)
+    row_of = np.full(len(entry_face), -1)
+    row_of[sharp_entries] = np.arange(n_sharp_rows)
+    # Each row's plane-mates, by group size (two faces a plane at most, in practice).
+    by_group = sharp_entries[np.argsort(group[sharp_entries], kind="stable")]
+    first = np.flatnonzero(np.r_[True, group[by_group][1:] != group[by_group][:-1]]) if len(by_group) else np.zeros(0, dtype=np.int64)
+    group_size = np.diff(np.r_[first, len(by_group)])
+    mate_row, mate_face = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for m in np.unique(group_size[group_size >= 2]).tolist():
+        members = by_group[first[group_size == m][:, None] + np.arange(m)]
+        own, mate = np.nonzero(~np.eye(m, dtype=bool))
+        mate_row.append(row_of[members[:, own]].reshape(-1))
+        mate_face.append(entry_face[members[:, mate]].reshape(-1))
+    mate_row, mate_face = np.concatenate(mate_row), np.concatenate(mate_face)
     n_vars = n_faces + n_multi + n_sharp
 
     c = np.zeros(n_vars)
@@ -123,21 +139,22 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     )
     c[n_faces + n_multi:] = weights.complexity / max(n_multi, 1)
 
-    # Rows: sum of a multi segment's faces - 2 y_e = 0, one a segment; then s_e - x_a - x_b >= -1,
-    # one a sharp pair.
-    counts = sizes[multi]
-    entries = np.repeat(seg_start[multi], counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    rows = np.concatenate([np.repeat(np.arange(n_multi), counts), np.arange(n_multi), n_multi + np.tile(np.arange(n_pairs), 3)])
-    cols = np.concatenate([flat[entries], n_faces + np.arange(n_multi), n_faces + n_multi + sharp_var.reshape(-1), pair_a, pair_b])
-    vals = np.concatenate([np.ones(len(entries)), np.full(n_multi, -2.0), np.ones(n_pairs), -np.ones(2 * n_pairs)])
-    matrix = coo_matrix((vals, (rows, cols)), shape=(n_multi + n_pairs, n_vars)).tocsr()
+    # Rows: sum of a multi segment's faces - 2 y_e = 0, one a segment; then
+    # s_e - x_f + (x of f's plane-mates at e) >= 0, one a face at a segment that can be sharp.
+    sharp_rows = n_multi + np.arange(n_sharp_rows)
+    rows = np.concatenate([entry_segment, np.arange(n_multi), sharp_rows, sharp_rows, n_multi + mate_row])
+    cols = np.concatenate([entry_face, n_faces + np.arange(n_multi), n_faces + n_multi + sharp_var[entry_segment[sharp_entries]],
+                           entry_face[sharp_entries], mate_face])
+    vals = np.concatenate([np.ones(len(entries)), np.full(n_multi, -2.0), np.ones(n_sharp_rows), -np.ones(n_sharp_rows),
+                           np.ones(len(mate_row))])
+    matrix = coo_matrix((vals, (rows, cols)), shape=(n_multi + n_sharp_rows, n_vars)).tocsr()
     integrality = np.zeros(n_vars, dtype=int)
     integrality[: n_faces + n_multi] = 1
     lower = np.zeros(n_vars)
     upper = np.ones(n_vars)
     upper[:n_faces] = _closable(flat, np.repeat(np.arange(len(sizes)), sizes), n_faces)
-    row_lo = np.concatenate([np.zeros(n_multi), np.full(n_pairs, -1.0)])
-    row_hi = np.concatenate([np.zeros(n_multi), np.full(n_pairs, np.inf)])
+    row_lo = np.zeros(n_multi + n_sharp_rows)
+    row_hi = np.concatenate([np.zeros(n_multi), np.full(n_sharp_rows, np.inf)])
     return c, integrality, lower, upper, matrix, row_lo, row_hi, n_faces
 
 

@@ -58,9 +58,28 @@ def _random_candidates():
     return generate_candidates(normals, offsets, support, np.array([[-3, -3, -3], [3, 3, 3.0]]), CandidateConfig(margin=0.3))
 
 
-def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
-    """One row s_e - x_a - x_b >= -1 per pair of faces of different planes at a shared segment,
-    in the order (segment, first face, second face); faces with a lonely edge are fixed at 0."""
+def _pairwise_problem(candidates, c, matrix, lo, hi, n_faces):
+    """PolyFit's sharp rows, s_e - x_a - x_b >= -1 for each pair of faces of different planes at
+    a shared segment, in place of `build_problem`'s (the same segment rows and variables)."""
+    plane = [f.plane for f in candidates.faces]
+    multi = [fs for fs in candidates.segment_faces if len(fs) >= 2]
+    rows, owner = [], 0
+    for fs in multi:
+        pairs = [(a, b) for i, a in enumerate(fs) for b in fs[i + 1:] if plane[a] != plane[b]]
+        for a, b in pairs:
+            row = np.zeros(len(c))
+            row[[a, b]] = -1.0
+            row[n_faces + len(multi) + owner] = 1.0
+            rows.append(row)
+        owner += bool(pairs)
+    matrix = np.vstack([matrix[: len(multi)].toarray(), np.array(rows)])
+    return matrix, np.r_[lo[: len(multi)], np.full(len(rows), -1.0)], np.r_[hi[: len(multi)], np.full(len(rows), np.inf)]
+
+
+def test_sharp_rows_follow_every_face_at_a_segment_of_several_planes():
+    """One row s_e - x_f + (x of f's plane-mates at e) >= 0 per face at a shared segment whose
+    faces span two or more planes, in the order (segment, its faces); faces with a lonely edge
+    are fixed at 0."""
     # Segments of 2, 4 and 6 faces from one to three planes.
     candidates = _random_candidates()
     n = len(candidates.faces)
@@ -70,19 +89,20 @@ def test_sharp_rows_follow_every_non_coplanar_pair_at_a_segment():
     multi = [fs for fs in candidates.segment_faces if len(fs) >= 2]
     expected, owners = [], []
     for k, fs in enumerate(multi):
-        pairs = [(a, b) for i, a in enumerate(fs) for b in fs[i + 1:] if plane[a] != plane[b]]
-        if pairs:
+        if len({plane[f] for f in fs}) >= 2:
             owners.append(k)
-            expected += [(len(owners) - 1, a, b) for a, b in pairs]
+            expected += [(len(owners) - 1, f, [g for g in fs if g != f and plane[g] == plane[f]]) for f in fs]
     assert {len(fs) for fs in multi} >= {2, 4, 6}
+    assert any(len({plane[f] for f in fs}) == 3 for fs in multi) and any(mates for _, _, mates in expected)
     sharp = matrix[len(multi):].toarray()
     assert len(sharp) == len(expected) and len(c) == n_faces + len(multi) + len(owners)
-    for row, (var, a, b) in zip(sharp, expected):
+    for row, (var, face, mates) in zip(sharp, expected):
         want = np.zeros(len(c))
-        want[[a, b]] = -1.0
+        want[face] = -1.0
+        want[mates] = 1.0
         want[n_faces + len(multi) + var] = 1.0
         assert np.array_equal(row, want)
-    assert np.all(lo[len(multi):] == -1) and np.all(np.isinf(hi[len(multi):]))
+    assert np.all(lo[len(multi):] == 0) and np.all(np.isinf(hi[len(multi):]))
     # Faces fixed out: those alone on an edge, then (repeatedly) those left alone once they are
     # out; written here as the plain loop over segments.
     out = set()
@@ -115,3 +135,30 @@ def test_time_limit_is_honoured_on_a_large_problem():
     except Exception as exc:  # no incumbent in time is a typed failure, also within the limit
         assert type(exc).__name__ == "ReconstructionFailed"
     assert time.perf_counter() - start < limit + 1.0 + 0.5
+
+
+def test_sharp_rows_keep_polyfits_optimum_with_a_bound_never_weaker():
+    """The per-face sharp rows admit the same integer models as PolyFit's pairwise ones (equal
+    optima on random energies) and their linear relaxation is never looser."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    candidates = _random_candidates()
+    n = len(candidates.faces)
+    rng = np.random.default_rng(1)
+    tighter = 0
+    for trial in range(5):
+        energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 20 * n, 50.0)
+        weights = EnergyConfig(complexity=rng.uniform(0.1, 2.0))
+        c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, weights)
+        pairwise = _pairwise_problem(candidates, c, matrix, lo, hi, n_faces)
+        ours, polyfit, relaxed = [], [], []
+        for rows, row_lo, row_hi in ((matrix, lo, hi), pairwise):
+            for kind in (integrality, np.zeros_like(integrality)):
+                result = milp(c, integrality=kind, bounds=Bounds(lower, upper), constraints=[LinearConstraint(rows, row_lo, row_hi)])
+                assert result.status == 0
+                (ours if rows is matrix else polyfit).append(result.fun)
+        assert abs(ours[0] - polyfit[0]) < 1e-7
+        # A minimisation: a tighter relaxation has a larger (or equal) optimum.
+        assert ours[1] >= polyfit[1] - 1e-9
+        tighter += ours[1] > polyfit[1] + 1e-6
+    assert tighter >= 1
