@@ -50,7 +50,8 @@ _MIN_EXPLAINED = 0.45
 # tried: a restricted one that is hard to solve seldom holds the building (City3D #58 spent
 # 3.6 s proving a sliver optimal that explained 14% of the points). Not less: City3D's large
 # block (with its footprint, 6400 variables) solves to optimality in 0.8-1.9 s here, and at a
-# 1 s limit its model (60 or 68 faces) hung on the machine's speed.
+# 1 s limit its model (60 or 68 faces) hung on the machine's speed (both measured with the
+# pairwise sharp-edge rows that `select.build_problem` had before 2026-12-22).
 _EARLY_ATTEMPT_SECONDS = 3.0
 # Seconds a wider arrangement may take once a closed model is in hand: it can only improve on
 # that model (Building3D #1: the full arrangement took 4.5 s to gain 2 cm of RMS).

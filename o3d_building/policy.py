@@ -150,7 +150,10 @@ class CompletionPolicy:
         for that pass), measured side by side with 2 s on the five-view real crops: 80 of 465
         within 5% against 77, mean |volume error| 0.249 against 0.251, 29 completed selections
         still at their limit against 37, 53% more time in all. Two runs at 2 s of the same
-        code differ by as much (78 and 78 within 5%, 40 of 465 crops different).
+        code differ by as much (78 and 78 within 5%, 40 of 465 crops different). All of these
+        were measured with PolyFit's pairwise sharp-edge rows; with the per-face rows
+        (`select.build_problem`) 24 of the 1148 selections of those crops stop at 2 s, and two
+        runs give the same 465 models.
     complete_cut_outlines : bool
         Complete an airborne scan whose model's outline looks cut (`outline_cut`). On every real
         airborne building cropped by 25% from each of PF-Net's five viewpoints

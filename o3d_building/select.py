@@ -8,10 +8,11 @@ s_e >= x_f - (sum of x over the other faces of f's plane at e): a kept face whos
 not kept makes the edge sharp. Since s_e has a positive cost, the optimum sets it to the max of
 those, which at integer x is exactly "sharp", so it needs no integrality. PolyFit's rows,
 s_e >= x_f + x_g - 1 for each pair of non-coplanar faces, describe the same integer models; in
-the linear relaxation these rows are never weaker (of two faces f, g on different planes, one
-has its plane-mates' x at most 1 minus the other's) and at a half-kept segment much stronger
-(0.5 against 0), which is what lets HiGHS prove large arrangements optimal: on the 8 slowest
-selections of 60 real five-view crops, 0.06-1.8 s against 1.4 s to over 20 s, the same optima.
+the linear relaxation these rows are never weaker (the x at e sum to at most 2, so of two faces
+f, g on different planes one has plane-mates whose x sum to at most 1 minus the other's x) and
+at a half-kept segment much stronger (0.5 against 0), which is what lets HiGHS prove large
+arrangements optimal: on the 8 slowest selections of 60 real five-view crops, 0.06-1.8 s
+against 1.4 s to over 20 s, the same optima where both finished.
 
 HiGHS's time limit is checked between its own steps and can overrun; the solver therefore runs
 in a worker thread that the caller waits on for the configured wall-clock limit plus a grace
