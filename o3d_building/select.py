@@ -10,7 +10,8 @@ those, which at integer x is exactly "sharp", so it needs no integrality. PolyFi
 s_e >= x_f + x_g - 1 for each pair of non-coplanar faces, describe the same integer models; in
 the linear relaxation these rows are never weaker (the x at e sum to at most 2, so of two faces
 f, g on different planes one has plane-mates whose x sum to at most 1 minus the other's x) and
-at a half-kept segment much stronger (0.5 against 0), which is what lets HiGHS prove large
+where a segment is half used by two faces of different planes much stronger (0.5 against 0:
+half of a sharp edge, where PolyFit's rows see none), which is what lets HiGHS prove large
 arrangements optimal: on the 8 slowest selections of 60 real five-view crops, 0.06-1.8 s
 against 1.4 s to over 20 s, the same optima where both finished.
 
