@@ -109,7 +109,8 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     # The faces of one plane at one segment are plane-mates; a segment whose faces span two or
     # more planes gets a sharp indicator, and each of its faces one row.
     n_planes = int(plane_of.max()) + 1 if n_faces else 1
-    groups, group = np.unique(entry_segment * n_planes + plane_of[entry_face], return_inverse=True)
+    groups, group, group_size = np.unique(entry_segment * n_planes + plane_of[entry_face], return_inverse=True,
+                                          return_counts=True)
     group = group.reshape(-1)
     planes_at = np.bincount(groups // n_planes, minlength=n_multi)
     owners = np.flatnonzero(planes_at >= 2)
@@ -120,13 +121,14 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     n_sharp_rows = len(sharp_entries)
     row_of = np.full(len(entry_face), -1)
     row_of[sharp_entries] = np.arange(n_sharp_rows)
-    # Each row's plane-mates, by group size (two faces a plane at most, in practice).
-    by_group = sharp_entries[np.argsort(group[sharp_entries], kind="stable")]
-    first = np.flatnonzero(np.r_[True, group[by_group][1:] != group[by_group][:-1]]) if len(by_group) else np.zeros(0, dtype=np.int64)
-    group_size = np.diff(np.r_[first, len(by_group)])
+    # Each row's plane-mates, by group size (two faces a plane at most, in practice): the entries
+    # sorted by group, each group's members one run.
+    by_group = np.argsort(group, kind="stable")
+    first = np.cumsum(group_size) - group_size
+    sharp_group = planes_at[groups // n_planes] >= 2
     mate_row, mate_face = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
-    for m in np.unique(group_size[group_size >= 2]).tolist():
-        members = by_group[first[group_size == m][:, None] + np.arange(m)]
+    for m in np.unique(group_size[sharp_group & (group_size >= 2)]).tolist():
+        members = by_group[first[sharp_group & (group_size == m)][:, None] + np.arange(m)]
         own, mate = np.nonzero(~np.eye(m, dtype=bool))
         mate_row.append(row_of[members[:, own]].reshape(-1))
         mate_face.append(entry_face[members[:, mate]].reshape(-1))

@@ -146,12 +146,12 @@ def test_sharp_rows_keep_polyfits_optimum_with_a_bound_never_weaker():
     n = len(candidates.faces)
     rng = np.random.default_rng(1)
     tighter = 0
-    for trial in range(5):
+    for _ in range(5):
         energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 20 * n, 50.0)
         weights = EnergyConfig(complexity=rng.uniform(0.1, 2.0))
         c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, weights)
         pairwise = _pairwise_problem(candidates, c, matrix, lo, hi, n_faces)
-        ours, polyfit, relaxed = [], [], []
+        ours, polyfit = [], []
         for rows, row_lo, row_hi in ((matrix, lo, hi), pairwise):
             for kind in (integrality, np.zeros_like(integrality)):
                 result = milp(c, integrality=kind, bounds=Bounds(lower, upper), constraints=[LinearConstraint(rows, row_lo, row_hi)])
