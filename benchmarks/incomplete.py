@@ -29,7 +29,9 @@ the walls show),
 ``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
 and ``oracle_dense`` (all of them).
 
-Columns: closed (watertight), within 3% / 5% of the true volume, polygons equal to the truth's,
+Columns: closed (watertight and usable: a model that explains under
+`policy.QualityGate.min_explained` of its points is refused by ``reconstruct`` and counts as none,
+with the error ``explains_little``), within 3% / 5% of the true volume, polygons equal to the truth's,
 mean |volume error|, median symmetric Hausdorff distance over the truth's diagonal, median
 seconds; and what the user is told: the share of closed models more than 5% off with no quality
 flag (silently wrong) and the share flagged. Writes ``benchmarks/results/incomplete.md`` and ``incomplete.csv``.
@@ -125,8 +127,11 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
     seconds = time.perf_counter() - start
-    row = {"closed": bool(result.watertight), "seconds": seconds, "faces": len(result.polygons),
-           "predicted_faces": result.predicted_faces, "predictions_kept": result.predictions_kept, "error": "", "completion": result.completion,
+    # A closed model that explains too few of its points is refused without return_result:
+    # the user gets an error, and so does the table.
+    row = {"closed": result.usable, "seconds": seconds, "faces": len(result.polygons),
+           "predicted_faces": result.predicted_faces, "predictions_kept": result.predictions_kept,
+           "error": "explains_little" if result.watertight and not result.usable else "", "completion": result.completion,
            "fit_within": result.fit.within, "flags": ";".join(result.flags) or "none"}
     if result.watertight:
         row["volume_error"] = result.volume / truth_volume - 1.0

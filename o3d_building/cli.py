@@ -36,7 +36,7 @@ def _cmd_demo(args) -> int:
         from .io import write_mesh
 
         print(f"wrote {write_mesh(result.mesh, args.output)}")
-    return 0 if result.watertight else 1
+    return 0 if result.usable else 1
 
 
 def _cmd_reconstruct(args) -> int:
@@ -55,8 +55,9 @@ def _cmd_reconstruct(args) -> int:
     )
     predicted = read_point_cloud(args.predicted) if args.predicted else None
     result = reconstruct(cloud, config, return_result=True, footprint=args.footprint, predicted=predicted)
-    if not result.watertight:
-        print(f"o3d-building: error: {args.input}: no closed model ({result.summary()})", file=sys.stderr)
+    if not result.usable:
+        why = "no closed model" if not result.watertight else "the closed model explains too few of its points"
+        print(f"o3d-building: error: {args.input}: {why} ({result.summary()})", file=sys.stderr)
         return 1
     if str(args.output).lower().endswith(".json"):
         from .export import write_cityjson

@@ -298,6 +298,13 @@ class ReconstructionResult:
     completion_outside: float = float("nan")
 
     @property
+    def usable(self) -> bool:
+        """Closed, and explaining enough of its points to be a model of the building (not
+        flagged ``"explains_little"``, `policy.QualityGate.min_explained`): what
+        `reconstruct` returns a mesh for rather than raising."""
+        return bool(self.watertight) and "explains_little" not in self.flags
+
+    @property
     def predicted_faces(self) -> int:
         """Polygons that rest mainly (over half their support) on predicted points."""
         return int(np.sum(np.asarray(self.predicted_share) > 0.5))
@@ -348,7 +355,9 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         that failed the check is returned with ``watertight=False``; without it, that raises.
         A closed model that fails the quality checks against its points (`policy.QualityGate`)
         comes back with ``flags`` set, or with a `DoubtfulModelWarning` without
-        ``return_result``.
+        ``return_result``; one that explains too few of its points to be the building
+        (``"explains_little"``) raises without ``return_result`` and is not
+        `ReconstructionResult.usable` with it.
 
     Raises
     ------
@@ -363,7 +372,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         Fewer than four planes found (one wall, a line of points, ...).
     ReconstructionFailed
         No closed model could be selected, or (``return_result=False``) the model failed the
-        manifold check.
+        manifold check or explains too few of its points (`policy.QualityGate.min_explained`).
     """
     config = config or ReconstructionConfig()
     try:
@@ -501,6 +510,7 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
         return result
     if not result.watertight:
         raise ReconstructionFailed(f"no closed model ({result.summary()}); pass return_result=True to inspect it")
+    _raise_if_explains_little(result.flags, result.fit, result.solver)
     _warn_if_doubtful(result.flags, result.fit)
     return result.mesh
 
@@ -573,6 +583,18 @@ def _extent_share(observed: np.ndarray, polygons: list, model, config: Reconstru
     share = predictions_outside(predicted, observed, footprint, config.predicted.keep_out,
                                 config.completion_policy.outside_margin, seed=config.seed)
     return predicted, share
+
+
+def _raise_if_explains_little(flags: list, fit: FitReport, solver: SolverReport) -> None:
+    """A closed model that explains too few of its points (`policy.QualityGate.min_explained`)
+    is no model of the building: worse than an error, so it is one."""
+    if "explains_little" in flags:
+        hint = (f"the face selection stopped at its time limit on {solver.n_variables} variables: raise "
+                "SelectConfig.time_limit" if solver.status == "time_limit" else "check the cloud is one building in metres")
+        raise ReconstructionFailed(
+            f"the closed model explains only {fit.within:.0%} of the scanned points within {fit.tolerance:.2g} m "
+            f"(RMS {fit.rms:.2f} m): it is not a model of this building; {hint}, or pass return_result=True to inspect it"
+        )
 
 
 def _warn_if_doubtful(flags: list, fit: FitReport) -> None:
@@ -834,6 +856,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                                   wall_share=scanned_walls)
              if model.watertight else [])
     if not return_result:
+        _raise_if_explains_little(flags, fit, report)
         _warn_if_doubtful(flags, fit)
         return mesh
     return ReconstructionResult(

@@ -377,6 +377,19 @@ class QualityGate:
         with the default energy explain under 0.95 of their points, 1 under 0.9:
         `benchmarks/results/reconstruction.csv`), hold at most 0.22 in walls and keep
         ``min_within``. 0.25: `predicted.WALLED_SHARE`, as for `predicted.roofless_walls`.
+    min_explained : float
+        ``"explains_little"`` below this share of observed points within two spacings: the
+        closed model is no model of the scanned building (a near-empty box, a sliver left by a
+        face selection stopped at its time limit on a huge arrangement). `pipeline.reconstruct`
+        raises `errors.ReconstructionFailed` for it, and a result that carries the flag is not
+        `pipeline.ReconstructionResult.usable`. 0.15: of the 5 115 real five-view crop models
+        of `benchmarks/results/incomplete_real_views.csv` (every row, before the flag), 45
+        closed ones explain under 0.2 of their points: 44 are more than 29% off the uncropped
+        scan's volume (42 more than 80%), and the one within 10% explains 0.1996 (Building3D
+        1, an ablation row; the whole scan's model explains 0.41). The 38 under 0.15 are all
+        more than 90% off. None of the 586 whole models of `reconstruction.csv` explains under
+        0.36; of the 10 874 closed synthetic ones of `incomplete.csv` one under 0.2 (0.179,
+        93% off) and none under 0.15.
     max_rms : float
         ``"rms_over_1m"`` above this RMS (metres) of the observed points to the model.
     min_footprint : float
@@ -426,6 +439,7 @@ class QualityGate:
 
     min_within: float = 0.8
     min_within_walled: float = 0.9
+    min_explained: float = 0.15
     walled_share: float = WALLED_SHARE
     max_rms: float = 1.0
     min_footprint: float = 0.6
@@ -460,6 +474,8 @@ class QualityGate:
         min_within = self.min_within_walled if wall_share >= self.walled_share else self.min_within
         if np.isfinite(fit.within) and fit.within < min_within:
             out.append("misses_points")
+        if np.isfinite(fit.within) and fit.within < self.min_explained:
+            out.append("explains_little")
         if np.isfinite(fit.rms) and fit.rms > self.max_rms:
             out.append("rms_over_1m")
         if len(vertices) >= 3 and len(points) >= 3:

@@ -69,8 +69,10 @@ class TileBuilding:
     ----------
     id : str
     status : str
-        ``"ok"``, ``"doubtful"`` (closed but flagged), ``"not closed"``, ``"failed"``, or
-        ``"timeout"`` / ``"crashed"`` (its worker was stopped at the time limit, or died).
+        ``"ok"``, ``"doubtful"`` (closed but flagged), ``"not closed"``, ``"explains little"``
+        (closed but explaining too few of its points to be the building: written as its
+        footprint, `policy.QualityGate.min_explained`), ``"failed"``, or ``"timeout"`` /
+        ``"crashed"`` (its worker was stopped at the time limit, or died).
     feature : dict
         Its ``CityJSONFeature``.
     error : str
@@ -252,14 +254,15 @@ def _building(job) -> TileBuilding:
             reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(ground_z)))
         try:
             result = reconstruct(points, reconstruction, return_result=True, footprint=footprint)
-            status = "not closed" if not result.watertight else ("doubtful" if result.flags else "ok")
+            status = ("not closed" if not result.watertight else "explains little" if not result.usable
+                      else "doubtful" if result.flags else "ok")
         except BuildingError as exc:
             error = f"{type(exc).__name__}: {exc}"
         except Exception as exc:  # one building's unforeseen failure must not stop the tile
             error = f"unexpected {type(exc).__name__}: {exc}"
     seconds = time.perf_counter() - start
-    if result is None or not result.watertight:
-        return _footprint_only(job, status, error or f"no closed model: {result.summary()}", seconds)
+    if result is None or not result.usable:
+        return _footprint_only(job, status, error or f"no usable model: {result.summary()}", seconds)
     try:
         building, vertices = building_object(result, translate, config.scale,
                                              {**model_attributes(result, seconds), "status": status})

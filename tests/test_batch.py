@@ -26,6 +26,16 @@ def test_every_file_gets_a_model_or_a_reported_error(inputs, tmp_path, workers):
         assert (tmp_path / "out" / (samples.path("gable").stem + ".obj")).stat().st_size > 0
 
 
+def test_a_closed_model_that_explains_little_is_a_failed_building_with_no_file(inputs, tmp_path):
+    from o3d_building import ReconstructionConfig
+    from o3d_building.policy import QualityGate
+
+    # A gate every model fails stands in for a near-empty box.
+    items = reconstruct_files(inputs[:1], tmp_path / "out", config=ReconstructionConfig(quality=QualityGate(min_explained=1.01)))
+    assert not items[0].ok and items[0].output is None and "explains too few" in items[0].message
+    assert not (tmp_path / "out" / (samples.path("gable").stem + ".obj")).exists()
+
+
 def test_cityjson_batch_names_each_building_by_its_file(inputs, tmp_path):
     items = reconstruct_files(inputs[:2], tmp_path / "cj", fmt=".city.json", epsg=7415)
     document = json.loads(open(items[1].output).read())

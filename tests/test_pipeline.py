@@ -159,6 +159,23 @@ def test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_ful
     assert abs(result.volume - truth.volume) / truth.volume < 0.01
 
 
+@pytest.mark.parametrize("complete", [False, "auto"])
+def test_a_model_that_explains_little_is_an_error_unless_the_result_is_asked_for(complete):
+    """A gate every model fails (no model explains more than all of its points) stands in for a
+    near-empty box: the mesh alone is refused, the result says it is not usable."""
+    from o3d_building.errors import ReconstructionFailed
+    from o3d_building.policy import QualityGate
+
+    truth = synthetic.make_building("gable", seed=3)
+    scan = synthetic.sample_surface(truth, 3000, seed=0)
+    config = ob.ReconstructionConfig(complete=complete, quality=QualityGate(min_explained=1.01))
+    with pytest.raises(ReconstructionFailed, match="explains only 100%"):
+        ob.reconstruct(scan.points, config)
+    result = ob.reconstruct(scan.points, config, return_result=True)
+    assert result.watertight and not result.usable and "explains_little" in result.flags
+    assert ob.reconstruct(scan.points, return_result=True).usable
+
+
 @pytest.mark.parametrize("weights", [(0.5, 0.5), (0.7, -0.1, 0.4), (0.7, float("nan"), 0.3)])
 def test_bad_roof_only_weights_are_refused(weights):
     with pytest.raises(ValueError, match="roof_only_weights"):

@@ -134,6 +134,23 @@ def test_a_model_doubtful_against_its_points_is_flagged():
     sliver[:, 2] = sliver[:, 2].min() + 0.25 * (sliver[:, 2] - sliver[:, 2].min())
     fit = model_fit(points, sliver, building.triangles, 0.2)
     assert {"misses_points", "too_low"} <= set(gate.flags(fit, points, sliver))
+    # It still explains a third of the points (the ground and the walls' feet): doubtful, not empty.
+    assert "explains_little" not in gate.flags(fit, points, sliver)
+
+
+def test_a_near_empty_closed_model_explains_little():
+    """A closed box a tenth of the building's size in each axis, in one corner (what a face
+    selection stopped at its time limit can leave on a huge arrangement): it explains under
+    0.15 of the points."""
+    from o3d_building.policy import QualityGate
+
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    corner = building.vertices.min(axis=0)
+    box = corner + 0.1 * (building.vertices - corner)
+    fit = model_fit(points, box, building.triangles, 0.2)
+    assert fit.within < 0.15
+    assert "explains_little" in QualityGate().flags(fit, points, box)
 
 
 def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():

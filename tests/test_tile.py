@@ -71,6 +71,20 @@ def test_tile_to_cityjsonseq_one_valid_feature_a_footprint(tile_files):
     assert empty["geometry"][0]["lod"] == "0" and empty["geometry"][0]["type"] == "MultiSurface"
 
 
+def test_a_model_that_explains_little_is_written_as_its_footprint(tile_files):
+    from o3d_building import ReconstructionConfig
+    from o3d_building.policy import QualityGate
+
+    _, las, footprints, folder = tile_files
+    # A gate every model fails stands in for a near-empty box.
+    buildings = reconstruct_tile(las, footprints, folder / "little.city.jsonl", id_field="identificatie",
+                                 reconstruction=ReconstructionConfig(quality=QualityGate(min_explained=1.01)))
+    assert [b.status for b in buildings[:3]] == ["explains little"] * 3
+    for building in buildings[:3]:
+        city_object = building.feature["CityObjects"][building.id]
+        assert city_object["geometry"][0]["lod"] == "0" and "explains" in city_object["attributes"]["o3d_building_error"]
+
+
 def test_tile_command_and_exit_code(tile_files, capsys):
     _, las, footprints, folder = tile_files
     out = folder / "cli.city.jsonl"
