@@ -106,8 +106,9 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
     """Attributes of a result in the manner of 3DBAG's, for a Building.
 
     ``rmse`` (metres, the observed points to the model), ``points`` (observed, after thinning),
-    ``faces``, ``status`` (``"ok"``, ``"doubtful"`` when `policy.QualityGate` flags it, or
-    ``"not closed"``), ``seconds`` (given, or the sum of the stage timings), the roof's
+    ``faces``, ``status`` (``"ok"``, ``"doubtful"`` when `policy.QualityGate` flags it,
+    ``"explains little"`` when it flags it ``"explains_little"`` (`pipeline.ReconstructionResult.
+    usable` is false: `reconstruct` alone would have raised), or ``"not closed"``), ``seconds`` (given, or the sum of the stage timings), the roof's
     heights ``b3_h_dak_min`` / ``_50p`` / ``_70p`` / ``_max`` (area-weighted over the roof
     faces, metres in the input's vertical frame, after 3DBAG's ``b3_h_dak_50p`` /
     ``b3_h_dak_70p``), ``b3_h_maaiveld`` (the model's ground height), and the share of faces
@@ -125,7 +126,8 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
         "rmse": None if fit is None or not np.isfinite(fit.rms) else round(float(fit.rms), 4),
         "points": int(getattr(model, "n_points", 0)),
         "faces": len(model.polygons),
-        "status": "not closed" if not closed else ("doubtful" if flags else "ok"),
+        "status": ("not closed" if not closed else "explains little" if "explains_little" in flags
+                   else "doubtful" if flags else "ok"),
     }
     if timed:
         attributes["seconds"] = round(float(seconds if seconds is not None else sum(getattr(model, "timings", {}).values())), 3)

@@ -110,6 +110,17 @@ def test_cityjson_says_how_far_the_airborne_completion_reaches_beyond_the_footpr
     assert attributes["o3d_building_flags"] == ["completion_extends"] and attributes["status"] == "doubtful"
 
 
+def test_cityjson_of_a_model_that_explains_little_says_so(gable_result):
+    """A result the caller asked for and writes all the same is marked as `reconstruct` alone
+    would have refused it."""
+    from dataclasses import replace
+
+    little = replace(gable_result, flags=["misses_points", "explains_little"])
+    attributes = to_cityjson(little)["CityObjects"]["building"]["attributes"]
+    assert attributes["status"] == "explains little" and "explains_little" in attributes["o3d_building_flags"]
+    assert to_cityjson(gable_result)["CityObjects"]["building"]["attributes"]["status"] == "ok"
+
+
 def test_empty_model_is_a_clear_error():
     with pytest.raises(ValueError, match="no polygons"):
         to_cityjson([])
