@@ -22,6 +22,9 @@ model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix
 flagged ``completion_extends`` is completed with the airborne model's points),
 ``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
 whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
+``<row>_x3``, ``<row>_x3_draw3``, ``<row>_x3_draw6`` (a door row with three samplings of the
+network's input together, `complete.predict_missing`'s ``draws``: seeds 0-2, 3-5 and 6-8) and
+``ours_auto_x3``, ``ours_true_x3`` (``ReconstructionConfig(completion_draws=3)``),
 ``ours_no_snap``, ``ours_no_wall_drop``, ``ours_unrefined`` (ours through the door with its run-time
 refinement off in part: no snapping onto observed planes; no drop of a wall's scatter under a roof
 the scan saw whole; none of those, nor the drops of predictions on seen surfaces and on a roof
@@ -101,7 +104,7 @@ def _models() -> dict:
 
 
 def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False,
-         policy=None, door=None, draw=0, seed=0) -> dict:
+         policy=None, door=None, draw=0, seed=0, draws=1) -> dict:
     """One scan through one row. ``draw`` seeds the sampling of the network's input
     (`complete.predict_missing`); ``seed`` is the whole pipeline's (`ReconstructionConfig.seed`,
     which seeds the completion's input too)."""
@@ -111,7 +114,7 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
         # alone, the door rows take exactly the points they are given.
         config = ob.ReconstructionConfig(complete=False)
         if model is not None:
-            predicted = predict_missing(cloud, model, seed=draw)
+            predicted = predict_missing(cloud, model, seed=draw, draws=draws)
         if auto is not None:
             # "default": the library's own choice of model, as a user gets it.
             config = ob.ReconstructionConfig(complete="auto", completion_model=None if auto == "default" else str(auto.path))
@@ -123,6 +126,8 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
             config = replace(config, predicted=door)
         if seed:
             config = replace(config, seed=seed)
+        if draws != 1:
+            config = replace(config, completion_draws=draws)
         result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
@@ -346,6 +351,12 @@ def main(argv=None) -> None:
                 **{f"{row}_draw{k}": {"model": models[row], "draw": k} for row in DRAW_ROWS if row in models for k in DRAWS},
                 **{f"ours_auto_pipeline_seed{k}": {"auto": "default", "seed": k} for k in (1, 2)},
                 "plain_pipeline_seed1": {"seed": 1},
+                # Three samplings of the network's input together (`complete.predict_missing`'s
+                # draws): seeds 0-2, and 3-5 and 6-8 for their spread; and the default path so.
+                **{f"{row}_x3{'' if k == 0 else f'_draw{k}'}": {"model": models[row], "draw": k, "draws": 3}
+                   for row in DRAW_ROWS if row in models for k in (0, 3, 6)},
+                "ours_auto_x3": {"auto": "default", "draws": 3},
+                "ours_true_x3": {"always": True, "draws": 3},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}

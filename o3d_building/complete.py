@@ -223,7 +223,7 @@ class CompletionModel:
         return coarse, fine
 
 
-def predict_missing(cloud, model: CompletionModel | str | Path | None = None, seed: int = 0) -> np.ndarray:
+def predict_missing(cloud, model: CompletionModel | str | Path | None = None, seed: int = 0, draws: int = 1) -> np.ndarray:
     """The generator's points for the missing region of an incomplete building cloud.
 
     Parameters
@@ -234,23 +234,37 @@ def predict_missing(cloud, model: CompletionModel | str | Path | None = None, se
         Default: the bundled generator (loaded once a process).
     seed : int
         Seeds the farthest point sampling of the network's inputs.
+    draws : int
+        Samplings of the network's inputs (seeds ``seed`` to ``seed + draws - 1``), run as one
+        batch; their points are returned together. One sampling's points move with the seed
+        (the network sees a different subset of the scan), so several say where the network
+        agrees, and a completion's weight (`predicted`) spreads over them.
 
     Returns
     -------
-    (M, 3) float64
-        Predicted points in the input's frame (M: the model's output size).
+    (draws * M, 3) float64
+        Predicted points in the input's frame (M: the model's output size), draw by draw.
     """
+    if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 1:
+        raise ValueError(f"draws must be a positive integer, got {draws!r}")
     points = as_points(cloud)
     if not isinstance(model, CompletionModel):
         model = CompletionModel.load(model)
-    # The cloud is reduced to the network's input size first: farthest point sampling and the
-    # curvature on all of a dense scan would cost seconds and change nothing the network sees.
-    if len(points) > 8 * model.n_high:
-        points = points[np.random.default_rng(seed).choice(len(points), 8 * model.n_high, replace=False)]
-    normalised, centre, scale = normalise(points)
-    high, low = network_inputs(normalised, model.n_high, model.n_low, seed=seed)
-    _, fine = model.predict_normalised(high[None], low[None])
-    return fine[0].astype(np.float64) * scale + centre
+    highs, lows, frames = [], [], []
+    for draw_seed in range(seed, seed + int(draws)):
+        # The cloud is reduced to the network's input size first: farthest point sampling and
+        # the curvature on all of a dense scan would cost seconds and change nothing the
+        # network sees.
+        sample = points
+        if len(points) > 8 * model.n_high:
+            sample = points[np.random.default_rng(draw_seed).choice(len(points), 8 * model.n_high, replace=False)]
+        normalised, centre, scale = normalise(sample)
+        high, low = network_inputs(normalised, model.n_high, model.n_low, seed=draw_seed)
+        highs.append(high)
+        lows.append(low)
+        frames.append((centre, scale))
+    _, fine = model.predict_normalised(np.stack(highs), np.stack(lows))
+    return np.concatenate([f.astype(np.float64) * scale + centre for f, (centre, scale) in zip(fine, frames)])
 
 
 def complete(cloud, model: CompletionModel | str | Path | None = None, seed: int = 0):

@@ -121,6 +121,11 @@ class ReconstructionConfig:
         and `complete.AIRBORNE_MODEL` for an airborne scan: with ``"auto"`` one whose outline
         looks cut (`policy.CompletionPolicy.model_for`), with True one whose planes hold hardly
         any wall (`policy.CompletionPolicy.model_for_planes`).
+    completion_draws : int
+        Samplings of the network's input whose points together complete the scan
+        (`complete.predict_missing`'s ``draws``), with ``complete=True`` and in ``"auto"``'s
+        completed reconstruction. The checks that ask the network without completing
+        (``"auto"``'s extent check and a cut above the walls' roof) take one.
     predicted : PredictedConfig
         How predicted points (``reconstruct(..., predicted=)`` or ``complete=True``) become
         support: dropped where the scan saw the surface, snapped onto observed planes, densified
@@ -167,6 +172,7 @@ class ReconstructionConfig:
     completion_policy: CompletionPolicy = field(default_factory=CompletionPolicy)
     quality: QualityGate = field(default_factory=QualityGate)
     completion_model: str | None = None
+    completion_draws: int = 1
     predicted: PredictedConfig = field(default_factory=PredictedConfig)
     footprint_buffer: float = 0.5
     split: SplitConfig = field(default_factory=SplitConfig)
@@ -177,6 +183,8 @@ class ReconstructionConfig:
             raise ValueError(f"up must be 'auto' or one of {sorted(UP_AXES)}, not {self.up!r}")
         if not (np.isfinite(self.footprint_buffer) and self.footprint_buffer >= 0):
             raise ValueError(f"footprint_buffer must be a non-negative number of metres, not {self.footprint_buffer!r}")
+        if isinstance(self.completion_draws, bool) or not isinstance(self.completion_draws, (int, np.integer)) or self.completion_draws < 1:
+            raise ValueError(f"completion_draws must be a positive integer, not {self.completion_draws!r}")
         if self.complete not in (True, False, "auto"):
             raise ValueError(f"complete must be True, False or 'auto', not {self.complete!r}")
         if weights is not None and (len(weights) != 3 or not all(np.isfinite(w) and w >= 0 for w in weights)):
@@ -707,7 +715,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         # After the planes: they tell an airborne scan, which the network trained on roofs completes.
         t = time.perf_counter()
         model = config.completion_policy.model_for_planes(planes, len(points), config.completion_model)
-        given = np.concatenate([given, predict_missing(world, model, seed=config.seed)])
+        given = np.concatenate([given, predict_missing(world, model, seed=config.seed, draws=config.completion_draws)])
         timings["complete"] = time.perf_counter() - t
     n_observed = len(points)
     predictions_kept = predictions_as_walls = 0

@@ -82,6 +82,28 @@ def test_the_model_is_loaded_once_a_process():
     assert np.array_equal(out, predict_missing(cloud, first))
 
 
+def test_several_draws_are_the_single_draws_of_their_seeds_in_one_batch():
+    from o3d_building import synthetic
+    from o3d_building.complete import predict_missing
+
+    path = default_model_path()
+    if not path.exists():
+        pytest.skip(f"no bundled model at {path}")
+    model = CompletionModel.load(path)
+    n = model.card["config"]["n_fine"]
+    building = synthetic.make_building("hip", seed=2_000_321)
+    kept, _ = synthetic.crop_viewpoint(synthetic.sample_surface(building, 4000, seed=0, include_ground=False), 0.25, seed=0)
+    together = predict_missing(kept.points, model, seed=4, draws=3)
+    assert together.shape == (3 * n, 3)
+    for k in range(3):
+        np.testing.assert_allclose(together[k * n:(k + 1) * n], predict_missing(kept.points, model, seed=4 + k), atol=1e-4)
+    # Another sampling of the input moves the network's points: the draws are not copies.
+    assert np.abs(together[:n] - together[n:2 * n]).max() > 0.01
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="draws"):
+            predict_missing(kept.points, model, draws=bad)
+
+
 def test_the_airborne_model_knows_held_out_real_roofs_better_than_the_synthetic_one():
     """The first six held-out buildings of Building3D and of City3D (the airborne model trained
     on the tuning halves only) with 300 points or more, each cropped by 25% from each of

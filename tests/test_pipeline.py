@@ -176,6 +176,12 @@ def test_a_model_that_explains_little_is_an_error_unless_the_result_is_asked_for
     assert ob.reconstruct(scan.points, return_result=True).usable
 
 
+@pytest.mark.parametrize("draws", [0, -2, 2.5, True])
+def test_bad_completion_draws_are_refused(draws):
+    with pytest.raises(ValueError, match="completion_draws"):
+        ob.ReconstructionConfig(completion_draws=draws)
+
+
 @pytest.mark.parametrize("weights", [(0.5, 0.5), (0.7, -0.1, 0.4), (0.7, float("nan"), 0.3)])
 def test_bad_roof_only_weights_are_refused(weights):
     with pytest.raises(ValueError, match="roof_only_weights"):
