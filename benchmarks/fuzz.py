@@ -98,6 +98,8 @@ def run_case(job) -> tuple:
             result = ob.reconstruct(points, ob.ReconstructionConfig(select=ob.SelectConfig(time_limit=1.0)), return_result=True)
         if not result.watertight:
             outcome, detail = "returned, not closed", ""
+        elif not result.usable:  # reconstruct alone raises ReconstructionFailed for it
+            outcome, detail = "closed, explains little (refused)", ";".join(result.flags)
         elif result.flags:
             outcome, detail = "closed, flagged", ";".join(result.flags)
         else:
