@@ -24,7 +24,7 @@ flagged ``completion_extends`` is completed with the airborne model's points),
 whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
 ``<row>_x3``, ``<row>_x3_draw3``, ``<row>_x3_draw6`` (a door row with three samplings of the
 network's input together, `complete.predict_missing`'s ``draws``: seeds 0-2, 3-5 and 6-8) and
-``ours_auto_x3``, ``ours_true_x3`` (``ReconstructionConfig(completion_draws=3)``),
+``ours_auto_x3`` (the default path with ``ReconstructionConfig(completion_draws=3)``),
 ``ours_no_snap``, ``ours_no_wall_drop``, ``ours_unrefined`` (ours through the door with its run-time
 refinement off in part: no snapping onto observed planes; no drop of a wall's scatter under a roof
 the scan saw whole; none of those, nor the drops of predictions on seen surfaces and on a roof
@@ -356,7 +356,6 @@ def main(argv=None) -> None:
                 **{f"{row}_x3{'' if k == 0 else f'_draw{k}'}": {"model": models[row], "draw": k, "draws": 3}
                    for row in DRAW_ROWS if row in models for k in (0, 3, 6)},
                 "ours_auto_x3": {"auto": "default", "draws": 3},
-                "ours_true_x3": {"always": True, "draws": 3},
                 "oracle256": {"predicted": removed[farthest_point_sample(removed, 256, seed)]},
                 "oracle_dense": {"predicted": removed}}
         runs = {k: v for k, v in runs.items() if args.rows is None or k in args.rows}

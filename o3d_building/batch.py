@@ -102,8 +102,7 @@ def _one(job) -> BatchItem:
         cloud = (reader or read_point_cloud)(source)
         result = reconstruct(cloud, config, return_result=True)
         if not result.usable:
-            why = "no closed model" if not result.watertight else "the closed model explains too few of its points"
-            return BatchItem(source, None, False, f"{why}: {result.summary()}", time.perf_counter() - start)
+            return BatchItem(source, None, False, f"{result.unusable_reason}: {result.summary()}", time.perf_counter() - start)
         seconds = time.perf_counter() - start
         if output.endswith(".jsonl"):
             # One line of the folder's file, in this building's own transform; the parent re-bases

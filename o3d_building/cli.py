@@ -56,8 +56,7 @@ def _cmd_reconstruct(args) -> int:
     predicted = read_point_cloud(args.predicted) if args.predicted else None
     result = reconstruct(cloud, config, return_result=True, footprint=args.footprint, predicted=predicted)
     if not result.usable:
-        why = "no closed model" if not result.watertight else "the closed model explains too few of its points"
-        print(f"o3d-building: error: {args.input}: {why} ({result.summary()})", file=sys.stderr)
+        print(f"o3d-building: error: {args.input}: {result.unusable_reason} ({result.summary()})", file=sys.stderr)
         return 1
     if str(args.output).lower().endswith(".json"):
         from .export import write_cityjson

@@ -107,8 +107,9 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
 
     ``rmse`` (metres, the observed points to the model), ``points`` (observed, after thinning),
     ``faces``, ``status`` (``"ok"``, ``"doubtful"`` when `policy.QualityGate` flags it,
-    ``"explains little"`` when it flags it ``"explains_little"`` (`pipeline.ReconstructionResult.
-    usable` is false: `reconstruct` alone would have raised), or ``"not closed"``), ``seconds`` (given, or the sum of the stage timings), the roof's
+    ``"explains little"`` when it flags it ``"explains_little"``: not
+    `pipeline.ReconstructionResult.usable`, which `reconstruct` alone would have raised for; or
+    ``"not closed"``), ``seconds`` (given, or the sum of the stage timings), the roof's
     heights ``b3_h_dak_min`` / ``_50p`` / ``_70p`` / ``_max`` (area-weighted over the roof
     faces, metres in the input's vertical frame, after 3DBAG's ``b3_h_dak_50p`` /
     ``b3_h_dak_70p``), ``b3_h_maaiveld`` (the model's ground height), and the share of faces

@@ -313,6 +313,13 @@ class ReconstructionResult:
         return bool(self.watertight) and "explains_little" not in self.flags
 
     @property
+    def unusable_reason(self) -> str:
+        """Why the model is not `usable`, in a few words ("" when it is)."""
+        if not self.watertight:
+            return "no closed model"
+        return "" if self.usable else "the closed model explains too few of its points"
+
+    @property
     def predicted_faces(self) -> int:
         """Polygons that rest mainly (over half their support) on predicted points."""
         return int(np.sum(np.asarray(self.predicted_share) > 0.5))

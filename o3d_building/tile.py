@@ -262,7 +262,7 @@ def _building(job) -> TileBuilding:
             error = f"unexpected {type(exc).__name__}: {exc}"
     seconds = time.perf_counter() - start
     if result is None or not result.usable:
-        return _footprint_only(job, status, error or f"no usable model: {result.summary()}", seconds)
+        return _footprint_only(job, status, error or f"{result.unusable_reason}: {result.summary()}", seconds)
     try:
         building, vertices = building_object(result, translate, config.scale,
                                              {**model_attributes(result, seconds), "status": status})

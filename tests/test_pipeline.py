@@ -173,7 +173,9 @@ def test_a_model_that_explains_little_is_an_error_unless_the_result_is_asked_for
         ob.reconstruct(scan.points, config)
     result = ob.reconstruct(scan.points, config, return_result=True)
     assert result.watertight and not result.usable and "explains_little" in result.flags
-    assert ob.reconstruct(scan.points, return_result=True).usable
+    assert result.unusable_reason == "the closed model explains too few of its points"
+    normal = ob.reconstruct(scan.points, return_result=True)
+    assert normal.usable and normal.unusable_reason == ""
 
 
 @pytest.mark.parametrize("draws", [0, -2, 2.5, True])
