@@ -229,6 +229,11 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
         extra.setdefault("o3d_building_predictions_given", int(model.predictions_given))
         extra.setdefault("o3d_building_predictions_kept", int(model.predictions_kept))
         extra.setdefault("o3d_building_predictions_as_walls", int(getattr(model, "predictions_as_walls", 0)))
+    solver = getattr(model, "solver", None)
+    if solver is not None:
+        # A selection stopped at its time limit keeps the incumbent HiGHS held then, which
+        # depends on the machine's speed: another machine may give another model.
+        extra.setdefault("o3d_building_selection", solver.status)
     roof = getattr(model, "roof", None)
     if roof is not None and roof.lacks_roof:
         extra.setdefault("o3d_building_roof_inferred", roof.from_walls or "none")

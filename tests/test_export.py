@@ -110,6 +110,14 @@ def test_cityjson_says_how_far_the_airborne_completion_reaches_beyond_the_footpr
     assert attributes["o3d_building_flags"] == ["completion_extends"] and attributes["status"] == "doubtful"
 
 
+def test_cityjson_says_whether_the_selection_was_solved_to_optimality(gable_result):
+    from dataclasses import replace
+
+    assert to_cityjson(gable_result)["CityObjects"]["building"]["attributes"]["o3d_building_selection"] == "optimal"
+    stopped = replace(gable_result, solver=replace(gable_result.solver, status="time_limit"))
+    assert to_cityjson(stopped)["CityObjects"]["building"]["attributes"]["o3d_building_selection"] == "time_limit"
+
+
 def test_cityjson_of_a_model_that_explains_little_says_so(gable_result):
     """A result the caller asked for and writes all the same is marked as `reconstruct` alone
     would have refused it."""
