@@ -54,7 +54,9 @@ _MIN_EXPLAINED = 0.45
 # pairwise sharp-edge rows that `select.build_problem` had before 2026-12-22).
 _EARLY_ATTEMPT_SECONDS = 3.0
 # Seconds a wider arrangement may take once a closed model is in hand: it can only improve on
-# that model (Building3D #1: the full arrangement took 4.5 s to gain 2 cm of RMS).
+# that model (Building3D #1: the full arrangement took 4.5 s to gain 2 cm of RMS). Not when the
+# model in hand is a sliver (it explains under _MIN_EXPLAINED of the support): then the full
+# arrangement is the search for the building itself and gets the caller's limit.
 _IMPROVE_SECONDS = 2.0
 
 
@@ -817,7 +819,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         select_config = config.select
         if attempt < len(_MARGIN_RETRIES) - 1:
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _EARLY_ATTEMPT_SECONDS))
-        elif best is not None:
+        elif best is not None and best[0] >= _MIN_EXPLAINED:
             select_config = replace(select_config, time_limit=min(select_config.time_limit, _IMPROVE_SECONDS))
         try:
             selected, report = select_faces(candidates, energy, weights, select_config)

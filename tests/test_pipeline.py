@@ -184,6 +184,27 @@ def test_bad_completion_draws_are_refused(draws):
         ob.ReconstructionConfig(completion_draws=draws)
 
 
+def test_after_a_sliver_the_full_arrangement_gets_the_caller_s_time_limit(monkeypatch):
+    """The T of `test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_full_one`:
+    the restricted arrangements close only a sliver, so the full one is the search for the
+    building, not a chance to improve on a model in hand, and gets the caller's limit."""
+    from o3d_building import pipeline
+
+    limits = []
+    real_select = pipeline.select_faces
+
+    def recording(candidates, energy, weights, config):
+        limits.append(config.time_limit)
+        return real_select(candidates, energy, weights, config)
+
+    monkeypatch.setattr(pipeline, "select_faces", recording)
+    truth = synthetic.make_building("T", seed=1)
+    scan = synthetic.sample_surface(truth, 20000, seed=1, noise=0.02)
+    result = ob.reconstruct(scan.points, ob.ReconstructionConfig(select=ob.SelectConfig(time_limit=7.0)), return_result=True)
+    assert result.solver.attempts == 3 and len(result.polygons) == truth.n_polygons
+    assert limits[:-1] == [3.0] * (len(limits) - 1) and limits[-1] == 7.0
+
+
 @pytest.mark.parametrize("weights", [(0.5, 0.5), (0.7, -0.1, 0.4), (0.7, float("nan"), 0.3)])
 def test_bad_roof_only_weights_are_refused(weights):
     with pytest.raises(ValueError, match="roof_only_weights"):
