@@ -184,10 +184,9 @@ def test_bad_completion_draws_are_refused(draws):
         ob.ReconstructionConfig(completion_draws=draws)
 
 
-def test_after_a_sliver_the_full_arrangement_gets_the_caller_s_time_limit(monkeypatch):
-    """The T of `test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_full_one`:
-    the restricted arrangements close only a sliver, so the full one is the search for the
-    building, not a chance to improve on a model in hand, and gets the caller's limit."""
+@pytest.fixture()
+def select_limits(monkeypatch):
+    """The time limit of every face selection `reconstruct` runs, in order."""
     from o3d_building import pipeline
 
     limits = []
@@ -198,6 +197,14 @@ def test_after_a_sliver_the_full_arrangement_gets_the_caller_s_time_limit(monkey
         return real_select(candidates, energy, weights, config)
 
     monkeypatch.setattr(pipeline, "select_faces", recording)
+    return limits
+
+
+def test_after_a_sliver_the_full_arrangement_gets_the_caller_s_time_limit(select_limits):
+    """The T of `test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_full_one`:
+    the restricted arrangements close only a sliver, so the full one is the search for the
+    building, not a chance to improve on a model in hand, and gets the caller's limit."""
+    limits = select_limits
     truth = synthetic.make_building("T", seed=1)
     scan = synthetic.sample_surface(truth, 20000, seed=1, noise=0.02)
     result = ob.reconstruct(scan.points, ob.ReconstructionConfig(select=ob.SelectConfig(time_limit=7.0)), return_result=True)
@@ -271,20 +278,11 @@ def test_a_widening_that_adds_no_cut_is_not_solved_again(monkeypatch):
     assert len(calls) == 1
 
 
-def test_the_completed_reconstruction_s_selections_get_the_policy_s_time_limit(monkeypatch):
+def test_the_completed_reconstruction_s_selections_get_the_policy_s_time_limit(select_limits):
     """``complete="auto"``: the scan's own model's selections may take the early-attempt limit,
     the completed one's only `CompletionPolicy.select_seconds` (a network's points add planes;
     a real roof's completed arrangement took the solver to its limit on every attempt)."""
-    from o3d_building import pipeline
-
-    limits = []
-    real_select = pipeline.select_faces
-
-    def recording(candidates, energy, weights, config):
-        limits.append(config.time_limit)
-        return real_select(candidates, energy, weights, config)
-
-    monkeypatch.setattr(pipeline, "select_faces", recording)
+    limits = select_limits
     building = synthetic.make_building("gable", seed=3_000_250, offset=(5e5, 6.5e6, 30.0))
     scan = synthetic.sample_surface(building, 15000, seed=3_000_250, noise=0.02, include_ground=False)
     kept, _ = synthetic.crop_viewpoint(scan, 0.25, seed=3_000_250)
