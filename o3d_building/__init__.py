@@ -6,8 +6,10 @@ Free functions that take Open3D objects (or numpy arrays) and return Open3D obje
 from . import samples, synthetic
 from .errors import (
     BuildingError,
+    DegenerateInputError,
     DoubtfulModelWarning,
     EmptyInputError,
+    FootprintError,
     MissingDependencyError,
     ModelFileError,
     NonFiniteInputError,
@@ -76,6 +78,8 @@ __all__ = [
     "PredictedPointsError",
     "UpAxisError",
     "SeveralBuildingsError",
+    "FootprintError",
+    "DegenerateInputError",
     "DoubtfulModelWarning",
     "RoofConfig",
     "PredictedConfig",

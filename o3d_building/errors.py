@@ -19,6 +19,8 @@ __all__ = [
     "PredictedPointsError",
     "UpAxisError",
     "SeveralBuildingsError",
+    "FootprintError",
+    "DegenerateInputError",
     "DoubtfulModelWarning",
 ]
 
@@ -72,6 +74,16 @@ class UpAxisError(BuildingError, ValueError):
 class SeveralBuildingsError(BuildingError, ValueError):
     """A cloud given to `reconstruct` clearly holds several buildings apart in plan; the message
     names `split_buildings`."""
+
+
+class FootprintError(BuildingError, ValueError):
+    """A footprint (``reconstruct(..., footprint=)``, a tile's footprints) is missing, holds no
+    polygon, or is not a valid ring with an area."""
+
+
+class DegenerateInputError(BuildingError, ValueError):
+    """The points have no extent where a step needs one: their plan outline has no area (they
+    lie on a line in plan, a wall seen edge-on)."""
 
 
 class DoubtfulModelWarning(UserWarning):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BuildingError
+from .errors import DegenerateInputError, FootprintError
 
 __all__ = ["OutlineConfig", "Segment", "roof_outline", "regularise", "oblique_share", "oblique_edges", "filled_area", "footprint_polygon", "crop_to_footprint"]
 
@@ -118,7 +118,7 @@ def roof_outline(xy: np.ndarray, config: OutlineConfig = OutlineConfig(), fill_h
     if hull.geom_type == "MultiPolygon":
         hull = max(hull.geoms, key=lambda g: g.area)
     if hull.geom_type != "Polygon" or hull.area <= 0:
-        raise BuildingError("the points' plan outline has no area: they may lie on a line")
+        raise DegenerateInputError("the points' plan outline has no area: they may lie on a line")
     if fill_holes:
         hull = shapely.Polygon(hull.exterior)
     if config.closing > 0:
@@ -327,7 +327,7 @@ def footprint_polygon(footprint, offset: np.ndarray):
     if isinstance(footprint, (str, Path)):
         path = Path(footprint)
         if not path.is_file():
-            raise BuildingError(f"{path}: footprint file not found")
+            raise FootprintError(f"{path}: footprint file not found")
         if path.suffix.lower() == ".obj":
             footprint = _obj_footprint(path)
         elif path.suffix.lower() in (".gpkg", ".shp"):
@@ -335,7 +335,7 @@ def footprint_polygon(footprint, offset: np.ndarray):
 
             layer = read_footprints(path)
             if not layer:
-                raise BuildingError(f"{path}: holds no polygon")
+                raise FootprintError(f"{path}: holds no polygon")
             footprint = layer[0][1]
         else:
             footprint = json.loads(path.read_text())
@@ -351,13 +351,13 @@ def footprint_polygon(footprint, offset: np.ndarray):
     if not hasattr(footprint, "geom_type"):
         ring = np.asarray(footprint, dtype=np.float64)
         if ring.ndim != 2 or ring.shape[0] < 3 or ring.shape[1] < 2:
-            raise BuildingError(f"a footprint ring needs at least 3 points of x y, got shape {ring.shape}")
+            raise FootprintError(f"a footprint ring needs at least 3 points of x y, got shape {ring.shape}")
         footprint = shapely.Polygon(ring[:, :2])
     shifted = shapely.affinity.translate(footprint, xoff=-offset[0], yoff=-offset[1])
     if not shifted.is_valid or shifted.area <= 0:
         from shapely.validation import explain_validity
 
-        raise BuildingError(f"the footprint polygon is invalid or has no area ({explain_validity(shifted)}, "
+        raise FootprintError(f"the footprint polygon is invalid or has no area ({explain_validity(shifted)}, "
                             f"area {shifted.area:.3g} m^2)")
     return shifted
 
@@ -408,7 +408,7 @@ def _obj_footprint(path: Path):
     try:
         rings = [vertices[[i - 1 if i > 0 else len(vertices) + i for i in face]] for face in faces]
     except IndexError:
-        raise BuildingError(f"{path}: a face refers to a vertex the file does not hold") from None
+        raise FootprintError(f"{path}: a face refers to a vertex the file does not hold") from None
     union = shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings if len(r) >= 3])
     if union.geom_type == "MultiPolygon":
         union = max(union.geoms, key=lambda g: g.area)

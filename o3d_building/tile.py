@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BuildingError, MeshWriteError, PointCloudReadError, require
+from .errors import BuildingError, FootprintError, MeshWriteError, PointCloudReadError, require
 from .io import LAS_CHUNK_POINTS
 
 __all__ = ["TileConfig", "TileBuilding", "read_footprints", "points_by_footprint", "reconstruct_tile"]
@@ -137,7 +137,7 @@ def read_footprints(path, id_field: str | None = None) -> list:
         if geometry is None or geometry.is_empty or geometry.geom_type not in ("Polygon", "MultiPolygon"):
             continue
         if id_field is not None and id_field not in props:
-            raise BuildingError(f"{path}: footprint {number} has no field {id_field!r} (fields: {sorted(props)})")
+            raise FootprintError(f"{path}: footprint {number} has no field {id_field!r} (fields: {sorted(props)})")
         name = str(props[id_field]) if id_field is not None else str(number)
         parts = list(geometry.geoms) if geometry.geom_type == "MultiPolygon" else [geometry]
         for k, part in enumerate(parts):

@@ -1,6 +1,7 @@
 import pytest
 import numpy as np
 
+from o3d_building.errors import DegenerateInputError, FootprintError
 from o3d_building.outline import OutlineConfig, footprint_polygon, oblique_edges, oblique_share, regularise, roof_outline
 
 
@@ -32,7 +33,6 @@ def test_footprint_ring_is_moved_to_the_local_frame():
 
 
 def test_an_obj_footprint_takes_its_faces_ring_order(tmp_path):
-    from o3d_building.errors import BuildingError
 
     # City3D writes the ring as a face ("f 3//3 1//1 ..."), its vertices in another order.
     square = np.array([[0, 0], [10, 0], [10, 10], [0, 10.0]])
@@ -46,8 +46,19 @@ def test_an_obj_footprint_takes_its_faces_ring_order(tmp_path):
     assert polygon.area == pytest.approx(100.0)
     # Without the face, the scrambled vertex order is a bow tie: a typed error that says why.
     (tmp_path / "bad.obj").write_text("".join(f"v {square[i, 0]} {square[i, 1]} 0\n" for i in order))
-    with pytest.raises(BuildingError, match="Self-intersection"):
+    with pytest.raises(FootprintError, match="Self-intersection"):
         footprint_polygon(tmp_path / "bad.obj", np.zeros(3))
+
+
+def test_bad_footprints_and_flat_outlines_have_their_own_types(tmp_path):
+    with pytest.raises(FootprintError, match="not found"):
+        footprint_polygon(tmp_path / "missing.geojson", np.zeros(3))
+    with pytest.raises(FootprintError, match="at least 3 points"):
+        footprint_polygon(np.array([[0.0, 0.0], [1.0, 1.0]]), np.zeros(3))
+    # Points on a line in plan (a wall seen edge-on) have no outline.
+    line = np.stack([np.linspace(0, 10, 200), np.linspace(0, 5, 200)], axis=1)
+    with pytest.raises(DegenerateInputError, match="no area"):
+        roof_outline(line)
 
 
 def test_city3d_large_block_footprint_is_read(tmp_path):

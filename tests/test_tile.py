@@ -127,9 +127,9 @@ def test_footprints_from_geojson_multipolygon_with_holes(tmp_path):
     footprints = read_footprints(path, id_field="id")
     assert [name for name, _ in footprints] == ["a-0", "a-1"]
     assert footprints[0][1].area == pytest.approx(400 - 25)
-    from o3d_building.errors import BuildingError
+    from o3d_building.errors import FootprintError
 
-    with pytest.raises(BuildingError, match="no field"):
+    with pytest.raises(FootprintError, match="no field"):
         read_footprints(path, id_field="fid")
 
 
