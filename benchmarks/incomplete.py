@@ -137,7 +137,7 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
     row = {"closed": result.usable, "seconds": seconds, "faces": len(result.polygons),
            "predicted_faces": result.predicted_faces, "predictions_kept": result.predictions_kept,
            "error": "explains_little" if result.watertight and not result.usable else "", "completion": result.completion,
-           "fit_within": result.fit.within, "flags": ";".join(result.flags) or "none"}
+           "fit_within": result.fit.within, "flags": ";".join(result.flags) or "none", "solver": result.solver.status}
     if result.watertight:
         row["volume_error"] = result.volume / truth_volume - 1.0
         row["faces_equal"] = len(result.polygons) == truth_faces
@@ -371,7 +371,7 @@ def main(argv=None) -> None:
         old = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv")) if (*_case(r), r["row"]) not in done]
         rows = old + rows
     keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
-            "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "flags", "error"]
+            "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "flags", "error", "solver"]
     with open(RESULTS / f"{args.out}.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()
