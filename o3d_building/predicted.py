@@ -493,12 +493,12 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
 def _plan_outline(observed: np.ndarray, seed: int = 0):
     """`outline.roof_outline` of (N, 3) points' plan (a sample of them, as `walls.infer_walls`
     takes), or None where they have no area in plan."""
-    from .errors import BuildingError
+    from .errors import DegenerateInputError
     from .outline import HULL_SAMPLE, roof_outline
 
     try:
         return roof_outline(observed[:, :2], sample=HULL_SAMPLE, seed=seed)
-    except BuildingError:
+    except DegenerateInputError:
         return None
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import BuildingError
+from .errors import DegenerateInputError
 from .outline import HULL_SAMPLE, OutlineConfig, Segment, filled_area, footprint_polygon, regularise, roof_outline
 from .planes import Plane
 
@@ -486,7 +486,7 @@ def infer_walls(
             # holds a network's scatter or an inferred roof's grid.
             try:
                 report.outline_area = filled_area(_points_outline(points[scanned], spacing, config, seed))
-            except BuildingError:
+            except DegenerateInputError:
                 report.outline_area = 0.0  # scanned points on a line: nothing to measure against
     segments = regularise(polygon, config.outline)
     report.outline_segments = len(segments)
