@@ -20,7 +20,7 @@ import numpy as np
 from .errors import ModelFileError
 from .frame import Recentred, as_points
 
-__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "lowest_resolution", "default_model_path", "bundled_model", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
+__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "check_draws", "lowest_resolution", "default_model_path", "bundled_model", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
 
 
 #: The bundled generator's file name: the cpu network trained on incomplete-scan patterns and
@@ -223,6 +223,13 @@ class CompletionModel:
         return coarse, fine
 
 
+def check_draws(draws, name: str = "draws") -> None:
+    """Raise ValueError unless ``draws`` (samplings of the network's input, `predict_missing`)
+    is a positive integer; ``name`` is the parameter the message names."""
+    if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 1:
+        raise ValueError(f"{name} must be a positive integer, not {draws!r}")
+
+
 def predict_missing(cloud, model: CompletionModel | str | Path | None = None, seed: int = 0, draws: int = 1) -> np.ndarray:
     """The generator's points for the missing region of an incomplete building cloud.
 
@@ -245,8 +252,7 @@ def predict_missing(cloud, model: CompletionModel | str | Path | None = None, se
     (draws * M, 3) float64
         Predicted points in the input's frame (M: the model's output size), draw by draw.
     """
-    if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 1:
-        raise ValueError(f"draws must be a positive integer, got {draws!r}")
+    check_draws(draws)
     points = as_points(cloud)
     if not isinstance(model, CompletionModel):
         model = CompletionModel.load(model)

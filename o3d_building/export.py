@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import MeshWriteError
 
-__all__ = ["to_cityjson", "write_cityjson", "model_attributes", "building_object", "footprint_object",
+__all__ = ["to_cityjson", "write_cityjson", "model_status", "model_attributes", "building_object", "footprint_object",
            "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features", "write_document",
            "model_translate"]
 
@@ -102,6 +102,16 @@ def _extent(unique: np.ndarray, translate: np.ndarray, scale: float) -> list:
     return (unique.min(axis=0) * scale + translate).tolist() + (unique.max(axis=0) * scale + translate).tolist()
 
 
+def model_status(model) -> str:
+    """``"not closed"``, ``"explains little"`` (flagged ``"explains_little"``: not
+    `pipeline.ReconstructionResult.usable`), ``"doubtful"`` (any other flag) or ``"ok"``; a
+    model without ``watertight`` (polygons alone) counts as closed."""
+    flags = list(getattr(model, "flags", []) or [])
+    if not bool(getattr(model, "watertight", True)):
+        return "not closed"
+    return "explains little" if "explains_little" in flags else "doubtful" if flags else "ok"
+
+
 def model_attributes(model, seconds: float | None = None, timed: bool = True) -> dict:
     """Attributes of a result in the manner of 3DBAG's, for a Building.
 
@@ -122,13 +132,11 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
     """
     fit = getattr(model, "fit", None)
     flags = list(getattr(model, "flags", []) or [])
-    closed = bool(getattr(model, "watertight", True))
     attributes = {
         "rmse": None if fit is None or not np.isfinite(fit.rms) else round(float(fit.rms), 4),
         "points": int(getattr(model, "n_points", 0)),
         "faces": len(model.polygons),
-        "status": ("not closed" if not closed else "explains little" if "explains_little" in flags
-                   else "doubtful" if flags else "ok"),
+        "status": model_status(model),
     }
     if timed:
         attributes["seconds"] = round(float(seconds if seconds is not None else sum(getattr(model, "timings", {}).values())), 3)

@@ -185,8 +185,9 @@ class ReconstructionConfig:
             raise ValueError(f"up must be 'auto' or one of {sorted(UP_AXES)}, not {self.up!r}")
         if not (np.isfinite(self.footprint_buffer) and self.footprint_buffer >= 0):
             raise ValueError(f"footprint_buffer must be a non-negative number of metres, not {self.footprint_buffer!r}")
-        if isinstance(self.completion_draws, bool) or not isinstance(self.completion_draws, (int, np.integer)) or self.completion_draws < 1:
-            raise ValueError(f"completion_draws must be a positive integer, not {self.completion_draws!r}")
+        from .complete import check_draws
+
+        check_draws(self.completion_draws, "completion_draws")
         if self.complete not in (True, False, "auto"):
             raise ValueError(f"complete must be True, False or 'auto', not {self.complete!r}")
         if weights is not None and (len(weights) != 3 or not all(np.isfinite(w) and w >= 0 for w in weights)):
@@ -527,8 +528,7 @@ def _reconstruct_auto(cloud, config: ReconstructionConfig, return_result: bool, 
         return result
     if not result.watertight:
         raise ReconstructionFailed(f"no closed model ({result.summary()}); pass return_result=True to inspect it")
-    _raise_if_explains_little(result.flags, result.fit, result.solver)
-    _warn_if_doubtful(result.flags, result.fit)
+    _refuse_or_warn(result.flags, result.fit, result.solver)
     return result.mesh
 
 
@@ -602,9 +602,11 @@ def _extent_share(observed: np.ndarray, polygons: list, model, config: Reconstru
     return predicted, share
 
 
-def _raise_if_explains_little(flags: list, fit: FitReport, solver: SolverReport) -> None:
-    """A closed model that explains too few of its points (`policy.QualityGate.min_explained`)
-    is no model of the building: worse than an error, so it is one."""
+def _refuse_or_warn(flags: list, fit: FitReport, solver: SolverReport) -> None:
+    """What a caller that asked for the mesh alone (no flags to read) is told of a closed model's
+    flags: a model that explains too few of its points (`policy.QualityGate.min_explained`) is
+    no model of the building, worse than an error, so it is one; a doubtful one comes with a
+    `DoubtfulModelWarning`."""
     if "explains_little" in flags:
         hint = (f"the face selection stopped at its time limit on {solver.n_variables} variables: raise "
                 "SelectConfig.time_limit" if solver.status == "time_limit" else "check the cloud is one building in metres")
@@ -612,10 +614,6 @@ def _raise_if_explains_little(flags: list, fit: FitReport, solver: SolverReport)
             f"the closed model explains only {fit.within:.0%} of the scanned points within {fit.tolerance:.2g} m "
             f"(RMS {fit.rms:.2f} m): it is not a model of this building; {hint}, or pass return_result=True to inspect it"
         )
-
-
-def _warn_if_doubtful(flags: list, fit: FitReport) -> None:
-    """The `DoubtfulModelWarning` for a caller that asked for the mesh alone (no flags to read)."""
     if flags:
         import warnings
 
@@ -873,8 +871,7 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
                                   wall_share=scanned_walls)
              if model.watertight else [])
     if not return_result:
-        _raise_if_explains_little(flags, fit, report)
-        _warn_if_doubtful(flags, fit)
+        _refuse_or_warn(flags, fit, report)
         return mesh
     return ReconstructionResult(
         mesh=mesh,

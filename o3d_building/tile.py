@@ -241,7 +241,7 @@ def _read_las_tile(path: Path, config: TileConfig):
 
 def _building(job) -> TileBuilding:
     """One footprint's feature: its model, or its footprint with why; never raises."""
-    from .export import building_object, cityjson_feature, model_attributes
+    from .export import building_object, cityjson_feature, model_attributes, model_status
     from .pipeline import reconstruct
 
     name, points, footprint, ground_z, reconstruction, translate, config = job
@@ -254,8 +254,7 @@ def _building(job) -> TileBuilding:
             reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(ground_z)))
         try:
             result = reconstruct(points, reconstruction, return_result=True, footprint=footprint)
-            status = ("not closed" if not result.watertight else "explains little" if not result.usable
-                      else "doubtful" if result.flags else "ok")
+            status = model_status(result)
         except BuildingError as exc:
             error = f"{type(exc).__name__}: {exc}"
         except Exception as exc:  # one building's unforeseen failure must not stop the tile
@@ -264,8 +263,7 @@ def _building(job) -> TileBuilding:
     if result is None or not result.usable:
         return _footprint_only(job, status, error or f"{result.unusable_reason}: {result.summary()}", seconds)
     try:
-        building, vertices = building_object(result, translate, config.scale,
-                                             {**model_attributes(result, seconds), "status": status})
+        building, vertices = building_object(result, translate, config.scale, model_attributes(result, seconds))
     except ValueError as exc:  # a model that collapses at the vertex scale
         return _footprint_only(job, "failed", f"cannot be written at scale {config.scale} m: {exc}", seconds)
     return TileBuilding(name, status, cityjson_feature(name, building, vertices), "", seconds)
