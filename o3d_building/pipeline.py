@@ -336,7 +336,9 @@ class ReconstructionResult:
             f"{f' (roof not seen: {self.roof.inferred_planes} {self.roof.from_walls} plane(s) inferred from the walls)' if self.roof.lacks_roof else ''}"
             f", {self.n_candidates} candidates, "
             f"volume {self.volume:.1f} m^3, {'watertight' if self.watertight else 'NOT watertight'}, "
-            f"solver {self.solver.status}, {sum(self.timings.values()):.2f} s"
+            f"solver {self.solver.status}"
+            + (f" ({self.solver.slivers_removed} sliver face(s) left out)" if self.solver.slivers_removed else "")
+            + f", {sum(self.timings.values()):.2f} s"
             + (f", {self.predicted_faces} faces mainly on predicted points" if self.n_predicted else "")
             + (f", {self.fit.within:.0%} of points within {self.fit.tolerance:.2g} m (RMS {self.fit.rms:.2f} m)"
                if np.isfinite(self.fit.within) else "")

@@ -18,6 +18,12 @@ against 1.4 s to over 20 s, the same optima where both finished.
 HiGHS's time limit is checked between its own steps and can overrun; the solver therefore runs
 in a worker thread that the caller waits on for the configured wall-clock limit plus a grace
 period. The best incumbent HiGHS reports at its limit is used.
+
+Slivers: a face of the model (the connected part of one plane that it keeps) far narrower or
+smaller than a building's faces is a piece of the arrangement that the energy keeps by a hair,
+where the neighbouring planes could close the model about as well (`SelectConfig.sliver_width`).
+After an optimal selection that has one, the MILP is solved again without it, and that
+selection is kept when it costs at most a small share more (`SelectConfig.sliver_cost`).
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ from .candidates import CandidateSet
 from .energy import EnergyConfig, FaceEnergy
 from .errors import ReconstructionFailed
 
-__all__ = ["SelectConfig", "SolverReport", "select_faces", "build_problem"]
+__all__ = ["SelectConfig", "SolverReport", "select_faces", "build_problem", "model_faces", "sliver_faces"]
 
 
 @dataclass(frozen=True)
@@ -47,11 +53,34 @@ class SelectConfig:
         Extra seconds allowed for HiGHS to notice its limit before we stop waiting.
     mip_gap : float
         Relative optimality gap at which HiGHS may stop.
+    sliver_width, sliver_area : float or None, float
+        A face of the model narrower than ``sliver_width`` metres (twice its area over its
+        perimeter: a strip's width, a thin triangle's half height) or smaller than
+        ``sliver_area`` square metres is a sliver (`sliver_faces`). None: slivers are kept.
+        0.2 m and 1 m^2: the whole synthetic scans of `benchmarks/reconstruction.py` (60
+        models) have none; 21 of its 93 real airborne models had one (5 mm to 19 cm wide,
+        0.004 to 2 m^2), a piece of roof or wall between planes that meet at a sharp angle.
+    sliver_cost, sliver_support : float
+        After an optimal selection with slivers, the selection solved without them (within the
+        time left of ``time_limit``) is kept when it is optimal, its objective is at most
+        ``sliver_cost`` of the first one's magnitude higher, and it leaves at most
+        ``sliver_support`` of the points (`energy.FaceEnergy.n_points`) without the support the
+        first one's faces gave them. Chosen on the first halves of the real sets (City3D,
+        Building3D: 46 buildings), where removing the slivers cost 1e-4 to 3e-3 of the
+        objective and under 0.1% of the points when the neighbours close the model as well (5
+        models, each a face fewer, volume within 0.1%, the same RMS), and 4e-3 to 0.45 of the
+        objective or 0.5-0.8% of the points where the sliver explains its points. On the
+        second halves the support rule alone refused Building3D 10060's (4e-4 of the
+        objective, 0.8% of the points: RMS 0.087 -> 0.100 m).
     """
 
     time_limit: float = 10.0
     grace: float = 2.0
     mip_gap: float = 1e-4
+    sliver_width: float | None = 0.2
+    sliver_area: float = 1.0
+    sliver_cost: float = 0.005
+    sliver_support: float = 0.002
 
 
 @dataclass
@@ -70,6 +99,9 @@ class SolverReport:
     n_variables, n_constraints : int
     attempts : int
         Candidate sets tried (the arrangement is widened when no closed model is found).
+    slivers_removed : int
+        Sliver faces of the first optimal selection that the one kept leaves out
+        (`SelectConfig.sliver_cost`); ``objective`` is then the kept selection's.
     """
 
     status: str
@@ -79,6 +111,7 @@ class SolverReport:
     n_variables: int
     n_constraints: int
     attempts: int = 1
+    slivers_removed: int = 0
 
 
 def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyConfig):
@@ -181,13 +214,69 @@ def _closable(flat: np.ndarray, segment_of: np.ndarray, n_faces: int) -> np.ndar
         alive[lonely] = False
 
 
+def model_faces(candidates: CandidateSet, selected: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The faces of a closed selection as the model has them: each connected part of one plane.
+
+    Parameters
+    ----------
+    candidates : CandidateSet
+    selected : (F,) bool
+        A closed selection (every segment used by 0 or 2 of its faces).
+
+    Returns
+    -------
+    part : (F,) int64
+        The model face each candidate face belongs to (ids 0..P-1; unselected faces get ids too,
+        one each, unused).
+    area, perimeter : (P,) float64
+        Each model face's area (square metres) and the length of its edges with faces of other
+        planes (metres, holes' edges included).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n_faces = len(candidates.faces)
+    plane = np.array([f.plane for f in candidates.faces], dtype=np.int64)
+    area = np.array([f.area for f in candidates.faces])
+    sizes = np.diff(candidates.segment_face_start)
+    segment_of = np.repeat(np.arange(len(sizes)), sizes)
+    entry_face = candidates.segment_face_ids
+    live = selected[entry_face]
+    used = np.bincount(segment_of[live], minlength=len(sizes)) == 2
+    # A used segment's two selected faces, one row a segment (the entries run segment by segment).
+    in_use = live & used[segment_of]
+    pairs = entry_face[in_use].reshape(-1, 2)
+    segments = segment_of[in_use][::2]
+    same = plane[pairs[:, 0]] == plane[pairs[:, 1]]
+    graph = coo_matrix((np.ones(int(same.sum())), (pairs[same, 0], pairs[same, 1])), shape=(n_faces, n_faces))
+    n_parts, part = connected_components(graph, directed=False)
+    ends = candidates.vertices[candidates.segments[segments[~same]]]
+    length = np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1)
+    perimeter = (np.bincount(part[pairs[~same, 0]], weights=length, minlength=n_parts)
+                 + np.bincount(part[pairs[~same, 1]], weights=length, minlength=n_parts))
+    return part, np.bincount(part, weights=np.where(selected, area, 0.0), minlength=n_parts), perimeter
+
+
+def sliver_faces(candidates: CandidateSet, selected: np.ndarray, config: SelectConfig = SelectConfig()) -> np.ndarray:
+    """(F,) bool: the selected candidate faces that make up a sliver of the model, a model face
+    (`model_faces`) narrower than ``config.sliver_width`` (twice its area over its perimeter)
+    or smaller than ``config.sliver_area``. All False when ``sliver_width`` is None."""
+    if config.sliver_width is None or not selected.any():
+        return np.zeros(len(selected), dtype=bool)
+    part, area, perimeter = model_faces(candidates, selected)
+    width = 2.0 * area / np.maximum(perimeter, 1e-12)
+    thin = (width < config.sliver_width) | (area < config.sliver_area)
+    return selected & thin[part]
+
+
 def select_faces(
     candidates: CandidateSet,
     energy: FaceEnergy,
     weights: EnergyConfig = EnergyConfig(),
     config: SelectConfig = SelectConfig(),
 ):
-    """Solve the selection MILP.
+    """Solve the selection MILP, then again without the first selection's slivers when they
+    cost little to leave out (`SelectConfig.sliver_cost`).
 
     Returns
     -------
@@ -200,9 +289,31 @@ def select_faces(
     ReconstructionFailed
         When the solver finds no feasible non-empty selection within the limit.
     """
+    problem = build_problem(candidates, energy, weights)
+    c, n_faces = problem[0], problem[-1]
+    result, seconds = _solve(problem, config, config.time_limit)
+    status = _STATUS.get(result.status, "error")
+    if result.x is None:
+        raise ReconstructionFailed(f"the MILP found no feasible selection ({status}: {result.message})")
+    gap = getattr(result, "mip_gap", None)
+    report = SolverReport(status, float(result.fun), None if gap is None else float(gap), seconds, len(c), problem[4].shape[0])
+    selected = np.asarray(result.x[:n_faces]) > 0.5
+    if status == "optimal":
+        selected, report = _without_slivers(problem, candidates, energy, selected, report, config)
+    return selected, report
+
+
+_STATUS = {0: "optimal", 1: "time_limit", 2: "infeasible"}
+
+
+def _solve(problem: tuple, config: SelectConfig, time_limit: float, upper: np.ndarray | None = None):
+    """HiGHS on ``problem`` (`build_problem`'s tuple; ``upper`` replaces its upper bounds), in
+    a worker thread waited on for ``time_limit + config.grace`` seconds: (scipy's result,
+    seconds)."""
     from scipy.optimize import Bounds, LinearConstraint, milp
 
-    c, integrality, lower, upper, matrix, row_lo, row_hi, n_faces = build_problem(candidates, energy, weights)
+    c, integrality, lower, default_upper, matrix, row_lo, row_hi, _ = problem
+    upper = default_upper if upper is None else upper
     outcome: dict = {}
 
     def solve():
@@ -212,7 +323,7 @@ def select_faces(
                 integrality=integrality,
                 bounds=Bounds(lower, upper),
                 constraints=[LinearConstraint(matrix, row_lo, row_hi)] if matrix.shape[0] else [],
-                options={"time_limit": float(config.time_limit), "mip_rel_gap": config.mip_gap, "disp": False},
+                options={"time_limit": float(time_limit), "mip_rel_gap": config.mip_gap, "disp": False},
             )
         except Exception as exc:  # surfaced below as a typed error
             outcome["error"] = exc
@@ -220,20 +331,42 @@ def select_faces(
     start = time.perf_counter()
     worker = threading.Thread(target=solve, daemon=True)
     worker.start()
-    worker.join(config.time_limit + config.grace)
+    worker.join(time_limit + config.grace)
     seconds = time.perf_counter() - start
     if worker.is_alive():
         raise ReconstructionFailed(
             f"the face-selection MILP ({len(c)} variables) did not return within "
-            f"{config.time_limit + config.grace:.1f} s; raise SelectConfig.time_limit or reduce candidates"
+            f"{time_limit + config.grace:.1f} s; raise SelectConfig.time_limit or reduce candidates"
         )
     if "error" in outcome:
         raise ReconstructionFailed(f"the MILP solver failed: {outcome['error']}") from outcome["error"]
-    result = outcome["result"]
-    status = {0: "optimal", 1: "time_limit", 2: "infeasible"}.get(result.status, "error")
-    if result.x is None:
-        raise ReconstructionFailed(f"the MILP found no feasible selection ({status}: {result.message})")
-    gap = getattr(result, "mip_gap", None)
-    report = SolverReport(status, float(result.fun), None if gap is None else float(gap), seconds, len(c), matrix.shape[0])
-    selected = np.asarray(result.x[:n_faces]) > 0.5
-    return selected, report
+    return outcome["result"], seconds
+
+
+def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnergy, selected: np.ndarray,
+                     report: SolverReport, config: SelectConfig) -> tuple[np.ndarray, SolverReport]:
+    """The optimal ``selected`` (its `report`), or the optimal selection without its slivers
+    (`sliver_faces`) where that costs at most ``config.sliver_cost`` of the objective more,
+    leaves at most ``config.sliver_support`` of the points unsupported, and is found within the
+    time left of ``config.time_limit``. The report counts both solves' seconds."""
+    from dataclasses import replace
+
+    sliver = sliver_faces(candidates, selected, config)
+    left = config.time_limit - report.seconds
+    if not sliver.any() or left <= 0:
+        return selected, report
+    n_faces = problem[-1]
+    upper = problem[3].copy()
+    upper[:n_faces][sliver] = 0.0
+    try:
+        result, seconds = _solve(problem, config, left, upper)
+    except ReconstructionFailed:
+        return selected, replace(report, seconds=report.seconds + left + config.grace)
+    report = replace(report, seconds=report.seconds + seconds)
+    if result.status != 0 or result.x is None or result.fun > report.objective + config.sliver_cost * abs(report.objective):
+        return selected, report
+    without = np.asarray(result.x[:n_faces]) > 0.5
+    if (energy.support[selected].sum() - energy.support[without].sum()) > config.sliver_support * energy.n_points:
+        return selected, report
+    part = model_faces(candidates, selected)[0]
+    return without, replace(report, objective=float(result.fun), slivers_removed=len(np.unique(part[sliver])))

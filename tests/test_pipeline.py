@@ -318,3 +318,18 @@ def test_complete_auto_optimises_and_finds_planes_once_for_both_passes(monkeypat
     redone = pipeline._reconstruct(kept.points, second, True, None, None)
     assert len(calls) == 2
     assert len(redone.polygons) == len(result.polygons) and redone.volume == pytest.approx(result.volume, rel=1e-9)
+
+
+def test_the_sliver_an_l_house_s_selection_keeps_by_a_hair_is_left_out():
+    """Complete L seed 2: the optimal selection holds a 0.33 m^2 triangle of roof between a
+    wall and the wing's two roof faces (11 faces against the truth's 10); the model without it
+    costs under 1e-4 of the objective and explains the same points."""
+    truth = synthetic.make_building("L", seed=2)
+    scan = synthetic.sample_surface(truth, 20000, seed=2, noise=0.02)
+    kept = ob.reconstruct(scan.points, ob.ReconstructionConfig(select=ob.SelectConfig(sliver_width=None)), return_result=True)
+    result = ob.reconstruct(scan.points, return_result=True)
+    assert len(kept.polygons) == truth.n_polygons + 1 and kept.solver.slivers_removed == 0
+    assert result.watertight and len(result.polygons) == truth.n_polygons and result.solver.slivers_removed == 1
+    assert "1 sliver face(s) left out" in result.summary()
+    assert result.volume == pytest.approx(truth.volume, rel=0.005)
+    assert result.fit.within >= kept.fit.within - 1e-3 and result.fit.rms <= kept.fit.rms + 1e-3

@@ -4,7 +4,7 @@ import numpy as np
 
 from o3d_building.candidates import CandidateConfig, generate_candidates
 from o3d_building.energy import EnergyConfig, FaceEnergy
-from o3d_building.select import SelectConfig, build_problem, select_faces
+from o3d_building.select import SelectConfig, build_problem, model_faces, select_faces, sliver_faces
 
 
 def _cube_candidates():
@@ -162,3 +162,88 @@ def test_sharp_rows_keep_polyfits_optimum_with_a_bound_never_weaker():
         assert ours[1] >= polyfit[1] - 1e-9
         tighter += ours[1] > polyfit[1] + 1e-6
     assert tighter >= 1
+
+
+def _box_face_energy(candidates, box, notched, deficit):
+    """Support for the candidate faces on the surface of the box and of the notched box (each
+    an `inside` test of points, (N, 3) -> (N,) bool): 100 points a square metre, but the faces
+    of the box's surface that the notched box lacks hold ``deficit`` points fewer in all (the
+    notched box then explains them better)."""
+    centres = np.array([candidates.vertices[f.corners].mean(axis=0) for f in candidates.faces])
+    normals = candidates.normals[[f.plane for f in candidates.faces]]
+    area = np.array([f.area for f in candidates.faces])
+
+    def on_surface(inside):
+        return inside(centres + 0.01 * normals) != inside(centres - 0.01 * normals)
+
+    box_only = on_surface(box) & ~on_surface(notched)
+    support = np.where(on_surface(box) | on_surface(notched), 100.0 * area, 0.0)
+    support[box_only] -= deficit * area[box_only] / area[box_only].sum()
+    return FaceEnergy(support=support, covered=np.where(support > 0, area, 0.0), area=area, geometry=np.zeros(len(area)),
+                      n_points=5200, box_area=100.0)
+
+
+def _stepped_box():
+    """The 4 x 3 x 2 m box's arrangement with two more planes, x = 3.9 and z = 1.9: besides the
+    box it holds the box with a 0.1 m notch along its top edge at x = 4, whose step faces are
+    0.1 m wide strips (slivers)."""
+    normals = np.array([[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1.0], [1, 0, 0], [0, 0, 1.0]])
+    offsets = np.array([0.0, -4.0, 0.0, -3.0, 0.0, -2.0, -3.9, -1.9])
+    corners = np.array([[x, y, z] for x in (0, 3.9, 4) for y in (0, 3) for z in (0, 1.9, 2)], dtype=float)
+    support = [corners[np.isclose(corners @ n + d, 0)] for n, d in zip(normals, offsets)]
+    box = np.stack([corners.min(axis=0), corners.max(axis=0)])
+    candidates = generate_candidates(normals, offsets, support, box, CandidateConfig(margin=0.5))
+
+    def in_box(p):
+        return np.all((p > [0, 0, 0]) & (p < [4, 3, 2]), axis=1)
+
+    def in_notched(p):
+        return in_box(p) & ~((p[:, 0] > 3.9) & (p[:, 2] > 1.9))
+
+    return candidates, in_box, in_notched
+
+
+# The complexity term off: a step's sharp edges would otherwise outweigh what so small a
+# notch can explain, and the box would win outright.
+_NO_COMPLEXITY = EnergyConfig(complexity=0.0)
+
+
+def test_model_faces_are_the_connected_parts_of_a_plane_with_their_area_and_perimeter():
+    candidates, in_box, in_notched = _stepped_box()
+    energy = _box_face_energy(candidates, in_box, in_notched, -50.0)  # the box's faces explain more
+    selected, report = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_width=None))
+    assert report.status == "optimal"
+    part, area, perimeter = model_faces(candidates, selected)
+    kept = np.unique(part[selected])
+    assert len(kept) == 6  # the box's six faces, each made of several candidate pieces
+    assert np.allclose(sorted(area[kept]), [6, 6, 8, 8, 12, 12])
+    # A face's perimeter is its edges with the other faces: 2 (a + b) for an a x b rectangle.
+    assert np.allclose(sorted(perimeter[kept]), [10, 10, 12, 12, 14, 14])
+    assert not sliver_faces(candidates, selected).any()
+
+
+def test_a_sliver_that_wins_by_a_hair_is_left_out_and_one_that_explains_points_is_kept():
+    candidates, in_box, in_notched = _stepped_box()
+    centres = np.array([candidates.vertices[f.corners].mean(axis=0) for f in candidates.faces])
+    step_pieces = np.isclose(centres[:, 0], 3.9) | np.isclose(centres[:, 2], 1.9)
+    # The notched box explains 2 of 5200 points more than the box (the box's end walls hold 2
+    # points in the notch's corners, the rest of its own faces 4 fewer than their area gives):
+    # it is the optimum, with a 0.1 m step along its top, whose wall and tread are 0.1 m wide.
+    energy = _box_face_energy(candidates, in_box, in_notched, 4.0)
+    kept, first = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_width=None))
+    assert first.status == "optimal" and (kept & step_pieces).any()
+    assert sliver_faces(candidates, kept).any()
+
+    without, report = select_faces(candidates, energy, _NO_COMPLEXITY)
+    assert report.status == "optimal" and report.slivers_removed == 2  # the step's wall and tread
+    assert not (without & step_pieces).any() and not sliver_faces(candidates, without).any()
+    assert first.objective < report.objective <= first.objective + SelectConfig().sliver_cost * abs(first.objective)
+
+    # A step that explains 30 points (over SelectConfig.sliver_support of the 5200) stays, even
+    # where the objective would allow leaving it out.
+    explained = _box_face_energy(candidates, in_box, in_notched, 32.0)
+    kept, report = select_faces(candidates, explained, _NO_COMPLEXITY, SelectConfig(sliver_cost=1.0))
+    assert (kept & step_pieces).any() and report.slivers_removed == 0
+    # Nor does a sliver go where sliver_cost allows the objective no rise.
+    kept, report = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_cost=0.0))
+    assert (kept & step_pieces).any() and report.slivers_removed == 0
