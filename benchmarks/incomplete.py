@@ -311,6 +311,52 @@ def honesty(summary: list[dict]) -> list[str]:
     return out
 
 
+# (ours, the variant) pairs of `ablation_intervals`, each with the rows whose per-scan errors
+# are pooled: its draws where both were run at them.
+ABLATION_PAIRS = (
+    *((f"ours{length}", f"ours_{variant}{length}") for length in ("", "_long")
+      for variant in ("no_attention", "no_geometric_loss", "pfnet_like")),
+    *(("ours_auto", f"ours_{variant}_auto") for variant in ("no_attention", "no_geometric_loss", "pfnet_like")),
+    ("ours", "ours_seed1"), ("ours_auto", "ours_seed1_auto"),
+)
+
+
+def ablation_intervals(rows: list[dict], resamples: int = 2000, seed: int = 0) -> list[str]:
+    """Ours against each ablation, paired scan by scan over the synthetic scans: the mean of
+    (ours' |volume error| - the variant's), each scan's error the mean over the draws both rows
+    were run at (a model that is not closed counts as 1), with a 95% bootstrap interval over
+    scans (``resamples`` draws of the scans with replacement, ``seed``). Below zero: ours is
+    better. Ours against its own second training seed gives the spread two trainings of one
+    network show."""
+    error = {}
+    for r in rows:
+        if r["set"] == "synthetic":
+            value = min(abs(r["volume_error"]), 1.0) if r["closed"] and r.get("volume_error") is not None else 1.0
+            error[(r["row"], _case(r))] = value
+    present = {row for row, _ in error}
+    rng = np.random.default_rng(seed)
+    lines = ["Ours against each ablation, paired over the synthetic scans: mean of (ours' |volume error| - the "
+             "variant's), each scan's error averaged over the draws both rows ran at (open = 1), with a 95% bootstrap "
+             "interval over scans (2000 resamples, seed 0). Below zero: ours better. `ours_seed1`: the same network "
+             "trained from another seed, the spread of two trainings.", "",
+             "| ours | variant | draws | scans | mean difference | 95% interval | ours better on / worse on (scans) |",
+             "|---|---|---|---|---|---|---|"]
+    for ours, variant in ABLATION_PAIRS:
+        suffixes = [suffix for suffix in ("", *(f"_draw{k}" for k in DRAWS))
+                    if f"{ours}{suffix}" in present and f"{variant}{suffix}" in present]
+        if not suffixes:
+            continue
+        cases = sorted({case for row, case in error if row == f"{ours}{suffixes[0]}"})
+        pairs = [(np.mean([error[(f"{ours}{x}", case)] for x in suffixes]), np.mean([error[(f"{variant}{x}", case)] for x in suffixes]))
+                 for case in cases if all((f"{ours}{x}", case) in error and (f"{variant}{x}", case) in error for x in suffixes)]
+        difference = np.array([a - b for a, b in pairs])
+        means = difference[rng.integers(0, len(difference), (resamples, len(difference)))].mean(axis=1)
+        low, high = np.percentile(means, [2.5, 97.5])
+        lines.append(f"| `{ours}` | `{variant}` | {len(suffixes)} | {len(difference)} | {difference.mean():+.4f} | "
+                     f"[{low:+.4f}, {high:+.4f}] | {int(np.sum(difference < -0.01))} / {int(np.sum(difference > 0.01))} |")
+    return lines
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--kinds", nargs="+", default=list(synthetic.KINDS))
@@ -384,7 +430,7 @@ def main(argv=None) -> None:
              "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
              "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",
              ]
-    lines += headline(summary) + [""] + honesty(summary) + ["", "All rows:", "",
+    lines += headline(summary) + [""] + honesty(summary) + [""] + ablation_intervals(rows) + ["", "All rows:", "",
                                   "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | mean abs dV (open = 1) | Hausdorff / diag | s (median) | predictions kept (mean) |",
                                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     summary = sorted(summary, key=lambda s: (s["set"] != "synthetic", s["pattern"] != "all", s["set"], s["pattern"], s["row"]))

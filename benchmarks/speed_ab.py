@@ -93,7 +93,10 @@ def compare(base, files, reps: int) -> dict:
     ratios = np.array(times["tree"]) / np.array(times["base"])
     same = [m for m in models if m["base_faces"] == m["tree_faces"] and m["base_closed"] == m["tree_closed"]
             and abs(m["tree_rms"] - m["base_rms"]) <= 0.01 * m["base_rms"] + 1e-9]
-    better = [m for m in models if m not in same and m["tree_closed"] and (not m["base_closed"] or m["tree_rms"] < m["base_rms"])]
+    # Fewer faces at the same RMS (within 1%) is a simpler model of the same points: better.
+    better = [m for m in models if m not in same and m["tree_closed"]
+              and (not m["base_closed"] or m["tree_rms"] < m["base_rms"]
+                   or (m["base_closed"] and m["tree_faces"] < m["base_faces"] and m["tree_rms"] <= 1.01 * m["base_rms"] + 1e-9))]
     worse = [m for m in models if m not in same and m not in better]
     return {"n": len(files), "base_median_s": statistics.median(times["base"]), "tree_median_s": statistics.median(times["tree"]),
             "ratio_median": float(np.median(ratios)), "ratio_q25": float(np.quantile(ratios, 0.25)),
@@ -125,7 +128,7 @@ def main(argv=None) -> None:
              f"`python benchmarks/speed_ab.py --base {args.base} --reps {args.reps}`; per building the median of "
              f"{args.reps} runs of each version, alternated; ratio = working tree / base.\n",
              "Same model: equal polygon count and closedness, RMS from the input points within 1%. Better: "
-             "closed where the base is not, or lower RMS.\n",
+             "closed where the base is not, lower RMS, or fewer faces at an RMS within 1%.\n",
              "| set | buildings | base median s | working tree median s | ratio median | ratio quartiles "
              "| same model | better | worse |",
              "|---|---|---|---|---|---|---|---|---|"]

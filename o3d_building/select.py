@@ -57,21 +57,25 @@ class SelectConfig:
         A face of the model narrower than ``sliver_width`` metres (twice its area over its
         perimeter: a strip's width, a thin triangle's half height) or smaller than
         ``sliver_area`` square metres is a sliver (`sliver_faces`). None: slivers are kept.
-        0.2 m and 1 m^2: the whole synthetic scans of `benchmarks/reconstruction.py` (60
-        models) have none; 21 of its 93 real airborne models had one (5 mm to 19 cm wide,
-        0.004 to 2 m^2), a piece of roof or wall between planes that meet at a sharp angle.
+        0.2 m and 1 m^2: with the paper's energy, 3 of the 200 whole synthetic models of
+        `benchmarks/reconstruction.py` had one (0.19-0.33 m^2: a roof triangle of the
+        complete L-2, a face of 0.2 m^2 in each U-5; the truth has none) and 18 of its 93 real
+        airborne ones (2 to 43 cm wide, 0.06 to 2 m^2), pieces of roof or wall between planes
+        that meet at a sharp angle.
     sliver_cost, sliver_support : float
         After an optimal selection with slivers, the selection solved without them (within the
         time left of ``time_limit``) is kept when it is optimal, its objective is at most
         ``sliver_cost`` of the first one's magnitude higher, and it leaves at most
         ``sliver_support`` of the points (`energy.FaceEnergy.n_points`) without the support the
         first one's faces gave them. Chosen on the first halves of the real sets (City3D,
-        Building3D: 46 buildings), where removing the slivers cost 1e-4 to 3e-3 of the
-        objective and under 0.1% of the points when the neighbours close the model as well (5
-        models, each a face fewer, volume within 0.1%, the same RMS), and 4e-3 to 0.45 of the
-        objective or 0.5-0.8% of the points where the sliver explains its points. On the
-        second halves the support rule alone refused Building3D 10060's (4e-4 of the
-        objective, 0.8% of the points: RMS 0.087 -> 0.100 m).
+        Building3D: 46 buildings; `/tmp` script logging every selection with a sliver): where
+        the neighbours close the model as well, leaving the slivers out cost 1e-4 to 3.2e-3 of
+        the objective and at most 0.1% of the points (City3D 12, 30, Building3D 10007, 10022 a
+        face fewer, 10004 as many faces, volume within 0.1%, the same RMS);
+        where a sliver explains its points, 4.1e-3 to 0.45 of the objective or 0.46-0.78% of
+        the points. On the second halves the support rule alone refused Building3D 10060's
+        (4e-4 of the objective, 0.8% of the points; without the rule its RMS went 0.087 ->
+        0.100 m).
     """
 
     time_limit: float = 10.0
