@@ -273,6 +273,10 @@ def sliver_faces(candidates: CandidateSet, selected: np.ndarray, config: SelectC
     return selected & thin[part]
 
 
+# scipy.optimize.milp's status codes.
+_STATUS = {0: "optimal", 1: "time_limit", 2: "infeasible"}
+
+
 def select_faces(
     candidates: CandidateSet,
     energy: FaceEnergy,
@@ -305,9 +309,6 @@ def select_faces(
     if status == "optimal":
         selected, report = _without_slivers(problem, candidates, energy, selected, report, config)
     return selected, report
-
-
-_STATUS = {0: "optimal", 1: "time_limit", 2: "infeasible"}
 
 
 def _solve(problem: tuple, config: SelectConfig, time_limit: float, upper: np.ndarray | None = None):
