@@ -76,6 +76,13 @@ class SelectConfig:
         the points. On the second halves the support rule alone refused Building3D 10060's
         (4e-4 of the objective, 0.8% of the points; without the rule its RMS went 0.087 ->
         0.100 m).
+    sliver_change : float
+        ... and when it differs from the first in at most this share of the first one's face
+        area (candidate faces in one and not the other): leaving a sliver out is a local edit,
+        not a new model. 0.05: the removals kept above changed 0.02% to 3% of the area; on the
+        five-view real crops of `benchmarks/incomplete.py`, without this rule, the full
+        arrangement of Building3D 10016's view 1 changed 50% (volume -11%, from 4% over the
+        whole scan's to 7% under), 10005's view 1 17%.
     """
 
     time_limit: float = 10.0
@@ -85,6 +92,7 @@ class SelectConfig:
     sliver_area: float = 1.0
     sliver_cost: float = 0.005
     sliver_support: float = 0.002
+    sliver_change: float = 0.05
 
 
 @dataclass
@@ -352,8 +360,9 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
                      report: SolverReport, config: SelectConfig) -> tuple[np.ndarray, SolverReport]:
     """The optimal ``selected`` (its `report`), or the optimal selection without its slivers
     (`sliver_faces`) where that costs at most ``config.sliver_cost`` of the objective more,
-    leaves at most ``config.sliver_support`` of the points unsupported, and is found within the
-    time left of ``config.time_limit``. The report counts both solves' seconds."""
+    leaves at most ``config.sliver_support`` of the points unsupported, changes at most
+    ``config.sliver_change`` of the face area, and is found within the time left of
+    ``config.time_limit``. The report counts both solves' seconds."""
     from dataclasses import replace
 
     sliver = sliver_faces(candidates, selected, config)
@@ -371,7 +380,9 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
     if result.status != 0 or result.x is None or result.fun > report.objective + config.sliver_cost * abs(report.objective):
         return selected, report
     without = np.asarray(result.x[:n_faces]) > 0.5
-    if (energy.support[selected].sum() - energy.support[without].sum()) > config.sliver_support * energy.n_points:
+    area = np.array([f.area for f in candidates.faces])
+    if ((energy.support[selected].sum() - energy.support[without].sum()) > config.sliver_support * energy.n_points
+            or area[without ^ selected].sum() > config.sliver_change * area[selected].sum()):
         return selected, report
     part = model_faces(candidates, selected)[0]
     return without, replace(report, objective=float(result.fun), slivers_removed=len(np.unique(part[sliver])))

@@ -333,3 +333,27 @@ def test_the_sliver_an_l_house_s_selection_keeps_by_a_hair_is_left_out():
     assert "1 sliver face(s) left out" in result.summary()
     assert result.volume == pytest.approx(truth.volume, rel=0.005)
     assert result.fit.within >= kept.fit.within - 1e-3 and result.fit.rms <= kept.fit.rms + 1e-3
+
+
+def test_a_selection_without_its_sliver_that_does_not_mesh_closed_gives_way_to_the_one_with_it(monkeypatch):
+    """The MILP rules out open edges, not two parts of the surface touching at a vertex: where the
+    selection without a sliver meshes into no closed surface, the one with it is kept."""
+    from dataclasses import replace
+
+    from o3d_building import pipeline
+
+    truth = synthetic.make_building("L", seed=2)
+    scan = synthetic.sample_surface(truth, 20000, seed=2, noise=0.02)
+    meshed = []
+    assemble = pipeline.assemble_mesh
+
+    def touching_where_the_sliver_is_gone(candidates, selected):
+        model = assemble(candidates, selected)
+        meshed.append(len(model.polygons))
+        # Stand in for a non-manifold vertex: the sliver-free L (10 faces) does not mesh closed.
+        return replace(model, status="NotManifold") if len(model.polygons) == truth.n_polygons else model
+
+    monkeypatch.setattr(pipeline, "assemble_mesh", touching_where_the_sliver_is_gone)
+    result = ob.reconstruct(scan.points, return_result=True)
+    assert meshed[-2:] == [truth.n_polygons, truth.n_polygons + 1]
+    assert result.watertight and len(result.polygons) == truth.n_polygons + 1 and result.solver.slivers_removed == 0

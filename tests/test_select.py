@@ -244,6 +244,10 @@ def test_a_sliver_that_wins_by_a_hair_is_left_out_and_one_that_explains_points_i
     explained = _box_face_energy(candidates, in_box, in_notched, 32.0)
     kept, report = select_faces(candidates, explained, _NO_COMPLEXITY, SelectConfig(sliver_cost=1.0))
     assert (kept & step_pieces).any() and report.slivers_removed == 0
-    # Nor does a sliver go where sliver_cost allows the objective no rise.
+    # Nor does a sliver go where sliver_cost allows the objective no rise, or where leaving it
+    # out changes more of the model than sliver_change allows (here 1.22 of 52 m^2, 2.3%).
     kept, report = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_cost=0.0))
     assert (kept & step_pieces).any() and report.slivers_removed == 0
+    kept, report = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_change=0.02))
+    assert (kept & step_pieces).any() and report.slivers_removed == 0
+    assert select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_change=0.03))[1].slivers_removed == 2
