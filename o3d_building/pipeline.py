@@ -83,26 +83,6 @@ def _same_arrangement(candidates, previous) -> bool:
             and len(candidates.segments) == len(previous.segments) and bool(np.array_equal(candidates.vertices, previous.vertices)))
 
 
-def _with_slivers(candidates, energy, weights, select_config, report, timings: dict):
-    """(selected, report, model) of the selection that keeps its slivers, for an arrangement
-    whose selection without them (`select.SelectConfig.sliver_width`) meshed into a surface that
-    is not closed, manifold and free of self-intersections: the MILP rules out open edges, not a
-    vertex where two parts of the surface touch, nor a face through another. The report counts
-    both selections' seconds; where that selection does not return in time, None for the model
-    (the caller keeps the one it has)."""
-    t = time.perf_counter()
-    try:
-        selected, again = select_faces(candidates, energy, weights, replace(select_config, sliver_width=None))
-    except ReconstructionFailed:
-        return None, report, None
-    finally:
-        timings["select"] = timings.get("select", 0.0) + time.perf_counter() - t
-    t = time.perf_counter()
-    model = assemble_mesh(candidates, selected)
-    timings["mesh"] = timings.get("mesh", 0.0) + time.perf_counter() - t
-    return selected, replace(again, seconds=report.seconds + again.seconds), model
-
-
 def _explains_more(explained: float, report, best) -> bool:
     """Whether a closed model beats the best so far: it explains more support, or as much (to
     rounding: wider arrangements often keep the same faces) at a lower energy."""
@@ -861,9 +841,12 @@ def _reconstruct(cloud, config: ReconstructionConfig, return_result: bool, footp
         model = assemble_mesh(candidates, selected)
         timings["mesh"] = timings.get("mesh", 0.0) + time.perf_counter() - t
         if not model.watertight and report.slivers_removed:
-            kept = _with_slivers(candidates, energy, weights, select_config, report, timings)
-            if kept[2] is not None:
-                selected, report, model = kept
+            # Without its slivers the selection meshed into no closed surface: keep them.
+            selected, first = report.with_slivers
+            report = replace(first, seconds=report.seconds)
+            t = time.perf_counter()
+            model = assemble_mesh(candidates, selected)
+            timings["mesh"] += time.perf_counter() - t
         previous = candidates if report.status == "optimal" else None
         explained = float(energy.support[selected].sum() / energy.n_points)
         dropped = _dropped_roof_support(candidates, selected, planes, n_scanned) if config.widen_on_dropped_roof else 0.0

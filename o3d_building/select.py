@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -114,6 +114,10 @@ class SolverReport:
     slivers_removed : int
         Sliver faces of the first optimal selection that the one kept leaves out
         (`SelectConfig.sliver_cost`); ``objective`` is then the kept selection's.
+    with_slivers : tuple or None
+        Where ``slivers_removed``: the first optimal selection, (F,) bool, and its report, for a
+        caller whose mesh of the kept selection is not closed (the MILP rules out open edges,
+        not a vertex where two parts of the surface touch).
     """
 
     status: str
@@ -124,6 +128,7 @@ class SolverReport:
     n_constraints: int
     attempts: int = 1
     slivers_removed: int = 0
+    with_slivers: tuple | None = field(default=None, repr=False, compare=False)
 
 
 def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyConfig):
@@ -363,7 +368,6 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
     leaves at most ``config.sliver_support`` of the points unsupported, changes at most
     ``config.sliver_change`` of the face area, and is found within the time left of
     ``config.time_limit``. The report counts both solves' seconds."""
-    from dataclasses import replace
 
     sliver = sliver_faces(candidates, selected, config)
     left = config.time_limit - report.seconds
@@ -376,13 +380,14 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
         result, seconds = _solve(problem, config, left, upper)
     except ReconstructionFailed:
         return selected, replace(report, seconds=report.seconds + left + config.grace)
+    first = report
     report = replace(report, seconds=report.seconds + seconds)
     if result.status != 0 or result.x is None or result.fun > report.objective + config.sliver_cost * abs(report.objective):
         return selected, report
     without = np.asarray(result.x[:n_faces]) > 0.5
-    area = np.array([f.area for f in candidates.faces])
     if ((energy.support[selected].sum() - energy.support[without].sum()) > config.sliver_support * energy.n_points
-            or area[without ^ selected].sum() > config.sliver_change * area[selected].sum()):
+            or energy.area[without ^ selected].sum() > config.sliver_change * energy.area[selected].sum()):
         return selected, report
     part = model_faces(candidates, selected)[0]
-    return without, replace(report, objective=float(result.fun), slivers_removed=len(np.unique(part[sliver])))
+    return without, replace(report, objective=float(result.fun), slivers_removed=len(np.unique(part[sliver])),
+                            with_slivers=(selected, first))
