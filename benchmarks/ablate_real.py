@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import o3d_building as ob  # noqa: E402
-from o3d_building.evaluate import roof_distances  # noqa: E402
+from o3d_building.geometry.evaluate import roof_distances  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 SETS = {"city3d": ("city3d", "*.ply"), "building3d": ("building3d/xyz", "*.xyz")}

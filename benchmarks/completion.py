@@ -45,8 +45,8 @@ sys.path.insert(0, str(ROOT))
 
 from scipy.spatial import cKDTree  # noqa: E402
 
-from o3d_building.complete import farthest_point_sample, network_inputs, normalise  # noqa: E402
-from o3d_building.io import read_point_cloud  # noqa: E402
+from o3d_building.completion.network import farthest_point_sample, network_inputs, normalise  # noqa: E402
+from o3d_building.io.clouds import read_point_cloud  # noqa: E402
 
 VARIANTS = ("ours", "no_attention", "no_geometric_loss", "pfnet_like")
 RESULTS = ROOT / "benchmarks" / "results"

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from completion import region_metrics  # noqa: E402  (benchmarks/completion.py: the same convention)
-from o3d_building.complete import CompletionModel  # noqa: E402
+from o3d_building.completion.network import CompletionModel  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 # Row name -> file under models/; rows whose file is missing are skipped.

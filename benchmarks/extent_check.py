@@ -39,8 +39,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import o3d_building as ob  # noqa: E402
 from incomplete import real_cases  # noqa: E402
-from o3d_building import pipeline, synthetic  # noqa: E402
-from o3d_building.complete import CompletionModel, default_model_path  # noqa: E402
+from o3d_building import synthetic  # noqa: E402
+from o3d_building.completion import policy  # noqa: E402
+from o3d_building.completion.network import CompletionModel, default_model_path  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = ROOT.parent / "shared" / "data"
@@ -51,9 +52,9 @@ THRESHOLDS = (0.02, 0.05, 0.1, 0.15)
 
 def shares(points: np.ndarray, result, models: dict, config: ob.ReconstructionConfig) -> list[float]:
     """Each model's share of points off the scan and beyond ``result``'s footprint: the
-    pipeline's own measure (`pipeline._extent_share`, on the same sample of the points)."""
-    observed = pipeline._observed_sample(points, config.seed)
-    return [pipeline._extent_share(observed, result.polygons, model, config)[1] for model in models.values()]
+    pipeline's own measure (`completion.policy.extent_share`, on the same sample of the points)."""
+    observed = policy.observed_sample(points, config.seed)
+    return [policy.extent_share(observed, result.polygons, model, config)[1] for model in models.values()]
 
 
 def cases(limit: int):

@@ -38,7 +38,7 @@ class _Hang(Exception):
 def make_case(case: int) -> tuple[np.ndarray, str]:
     """The points of case ``case`` and a short description of how they were made."""
     from o3d_building import synthetic
-    from o3d_building.frame import UP_AXES
+    from o3d_building.geometry.frame import UP_AXES
 
     rng = np.random.default_rng(case)
     kind = str(rng.choice(synthetic.KINDS))

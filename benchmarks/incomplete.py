@@ -56,8 +56,8 @@ sys.path.insert(0, str(ROOT))
 
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
-from o3d_building.complete import CompletionModel, farthest_point_sample, predict_missing  # noqa: E402
-from o3d_building.evaluate import surface_distance  # noqa: E402
+from o3d_building.completion.network import CompletionModel, farthest_point_sample, predict_missing  # noqa: E402
+from o3d_building.geometry.evaluate import surface_distance  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 SHARED = ROOT.parent / "shared" / "data"

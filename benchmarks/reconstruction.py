@@ -32,8 +32,8 @@ sys.path.insert(0, str(ROOT))
 
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
-from o3d_building.energy import EnergyConfig  # noqa: E402
-from o3d_building.evaluate import roof_distances, surface_distance  # noqa: E402
+from o3d_building.reconstruction.energy import EnergyConfig  # noqa: E402
+from o3d_building.geometry.evaluate import roof_distances, surface_distance  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 RESULTS = ROOT / "benchmarks" / "results"

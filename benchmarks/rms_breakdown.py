@@ -23,9 +23,9 @@ sys.path.insert(0, str(ROOT))
 
 import o3d_building as ob  # noqa: E402
 from ablate_real import DATA, SETS  # noqa: E402  (the scripts sit side by side)
-from o3d_building.evaluate import planar_roof_points, points_to_mesh  # noqa: E402
-from o3d_building.optimize import optimize_cloud  # noqa: E402
-from o3d_building.planes import detect_planes  # noqa: E402
+from o3d_building.geometry.evaluate import planar_roof_points, points_to_mesh  # noqa: E402
+from o3d_building.reconstruction.optimize import optimize_cloud  # noqa: E402
+from o3d_building.reconstruction.planes import detect_planes  # noqa: E402
 PARTS = ("on no plane", "plane left out", "plane in the model")
 
 

@@ -57,7 +57,7 @@ def load_base(commit: str, folder: Path):
 
 def _model(result, points: np.ndarray) -> tuple[int, float, bool]:
     """Polygon count, RMS from the input points to the model (metres), closed: one measure for both versions."""
-    from o3d_building.evaluate import points_to_mesh
+    from o3d_building.geometry.evaluate import points_to_mesh
 
     mesh = result.mesh
     distances = points_to_mesh(points, np.asarray(mesh.vertices), np.asarray(mesh.triangles))

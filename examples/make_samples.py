@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 from o3d_building import synthetic
-from o3d_building.io import write_point_cloud
+from o3d_building.io.clouds import write_point_cloud
 
 SAMPLES = {
     # name: (kind, seed, scan, n_points, noise in metres)

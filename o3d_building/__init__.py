@@ -4,39 +4,25 @@ Free functions that take Open3D objects (or numpy arrays) and return Open3D obje
 """
 
 from . import samples, synthetic
-from .errors import (
-    BuildingError,
-    DegenerateInputError,
-    DoubtfulModelWarning,
-    EmptyInputError,
-    FootprintError,
-    MissingDependencyError,
-    ModelFileError,
-    NonFiniteInputError,
-    NotEnoughPlanesError,
-    PointCloudReadError,
-    PredictedPointsError,
-    ReconstructionFailed,
-    SeveralBuildingsError,
-    UpAxisError,
-)
-from .io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
-from .candidates import CandidateConfig
-from .complete import CompletionModel, complete
-from .energy import EnergyConfig
-from .export import to_cityjson, write_cityjson
-from .batch import BatchItem, reconstruct_files
-from .optimize import OptimizeConfig
-from .planes import PlaneConfig
-from .policy import CompletionPolicy, QualityGate
-from .predicted import PredictedConfig
-from .roof import RoofConfig
+from .errors import BuildingError, DegenerateInputError, DoubtfulModelWarning, EmptyInputError, FootprintError, MissingDependencyError, ModelFileError, NonFiniteInputError, NotEnoughPlanesError, PointCloudReadError, PredictedPointsError, ReconstructionFailed, SeveralBuildingsError, UpAxisError
+from .io.clouds import read_mesh, read_point_cloud, write_mesh, write_point_cloud
+from .reconstruction.candidates import CandidateConfig
+from .completion.network import CompletionModel, complete
+from .reconstruction.energy import EnergyConfig
+from .io.cityjson import to_cityjson, write_cityjson
+from .city.batch import BatchItem, reconstruct_files
+from .reconstruction.optimize import OptimizeConfig
+from .reconstruction.planes import PlaneConfig
+from .completion.policy import CompletionPolicy
+from .reconstruction.quality import QualityGate
+from .reconstruction.predicted import PredictedConfig
+from .reconstruction.roof import RoofConfig
 from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
-from .select import SelectConfig
-from .split import SplitConfig, split_buildings
-from .tile import TileConfig, reconstruct_tile
+from .reconstruction.select import SelectConfig
+from .reconstruction.split import SplitConfig, split_buildings
+from .city.tile import TileConfig, reconstruct_tile
 from .render import render
-from .walls import WallConfig
+from .reconstruction.walls import WallConfig
 
 __version__ = "0.1.0"
 

@@ -33,18 +33,18 @@ def _cmd_demo(args) -> int:
     error = (result.volume - truth.volume) / truth.volume
     print(f"model: {result.summary()}; volume error {100 * error:+.2f}%")
     if args.output:
-        from .io import write_mesh
+        from .io.clouds import write_mesh
 
         print(f"wrote {write_mesh(result.mesh, args.output)}")
     return 0 if result.usable else 1
 
 
 def _cmd_reconstruct(args) -> int:
-    from .complete import bundled_model
-    from .io import read_point_cloud, write_mesh
+    from .completion.network import bundled_model
+    from .io.clouds import read_point_cloud, write_mesh
     from .pipeline import ReconstructionConfig, reconstruct
-    from .select import SelectConfig
-    from .walls import WallConfig
+    from .reconstruction.select import SelectConfig
+    from .reconstruction.walls import WallConfig
 
     cloud = read_point_cloud(args.input, classes=args.classes)
     config = ReconstructionConfig(
@@ -59,7 +59,7 @@ def _cmd_reconstruct(args) -> int:
         print(f"o3d-building: error: {args.input}: {result.unusable_reason} ({result.summary()})", file=sys.stderr)
         return 1
     if str(args.output).lower().endswith(".json"):
-        from .export import write_cityjson
+        from .io.cityjson import write_cityjson
 
         write_cityjson(result, args.output, epsg=args.epsg)
     else:
@@ -71,8 +71,8 @@ def _cmd_reconstruct(args) -> int:
 def _cmd_batch(args) -> int:
     from pathlib import Path
 
-    from .batch import reconstruct_files
-    from .io import POINT_FORMATS
+    from .city.batch import reconstruct_files
+    from .io.clouds import POINT_FORMATS
 
     paths = []
     for item in args.inputs:
@@ -95,7 +95,7 @@ def _cmd_batch(args) -> int:
 
 
 def _cmd_tile(args) -> int:
-    from .tile import TileConfig, reconstruct_tile
+    from .city.tile import TileConfig, reconstruct_tile
 
     if not args.output.endswith(".jsonl"):
         raise BuildingError(f"{args.output}: a tile is written as CityJSONSeq, name it .city.jsonl")

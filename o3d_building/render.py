@@ -30,7 +30,7 @@ _OPEN3D_RUNS: bool | None = None
 
 def _labelled_triangles(model):
     """(vertices (V, 3), triangles (T, 3), labels (T,) str) of a result, mesh, or model file."""
-    from .polygons import label_for_normal, polygons_to_mesh
+    from .geometry.polygons import label_for_normal, polygons_to_mesh
 
     polygons = None
     if isinstance(model, (str, Path)):
@@ -38,7 +38,7 @@ def _labelled_triangles(model):
         if path.name.endswith(".json"):
             polygons = _cityjson_polygons(path)
         else:
-            from .io import read_mesh
+            from .io.clouds import read_mesh
 
             model = read_mesh(path)
     polygons = polygons or getattr(model, "polygons", None)
@@ -58,7 +58,7 @@ def _labelled_triangles(model):
 def _cityjson_polygons(path: Path) -> list:
     """The surfaces of a CityJSON file as `polygons.Polygon` (input frame), labelled by their
     semantic surfaces (by their normals where a surface has none)."""
-    from .polygons import Polygon, label_for_normal
+    from .geometry.polygons import Polygon, label_for_normal
 
     try:
         document = json.loads(path.read_text())
@@ -229,7 +229,7 @@ def render(model, path, points=None, size=(800, 600), azimuth: float = -60.0, el
     Path
         The file written.
     """
-    from .frame import as_points
+    from .geometry.frame import as_points
 
     if backend not in ("auto", "open3d", "matplotlib"):
         raise ValueError(f"backend must be 'auto', 'open3d' or 'matplotlib', not {backend!r}")
@@ -237,7 +237,7 @@ def render(model, path, points=None, size=(800, 600), azimuth: float = -60.0, el
     vertices, triangles, labels = _labelled_triangles(model)
     if points is not None:
         if isinstance(points, (str, Path)):
-            from .io import read_point_cloud
+            from .io.clouds import read_point_cloud
 
             points = read_point_cloud(points)
         points = as_points(points, name="points")

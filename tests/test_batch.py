@@ -4,7 +4,7 @@ import json
 import pytest
 
 from o3d_building import samples
-from o3d_building.batch import reconstruct_files
+from o3d_building.city.batch import reconstruct_files
 from o3d_building.cli import main
 from o3d_building.errors import MissingDependencyError
 
@@ -28,7 +28,7 @@ def test_every_file_gets_a_model_or_a_reported_error(inputs, tmp_path, workers):
 
 def test_a_closed_model_that_explains_little_is_a_failed_building_with_no_file(inputs, tmp_path):
     from o3d_building import ReconstructionConfig
-    from o3d_building.policy import QualityGate
+    from o3d_building.reconstruction.quality import QualityGate
 
     # A gate every model fails stands in for a near-empty box.
     items = reconstruct_files(inputs[:1], tmp_path / "out", config=ReconstructionConfig(quality=QualityGate(min_explained=1.01)))
@@ -70,7 +70,7 @@ def test_batch_command_reads_a_folder_and_counts_failures(inputs, tmp_path, caps
 def test_summary_csv_lists_every_building_failed_ones_with_their_error(inputs, tmp_path):
     import csv
 
-    from o3d_building.batch import SUMMARY_COLUMNS
+    from o3d_building.city.batch import SUMMARY_COLUMNS
 
     reconstruct_files(inputs, tmp_path / "out")
     rows = list(csv.DictReader(open(tmp_path / "out" / "summary.csv")))
@@ -86,7 +86,7 @@ def flaky_reader(path):
     import os
     import time
 
-    from o3d_building.io import read_point_cloud
+    from o3d_building.io.clouds import read_point_cloud
 
     name = str(path)
     if "hip" in name:
@@ -99,7 +99,7 @@ def flaky_reader(path):
 
 
 def interrupted_reader(path):
-    from o3d_building.io import read_point_cloud
+    from o3d_building.io.clouds import read_point_cloud
 
     if "hip" in str(path):
         raise KeyboardInterrupt

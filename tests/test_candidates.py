@@ -20,7 +20,7 @@ def test_box_arrangement_shares_vertices_and_every_segment_has_faces():
 
 
 def test_support_limits_the_cuts():
-    from o3d_building.candidates import CandidateConfig, generate_candidates
+    from o3d_building.reconstruction.candidates import CandidateConfig, generate_candidates
 
     # Two walls far apart in x, and a roof over only the first: the roof is not cut by the
     # far wall when its support stops before it.
@@ -34,7 +34,7 @@ def test_support_limits_the_cuts():
 
 
 def test_planes_that_miss_the_box_give_no_candidates():
-    from o3d_building.candidates import generate_candidates
+    from o3d_building.reconstruction.candidates import generate_candidates
 
     normals = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     offsets = np.array([-100.0, -200.0, -300.0, 100.0])  # z = 100, x = 200, y = 300, z = -100
@@ -46,7 +46,7 @@ def test_planes_that_miss_the_box_give_no_candidates():
 def test_an_arrangement_past_max_faces_is_given_up_typed():
     import pytest
 
-    from o3d_building.candidates import ArrangementTooLarge, CandidateConfig, generate_candidates
+    from o3d_building.reconstruction.candidates import ArrangementTooLarge, CandidateConfig, generate_candidates
     from o3d_building.errors import ReconstructionFailed
 
     # Twelve planes in general position over a box: all cut by all, far more than 40 faces.
@@ -69,7 +69,7 @@ def test_an_arrangement_past_max_faces_is_given_up_typed():
 def test_counts_along_lines_match_a_search_on_each_line():
     """`_count_on_line` counts, for all lines at once, what `np.searchsorted` counts on each
     line's own sorted entries (ties included: side "right" inclusive, "left" not)."""
-    from o3d_building.candidates import _count_on_line
+    from o3d_building.reconstruction.candidates import _count_on_line
 
     rng = np.random.default_rng(3)
     line = np.sort(rng.integers(0, 6, 200))

@@ -1,7 +1,7 @@
 import numpy as np
 
 from o3d_building.cli import main
-from o3d_building.polygons import manifold_check
+from o3d_building.geometry.polygons import manifold_check
 
 
 def test_sample_summary(capsys):
@@ -24,7 +24,7 @@ def test_demo_reconstructs_the_bundled_sample(capsys, tmp_path):
 
 def test_reconstruct_command_writes_the_model_and_one_summary_line(capsys, tmp_path):
     from o3d_building import samples
-    from o3d_building.io import read_mesh
+    from o3d_building.io.clouds import read_mesh
 
     out_path = tmp_path / "model.ply"
     assert main(["reconstruct", str(samples.path("hip")), "-o", str(out_path)]) == 0
@@ -61,8 +61,8 @@ def test_reconstruct_takes_a_file_of_predicted_points(tmp_path, capsys):
 
     from o3d_building import synthetic
     from o3d_building.cli import main
-    from o3d_building.complete import farthest_point_sample
-    from o3d_building.io import write_point_cloud
+    from o3d_building.completion.network import farthest_point_sample
+    from o3d_building.io.clouds import write_point_cloud
 
     building = synthetic.make_building("gable", seed=3_000_001)
     scan = synthetic.sample_surface(building, 12000, seed=1, noise=0.02, include_ground=False)
@@ -75,7 +75,7 @@ def test_reconstruct_takes_a_file_of_predicted_points(tmp_path, capsys):
 
 def test_reconstruct_takes_a_bundled_completion_model_by_name(capsys, tmp_path):
     from o3d_building import samples
-    from o3d_building.complete import AIRBORNE_MODEL, bundled_model, default_model_path
+    from o3d_building.completion.network import AIRBORNE_MODEL, bundled_model, default_model_path
 
     if not default_model_path(AIRBORNE_MODEL).exists():
         import pytest

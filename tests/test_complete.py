@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from o3d_building.complete import CompletionModel, complete, curvature, default_model_path, farthest_point_sample, network_inputs, normalise
+from o3d_building.completion.network import CompletionModel, complete, curvature, default_model_path, farthest_point_sample, network_inputs, normalise
 from o3d_building.errors import ModelFileError
 
 
@@ -67,7 +67,7 @@ def test_bundled_model_completes_a_cropped_building():
 
 
 def test_the_model_is_loaded_once_a_process():
-    from o3d_building.complete import predict_missing
+    from o3d_building.completion.network import predict_missing
 
     path = default_model_path()
     if not path.exists():
@@ -84,7 +84,7 @@ def test_the_model_is_loaded_once_a_process():
 
 def test_several_draws_are_the_single_draws_of_their_seeds_in_one_batch():
     from o3d_building import synthetic
-    from o3d_building.complete import predict_missing
+    from o3d_building.completion.network import predict_missing
 
     path = default_model_path()
     if not path.exists():
@@ -114,7 +114,7 @@ def test_the_airborne_model_knows_held_out_real_roofs_better_than_the_synthetic_
     from scipy.spatial import cKDTree
 
     from o3d_building import synthetic
-    from o3d_building.complete import AIRBORNE_MODEL, predict_missing
+    from o3d_building.completion.network import AIRBORNE_MODEL, predict_missing
 
     from .conftest import shared_folder
 

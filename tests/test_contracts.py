@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 
 import o3d_building as ob
 from o3d_building import synthetic
-from o3d_building.polygons import manifold_check
+from o3d_building.geometry.polygons import manifold_check
 
 
 @settings(max_examples=25, deadline=None)

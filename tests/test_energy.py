@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from o3d_building.candidates import CandidateConfig, generate_candidates
-from o3d_building.energy import EnergyConfig, compute_energy
+from o3d_building.reconstruction.candidates import CandidateConfig, generate_candidates
+from o3d_building.reconstruction.energy import EnergyConfig, compute_energy
 
 
 def _square_roof(normal):

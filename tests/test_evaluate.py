@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from o3d_building import synthetic
-from o3d_building.evaluate import planar_roof_points, roof_distances, surface_distance, topology
+from o3d_building.geometry.evaluate import planar_roof_points, roof_distances, surface_distance, topology
 
 
 def test_identical_meshes_are_at_zero_distance_and_a_shift_is_measured():

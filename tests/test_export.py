@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import o3d_building as ob
-from o3d_building.export import to_cityjson, write_cityjson
+from o3d_building.io.cityjson import to_cityjson, write_cityjson
 
 from .conftest import SHARED_DATA
 
@@ -138,7 +138,7 @@ def test_cityjson_says_which_faces_rest_on_predicted_points_and_validates(tmp_pa
     jsonschema = pytest.importorskip("jsonschema", reason="the test extra (jsonschema) is not installed")
     import o3d_building as ob
     from o3d_building import synthetic
-    from o3d_building.complete import farthest_point_sample
+    from o3d_building.completion.network import farthest_point_sample
 
     if not SCHEMA.exists():
         pytest.skip(f"CityJSON schema {SCHEMA} is absent (it lives beside the project, not in it)")
@@ -165,7 +165,7 @@ def test_cityjson_says_when_the_walls_tops_were_a_cut():
     the completion's, and the CityJSON says so."""
     import o3d_building as ob
     from o3d_building import synthetic
-    from o3d_building.complete import farthest_point_sample
+    from o3d_building.completion.network import farthest_point_sample
 
     seed = 3_000_151
     building = synthetic.make_building("shed", seed=seed, offset=(5e5, 6.5e6, 30.0))

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from o3d_building.errors import EmptyInputError, NonFiniteInputError
-from o3d_building.frame import Recentred, as_points
+from o3d_building.geometry.frame import Recentred, as_points
 
 
 def test_recentring_round_trips_projected_coordinates_exactly():
@@ -38,7 +38,7 @@ def test_as_points_refuses_nan():
 def test_a_y_up_cloud_is_detected_turned_and_its_model_returned_in_its_own_axes():
     import o3d_building as ob
     from o3d_building import synthetic
-    from o3d_building.frame import UP_AXES, detect_up
+    from o3d_building.geometry.frame import UP_AXES, detect_up
 
     # A photogrammetric-like scan (roof and walls, no floor): it scores 0.36 along +y, above the
     # 0.3 that keeps Z-up terrestrial scans (up to 0.26 along a horizontal axis) Z-up.
@@ -64,7 +64,7 @@ def test_a_y_up_cloud_is_detected_turned_and_its_model_returned_in_its_own_axes(
 
 def test_z_up_scans_stay_z_up():
     from o3d_building import synthetic
-    from o3d_building.frame import detect_up
+    from o3d_building.geometry.frame import detect_up
 
     for kind in synthetic.KINDS:
         building = synthetic.make_building(kind, seed=7)
@@ -89,7 +89,7 @@ def test_real_airborne_roofs_stay_z_up():
     """Roof-only scans: normals turned outward from a centre on the roof point down as often as
     up; 7 of 93 real roofs once scored -z, which is never chosen automatically now."""
     import o3d_building as ob
-    from o3d_building.frame import detect_up
+    from o3d_building.geometry.frame import detect_up
 
     from .conftest import shared_folder
 

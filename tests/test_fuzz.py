@@ -56,7 +56,7 @@ def scans(draw):
 
 
 def synthetic_y_up() -> np.ndarray:
-    from o3d_building.frame import UP_AXES
+    from o3d_building.geometry.frame import UP_AXES
 
     return UP_AXES["y"]
 

@@ -3,7 +3,7 @@ import pytest
 
 import o3d_building as ob
 from o3d_building.errors import EmptyInputError, MeshWriteError, NonFiniteInputError, PointCloudReadError
-from o3d_building.io import read_mesh, read_point_cloud, write_mesh, write_point_cloud
+from o3d_building.io.clouds import read_mesh, read_point_cloud, write_mesh, write_point_cloud
 
 from .conftest import shared_folder
 

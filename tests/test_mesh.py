@@ -1,6 +1,6 @@
 import numpy as np
 
-from o3d_building.mesh import assemble_mesh
+from o3d_building.reconstruction.mesh import assemble_mesh
 from .test_select import _cube_candidates
 
 
@@ -50,7 +50,7 @@ def _box(lo, hi):
 
 
 def test_self_intersections_finds_crossing_touching_and_overlapping_triangles_only():
-    from o3d_building.mesh import self_intersections
+    from o3d_building.reconstruction.mesh import self_intersections
 
     # A closed box: neighbours share edges or vertices, nothing else meets.
     v, t = _box((0, 0, 0), (4, 3, 2.5))
@@ -73,8 +73,8 @@ def test_self_intersections_finds_crossing_touching_and_overlapping_triangles_on
 
 def test_two_interpenetrating_closed_boxes_are_not_watertight():
     # Each box is closed and manifold, so manifold3d accepts the pair; they cross each other.
-    from o3d_building.mesh import ModelMesh, self_intersections
-    from o3d_building.polygons import manifold_check
+    from o3d_building.reconstruction.mesh import ModelMesh, self_intersections
+    from o3d_building.geometry.polygons import manifold_check
 
     va, ta = _box((0, 0, 0), (4, 4, 3))
     vb, tb = _box((2, 2, 1), (6, 6, 4))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from o3d_building import synthetic
-from o3d_building.optimize import OptimizeConfig, optimize_cloud, point_spacing, thin_cloud, working_spacing
+from o3d_building.reconstruction.optimize import OptimizeConfig, optimize_cloud, point_spacing, thin_cloud, working_spacing
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,8 @@ import pytest
 import numpy as np
 
 from o3d_building.errors import DegenerateInputError, FootprintError
-from o3d_building.outline import OutlineConfig, footprint_polygon, oblique_edges, oblique_share, regularise, roof_outline
+from o3d_building.reconstruction.outline import OutlineConfig, oblique_edges, oblique_share, regularise, roof_outline
+from o3d_building.io.footprints import footprint_polygon
 
 
 def _l_shape_points(rng, angle_deg):
@@ -70,7 +71,7 @@ def test_city3d_large_block_footprint_is_read(tmp_path):
 
 
 def test_crop_to_footprint_keeps_the_points_over_it_and_its_overhang():
-    from o3d_building.outline import crop_to_footprint
+    from o3d_building.io.footprints import crop_to_footprint
 
     xy = np.random.default_rng(0).uniform(-20, 20, size=(20000, 2))
     points = np.column_stack([xy, np.zeros(len(xy))])
@@ -121,7 +122,7 @@ def test_oblique_share_is_the_perimeter_off_the_main_axes_whatever_the_rotation(
 def test_a_piece_whose_neighbours_meet_on_it_is_left_out_of_the_closed_ring():
     # Three lines through one corner (10, 0): the piece between them closes to a point, and a
     # wall through a zero-length segment would have no direction (NaN normal).
-    from o3d_building.outline import _close_corners
+    from o3d_building.reconstruction.outline import _close_corners
 
     diagonal = np.array([-1.0, 1.0]) / np.sqrt(2.0)
     pieces = [[np.array([0.0, 0.0]), np.array([10.0, 0.0]), np.array([1.0, 0.0])],

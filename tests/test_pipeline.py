@@ -6,7 +6,7 @@ import pytest
 import o3d_building as ob
 from o3d_building import synthetic
 from o3d_building.errors import EmptyInputError, NonFiniteInputError, NotEnoughPlanesError
-from o3d_building.polygons import manifold_check
+from o3d_building.geometry.polygons import manifold_check
 
 
 @pytest.mark.parametrize("kind", ["flat", "shed", "gable", "hip", "pyramid", "L", "multi"])
@@ -164,7 +164,7 @@ def test_a_model_that_explains_little_is_an_error_unless_the_result_is_asked_for
     """A gate every model fails (no model explains more than all of its points) stands in for a
     near-empty box: the mesh alone is refused, the result says it is not usable."""
     from o3d_building.errors import ReconstructionFailed
-    from o3d_building.policy import QualityGate
+    from o3d_building.reconstruction.quality import QualityGate
 
     truth = synthetic.make_building("gable", seed=3)
     scan = synthetic.sample_surface(truth, 3000, seed=0)
@@ -187,16 +187,16 @@ def test_bad_completion_draws_are_refused(draws):
 @pytest.fixture()
 def select_limits(monkeypatch):
     """The time limit of every face selection `reconstruct` runs, in order."""
-    from o3d_building import pipeline
+    from o3d_building.reconstruction import search
 
     limits = []
-    real_select = pipeline.select_faces
+    real_select = search.select_faces
 
     def recording(candidates, energy, weights, config):
         limits.append(config.time_limit)
         return real_select(candidates, energy, weights, config)
 
-    monkeypatch.setattr(pipeline, "select_faces", recording)
+    monkeypatch.setattr(search, "select_faces", recording)
     return limits
 
 
@@ -219,7 +219,7 @@ def test_bad_roof_only_weights_are_refused(weights):
 
 
 def test_a_dependency_error_inside_a_stage_leaves_as_a_typed_error_naming_the_stage(monkeypatch):
-    from o3d_building import energy
+    from o3d_building.reconstruction import energy
 
     def broken(*args, **kwargs):
         raise IndexError("index 7 is out of bounds")  # what a numpy bug in a stage looks like
@@ -231,8 +231,7 @@ def test_a_dependency_error_inside_a_stage_leaves_as_a_typed_error_naming_the_st
 
 
 def test_an_oversized_arrangement_fails_typed_or_keeps_the_closed_model_in_hand(monkeypatch):
-    from o3d_building import pipeline
-    from o3d_building.candidates import ArrangementTooLarge, CandidateConfig
+    from o3d_building.reconstruction.candidates import ArrangementTooLarge, CandidateConfig
 
     truth = synthetic.make_building("L", seed=3)
     cloud = synthetic.sample_surface(truth, 8000, seed=3, noise=0.02).points
@@ -245,14 +244,16 @@ def test_an_oversized_arrangement_fails_typed_or_keeps_the_closed_model_in_hand(
 
     import importlib
 
-    monkeypatch.setattr(importlib.import_module("o3d_building.complete"), "predict_missing", no_completion)
+    monkeypatch.setattr(importlib.import_module("o3d_building.completion.network"), "predict_missing", no_completion)
     with pytest.raises(ArrangementTooLarge):
         ob.reconstruct(cloud, ob.ReconstructionConfig(complete="auto", candidates=CandidateConfig(max_faces=10)))
     # Every arrangement widened (no model explains enough): the restricted ones have 96 faces,
     # PolyFit's full one 133. With room for the first two only, their closed model is kept.
-    monkeypatch.setattr(pipeline, "_MIN_EXPLAINED", 1.01)
-    full = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False), return_result=True)
-    kept = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False, candidates=CandidateConfig(max_faces=110)),
+    from o3d_building.reconstruction.search import SearchConfig
+
+    widen = SearchConfig(min_explained=1.01)
+    full = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False, search=widen), return_result=True)
+    kept = ob.reconstruct(cloud, ob.ReconstructionConfig(complete=False, search=widen, candidates=CandidateConfig(max_faces=110)),
                           return_result=True)
     assert full.n_candidates == 133 and kept.n_candidates == 96
     assert kept.watertight and len(kept.polygons) == truth.n_polygons
@@ -262,7 +263,7 @@ def test_a_widening_that_adds_no_cut_is_not_solved_again(monkeypatch):
     """City3D #36: every plane already cuts every other where they meet, so the wider margins
     give the same arrangement; its optimal selection (which drops a roof plane, so the margin is
     widened) is made once, not three times, and the model is the same."""
-    from o3d_building import pipeline
+    from o3d_building.reconstruction import search
 
     from .conftest import shared_folder
 
@@ -271,8 +272,8 @@ def test_a_widening_that_adds_no_cut_is_not_solved_again(monkeypatch):
         pytest.skip(f"{path} is absent")
     points = np.asarray(ob.read_point_cloud(path).points)
     calls = []
-    solve = pipeline.select_faces
-    monkeypatch.setattr(pipeline, "select_faces", lambda *args: calls.append(1) or solve(*args))
+    solve = search.select_faces
+    monkeypatch.setattr(search, "select_faces", lambda *args: calls.append(1) or solve(*args))
     result = ob.reconstruct(points, ob.ReconstructionConfig(complete=False), return_result=True)
     assert result.watertight and result.solver.attempts == 3 and len(result.polygons) == 7
     assert len(calls) == 1
@@ -300,22 +301,22 @@ def test_complete_auto_optimises_and_finds_planes_once_for_both_passes(monkeypat
     """The completion joins after the planes: ``complete="auto"``'s second pass takes the first
     pass's optimised cloud and planes instead of redoing them, and gives the model it gave
     when it redid them (the same seed, the same steps)."""
-    from o3d_building import pipeline
+    from o3d_building.reconstruction import steps
 
     building = synthetic.make_building("flat", seed=3_000_001, offset=(5e5, 6.5e6, 30.0))
     scan = synthetic.sample_surface(building, 15000, seed=3_000_001, noise=0.02, include_ground=False)
     kept, _ = synthetic.crop_pattern(scan, building, "viewpoint", seed=3_000_001, fraction=0.25)
     calls = []
-    optimize = pipeline.optimize_cloud
-    monkeypatch.setattr(pipeline, "optimize_cloud", lambda *a, **k: calls.append(1) or optimize(*a, **k))
+    optimize = steps.optimize_cloud
+    monkeypatch.setattr(steps, "optimize_cloud", lambda *a, **k: calls.append(1) or optimize(*a, **k))
     result = ob.reconstruct(kept.points, return_result=True)
     assert "hole" in result.completion and "not kept" not in result.completion  # completed, and kept
     assert len(calls) == 1
     # What the second pass would have made of its own optimisation.
-    from o3d_building.predicted import PredictedConfig
+    from o3d_building.reconstruction.predicted import PredictedConfig
 
     second = ob.ReconstructionConfig(complete=True, select=ob.SelectConfig(time_limit=2.0), predicted=PredictedConfig(roofless_margin=None))
-    redone = pipeline._reconstruct(kept.points, second, True, None, None)
+    redone = ob.reconstruct(kept.points, second, return_result=True)
     assert len(calls) == 2
     assert len(redone.polygons) == len(result.polygons) and redone.volume == pytest.approx(result.volume, rel=1e-9)
 
@@ -340,12 +341,12 @@ def test_a_selection_without_its_sliver_that_does_not_mesh_closed_gives_way_to_t
     selection without a sliver meshes into no closed surface, the one with it is kept."""
     from dataclasses import replace
 
-    from o3d_building import pipeline
+    from o3d_building.reconstruction import search
 
     truth = synthetic.make_building("L", seed=2)
     scan = synthetic.sample_surface(truth, 20000, seed=2, noise=0.02)
     meshed = []
-    assemble = pipeline.assemble_mesh
+    assemble = search.assemble_mesh
 
     def touching_where_the_sliver_is_gone(candidates, selected):
         model = assemble(candidates, selected)
@@ -353,7 +354,7 @@ def test_a_selection_without_its_sliver_that_does_not_mesh_closed_gives_way_to_t
         # Stand in for a non-manifold vertex: the sliver-free L (10 faces) does not mesh closed.
         return replace(model, status="NotManifold") if len(model.polygons) == truth.n_polygons else model
 
-    monkeypatch.setattr(pipeline, "assemble_mesh", touching_where_the_sliver_is_gone)
+    monkeypatch.setattr(search, "assemble_mesh", touching_where_the_sliver_is_gone)
     result = ob.reconstruct(scan.points, return_result=True)
     assert meshed[-2:] == [truth.n_polygons, truth.n_polygons + 1]
     assert result.watertight and len(result.polygons) == truth.n_polygons + 1 and result.solver.slivers_removed == 0

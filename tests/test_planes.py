@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from o3d_building import synthetic
-from o3d_building.io import read_point_cloud
-from o3d_building.optimize import OptimizeConfig, optimize_cloud
-from o3d_building.planes import PlaneConfig, detect_planes
+from o3d_building.io.clouds import read_point_cloud
+from o3d_building.reconstruction.optimize import OptimizeConfig, optimize_cloud
+from o3d_building.reconstruction.planes import PlaneConfig, detect_planes
 
 from .conftest import shared_folder
 
@@ -63,7 +63,7 @@ def test_one_seed_gives_the_same_planes_on_every_run(source):
 
 
 def test_ransac_plane_finds_the_dominant_plane_among_outliers():
-    from o3d_building.planes import ransac_plane
+    from o3d_building.reconstruction.planes import ransac_plane
 
     rng = np.random.default_rng(0)
     xy = rng.uniform(-5, 5, (600, 2))

@@ -5,10 +5,11 @@ import pytest
 
 import o3d_building as ob
 from o3d_building import synthetic
-from o3d_building.complete import default_model_path
-from o3d_building.policy import CompletionPolicy, FitReport, model_fit
-from o3d_building.roof import RoofReport
-from o3d_building.walls import WallReport
+from o3d_building.completion.network import default_model_path
+from o3d_building.completion.policy import CompletionPolicy
+from o3d_building.reconstruction.quality import FitReport, model_fit
+from o3d_building.reconstruction.roof import RoofReport
+from o3d_building.reconstruction.walls import WallReport
 
 OFFSET = (5e5, 6.5e6, 30.0)
 
@@ -122,7 +123,7 @@ def test_auto_completes_a_scan_cut_off_from_above_whose_walls_fake_a_roof(kind, 
 
 
 def test_a_model_doubtful_against_its_points_is_flagged():
-    from o3d_building.policy import QualityGate
+    from o3d_building.reconstruction.quality import QualityGate
 
     building = synthetic.make_building("gable", seed=3)
     points = synthetic.sample_surface(building, 3000, seed=0).points
@@ -142,7 +143,7 @@ def test_a_near_empty_closed_model_explains_little():
     """A closed box a tenth of the building's size in each axis, in one corner (what a face
     selection stopped at its time limit can leave on a huge arrangement): it explains under
     0.15 of the points."""
-    from o3d_building.policy import QualityGate
+    from o3d_building.reconstruction.quality import QualityGate
 
     building = synthetic.make_building("gable", seed=3)
     points = synthetic.sample_surface(building, 3000, seed=0).points
@@ -156,7 +157,7 @@ def test_a_near_empty_closed_model_explains_little():
 def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():
     """A scan that saw its walls saw the whole surface but a part: its model misses points
     below 0.9 of them explained; an airborne roof's (trees, chimneys) only below 0.8."""
-    from o3d_building.policy import QualityGate
+    from o3d_building.reconstruction.quality import QualityGate
 
     building = synthetic.make_building("gable", seed=3)
     points = synthetic.sample_surface(building, 3000, seed=0).points
@@ -170,7 +171,7 @@ def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():
 
 
 def test_surface_support_is_the_share_of_a_surface_near_points():
-    from o3d_building.policy import surface_support
+    from o3d_building.reconstruction.quality import surface_support
 
     building = synthetic.make_building("gable", seed=3)
     mesh = building.to_open3d()
@@ -220,7 +221,7 @@ def test_an_airborne_roof_with_a_part_cropped_is_flagged_by_its_oblique_outline(
 
 
 def test_the_oblique_outline_check_takes_a_footprint_split_in_faces_and_a_self_touching_ring():
-    from o3d_building.policy import QualityGate
+    from o3d_building.reconstruction.quality import QualityGate
 
     gate = QualityGate()
     fit = FitReport(rms=0.05, within=1.0, tolerance=0.2)
@@ -262,7 +263,7 @@ def test_an_airborne_roof_whose_outline_looks_cut_is_completed_by_the_airborne_m
     completes it with the network trained on real roofs and comes back within 5%, flagged as a
     shape from the completion. Without the rule, the first model stands (flagged
     ``completion_extends``: the network sees the part cut off)."""
-    from o3d_building.complete import AIRBORNE_MODEL
+    from o3d_building.completion.network import AIRBORNE_MODEL
 
     from .conftest import shared_folder
 
@@ -285,7 +286,7 @@ def test_an_airborne_roof_whose_outline_looks_cut_is_completed_by_the_airborne_m
 
 
 def test_the_airborne_model_completes_an_airborne_scan_whose_outline_looks_cut_unless_the_caller_names_one():
-    from o3d_building.complete import AIRBORNE_MODEL
+    from o3d_building.completion.network import AIRBORNE_MODEL
 
     policy = CompletionPolicy()
 
@@ -326,7 +327,7 @@ def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_le
     courtyard: ``completion_extends``, the same model. The whole scan is not flagged. With
     ``complete_extending`` the crop is completed with those points and comes back within 10%
     of the whole scan's volume (measured: 95%), flagged ``shape_from_completion``."""
-    from o3d_building.complete import AIRBORNE_MODEL
+    from o3d_building.completion.network import AIRBORNE_MODEL
 
     from .conftest import shared_folder
 
@@ -354,7 +355,8 @@ def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_le
 
 
 def test_predictions_outside_counts_those_off_the_scan_beyond_the_footprint_or_over_a_courtyard():
-    from o3d_building.policy import plan_footprint, predictions_outside
+    from o3d_building.reconstruction.quality import plan_footprint
+    from o3d_building.completion.policy import predictions_outside
 
     ring = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
     courtyard = np.array([[3.0, 3.0], [3.0, 7.0], [7.0, 7.0], [7.0, 3.0]])
@@ -375,8 +377,8 @@ def test_predictions_outside_counts_those_off_the_scan_beyond_the_footprint_or_o
 
 
 def test_complete_true_takes_the_airborne_model_for_a_scan_whose_planes_hold_hardly_any_wall():
-    from o3d_building.complete import AIRBORNE_MODEL
-    from o3d_building.planes import Plane
+    from o3d_building.completion.network import AIRBORNE_MODEL
+    from o3d_building.reconstruction.planes import Plane
 
     policy = CompletionPolicy()
     roof = Plane(np.array([0.0, 0.6, 0.8]), -3.0, np.arange(900))

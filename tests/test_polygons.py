@@ -1,6 +1,6 @@
 import numpy as np
 
-from o3d_building.polygons import _split_slivers
+from o3d_building.geometry.polygons import _split_slivers
 
 
 def _signed_areas(uv, triangles):

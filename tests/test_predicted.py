@@ -5,10 +5,10 @@ import pytest
 
 import o3d_building as ob
 from o3d_building import synthetic
-from o3d_building.complete import farthest_point_sample
+from o3d_building.completion.network import farthest_point_sample
 from o3d_building.errors import NonFiniteInputError, PredictedPointsError
-from o3d_building.planes import Plane
-from o3d_building.predicted import PredictedConfig, predicted_share, predicted_support
+from o3d_building.reconstruction.planes import Plane
+from o3d_building.reconstruction.predicted import PredictedConfig, predicted_share, predicted_support
 
 OFFSET = (5e5, 6.5e6, 30.0)
 
@@ -96,7 +96,7 @@ def test_bad_predicted_points_get_typed_errors():
 
 
 def test_predicted_share_counts_supporting_points_per_polygon():
-    from o3d_building.polygons import Polygon
+    from o3d_building.geometry.polygons import Polygon
 
     square = Polygon(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]), normal=np.array([0, 0, 1.0]))
     points = np.array([[0.2, 0.2, 0], [0.5, 0.5, 0.01], [0.8, 0.2, 0], [0.5, 0.5, 2.0], [3, 3, 0]])
@@ -106,7 +106,7 @@ def test_predicted_share_counts_supporting_points_per_polygon():
 
 
 def test_height_over_roof_is_measured_from_the_roof_point_nearest_in_plan():
-    from o3d_building.predicted import height_over_roof
+    from o3d_building.reconstruction.predicted import height_over_roof
 
     # A roof z = 5 + 0.5 x over the plan [0, 10] x [0, 6] on a 0.25 m grid.
     gx, gy = np.meshgrid(np.arange(0.125, 10, 0.25), np.arange(0.125, 6, 0.25))
@@ -167,7 +167,7 @@ def test_predictions_far_above_the_walls_tops_mean_a_cut_not_a_roof():
 
 
 def test_prediction_scatter_tells_a_scan_like_completion_from_a_network_s():
-    from o3d_building.predicted import prediction_scatter
+    from o3d_building.reconstruction.predicted import prediction_scatter
 
     rng = np.random.default_rng(0)
     plane = np.column_stack([rng.uniform(0, 10, 256), rng.uniform(0, 10, 256), np.zeros(256)])
@@ -236,7 +236,7 @@ def test_predicted_walls_beyond_a_roof_the_scan_saw_whole_are_dropped(seed, shif
 
 def test_predictions_at_roof_height_beyond_the_scan_are_a_crop_and_kept():
     """The same rule leaves a crop's predictions alone: beyond the scan, they rise to the roof."""
-    from o3d_building.predicted import roofless_walls
+    from o3d_building.reconstruction.predicted import roofless_walls
 
     rng = np.random.default_rng(0)
     # A flat roof at z = 6 over x in [0, 10] (seen up to x = 6) and its wall at x = 0 (a third of the points).
@@ -265,7 +265,7 @@ def test_predictions_at_roof_height_beyond_the_scan_are_a_crop_and_kept():
 def test_scatter_of_a_wall_missing_in_a_notch_is_dropped_though_inside_the_convex_hull():
     """An L's inner wall is inside the plan convex hull of the scan: the outline tells that its
     scatter lies beyond the roof (`roofless_walls`); a scan without its roof keeps them."""
-    from o3d_building.predicted import roofless_walls
+    from o3d_building.reconstruction.predicted import roofless_walls
 
     rng = np.random.default_rng(1)
     gx, gy = np.meshgrid(np.arange(0, 10, 0.2), np.arange(0, 10, 0.2))

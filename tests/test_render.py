@@ -51,7 +51,7 @@ def test_files_are_labelled_by_semantics_or_normals(gable, tmp_path):
         area = 0.5 * np.linalg.norm(np.cross(vertices[triangles[:, 1]] - vertices[triangles[:, 0]],
                                              vertices[triangles[:, 2]] - vertices[triangles[:, 0]]), axis=1)
         roof = area[labels == "roof"].sum()
-        from o3d_building.polygons import triangulate_polygon
+        from o3d_building.geometry.polygons import triangulate_polygon
 
         want = sum(0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum()
                    for p in result.polygons if p.label == "roof" for v, t in [triangulate_polygon(p.outer, p.holes, p.normal)])

@@ -5,8 +5,8 @@ import pytest
 
 import o3d_building as ob
 from o3d_building import synthetic
-from o3d_building.planes import Plane
-from o3d_building.roof import RoofConfig, _height_tiers, infer_roof, lacks_roof
+from o3d_building.reconstruction.planes import Plane
+from o3d_building.reconstruction.roof import RoofConfig, _height_tiers, infer_roof, lacks_roof
 
 
 def _roofless(kind, seed):

@@ -2,9 +2,9 @@ import time
 
 import numpy as np
 
-from o3d_building.candidates import CandidateConfig, generate_candidates
-from o3d_building.energy import EnergyConfig, FaceEnergy
-from o3d_building.select import SelectConfig, build_problem, model_faces, select_faces, sliver_faces
+from o3d_building.reconstruction.candidates import CandidateConfig, generate_candidates
+from o3d_building.reconstruction.energy import EnergyConfig, FaceEnergy
+from o3d_building.reconstruction.select import SelectConfig, build_problem, model_faces, select_faces, sliver_faces
 
 
 def _cube_candidates():

@@ -6,7 +6,7 @@ import pytest
 import o3d_building as ob
 from o3d_building import synthetic
 from o3d_building.errors import SeveralBuildingsError
-from o3d_building.split import SplitConfig, building_parts, check_one_building
+from o3d_building.reconstruction.split import SplitConfig, building_parts, check_one_building
 
 
 def _street(offsets, n=6000, seed=0):

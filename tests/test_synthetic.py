@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from o3d_building import synthetic
-from o3d_building.polygons import manifold_check, planar_regions
+from o3d_building.geometry.polygons import manifold_check, planar_regions
 
 SEEDS = range(6)
 

@@ -8,7 +8,8 @@ import pytest
 
 from o3d_building import synthetic
 from o3d_building.cli import main
-from o3d_building.tile import TileConfig, points_by_footprint, read_footprints, reconstruct_tile
+from o3d_building.city.tile import TileConfig, points_by_footprint, reconstruct_tile
+from o3d_building.io.footprints import read_footprints
 
 SCHEMAS = Path(__file__).resolve().parents[2] / "shared" / "schemas" / "cityjson-2.0"
 
@@ -73,7 +74,7 @@ def test_tile_to_cityjsonseq_one_valid_feature_a_footprint(tile_files):
 
 def test_a_model_that_explains_little_is_written_as_its_footprint(tile_files):
     from o3d_building import ReconstructionConfig
-    from o3d_building.policy import QualityGate
+    from o3d_building.reconstruction.quality import QualityGate
 
     _, las, footprints, folder = tile_files
     # A gate every model fails stands in for a near-empty box.
@@ -146,7 +147,7 @@ def test_footprints_from_geopackage_and_shapefile(tmp_path, suffix):
     footprints = read_footprints(path, id_field="bag_id")
     assert [name for name, _ in footprints] == ["x1", "x2"]
     assert [p.area for _, p in footprints] == pytest.approx([80.0, 108.0 - 9.0])
-    from o3d_building.outline import footprint_polygon
+    from o3d_building.io.footprints import footprint_polygon
 
     assert footprint_polygon(path, np.zeros(3)).area == pytest.approx(80.0)  # reconstruct(footprint=path)
 
@@ -168,14 +169,14 @@ def test_six_houses_on_ground_every_one_closed_within_ten_percent(tmp_path):
 def test_repeated_footprint_ids_are_made_unique():
     import shapely
 
-    from o3d_building.tile import _unique_ids
+    from o3d_building.city.tile import _unique_ids
 
     square = shapely.box(0, 0, 1, 1)
     assert [n for n, _ in _unique_ids([("a", square), ("b", square), ("a", square), ("a", square)])] == ["a", "b", "a-2", "a-3"]
 
 
 def test_a_building_past_the_time_limit_keeps_its_footprint_feature(tile_files):
-    from o3d_building.tile import _footprint_only
+    from o3d_building.city.tile import _footprint_only
 
     _, las, footprints, _ = tile_files
     limited = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(time_limit=600.0))
@@ -198,7 +199,7 @@ def test_a_building_past_the_time_limit_keeps_its_footprint_feature(tile_files):
 def test_a_las_tile_read_in_chunks_keeps_exactly_the_classes_asked_for(tile_files, monkeypatch):
     import laspy
 
-    from o3d_building import tile as tile_module
+    from o3d_building.city import tile as tile_module
 
     _, las, _, _ = tile_files
     whole = laspy.read(str(las))
@@ -228,7 +229,7 @@ def test_a_stopped_tile_resumes_where_it_stopped(tile_files, monkeypatch):
     """A run writes each building as it finishes (to ``.part``); one stopped part-way, its last
     line cut short, is resumed: only the unfinished buildings run again, and the tile comes out
     as a whole run writes it."""
-    from o3d_building import tile as tile_module
+    from o3d_building.city import tile as tile_module
 
     _, las, footprints, folder = tile_files
     config = TileConfig(time_limit=None)

@@ -5,8 +5,8 @@ import pytest
 
 import o3d_building as ob
 from o3d_building import synthetic
-from o3d_building.polygons import manifold_check
-from o3d_building.walls import WallConfig
+from o3d_building.geometry.polygons import manifold_check
+from o3d_building.reconstruction.walls import WallConfig
 
 from .conftest import shared_folder
 
@@ -125,8 +125,8 @@ def test_real_building3d_roof_reconstructs_closed_in_projected_coordinates():
 def test_step_wall_found_where_the_higher_part_is_on_no_plane():
     # A low flat roof (plane 0, z = 3 m) beside a higher part (z = 6 m) that RANSAC left
     # unassigned (-1): the jump between them is a step wall along x = 5.
-    from o3d_building.planes import Plane
-    from o3d_building.walls import _step_segments
+    from o3d_building.reconstruction.planes import Plane
+    from o3d_building.reconstruction.walls import _step_segments
 
     gx, gy = np.meshgrid(np.arange(0.0, 10.0, 0.3), np.arange(0.0, 6.0, 0.3))
     xy = np.column_stack([gx.ravel(), gy.ravel()])
@@ -164,12 +164,13 @@ def test_outline_reaches_the_roof_edge_beyond_the_outermost_points():
 def test_higher_roof_part_kept_by_widening_the_arrangement():
     # City3D #76: a flat part at the eaves' height that the restricted arrangement cannot close;
     # accepted as is, the model leaves it out and its points lie 0.3 m off.
-    from o3d_building.evaluate import planar_roof_points, points_to_mesh
+    from o3d_building.geometry.evaluate import planar_roof_points, points_to_mesh
 
     points = np.asarray(ob.read_point_cloud(shared_folder("city3d") / "76.ply").points)
     rms = {}
     for widen in (True, False):
-        result = ob.reconstruct(points, replace(ob.ReconstructionConfig(), widen_on_dropped_roof=widen), return_result=True)
+        search = ob.ReconstructionConfig().search if widen else replace(ob.ReconstructionConfig().search, dropped_roof=None)
+        result = ob.reconstruct(points, ob.ReconstructionConfig(search=search), return_result=True)
         assert result.watertight
         vertices = np.asarray(result.mesh.vertices)
         above = points[:, 2] > vertices[:, 2].min() + 1.5
@@ -179,16 +180,16 @@ def test_higher_roof_part_kept_by_widening_the_arrangement():
 
 
 def test_roof_only_weights_apply_only_where_walls_are_inferred(monkeypatch):
-    from o3d_building import pipeline
+    from o3d_building.reconstruction import search
 
     seen = []
-    real_select = pipeline.select_faces
+    real_select = search.select_faces
 
     def spy(candidates, energy, weights, config):
         seen.append((weights.fitting, weights.coverage, weights.complexity))
         return real_select(candidates, energy, weights, config)
 
-    monkeypatch.setattr(pipeline, "select_faces", spy)
+    monkeypatch.setattr(search, "select_faces", spy)
     truth = synthetic.make_building("gable", seed=0)
     config = replace(ob.ReconstructionConfig(), roof_only_weights=(0.6, 0.3, 0.1))
     ob.reconstruct(synthetic.sample_surface(truth, 8000, seed=0, noise=0.01).points, config)
@@ -210,8 +211,8 @@ def test_a_completions_points_below_the_floor_make_no_step_walls():
 
 
 def test_a_plane_of_predictions_alone_does_not_move_the_ground():
-    from o3d_building.planes import Plane
-    from o3d_building.walls import estimate_ground
+    from o3d_building.reconstruction.planes import Plane
+    from o3d_building.reconstruction.walls import estimate_ground
 
     rng = np.random.default_rng(0)
     # Four scanned walls, 0 to 6 m high, and a flat roof; then a completion's tilted patch 1 m up.
@@ -241,8 +242,8 @@ def test_a_plane_of_predictions_alone_does_not_move_the_ground():
 
 
 def test_a_scanned_roof_plane_s_height_is_its_scanned_points_not_its_predicted_ones():
-    from o3d_building.planes import Plane
-    from o3d_building.walls import estimate_ground
+    from o3d_building.reconstruction.planes import Plane
+    from o3d_building.reconstruction.walls import estimate_ground
 
     # Scanned walls 0-6 m and a flat roof at 6 m; the roof plane also holds a completion's
     # points near the ground (where it cuts a predicted wall, in a real case).
@@ -262,8 +263,8 @@ def test_a_scanned_roof_plane_s_height_is_its_scanned_points_not_its_predicted_o
 
 
 def test_predictions_that_pull_a_roof_plane_by_centimetres_leave_its_height_as_it_was():
-    from o3d_building.planes import Plane
-    from o3d_building.walls import estimate_ground
+    from o3d_building.reconstruction.planes import Plane
+    from o3d_building.reconstruction.walls import estimate_ground
 
     # An airborne crop's lowest roof at about ground_gap (2 m) over its lowest point: its scanned
     # points just under, with a completion's roof points on it just over. Taking the scanned
@@ -284,7 +285,7 @@ def test_the_scan_s_outline_area_leaves_a_completion_s_points_out():
     """`WallReport.outline_area` is what the quality gate holds the model's footprint to: the
     same for a cropped scan with and without predicted points (a network's scatter would grow
     it), while the walls stand on the outline of all of them."""
-    from o3d_building.complete import farthest_point_sample
+    from o3d_building.completion.network import farthest_point_sample
 
     truth = synthetic.make_building("L", seed=3_000_501, offset=(5e5, 6.5e6, 30.0))
     scan = synthetic.sample_surface(truth, 15000, seed=3_000_501, noise=0.02, include_ground=False)

@@ -1,7 +1,7 @@
 import os
 import time
 
-from o3d_building.workers import WorkerPool
+from o3d_building.city.workers import WorkerPool
 
 
 def square_or_stall(payload):

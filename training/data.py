@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from o3d_building import synthetic
-from o3d_building.complete import farthest_point_sample, network_inputs, normalise
+from o3d_building.completion.network import farthest_point_sample, network_inputs, normalise
 
 from .config import TrainConfig
 
@@ -123,7 +123,7 @@ def _real_roof(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if path not in _ROOFS:
         import open3d as o3d
 
-        from o3d_building.io import read_point_cloud
+        from o3d_building.io.clouds import read_point_cloud
 
         points = np.asarray(read_point_cloud(str(path)).points)
         points = points - points.mean(axis=0)

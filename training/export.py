@@ -45,7 +45,7 @@ class _Exported(torch.nn.Module):
 
 def _lowest(low: torch.Tensor) -> torch.Tensor:
     """The third resolution of a batch, as `complete.network_inputs` makes it at run time."""
-    from o3d_building.complete import lowest_resolution
+    from o3d_building.completion.network import lowest_resolution
 
     return torch.from_numpy(np.stack([lowest_resolution(x) for x in low.numpy()]))
 

@@ -40,7 +40,7 @@ def path(name: str) -> Path:
 
 def load(name: str):
     """Load a sample as an ``o3d.geometry.PointCloud`` (metres, float64)."""
-    from ..io import read_point_cloud
+    from ..io.clouds import read_point_cloud
 
     return read_point_cloud(path(name))
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from .candidates import CandidateSet
 from .energy import EnergyConfig, FaceEnergy
-from .errors import ReconstructionFailed
+from ..errors import ReconstructionFailed
 
 __all__ = ["SelectConfig", "SolverReport", "select_faces", "build_problem", "model_faces", "sliver_faces"]
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import BuildingError, SeveralBuildingsError
-from .frame import as_points
+from ..errors import BuildingError, SeveralBuildingsError
+from ..geometry.frame import as_points
 
 __all__ = ["SplitConfig", "split_buildings", "building_parts", "check_one_building"]
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .candidates import CandidateSet
-from .polygons import _plane_basis
+from ..geometry.polygons import _plane_basis
 
 __all__ = ["EnergyConfig", "FaceEnergy", "compute_energy"]
 

@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import NotEnoughPlanesError
-from .polygons import neighbour_components
+from ..errors import NotEnoughPlanesError
+from ..geometry.polygons import neighbour_components
 
 __all__ = ["PlaneConfig", "Plane", "detect_planes", "fit_plane"]
 

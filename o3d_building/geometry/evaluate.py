@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import require
+from ..errors import require
 from .frame import Recentred
 from .polygons import sample_triangles
 
@@ -68,7 +68,7 @@ def planar_roof_points(points: np.ndarray, k: int = 10, max_variation: float = 0
     The test uses no model, so it can select the points a model is judged on without
     favouring the model.
     """
-    from .complete import local_covariances
+    from .neighbours import local_covariances
 
     local = np.asarray(points, dtype=np.float64)
     eigenvalues, eigenvectors = np.linalg.eigh(local_covariances(local - Recentred.around(local).offset, k))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import EmptyInputError, NonFiniteInputError
+from ..errors import EmptyInputError, NonFiniteInputError
 
 __all__ = ["Recentred", "as_points", "UP_AXES", "detect_up"]
 
@@ -127,7 +127,7 @@ def detect_up(points: np.ndarray, seed: int = 0) -> str:
     """
     import open3d as o3d
 
-    from .errors import UpAxisError
+    from ..errors import UpAxisError
 
     rng = np.random.default_rng(seed)
     sample = points if len(points) <= 5000 else points[rng.choice(len(points), 5000, replace=False)]

@@ -17,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelFileError
-from .frame import Recentred, as_points
+from ..errors import ModelFileError
+from ..geometry.frame import Recentred, as_points
+from ..geometry.neighbours import local_covariances
 
-__all__ = ["local_covariances", "curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "check_draws", "lowest_resolution", "default_model_path", "bundled_model", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
+__all__ = ["curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "check_draws", "lowest_resolution", "default_model_path", "bundled_model", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
 
 
 #: The bundled generator's file name: the cpu network trained on incomplete-scan patterns and
@@ -38,11 +39,11 @@ AIRBORNE_MODEL = "cpu_roof.onnx"
 def default_model_path(name: str = DEFAULT_MODEL) -> Path:
     """A bundled generator (default `DEFAULT_MODEL`): ``o3d_building/models/<name>`` (installed
     package) or the repository's ``models/<name>``."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "models" / name, here.parent / "models" / name):
+    package = Path(__file__).resolve().parents[1]
+    for candidate in (package / "models" / name, package.parent / "models" / name):
         if candidate.exists():
             return candidate
-    return here / "models" / name
+    return package / "models" / name
 
 
 def bundled_model(name_or_path) -> str:
@@ -63,15 +64,6 @@ def bundled_model(name_or_path) -> str:
         return str(candidate)
     bundled = sorted(p.stem for p in default_model_path().parent.glob("*.onnx"))
     raise ModelFileError(f"{name_or_path}: no such model file, nor a bundled model (bundled: {', '.join(bundled) or 'none'})")
-
-
-def local_covariances(points: np.ndarray, k: int = 16) -> np.ndarray:
-    """(N, 3, 3) covariance of each point's k nearest neighbours (Open3D), in the points' frame."""
-    import open3d as o3d
-
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
-    cloud.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(min(k, len(points))))
-    return np.asarray(cloud.covariances)
 
 
 def curvature(points: np.ndarray, k: int = 16) -> np.ndarray:

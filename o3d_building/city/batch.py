@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BuildingError, require
+from ..errors import BuildingError, require
 
 __all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS", "SEQUENCE_NAME", "MERGED_NAME"]
 
@@ -93,8 +93,8 @@ def write_summary(items: list, path) -> Path:
 
 def _one(job) -> BatchItem:
     """Read, reconstruct and write one building; never raises."""
-    from .io import read_point_cloud, write_mesh
-    from .pipeline import reconstruct
+    from ..io.clouds import read_point_cloud, write_mesh
+    from ..pipeline import reconstruct
 
     source, output, config, epsg, reader = job
     start = time.perf_counter()
@@ -107,14 +107,14 @@ def _one(job) -> BatchItem:
         if output.endswith(".jsonl"):
             # One line of the folder's file, in this building's own transform; the parent re-bases
             # it onto the file's (`_write_collected`).
-            from .export import building_object, model_attributes, model_translate
+            from ..io.cityjson import building_object, model_attributes, model_translate
 
             translate = model_translate(result.polygons, _SCALE)
             building, vertices = building_object(result, translate, _SCALE, model_attributes(result, seconds))
             output = json.dumps({"id": Path(source).stem, "translate": translate.tolist(), "building": building,
                                  "vertices": vertices})
         elif output.endswith(".json"):
-            from .export import write_cityjson
+            from ..io.cityjson import write_cityjson
 
             write_cityjson(result, output, epsg=epsg, object_id=Path(source).stem)
         else:
@@ -141,7 +141,7 @@ def _valid_output(path: Path) -> bool:
         if path.name.endswith(".json"):
             document = json.loads(path.read_text())
             return document.get("type") == "CityJSON" and bool(document.get("CityObjects"))
-        from .io import read_mesh
+        from ..io.clouds import read_mesh
 
         return len(read_mesh(path).triangles) > 0
     except (BuildingError, OSError, ValueError):
@@ -175,7 +175,7 @@ def _write_collected(items: list, lines: dict, folder: Path, epsg, merged: bool)
     (``lines[index]``), re-based onto one transform; the items written get its path as output."""
     from dataclasses import replace
 
-    from .export import cityjson_feature, merge_features, write_cityjsonseq, write_document
+    from ..io.cityjson import cityjson_feature, merge_features, write_cityjsonseq, write_document
 
     if not lines:
         return None
@@ -204,7 +204,7 @@ def _collected_path(folder: Path, merged: bool) -> Path:
 def _earlier_lines(folder: Path, merged: bool) -> dict:
     """Building id -> its line (as the workers send them) from the folder's CityJSONSeq (or
     merged CityJSON file) of an earlier run; {} when there is none or it does not read."""
-    from .export import _shifted
+    from ..io.cityjson import _shifted
 
     try:
         text = _collected_path(folder, merged).read_text()

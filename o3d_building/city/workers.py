@@ -21,7 +21,7 @@ def _worker(function, tasks, results) -> None:
     first, so that a job's clock (from its "start") does not pay for them."""
     import open3d  # noqa: F401
 
-    from . import pipeline  # noqa: F401
+    from .. import pipeline  # noqa: F401
 
     while True:
         job = tasks.get()

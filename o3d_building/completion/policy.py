@@ -41,62 +41,23 @@ Only then is the scan completed and reconstructed again. Which model is kept dep
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .predicted import WALLED_SHARE
+from ..errors import ModelFileError, NotEnoughPlanesError, ReconstructionFailed
+from ..geometry.frame import as_points
+from ..reconstruction.candidates import ArrangementTooLarge
+from ..reconstruction.predicted import check_predicted, height_over_roof
+from ..reconstruction.quality import footprint_faces, plan_footprint, surface_support
+from ..reconstruction.steps import prepare, reconstruct_prepared
+from .network import predict_missing
 
-__all__ = ["FitReport", "CompletionPolicy", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill",
-           "predictions_outside"]
+__all__ = ["CompletionPolicy", "predictions_outside", "reconstruct_auto", "complete_scan", "observed_sample", "extent_share"]
 
 # `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
 _ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
-
-
-@dataclass
-class FitReport:
-    """How well a model explains the observed points (in the manner of 3DBAG's attributes).
-
-    Attributes
-    ----------
-    rms : float
-        Root mean square distance (metres) of the observed points to the model's surface.
-    within : float
-        Share of the observed points within ``tolerance`` of the surface.
-    tolerance : float
-        Metres: two point spacings (at least twice the plane distance).
-    """
-
-    rms: float = float("nan")
-    within: float = float("nan")
-    tolerance: float = 0.0
-
-
-def model_fit(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, tolerance: float) -> FitReport:
-    """`FitReport` of (N, 3) observed points against a triangle mesh, one frame (metres)."""
-    from .evaluate import points_to_mesh
-
-    if len(points) == 0 or len(triangles) == 0:
-        return FitReport(tolerance=tolerance)
-    distance = points_to_mesh(points, vertices, triangles)
-    return FitReport(float(np.sqrt(np.mean(distance**2))), float(np.mean(distance <= tolerance)), tolerance)
-
-
-def surface_support(mesh, points: np.ndarray, tolerance: float, n_samples: int = 4000, seed: int = 0) -> float:
-    """Share of a mesh's surface (area-uniform samples) within ``tolerance`` metres of a point
-    of (N, 3) ``points`` (same frame; projected coordinates are fine)."""
-    from scipy.spatial import cKDTree
-
-    from .evaluate import sample_mesh
-
-    vertices, triangles = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
-    if len(triangles) == 0 or len(points) == 0:
-        return 0.0
-    centre = points.mean(axis=0)
-    samples = sample_mesh(vertices - centre, triangles, n_samples, seed)
-    distance, _ = cKDTree(points - centre).query(samples, k=1)
-    return float(np.mean(distance <= tolerance))
 
 
 @dataclass(frozen=True)
@@ -290,7 +251,7 @@ class CompletionPolicy:
         ``"auto"`` completed so, the airborne model's completion lowered the roof RMS of 3
         models by 30-65% (Building3D 10005, 10060, City3D 48) and raised that of 3 by 50-210%
         (Building3D 10030, 10053, City3D 78): no ground to change the default."""
-        from .complete import default_model_path
+        from .network import default_model_path
 
         if given is not None or not self.airborne_model or not self.outline_cut(plain):
             # The default named: the completed reconstruction (``complete=True``) would
@@ -304,11 +265,11 @@ class CompletionPolicy:
         `airborne_model`, when installed, for a scan whose near-vertical planes hold under
         ``max_airborne_walls`` of its ``n_points`` (thinned) points (`planes.Plane` list, as
         detected); else None (the default model)."""
-        from .complete import default_model_path
+        from .network import default_model_path
 
         if given is not None or not self.airborne_model or n_points <= 0:
             return given
-        from .predicted import wall_share
+        from ..reconstruction.predicted import wall_share
 
         path = default_model_path(self.airborne_model)
         return str(path) if wall_share(planes, n_points) < self.max_airborne_walls and path.exists() else None
@@ -354,170 +315,6 @@ def _roof_unseen(result) -> bool:
     return result.roof.lacks_roof and result.roof.from_walls != "sloped"
 
 
-@dataclass(frozen=True)
-class QualityGate:
-    """When a closed model is doubtful, measured against its own points (3DBAG-style checks).
-
-    Attributes
-    ----------
-    min_within : float
-        ``"misses_points"`` below this share of observed points within two spacings.
-    min_within_walled, walled_share : float
-        ... and below ``min_within_walled`` for a scan that saw its walls (near-vertical planes
-        hold at least ``walled_share`` of its points, `predicted.wall_share`): it saw the
-        building's whole surface but a part, so a model that leaves a tenth of the points
-        away missed a part the points show (a courtyard filled, a wing cut off). 0.9, the
-        share below which ``complete="auto"`` takes a model to miss points
-        (`CompletionPolicy.min_within`). On the incomplete benchmark's synthetic test scans
-        (every row, 3 780 models, `benchmarks/results/incomplete.csv`) no closed model within
-        5% of the true volume and unflagged explains under 0.95 of its points; of the closed,
-        unflagged models more than 5% off, 1 of 21 on the tuning seeds (each kind's first)
-        and 22 of 115 on the others explain under 0.9 (0.95: 5 and 34). The real airborne
-        scans, whose roofs carry chimneys, dormers and trees (15 of the 74 unflagged models
-        with the default energy explain under 0.95 of their points, 1 under 0.9:
-        `benchmarks/results/reconstruction.csv`), hold at most 0.22 in walls and keep
-        ``min_within``. 0.25: `predicted.WALLED_SHARE`, as for `predicted.roofless_walls`.
-    min_explained : float
-        ``"explains_little"`` below this share of observed points within two spacings: the
-        closed model is no model of the scanned building (a near-empty box, a sliver left by a
-        face selection stopped at its time limit on a huge arrangement). `pipeline.reconstruct`
-        raises `errors.ReconstructionFailed` for it, and a result that carries the flag is not
-        `pipeline.ReconstructionResult.usable`. 0.15: of the 5 115 real five-view crop models
-        of `benchmarks/results/incomplete_real_views.csv` (every row, before the flag), 45
-        closed ones explain under 0.2 of their points: 44 are more than 29% off the uncropped
-        scan's volume (42 more than 80%), and the one within 10% explains 0.1996 (Building3D
-        1, an ablation row; the whole scan's model explains 0.41). The 38 under 0.15 are all
-        more than 90% off. None of the 586 whole models of `reconstruction.csv` explains under
-        0.36; of the 10 874 closed synthetic ones of `incomplete.csv` one under 0.2 (0.179,
-        93% off) and none under 0.15.
-    max_rms : float
-        ``"rms_over_1m"`` above this RMS (metres) of the observed points to the model.
-    min_footprint : float
-        ``"footprint_too_small"`` when the model's plan area is below this share of the points'
-        plan hull area (a sliver, a part cut off).
-    min_height : float
-        ``"too_low"`` when the model's height is below this share of the points' height span.
-    flag_roof_guess : bool
-        ``"roof_guessed"`` when the scan showed no roof and walls with level tops were capped
-        flat (`roof.RoofReport`, ``from_walls="flat"``): right for a flat roof, 10-40% short of a
-        hip or pyramid one (the incomplete benchmark's roof-gone scans), and the points cannot
-        tell which. ``complete="auto"`` keeps the flag on a completed model that replaced such
-        a cap: its roof stands on predictions alone.
-    flag_predicted_faces : bool
-        ``"rests_on_predictions"`` when a face rests mainly on a completion's points (over half
-        its support predicted) and they stray from a surface as a network's do (`predicted.
-        prediction_scatter` above `predicted.PredictedConfig.trusted_scatter`): no scanned
-        point checks that face. On the incomplete benchmark's test scans with ``complete=True``
-        (ours, 92eabed's run, before the flag), 40 of the 48 closed models more than 5% off
-        that carried no flag had such a face, and so had 66 of the 149 right unflagged ones.
-    max_oblique_share, oblique_deg : float
-        ``"outline_oblique"`` when more than ``max_oblique_share`` of the model's footprint
-        perimeter runs more than ``oblique_deg`` (degrees) off its two main axes
-        (`outline.oblique_share`), and the footprint is the scan's (not one the caller gave). An
-        airborne roof with a part missing explains its remaining points as a smaller building,
-        and nothing in those points says otherwise, but the cut runs across the outline at odd
-        angles. Chosen on real airborne roofs cropped by 25% from PF-Net's five viewpoints
-        (first halves of Building3D and City3D, 46 buildings; `benchmarks/results/
-        incomplete_real_views.md`, the plain rows): of the 165 closed, unflagged crops more than
-        5% off the uncropped scan's model, 78 flagged, and 3 of the whole models that carried
-        no flag (`reconstruction.md`: a building with walls at odd angles is flagged too).
-        Held-out halves (47 buildings): 82 of 184, and 4.
-    min_outline_fill : float
-        ``"outline_unfilled"`` when the model's footprint (its ground faces) covers less than
-        this share of the plan outline its points gave (`walls.WallReport.outline_area`): the
-        model left out part of where its points are, as on a real roof cropped from the top
-        (the model bridges the cut with a steep face inside an outline that stays whole).
-        Chosen on the same first halves' crops, among those `outline_oblique` leaves silent,
-        and on the incomplete benchmark's tuning seeds 50-51: at 0.9, 7 of 87 flagged and none
-        of the 41 whole unflagged real models, the 15 right crops or the right synthetic models
-        (their fill is at least 0.925: a walled scan's outline is grown by the edge margin); at
-        0.93, 11 of 87, but 2 of 40 complete or wall-gone synthetic models. Held-out halves at
-        0.9: 10 of 102, and none of 41 and 16. The outline is the scanned points' alone: one
-        with a completion's points in it held the network's scatter (on the incomplete
-        benchmark's test scans that flagged 25 right completed models).
-    """
-
-    min_within: float = 0.8
-    min_within_walled: float = 0.9
-    min_explained: float = 0.15
-    walled_share: float = WALLED_SHARE
-    max_rms: float = 1.0
-    min_footprint: float = 0.6
-    min_height: float = 0.6
-    flag_roof_guess: bool = True
-    flag_predicted_faces: bool = True
-    max_oblique_share: float = 0.15
-    oblique_deg: float = 10.0
-    min_outline_fill: float = 0.9
-
-    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
-              ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False,
-              footprint=None, wall_share: float = 0.0) -> list[str]:
-        """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
-        one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
-        ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
-        the (K, 2) plan rings of its ground faces; ``outline_area`` the area inside the scan's
-        outline (`walls.WallReport.outline_area`; 0: none); ``footprint_given``: the caller gave
-        the outline, whose shape is then no evidence; ``footprint`` the ground faces' union
-        when the caller has it (`plan_footprint`; default: made from ``ground_rings``);
-        ``wall_share`` the share of the scan's points on its near-vertical planes
-        (`predicted.wall_share`)."""
-        from scipy.spatial import ConvexHull, QhullError
-
-        from .outline import oblique_share
-
-        out = []
-        if self.flag_roof_guess and roof is not None and roof.lacks_roof and roof.from_walls == "flat":
-            out.append("roof_guessed")
-        if self.flag_predicted_faces and guessed_faces > 0:
-            out.append("rests_on_predictions")
-        min_within = self.min_within_walled if wall_share >= self.walled_share else self.min_within
-        if np.isfinite(fit.within) and fit.within < min_within:
-            out.append("misses_points")
-        if np.isfinite(fit.within) and fit.within < self.min_explained:
-            out.append("explains_little")
-        if np.isfinite(fit.rms) and fit.rms > self.max_rms:
-            out.append("rms_over_1m")
-        if len(vertices) >= 3 and len(points) >= 3:
-            try:
-                ratio = ConvexHull(vertices[:, :2]).volume / ConvexHull(points[:, :2]).volume
-            except QhullError:
-                ratio = 0.0
-            if ratio < self.min_footprint:
-                out.append("footprint_too_small")
-            span = float(np.ptp(points[:, 2]))
-            if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
-                out.append("too_low")
-        if ground_rings or footprint is not None:
-            # One footprint from the ground faces (a footprint split into faces, without the
-            # edges they share), for both checks of its shape.
-            footprint = plan_footprint(ground_rings) if footprint is None else footprint
-            if not footprint_given and oblique_share(plan_rings(footprint), self.oblique_deg) > self.max_oblique_share:
-                out.append("outline_oblique")
-            if outline_fill(footprint, outline_area) < self.min_outline_fill:
-                out.append("outline_unfilled")
-        return out
-
-
-def plan_footprint(ground_rings: list, holes: list | None = None):
-    """A model's plan footprint: the union (shapely) of its ground faces' (K, 2) rings; with
-    ``holes`` (per ring, the list of its faces' hole rings, (M, 2) each), without them (a
-    courtyard). Default: holes filled."""
-    return _union(ground_rings or [], holes)
-
-
-def outline_fill(footprint, outline_area: float) -> float:
-    """The area inside a model's plan ``footprint`` (`plan_footprint`; holes filled) over
-    ``outline_area``, the area inside its scan's outline (`walls.WallReport.outline_area`,
-    m^2); NaN where there is no outline to measure against. Under 1: the model leaves part
-    of the outline its points drew unbuilt (a roof cropped from above, bridged by a steep face)."""
-    from .outline import filled_area
-
-    if not outline_area > 0:
-        return float("nan")
-    return filled_area(footprint) / outline_area
-
-
 def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, keep_out: float, margin: float,
                         seed: int = 0) -> float:
     """The share of a completion's points that lie off the scanned surface and outside a model's
@@ -545,7 +342,7 @@ def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, 
     import shapely
     from scipy.spatial import cKDTree
 
-    from .optimize import point_spacing
+    from ..reconstruction.optimize import point_spacing
 
     if len(predicted) == 0:
         return 0.0
@@ -556,23 +353,163 @@ def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, 
     return float(np.mean(outside & (distance > keep_out * spacing)))
 
 
-def _union(rings: list, holes: list | None = None):
-    """The union of plan polygons given as (K, 2) rings (with ``holes``: each ring's list of hole
-    rings), each mended first (buffer(0): a face's ring that touches itself, a pinched candidate
-    face)."""
-    import shapely
+def reconstruct_auto(world: np.ndarray, config, footprint=None):
+    """``complete="auto"``: the scan's own model, completed only when it shows a hole.
 
-    holes = holes if holes is not None else [[]] * len(rings)
-    return shapely.union_all([shapely.Polygon(r, [h for h in inner if len(h) >= 3]).buffer(0)
-                              for r, inner in zip(rings, holes) if len(r) >= 3])
+    Parameters
+    ----------
+    world : (N, 3) float64
+        The scan in the input's frame, Z-up (`pipeline.reconstruct` has checked it).
+    config : ReconstructionConfig
+    footprint : optional
+        As `pipeline.reconstruct` takes it.
+
+    Returns
+    -------
+    ReconstructionResult
+        The model kept (`CompletionPolicy.choose`); ``completion`` says why it was completed or
+        why not.
+    """
+    policy = config.completion_policy
+    prepared, plain, plain_error = _first_pass(world, config, footprint)
+    reason, predicted = _completion_reason(world, plain, footprint, config)
+    if reason is None:
+        return plain
+    completed = _second_pass(world, plain, prepared, reason, predicted, footprint, config)
+    if plain is None and completed is None:
+        raise plain_error from None
+    result = policy.choose(plain, completed, observed_sample(world, config.seed))
+    if plain is None and not result.watertight:
+        raise plain_error  # the completion did not rescue a scan that failed on its own
+    if result is plain and plain is not None:
+        plain.completion = f"{reason}; completion tried, not kept"
+    else:
+        result.flags = [*policy.carried_flags(plain, result), *result.flags]
+        result.completion_outside = plain.completion_outside if plain is not None else float("nan")
+    return result
 
 
-def plan_rings(geometry) -> list:
-    """The (K, 2) rings (exteriors and holes) of a shapely Polygon or MultiPolygon."""
-    out = []
-    for part in getattr(geometry, "geoms", [geometry]):
-        if part.geom_type != "Polygon" or part.is_empty:
-            continue
-        out.append(np.asarray(part.exterior.coords)[:-1, :2])
-        out += [np.asarray(ring.coords)[:-1, :2] for ring in part.interiors]
-    return out
+def _first_pass(world: np.ndarray, config, footprint):
+    """The scan's prepared steps, its own model (None where it failed) and that failure."""
+    prepared = None
+    try:
+        prepared = prepare(world, config)
+        return prepared, reconstruct_prepared(prepared, config, footprint), None
+    except ArrangementTooLarge:
+        raise  # predicted points only add planes: the completed arrangement is larger still
+    except (NotEnoughPlanesError, ReconstructionFailed) as error:
+        return prepared, None, error
+
+
+def _completion_reason(world: np.ndarray, plain, footprint, config):
+    """Why the scan is to be completed (None: it is not), and the predictions to use where they
+    are known already (None: the second pass asks the network)."""
+    policy = config.completion_policy
+    reason = policy.reason(plain)
+    predicted = None
+    if reason is None and footprint is None and policy.checks_extent(plain):
+        # A footprint the caller gave is where the building ends, whatever a network sees.
+        extending = _flag_if_the_completion_extends(world, plain, config)
+        if extending is not None and policy.complete_extending:
+            reason, predicted = plain.completion, extending
+    if reason is not None and policy.roof_shown(plain):
+        # The walls showed the roof: only a cut (the network's points well above it) overturns
+        # it, and the predictions alone tell, before any second reconstruction.
+        predicted = _predictions_if_cut(world, plain, config)
+        if predicted is None:
+            plain.completion = f"{reason}; the completion's points lie about that roof: not completed"
+            reason = None
+    return reason, predicted
+
+
+def _second_pass(world: np.ndarray, plain, prepared, reason: str, predicted, footprint, config):
+    """The completed model (None where no completion model is installed, or none helps), its
+    selections limited to `CompletionPolicy.select_seconds`."""
+    policy = config.completion_policy
+    select = replace(config.select, time_limit=min(config.select.time_limit, policy.select_seconds))
+    # The scan's own model showed a hole: its outline does not give the whole building, which
+    # `predicted.roofless_walls` takes it to (measured with it on here: 3 of the 210 synthetic
+    # scans worse by more than a point, none better; two were bands that took a wing's end or a
+    # courtyard's walls).
+    try:
+        second = replace(config, complete=predicted is None, select=select, completion_model=policy.model_for(plain, config.completion_model),
+                         predicted=replace(config.predicted, roofless_margin=None))
+        given = check_predicted(predicted, world, second.predicted) if predicted is not None else np.zeros((0, 3))
+        prepared = prepared if prepared is not None else prepare(world, second)
+        timings = {}
+        if predicted is None:
+            start = time.perf_counter()
+            given = complete_scan(world, prepared, second)
+            timings["complete"] = time.perf_counter() - start
+        completed = reconstruct_prepared(prepared, second, footprint, given, timings=timings)
+    except (NotEnoughPlanesError, ReconstructionFailed, ModelFileError):
+        return None
+    completed.completion = reason
+    return completed
+
+
+def complete_scan(world: np.ndarray, prepared, config) -> np.ndarray:
+    """The completion network's points for a scan ((M, 3), the input's frame): the airborne
+    model for a scan whose planes hold hardly any wall (`CompletionPolicy.model_for_planes`),
+    ``config.completion_draws`` draws."""
+    model = config.completion_policy.model_for_planes(prepared.planes, len(prepared.points), config.completion_model)
+    return predict_missing(world, model, seed=config.seed, draws=config.completion_draws)
+
+
+def _predictions_if_cut(cloud, plain, config):
+    """The completion's points (the cloud's frame) when they lie nearly all well above the roof
+    the walls' sloped tops gave the first model (`PredictedConfig.cut_top_share`: the tops are a
+    cut's edge); None when they do not, or no completion model is installed."""
+    roof_points = plain.roof.roof_points
+    try:
+        predicted = predict_missing(cloud, config.completion_model, seed=config.seed)
+    except ModelFileError:
+        return None
+    if roof_points is None or len(roof_points) == 0:
+        return predicted
+    rise = height_over_roof(plain.frame.to_local(predicted), roof_points)
+    return predicted if config.predicted.marks_a_cut(rise) else None
+
+
+def observed_sample(cloud, seed: int, size: int = 20000) -> np.ndarray:
+    """The scanned points the policy measures models against: all of them, or ``size`` drawn at
+    random (seeded) from a denser cloud."""
+    observed = as_points(cloud, name="cloud")
+    if len(observed) > size:
+        observed = observed[np.random.default_rng(seed).choice(len(observed), size, replace=False)]
+    return observed
+
+
+def _flag_if_the_completion_extends(cloud, plain, config):
+    """Flag ``plain`` ``"completion_extends"`` where the airborne completion model puts its
+    points well beyond the model's footprint (`policy.CompletionPolicy.checks_extent`); the
+    model stays as it is. Returns those points ((M, 3), the cloud's frame) when flagged, else
+    None; nothing happens without that model installed."""
+    from .network import default_model_path
+
+    policy = config.completion_policy
+    path = default_model_path(policy.airborne_model)
+    if not path.exists():
+        return None
+    predicted, share = extent_share(observed_sample(cloud, config.seed), plain.polygons, str(path), config)
+    plain.completion_outside = share
+    if policy.extends(share):
+        plain.flags.append("completion_extends")
+        plain.completion = (f"the airborne completion model puts {share:.0%} of its points beyond the model's footprint: "
+                            "a part may be missing" + ("" if policy.complete_extending else "; not completed"))
+        return predicted
+    return None
+
+
+def extent_share(observed: np.ndarray, polygons: list, model, config) -> tuple[np.ndarray, float]:
+    """A completion model's points for ``observed`` ((N, 3), the scanned points or the policy's
+    sample of them, `observed_sample`) and the share of them off the scan and beyond the plan
+    footprint of ``polygons`` (a model's, the same frame), courtyards open
+    (`predictions_outside`). ``model``: a path or a loaded `network.CompletionModel`."""
+    # The spacing, and so the distance to the scanned surface, are those of the same sample.
+    predicted = predict_missing(observed, model, seed=config.seed)
+    faces = footprint_faces(polygons)
+    footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
+    share = predictions_outside(predicted, observed, footprint, config.predicted.keep_out,
+                                config.completion_policy.outside_margin, seed=config.seed)
+    return predicted, share

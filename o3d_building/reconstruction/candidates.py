@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ReconstructionFailed
-from .polygons import _plane_basis, neighbour_components
+from ..errors import ReconstructionFailed
+from ..geometry.polygons import _plane_basis, neighbour_components
 
 __all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates"]
 

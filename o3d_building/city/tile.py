@@ -13,15 +13,16 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .errors import BuildingError, FootprintError, MeshWriteError, PointCloudReadError, require
-from .io import LAS_CHUNK_POINTS
+from ..errors import BuildingError, MeshWriteError
+from ..io.clouds import LAS_CHUNK_POINTS
+from ..io.footprints import read_footprints
 
-__all__ = ["TileConfig", "TileBuilding", "read_footprints", "points_by_footprint", "reconstruct_tile"]
+__all__ = ["TileConfig", "TileBuilding", "points_by_footprint", "reconstruct_tile"]
 
 
 @dataclass(frozen=True)
@@ -85,64 +86,6 @@ class TileBuilding:
     feature: dict
     error: str = ""
     seconds: float = 0.0
-
-
-def read_footprints(path, id_field: str | None = None) -> list:
-    """Footprints as ``(id, shapely Polygon)`` pairs in the file's frame.
-
-    Parameters
-    ----------
-    path : str or Path
-        GeoJSON (``.geojson`` / ``.json``: Polygon and MultiPolygon features, holes kept; a
-        MultiPolygon gives one footprint a part), GeoPackage or Shapefile (``.gpkg``, ``.shp``,
-        through pyogrio: the ``gis`` extra), or an OBJ of one footprint (City3D's).
-    id_field : str, optional
-        Property holding each footprint's id; None numbers them (``"0"``, ``"1"``, ...).
-    """
-    import shapely
-
-    path = Path(os.fspath(path))
-    if not path.is_file():
-        raise PointCloudReadError(f"{path}: footprint file not found")
-    suffix = path.suffix.lower()
-    if suffix == ".obj":
-        from .outline import footprint_polygon
-
-        return [(path.stem, footprint_polygon(path, np.zeros(3)))]
-    if suffix in (".geojson", ".json"):
-        try:
-            document = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise PointCloudReadError(f"{path}: not a GeoJSON file: {exc}") from exc
-        features = document.get("features", [document]) if document.get("type") == "FeatureCollection" else [document]
-        records = [(f.get("properties") or {}, f.get("geometry", f)) for f in features]
-        geometries = [shapely.geometry.shape(g) if g else None for _, g in records]
-        properties = [p for p, _ in records]
-    elif suffix in (".gpkg", ".shp"):
-        require("pyogrio", "gis", "reading GeoPackage and Shapefile footprints")
-        from pyogrio.raw import read
-
-        try:
-            meta, _, wkb, fields = read(path)
-        except Exception as exc:  # GDAL's errors come as several types
-            raise PointCloudReadError(f"{path}: cannot be read: {exc}") from exc
-        geometries = list(shapely.from_wkb(wkb))
-        names = list(meta["fields"])
-        properties = [{n: (v.item() if hasattr(v, "item") else v) for n, v in zip(names, row)} for row in zip(*fields)] \
-            if names else [{} for _ in geometries]
-    else:
-        raise PointCloudReadError(f"{path}: footprints must be .geojson, .gpkg, .shp or .obj, not {suffix!r}")
-    out = []
-    for number, (geometry, props) in enumerate(zip(geometries, properties)):
-        if geometry is None or geometry.is_empty or geometry.geom_type not in ("Polygon", "MultiPolygon"):
-            continue
-        if id_field is not None and id_field not in props:
-            raise FootprintError(f"{path}: footprint {number} has no field {id_field!r} (fields: {sorted(props)})")
-        name = str(props[id_field]) if id_field is not None else str(number)
-        parts = list(geometry.geoms) if geometry.geom_type == "MultiPolygon" else [geometry]
-        for k, part in enumerate(parts):
-            out.append((name if len(parts) == 1 else f"{name}-{k}", part))
-    return out
 
 
 def points_by_footprint(xy: np.ndarray, footprints: list, buffer: float, cell: float = 10.0) -> list[np.ndarray]:
@@ -215,14 +158,14 @@ def _read_tile(path: Path, config: TileConfig):
     suffix = path.suffix.lower()
     if suffix in (".las", ".laz"):
         return _read_las_tile(path, config)
-    from .io import read_point_cloud
+    from ..io.clouds import read_point_cloud
 
     return np.asarray(read_point_cloud(path).points), np.zeros((0, 3)), None
 
 
 def _read_las_tile(path: Path, config: TileConfig):
     """`_read_tile` of a LAS/LAZ file, in chunks of `_LAS_CHUNK` points."""
-    from .io import las_chunks, las_points
+    from ..io.clouds import las_chunks, las_points
 
     building, ground, header = [], [], None
     for header, chunk in las_chunks(path, _LAS_CHUNK):
@@ -241,8 +184,8 @@ def _read_las_tile(path: Path, config: TileConfig):
 
 def _building(job) -> TileBuilding:
     """One footprint's feature: its model, or its footprint with why; never raises."""
-    from .export import building_object, cityjson_feature, model_attributes, model_status
-    from .pipeline import reconstruct
+    from ..io.cityjson import building_object, cityjson_feature, model_attributes, model_status
+    from ..pipeline import reconstruct
 
     name, points, footprint, ground_z, reconstruction, translate, config = job
     start = time.perf_counter()
@@ -272,7 +215,7 @@ def _building(job) -> TileBuilding:
 def _footprint_only(job, status: str, error: str, seconds: float) -> TileBuilding:
     """A footprint's feature without a model: its LoD 0 footprint at the ground, and why
     (also for a building whose worker was stopped at the time limit or died)."""
-    from .export import cityjson_feature, footprint_object
+    from ..io.cityjson import cityjson_feature, footprint_object
 
     name, points, footprint, ground_z, _, translate, config = job
     z = ground_z if ground_z is not None else (float(points[:, 2].min()) if len(points) else float(translate[2]))
@@ -412,8 +355,8 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
     list[TileBuilding]
         One a footprint, in order. A failed building's feature is its LoD 0 footprint.
     """
-    from .export import cityjsonseq_header
-    from .pipeline import ReconstructionConfig
+    from ..io.cityjson import cityjsonseq_header
+    from ..pipeline import ReconstructionConfig
 
     reconstruction = reconstruction or ReconstructionConfig()
     if isinstance(tile, (str, Path)):

@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import EmptyInputError, PredictedPointsError
+from ..errors import EmptyInputError, PredictedPointsError
 
 # A scan whose near-vertical planes hold at least this share of its points saw its walls
 # (terrestrial, mobile, photogrammetric); the real airborne scans hold at most 0.22
@@ -221,7 +221,7 @@ def check_predicted(predicted, observed_world: np.ndarray, config: PredictedConf
     NonFiniteInputError
         NaN or infinite coordinates (from `frame.as_points`).
     """
-    from .frame import as_points
+    from ..geometry.frame import as_points
 
     if isinstance(predicted, np.ndarray) and predicted.ndim == 2 and predicted.shape[0] == 0:
         return np.zeros((0, 3))
@@ -493,7 +493,7 @@ def roofless_walls(predicted: np.ndarray, observed: np.ndarray, config: Predicte
 def _plan_outline(observed: np.ndarray, seed: int = 0):
     """`outline.roof_outline` of (N, 3) points' plan (a sample of them, as `walls.infer_walls`
     takes), or None where they have no area in plan."""
-    from .errors import DegenerateInputError
+    from ..errors import DegenerateInputError
     from .outline import HULL_SAMPLE, roof_outline
 
     try:
@@ -537,7 +537,7 @@ def join_predicted(points: np.ndarray, normals: np.ndarray, planes: list, suppor
         ``points[n_observed:]`` are predicted.
     """
 
-    from .errors import NotEnoughPlanesError
+    from ..errors import NotEnoughPlanesError
     from .planes import Plane, detect_planes
 
     n_observed = len(points)
@@ -590,7 +590,7 @@ def polygon_support(polygons: list, points: np.ndarray, distance: float) -> list
     ``polygons`` share one frame."""
     import shapely
 
-    from .polygons import _plane_basis
+    from ..geometry.polygons import _plane_basis
 
     support = []
     for polygon in polygons:

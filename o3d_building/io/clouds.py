@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshWriteError, PointCloudReadError, require
-from .frame import as_points
+from ..errors import MeshWriteError, PointCloudReadError, require
+from ..geometry.frame import as_points
 
 __all__ = ["read_point_cloud", "write_point_cloud", "write_mesh", "read_mesh", "POINT_FORMATS", "MESH_FORMATS"]
 

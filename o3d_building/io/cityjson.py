@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshWriteError
+from ..errors import MeshWriteError
 
 __all__ = ["to_cityjson", "write_cityjson", "model_status", "model_attributes", "building_object", "footprint_object",
            "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features", "write_document",
@@ -162,7 +162,7 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
 def _roof_heights(polygons, n_samples: int = 4000) -> dict | None:
     """Minimum, 50th, 70th percentile and maximum height of the roof faces, area-weighted
     (a fixed-seed sample of their surface), metres; None without a roof face."""
-    from .polygons import polygons_to_mesh, sample_triangles
+    from ..geometry.polygons import polygons_to_mesh, sample_triangles
 
     roofs = [p for p in polygons if p.label == "roof"]
     if not roofs:

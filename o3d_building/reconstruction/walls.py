@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DegenerateInputError
-from .outline import HULL_SAMPLE, OutlineConfig, Segment, filled_area, footprint_polygon, regularise, roof_outline
+from ..errors import DegenerateInputError
+from .outline import HULL_SAMPLE, OutlineConfig, Segment, filled_area, regularise, roof_outline
+from ..io.footprints import footprint_polygon
 from .planes import Plane
 
 __all__ = ["WallConfig", "WallReport", "infer_walls", "estimate_ground"]
