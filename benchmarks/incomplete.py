@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -369,7 +370,13 @@ def main(argv=None) -> None:
     parser.add_argument("--rows", nargs="*", default=None, help="run only these rows (default: all)")
     parser.add_argument("--append", action="store_true",
                         help="keep the other (case, row) pairs of an existing <out>.csv and rewrite the table")
+    parser.add_argument("--table-only", action="store_true",
+                        help="run nothing: rewrite <out>.md from the (case, row) pairs of <out>.csv")
     args = parser.parse_args(argv)
+    if args.table_only:
+        rows = [_typed(r) for r in csv.DictReader(open(RESULTS / f"{args.out}.csv"))]
+        _write_table(rows, args, argv)
+        return
     models = _models()
     rows = []
     cases = list(synthetic_cases(args.kinds, args.patterns, args.seeds))
@@ -422,13 +429,22 @@ def main(argv=None) -> None:
         writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
+    _write_table(rows, args, argv)
+
+
+def _write_table(rows: list[dict], args, argv) -> None:
+    """``<out>.md``: the command, the commit, and the tables of ``rows`` (every (case, row) pair
+    of ``<out>.csv``; with ``--append`` or ``--table-only`` the other pairs were run earlier)."""
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     summary = summarise(rows)
-    lines = [f"# Incomplete scans end to end ({time.strftime('%Y-%m-%d')})", "",
+    lines = [f"# Incomplete scans end to end ({time.strftime('%Y-%m-%d')}, {commit})", "",
              f"Command: `python benchmarks/incomplete.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
              f"{len({_case(r) for r in rows})} scans; rows: {', '.join(sorted({r['row'] for r in rows}))}. "
              "Synthetic scans: test seeds from 3 000 000 (never in training). Real: 25% viewpoint crops of "
              "City3D / Building3D airborne scans, truth = the uncropped scan's model (first half: the half the "
-             "project's parameters were tuned on; second half: held out). Per-scan rows in `incomplete.csv`.", "",
+             f"project's parameters were tuned on; second half: held out). Per-scan rows in `{args.out}.csv`"
+             + ("; the rows not run by this command were run earlier (`git log` on that file says when)." if args.append or args.table_only
+                else "."), "",
              ]
     lines += headline(summary) + [""] + honesty(summary) + [""] + ablation_intervals(rows) + ["", "All rows:", "",
                                   "| set | pattern | row | n | closed | within 3% | within 5% | faces equal | mean abs dV | mean abs dV (open = 1) | Hausdorff / diag | s (median) | predictions kept (mean) |",

@@ -10,7 +10,7 @@ time ratios (working tree / base) beside each version's median time.
 
 The base's ``o3d_building`` is extracted with ``git archive`` into a temporary folder and imported
 as ``o3d_building_base`` (the package uses relative imports only). Writes
-``benchmarks/results/speed_ab.md`` (appends one section a run).
+``benchmarks/results/speed_ab.md``, rewritten by each run: its command, both commits, the table.
 """
 
 from __future__ import annotations
@@ -124,8 +124,10 @@ def main(argv=None) -> None:
         for lib in (base, ob):  # Open3D's first call pays for its own initialisation
             lib.reconstruct(warm, return_result=True)
         rows = {name: compare(base, files, args.reps) for name, files in file_sets.items()}
-    lines = [f"\n## {time.strftime('%Y-%m-%d %H:%M')}: working tree {tree} against {base_commit}\n",
-             f"`python benchmarks/speed_ab.py --base {args.base} --reps {args.reps}`; per building the median of "
+    lines = ["# Side-by-side reconstruction speed (benchmarks/speed_ab.py)\n",
+             f"{time.strftime('%Y-%m-%d %H:%M')}: working tree {tree} against {base_commit}, "
+             f"`python benchmarks/speed_ab.py --base {args.base} --reps {args.reps}"
+             f"{' --set ' + ' '.join(args.set) if args.set != sorted(SETS) else ''}`; per building the median of "
              f"{args.reps} runs of each version, alternated; ratio = working tree / base.\n",
              "Same model: equal polygon count and closedness, RMS from the input points within 1%. Better: "
              "closed where the base is not, lower RMS, or fewer faces at an RMS within 1%.\n",
@@ -145,11 +147,7 @@ def main(argv=None) -> None:
                          f"| {m['tree_faces']}, {m['tree_rms']:.3f}, {m['tree_closed']} | {verdict} |")
     text = "\n".join(lines) + "\n"
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / "speed_ab.md"
-    if not out.exists():
-        out.write_text("# Side-by-side reconstruction speed (benchmarks/speed_ab.py)\n")
-    with open(out, "a") as handle:
-        handle.write(text)
+    (RESULTS / "speed_ab.md").write_text(text)
     print(text)
 
 

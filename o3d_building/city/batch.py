@@ -241,6 +241,67 @@ def _flat(boundaries) -> list:
     return [boundaries]
 
 
+def _outputs(sources: list, out: Path, fmt: str, merge: bool) -> tuple[bool, bool, list]:
+    """Whether the buildings are collected into one file, whether that is a merged CityJSON, and
+    each building's output path. A collected building comes back as its CityJSONSeq line (the
+    ".jsonl" ending tells the worker so); the parent writes the one file."""
+    collect = fmt == ".city.jsonl" or (fmt == ".city.json" and merge)
+    return collect, collect and fmt == ".city.json", [str(out / (Path(s).stem + (".city.jsonl" if collect else fmt))) for s in sources]
+
+
+def _check_run(fmt: str, engine: str, time_limit: float | None) -> None:
+    if fmt not in _FORMATS:
+        raise ValueError(f"fmt must be one of {_FORMATS}, not {fmt!r}")
+    if engine not in ("process", "dask"):
+        raise ValueError(f"engine must be 'process' or 'dask', not {engine!r}")
+    if time_limit is not None and not time_limit > 0:
+        raise ValueError(f"time_limit must be a positive number of seconds or None, not {time_limit!r}")
+
+
+def _progress_bar(total: int, done: int):
+    """A tqdm bar with ETA on stderr."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=done, unit="building", file=sys.stderr)
+
+
+def _resumed_items(sources: list, outputs: list, out: Path, collect: bool, merged: bool) -> tuple[list, dict]:
+    """The buildings an earlier run finished (their `BatchItem`, None for the others) and, when
+    collected into one file, their CityJSONSeq lines by index."""
+    items: list = [None] * len(sources)
+    lines: dict = {}
+    earlier = _earlier_rows(out)
+    if collect:
+        # A building the earlier run wrote into the folder's one file (its summary row says
+        # so) keeps its feature; the file is written anew with every building's.
+        written = _earlier_lines(out, merged)
+        for k, source in enumerate(sources):
+            row = earlier.get(source)
+            if row and row.get("status") in ("ok", "resumed") and Path(source).stem in written:
+                lines[k] = json.dumps(written[Path(source).stem])
+                items[k] = _resumed(source, str(_collected_path(out, merged)), row)
+    else:
+        for k, (source, output) in enumerate(zip(sources, outputs)):
+            if _valid_output(Path(output)):
+                items[k] = _resumed(source, output, earlier.get(source))
+    return items, lines
+
+
+def _run(jobs: list, engine: str, workers: int, time_limit: float | None, scheduler, done) -> None:
+    """Run ``jobs`` on the engine, calling ``done(index, item)`` as each building finishes."""
+    if engine == "dask":
+        for index, item in _run_dask(jobs, workers, scheduler):
+            done(index, item)
+    elif workers <= 1 and time_limit is None:
+        for index, payload in jobs:
+            done(index, _one(payload))
+    elif jobs:
+        from .workers import WorkerPool
+
+        with WorkerPool(min(max(workers, 1), len(jobs)), time_limit, _one, _lost) as pool:
+            pool.run(jobs, done)
+
+
 def _run_dask(jobs: list, workers: int, scheduler: str | None):
     """(index, item) of each job on a dask.distributed cluster: the one at ``scheduler``, the
     client already running in this process, or a LocalCluster of ``workers`` processes."""
@@ -320,43 +381,14 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
         (`SUMMARY_COLUMNS`), failed buildings included; after Ctrl-C it holds those that had
         finished, and the KeyboardInterrupt goes on to the caller.
     """
-    if fmt not in _FORMATS:
-        raise ValueError(f"fmt must be one of {_FORMATS}, not {fmt!r}")
-    if engine not in ("process", "dask"):
-        raise ValueError(f"engine must be 'process' or 'dask', not {engine!r}")
-    if time_limit is not None and not time_limit > 0:
-        raise ValueError(f"time_limit must be a positive number of seconds or None, not {time_limit!r}")
+    _check_run(fmt, engine, time_limit)
     sources = [os.fspath(p) for p in paths]
     out = Path(os.fspath(output_dir))
     out.mkdir(parents=True, exist_ok=True)
-    collect = fmt == ".city.jsonl" or (fmt == ".city.json" and merge)
-    merged = collect and fmt == ".city.json"
-    # A collected building comes back as its CityJSONSeq line (the ".jsonl" ending tells the
-    # worker so); the parent writes the one file.
-    outputs = [str(out / (Path(s).stem + (".city.jsonl" if collect else fmt))) for s in sources]
-    items: list = [None] * len(sources)
-    lines: dict = {}  # index -> the building's CityJSONSeq line, when collected into one file
-    if resume:
-        earlier = _earlier_rows(out)
-        if collect:
-            # A building the earlier run wrote into the folder's one file (its summary row says
-            # so) keeps its feature; the file is written anew with every building's.
-            written = _earlier_lines(out, merged)
-            for k, source in enumerate(sources):
-                row = earlier.get(source)
-                if row and row.get("status") in ("ok", "resumed") and Path(source).stem in written:
-                    lines[k] = json.dumps(written[Path(source).stem])
-                    items[k] = _resumed(source, str(_collected_path(out, merged)), row)
-        else:
-            for k, (source, output) in enumerate(zip(sources, outputs)):
-                if _valid_output(Path(output)):
-                    items[k] = _resumed(source, output, earlier.get(source))
+    collect, merged, outputs = _outputs(sources, out, fmt, merge)
+    items, lines = _resumed_items(sources, outputs, out, collect, merged) if resume else ([None] * len(sources), {})
     jobs = [(k, (s, o, config, epsg, reader)) for k, (s, o) in enumerate(zip(sources, outputs)) if items[k] is None]
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(sources), initial=len(sources) - len(jobs), unit="building", file=sys.stderr)
+    bar = _progress_bar(len(sources), len(sources) - len(jobs)) if progress else None
 
     def done(index: int, item: BatchItem) -> None:
         if collect and item.ok:
@@ -368,17 +400,7 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
             bar.update(1)
 
     try:
-        if engine == "dask":
-            for index, item in _run_dask(jobs, workers, scheduler):
-                done(index, item)
-        elif workers <= 1 and time_limit is None:
-            for index, payload in jobs:
-                done(index, _one(payload))
-        elif jobs:
-            from .workers import WorkerPool
-
-            with WorkerPool(min(max(workers, 1), len(jobs)), time_limit, _one, _lost) as pool:
-                pool.run(jobs, done)
+        _run(jobs, engine, workers, time_limit, scheduler, done)
         if collect:
             _write_collected(items, lines, out, epsg, merged=merged)
     finally:

@@ -214,16 +214,31 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
         surfaces.append(surface)
         values.append(list(_SEMANTICS).index(polygon.label))
 
+    semantics = _semantics(model, polygons, values)
+    geometry = {"type": "Solid", "lod": "2.2", "boundaries": [surfaces], "semantics": semantics}
+    building = {"type": "Building", "geographicalExtent": _extent(unique, translate, scale), "geometry": [geometry]}
+    extra = _building_attributes(model, attributes, timed)
+    if extra:
+        building["attributes"] = extra
+    return building, unique.tolist()
+
+
+def _semantics(model, polygons: list, values: list) -> dict:
+    """The Solid's semantics: a surface a label, or with a completion one a face, each saying how
+    much of its support was predicted rather than observed (CityJSON semantic objects take
+    extra attributes)."""
     semantics = {"surfaces": [{"type": t} for t in _SEMANTICS.values()], "values": [values]}
     shares = np.asarray(getattr(model, "predicted_share", np.zeros(0)), dtype=float)
     if getattr(model, "n_predicted", 0) and len(shares) == len(polygons):
-        # With a completion, one semantic surface a face, each saying how much of its support
-        # was predicted rather than observed (CityJSON semantic objects take extra attributes).
         semantics = {"surfaces": [{"type": _SEMANTICS[p.label], "o3d_building_predicted_share": round(float(x), 3)}
                                   for p, x in zip(polygons, shares)],
                      "values": [list(range(len(polygons)))]}
-    geometry = {"type": "Solid", "lod": "2.2", "boundaries": [surfaces], "semantics": semantics}
-    building = {"type": "Building", "geographicalExtent": _extent(unique, translate, scale), "geometry": [geometry]}
+    return semantics
+
+
+def _building_attributes(model, attributes: dict | None, timed: bool) -> dict:
+    """A model's Building attributes: `model_attributes`, the caller's, and what the model's
+    reports say of its completion, selection, roof, walls and outline."""
     extra = model_attributes(model, timed=timed) if hasattr(model, "polygons") else {}
     extra.update(attributes or {})
     if hasattr(model, "volume"):
@@ -261,9 +276,7 @@ def building_object(model, translate: np.ndarray, scale: float = 0.001, attribut
         fill = float(getattr(model, "outline_fill", float("nan")))
         if np.isfinite(fill):
             extra.setdefault("o3d_building_outline_fill", round(fill, 3))
-    if extra:
-        building["attributes"] = extra
-    return building, unique.tolist()
+    return extra
 
 
 def footprint_object(footprint, ground_z: float, translate: np.ndarray, scale: float = 0.001,

@@ -358,20 +358,38 @@ def generate_candidates(
     all_normals = np.concatenate([normals, box_normals])
     all_offsets = np.concatenate([offsets, box_offsets])
     verts = _Vertices(all_normals, all_offsets)
-
-    bases, centres, rects = [], [], []
+    bases, centres, rects = _support_rectangles(normals, support, config.margin)
+    lines = _pair_lines(normals, offsets, bases, centres, rects)
+    faces_raw = []
+    crossings = _box_edge_crossings(n_planes, verts, lo, hi)
     for i in range(n_planes):
-        basis = _plane_basis(normals[i])
-        pts = np.asarray(support[i], dtype=np.float64)
+        clipped = _clip_to_box(i, n_planes, verts, bases[i], crossings)
+        if clipped is not None:
+            cells = _cells_of_plane(i, clipped, lines, verts, all_normals, all_offsets, n_planes, len(faces_raw), config)
+            faces_raw.extend((i, ring, planes) for ring, planes, _ in cells)
+    return _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config)
+
+
+def _support_rectangles(normals: np.ndarray, support: list, margin: float):
+    """Per plane: its (2, 3) in-plane basis, the centre of its support and the (2, 2) rectangle
+    (u and v ranges) of that support grown by ``margin`` metres."""
+    bases, centres, rects = [], [], []
+    for normal, pts in zip(normals, support):
+        basis = _plane_basis(normal)
+        pts = np.asarray(pts, dtype=np.float64)
         centre = pts.mean(axis=0) if len(pts) else np.zeros(3)
         uv = (pts - centre) @ basis.T if len(pts) else np.zeros((1, 2))
-        rect = np.stack([uv.min(axis=0) - config.margin, uv.max(axis=0) + config.margin], axis=1)
         bases.append(basis)
         centres.append(centre)
-        rects.append(rect)
+        rects.append(np.stack([uv.min(axis=0) - margin, uv.max(axis=0) + margin], axis=1))
+    return bases, centres, rects
 
-    # Every pair's intersection line once: direction n_i x n_j (for i < j), the point of the
-    # line nearest the origin, and the interval of it inside both support rectangles.
+
+def _pair_lines(normals: np.ndarray, offsets: np.ndarray, bases: list, centres: list, rects: list) -> dict:
+    """Every pair's intersection line once, ``(i, j) -> (point, direction, (t_lo, t_hi))`` for
+    i < j: direction n_i x n_j, the point of the line nearest the origin, and the interval of
+    it inside both support rectangles (pairs whose rectangles the line does not cross left out)."""
+    n_planes = len(normals)
     directions = np.cross(normals[:, None, :], normals[None, :, :])
     lengths = np.linalg.norm(directions, axis=2)
     safe_lengths = np.where(lengths > 1e-6, lengths, 1.0)[..., None]  # parallel pairs are skipped below
@@ -388,72 +406,96 @@ def generate_candidates(
     lo_b, hi_b = _intervals(point, u, np.asarray(centres)[second], np.asarray(bases)[second], np.asarray(rects)[second])
     lo_t, hi_t = np.maximum(lo_a, lo_b), np.minimum(hi_a, hi_b)
     meets = lo_t <= hi_t
-    lines = {(i, j): (p, d, (lo, hi)) for i, j, p, d, lo, hi in zip(
+    return {(i, j): (p, d, (lo, hi)) for i, j, p, d, lo, hi in zip(
         first[meets].tolist(), second[meets].tolist(), point[meets].tolist(), u[meets].tolist(),
         lo_t[meets].tolist(), hi_t[meets].tolist())}
 
-    faces_raw = []
-    crossings = _box_edge_crossings(n_planes, verts, lo, hi)
-    for i in range(n_planes):
-        clipped = _clip_to_box(i, n_planes, verts, bases[i], crossings)
-        if clipped is None:
-            continue
-        cells = [(*clipped, [verts.coords[v] for v in clipped[0]])]
-        spheres = None  # (len(cells), 4) once the plane has many cells
-        for j in range(n_planes):
-            line = lines.get((min(i, j), max(i, j)))
-            if line is None:
-                continue
-            line_point, direction, allowed = line
-            if spheres is None and len(cells) >= _MANY_CELLS:
-                spheres = np.array([_sphere(cell[2]) for cell in cells])
-            if spheres is None:
-                near = range(len(cells))
-            else:
-                # A cell whose bounding sphere lies wholly on one side of plane j cannot be split
-                # by it (`_split` would say so vertex by vertex): one numpy test for all cells
-                # leaves `_split` only the cells the plane passes through.
-                near = np.flatnonzero(np.abs(spheres[:, :3] @ all_normals[j] + all_offsets[j]) <= spheres[:, 3]).tolist()
-            halves = {}
-            for k in near:
-                split = _split(i, j, *cells[k], verts, allowed, line_point, direction)
-                if split is not None:
-                    halves[k] = split
-            if not halves:
-                continue
-            # The cells in the same order as splitting them one after another would leave them.
-            next_cells, next_spheres = [], []
-            for k, cell in enumerate(cells):
-                pieces = halves.get(k, (cell,))
-                next_cells.extend(pieces)
-                if spheres is not None:
-                    next_spheres.extend([_sphere(piece[2]) for piece in pieces] if k in halves else [spheres[k]])
-            cells = next_cells
-            if spheres is not None:
-                spheres = np.array(next_spheres)
-            if len(faces_raw) + len(cells) > config.max_faces:
-                raise ArrangementTooLarge(
-                    f"the arrangement of {n_planes} planes has more than {config.max_faces} candidate faces "
-                    "(raise CandidateConfig.max_faces, or PlaneConfig.min_support / distance for fewer planes)")
-        faces_raw.extend((i, ring, planes) for ring, planes, _ in cells)
 
-    return _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config)
+def _cells_of_plane(i: int, clipped, lines: dict, verts, all_normals, all_offsets, n_planes: int, n_before: int, config) -> list:
+    """Plane ``i``'s box-clipped polygon cut by every plane whose line crosses its support: the
+    cells, each ``(ring, edge planes, corner coordinates)``. ``n_before``: cells of the planes
+    before, for `CandidateConfig.max_faces`."""
+    cells = [(*clipped, [verts.coords[v] for v in clipped[0]])]
+    spheres = None  # (len(cells), 4) once the plane has many cells
+    for j in range(n_planes):
+        line = lines.get((min(i, j), max(i, j)))
+        if line is None:
+            continue
+        line_point, direction, allowed = line
+        if spheres is None and len(cells) >= _MANY_CELLS:
+            spheres = np.array([_sphere(cell[2]) for cell in cells])
+        if spheres is None:
+            near = range(len(cells))
+        else:
+            # A cell whose bounding sphere lies wholly on one side of plane j cannot be split
+            # by it (`_split` would say so vertex by vertex): one numpy test for all cells
+            # leaves `_split` only the cells the plane passes through.
+            near = np.flatnonzero(np.abs(spheres[:, :3] @ all_normals[j] + all_offsets[j]) <= spheres[:, 3]).tolist()
+        halves = {}
+        for k in near:
+            split = _split(i, j, *cells[k], verts, allowed, line_point, direction)
+            if split is not None:
+                halves[k] = split
+        if not halves:
+            continue
+        # The cells in the same order as splitting them one after another would leave them.
+        next_cells, next_spheres = [], []
+        for k, cell in enumerate(cells):
+            pieces = halves.get(k, (cell,))
+            next_cells.extend(pieces)
+            if spheres is not None:
+                next_spheres.extend([_sphere(piece[2]) for piece in pieces] if k in halves else [spheres[k]])
+        cells = next_cells
+        if spheres is not None:
+            spheres = np.array(next_spheres)
+        if n_before + len(cells) > config.max_faces:
+            raise ArrangementTooLarge(
+                f"the arrangement of {n_planes} planes has more than {config.max_faces} candidate faces "
+                "(raise CandidateConfig.max_faces, or PlaneConfig.min_support / distance for fewer planes)")
+    return cells
 
 
 def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config):
+    """The `CandidateSet` of the raw cells: vertices welded, cells outside their plane's support
+    pruned, edges cut into atomic segments, each segment with the faces on it."""
     if not faces_raw:
         return CandidateSet(vertices=np.zeros((0, 3)), faces=[], segments=np.zeros((0, 2), dtype=np.int64),
                             segment_face_start=np.zeros(1, dtype=np.int64), segment_face_ids=np.zeros(0, dtype=np.int64),
                             normals=all_normals[:n_planes], offsets=all_offsets[:n_planes], box=np.stack([lo, hi]))
-    points = np.array(verts.coords)
-    # Weld coincident vertices (four or more planes through one point).
-    weld = neighbour_components(points, config.weld_tolerance)
-    n_welded = int(weld.max()) + 1
-    welded = np.zeros((n_welded, 3))
-    welded[weld] = points
+    weld, welded, rings = _welded_rings(verts, faces_raw, config)
+    ring_flat, edge_flat, following, face_plane, lengths, area, n_pruned = _pruned(welded, rings, bases, centres, rects)
+    face_of_entry = np.repeat(np.arange(len(face_plane)), lengths)
+    chain, chain_edge, last, edge_order = _edge_chains(verts, weld, welded, ring_flat, edge_flat, following, face_plane,
+                                                       face_of_entry, all_normals)
+    segments, pairs, traversals, new_rings = _segments(chain, chain_edge, last, edge_order, face_of_entry, len(welded),
+                                                       len(face_plane))
+    corner_bounds = np.concatenate([[0], np.cumsum(lengths)])
+    corners = [ring_flat[corner_bounds[f]:corner_bounds[f + 1]] for f in range(len(face_plane))]
+    faces, bounds, pair_face = _faces_on_segments(new_rings, corners, pairs, traversals, face_plane, area, len(segments))
+    seg_lengths = np.linalg.norm(welded[segments[:, 0]] - welded[segments[:, 1]], axis=1) if len(segments) else np.zeros(0)
+    return CandidateSet(
+        vertices=welded,
+        faces=faces,
+        segments=segments,
+        segment_face_start=bounds.astype(np.int64),
+        segment_face_ids=pair_face.astype(np.int64),
+        normals=all_normals[:n_planes],
+        offsets=all_offsets[:n_planes],
+        box=np.stack([lo, hi]),
+        n_pruned=n_pruned,
+        segment_length=seg_lengths,
+    )
 
-    # Every ring of every raw cell in one flat array (cell after cell), with the plane of the
-    # edge that starts at each entry; the per-cell steps below are segment reductions on it.
+
+def _welded_rings(verts, faces_raw, config):
+    """Coincident vertices welded (four or more planes through one point): the (V,) weld map,
+    the (W, 3) welded vertices, and every ring of every raw cell with at least three corners
+    left in one flat array (cell after cell) with the plane of the edge that starts at each
+    entry: ``(ring, edge plane, owner cell, cell plane, cells kept, lengths, starts, following)``."""
+    points = np.array(verts.coords)
+    weld = neighbour_components(points, config.weld_tolerance)
+    welded = np.zeros((int(weld.max()) + 1, 3))
+    welded[weld] = points
     n_raw = len(faces_raw)
     lengths = np.array([len(ring) for _, ring, _ in faces_raw], dtype=np.int64)
     owner = np.repeat(np.arange(n_raw), lengths)
@@ -473,9 +515,15 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     starts = np.cumsum(lengths) - lengths
     index = np.arange(len(ring_flat))
     following = np.where(index + 1 < np.repeat(starts + lengths, lengths), index + 1, np.repeat(starts, lengths))
+    return weld, welded, (ring_flat, edge_flat, owner, cell_plane, cells, lengths, starts, following)
 
-    # Prune cells that lie wholly outside their plane's enlarged support rectangle: a true face
-    # lies where its points are, so such a cell can never be part of the model.
+
+def _pruned(welded, rings, bases, centres, rects):
+    """The cells left after those wholly outside their plane's enlarged support rectangle (a true
+    face lies where its points are, so such a cell can never be part of the model) and those
+    without area went: their flat rings, edge planes and successors, their planes, lengths and
+    areas, and the number pruned."""
+    ring_flat, edge_flat, owner, cell_plane, cells, lengths, starts, following = rings
     plane_of_entry = cell_plane[owner]
     rel = welded[ring_flat] - np.asarray(centres)[plane_of_entry]
     basis = np.asarray(bases)[plane_of_entry]
@@ -485,32 +533,32 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     outside = ((np.maximum.reduceat(x, starts) < rect[:, 0, 0]) | (np.minimum.reduceat(x, starts) > rect[:, 0, 1])
                | (np.maximum.reduceat(y, starts) < rect[:, 1, 0]) | (np.minimum.reduceat(y, starts) > rect[:, 1, 1]))
     area = 0.5 * np.abs(np.add.reduceat(x * y[following], starts) - np.add.reduceat(x[following] * y, starts))
-    n_pruned = int(outside.sum())
     accepted = ~outside & (area >= 1e-8)
     entry_ok = np.repeat(accepted, lengths)
     ring_flat, edge_flat, following = ring_flat[entry_ok], edge_flat[entry_ok], following[entry_ok]
     # Positions of the kept entries after the filter: a kept cell keeps all its entries.
     renumber = np.cumsum(entry_ok) - 1
-    following = renumber[following]
-    face_plane = cell_plane[cells[accepted]]
-    lengths, area = lengths[accepted], area[accepted]
-    n_faces = len(face_plane)
-    face_of_entry = np.repeat(np.arange(n_faces), lengths)
+    return (ring_flat, edge_flat, renumber[following], cell_plane[cells[accepted]], lengths[accepted], area[accepted],
+            int(outside.sum()))
 
-    # Atomic segments: on each line (plane pair), cut every edge at every vertex on that line.
-    # Lines are taken in the order of their first edge, edges in ring order, so that segments
-    # come out in a fixed order.
+
+def _edge_chains(verts, weld, welded, ring_flat, edge_flat, following, face_plane, face_of_entry, all_normals):
+    """Each edge cut at every vertex on its line (plane pair): the chain of each edge (its start,
+    the vertices strictly between its ends in its direction, its end), flat, with the edge of
+    each chain entry, whether the entry is its edge's last, and the edges in line order.
+
+    Lines are taken in the order of their first edge, edges in ring order, so that segments
+    come out in a fixed order."""
     n_all = len(all_normals)
     line_a = np.minimum(face_plane[face_of_entry], edge_flat)
     line_b = np.maximum(face_plane[face_of_entry], edge_flat)
-    line_key = line_a * n_all + line_b
-    keys, first_entry, line_of_entry = np.unique(line_key, return_index=True, return_inverse=True)
+    keys, first_entry, line_of_entry = np.unique(line_a * n_all + line_b, return_index=True, return_inverse=True)
     rank = np.empty(len(keys), dtype=np.int64)
     rank[np.argsort(first_entry, kind="stable")] = np.arange(len(keys))
     line_of_entry = rank[line_of_entry.reshape(-1)]
     keys = keys[np.argsort(first_entry, kind="stable")]
     # Vertices on each line: a welded vertex lies on every pair of the planes it was made from.
-    entry_line, entry_vertex = _vertices_on_lines(verts, weld, n_welded, keys, n_all)
+    entry_line, entry_vertex = _vertices_on_lines(verts, weld, len(welded), keys, n_all)
     line_p, line_q = np.divmod(keys, n_all)
     line_directions = np.cross(all_normals[line_p], all_normals[line_q])
     line_directions /= np.linalg.norm(line_directions, axis=1)[:, None]
@@ -530,9 +578,6 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     between_first = first + line_offset[edge_line]
     between_count = np.maximum(stop - first, 0)
     backwards = t_end < t_start
-    on_lines = entry_vertex
-    # Each edge's chain: its start, the vertices strictly between its ends (in its direction),
-    # its end.
     chain_length = between_count + 2
     chain_edge = np.repeat(np.arange(len(edge_order)), chain_length)
     step = np.arange(len(chain_edge)) - np.repeat(np.cumsum(chain_length) - chain_length, chain_length)
@@ -541,9 +586,14 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
                      between_first[chain_edge] + inner)
     chain = np.where(step == 0, edge_start[chain_edge],
                      np.where(step == chain_length[chain_edge] - 1, edge_end[chain_edge],
-                              on_lines[np.clip(along, 0, max(len(on_lines) - 1, 0))] if len(on_lines) else 0))
-    # Segments: consecutive chain entries of one edge, numbered in order of first appearance.
-    last = step == chain_length[chain_edge] - 1
+                              entry_vertex[np.clip(along, 0, max(len(entry_vertex) - 1, 0))] if len(entry_vertex) else 0))
+    return chain, chain_edge, step == chain_length[chain_edge] - 1, edge_order
+
+
+def _segments(chain, chain_edge, last, edge_order, face_of_entry, n_welded: int, n_faces: int):
+    """Atomic segments from the edge chains: consecutive chain entries of one edge, numbered in
+    order of first appearance; the (segment, face) pairs with how often the face's ring runs
+    along the segment; and each face's new ring (its edges' chains but their ends, in ring order)."""
     seg_a, seg_b = chain[:-1][~last[:-1]], chain[1:][~last[:-1]]
     seg_face = face_of_entry[edge_order][chain_edge[:-1][~last[:-1]]]
     seg_key = np.minimum(seg_a, seg_b) * n_welded + np.maximum(seg_a, seg_b)
@@ -555,22 +605,23 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     unique_keys = unique_keys[order]
     segments = np.column_stack([unique_keys // n_welded, unique_keys % n_welded]).astype(np.int64).reshape(-1, 2)
     pairs, traversals = np.unique(seg_id * max(n_faces, 1) + seg_face, return_counts=True)
-    # New rings: each face's edges in ring order, each contributing its chain but the end.
     ring_entries = ~last
     ring_edge = edge_order[chain_edge[ring_entries]]
     new_ring = chain[ring_entries][np.argsort(ring_edge, kind="stable")]
-    new_length = np.bincount(face_of_entry[ring_edge], minlength=n_faces)
-    ring_bounds = np.concatenate([[0], np.cumsum(new_length)])
-    corner_bounds = np.concatenate([[0], np.cumsum(lengths)])
-    rings = [new_ring[ring_bounds[f]:ring_bounds[f + 1]] for f in range(n_faces)]
-    corners = [ring_flat[corner_bounds[f]:corner_bounds[f + 1]] for f in range(n_faces)]
+    ring_bounds = np.concatenate([[0], np.cumsum(np.bincount(face_of_entry[ring_edge], minlength=n_faces))])
+    return segments, pairs, traversals, [new_ring[ring_bounds[f]:ring_bounds[f + 1]] for f in range(n_faces)]
+
+
+def _faces_on_segments(rings, corners, pairs, traversals, face_plane, area, n_segments: int):
+    """The candidate `Face` list and, per segment, the faces on it (CSR: bounds, face ids).
+
+    A ring that runs along a segment both ways folds back on itself (a, b, a): welding closed a
+    sliver next to it. The fold is no border (left in, that segment would have three faces of
+    one plane and no closed model could pass it); a face that is all fold goes."""
+    n_faces = len(face_plane)
     alive = np.ones(n_faces, dtype=bool)
     folded = traversals % 2 == 0
     if folded.any():
-        # A ring that runs along a segment both ways folds back on itself (a, b, a): welding
-        # closed a sliver next to it. The fold is no border (left in, that segment would have
-        # three faces of one plane and no closed model could pass it); a face that is all
-        # fold goes.
         for f in np.unique(pairs[folded] % max(n_faces, 1)).tolist():
             rings[f] = np.asarray(_unfolded(rings[f].tolist()), dtype=np.int64)
             kept_corners = set(rings[f].tolist())
@@ -580,22 +631,10 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     renumber_face = np.cumsum(alive) - 1
     pair_seg, pair_face = pairs // max(n_faces, 1), pairs % max(n_faces, 1)
     pair_seg, pair_face = pair_seg[alive[pair_face]], renumber_face[pair_face[alive[pair_face]]]
-    bounds = np.searchsorted(pair_seg, np.arange(len(segments) + 1))
+    bounds = np.searchsorted(pair_seg, np.arange(n_segments + 1))
     faces = [Face(plane=int(face_plane[f]), ring=rings[f], corners=corners[f], area=float(area[f]))
              for f in np.flatnonzero(alive).tolist()]
-    seg_lengths = np.linalg.norm(welded[segments[:, 0]] - welded[segments[:, 1]], axis=1) if len(segments) else np.zeros(0)
-    return CandidateSet(
-        vertices=welded,
-        faces=faces,
-        segments=segments,
-        segment_face_start=bounds.astype(np.int64),
-        segment_face_ids=pair_face.astype(np.int64),
-        normals=all_normals[:n_planes],
-        offsets=all_offsets[:n_planes],
-        box=np.stack([lo, hi]),
-        n_pruned=n_pruned,
-        segment_length=seg_lengths,
-    )
+    return faces, bounds, pair_face
 
 
 def _unfolded(ring: list) -> list:

@@ -228,6 +228,23 @@ def _orient(candidates: CandidateSet, chosen: np.ndarray, shared) -> np.ndarray:
     return sign
 
 
+def _outward(candidates: CandidateSet, chosen: np.ndarray, shell: np.ndarray, sign: np.ndarray) -> np.ndarray:
+    """Per chosen face, -1 where its shell's signed volume (from the faces' fan triangles, exact
+    for planar polygons) is negative under ``sign``: that shell is turned outward."""
+    vertices = candidates.vertices
+    # Each face's fan in its ring's own order, all faces at once; reversing a ring negates it.
+    rings = [candidates.faces[f].ring for f in chosen]
+    fans = np.array([len(r) - 2 for r in rings])
+    flat = np.concatenate(rings)
+    apex = np.repeat(np.cumsum([0] + [len(r) for r in rings[:-1]]), fans)
+    second = apex + 1 + np.arange(fans.sum()) - np.repeat(np.cumsum(fans) - fans, fans)
+    a, b, c = vertices[flat[apex]], vertices[flat[second]], vertices[flat[second + 1]]
+    fan_volume = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    face_volume = np.bincount(np.repeat(np.arange(len(chosen)), fans), weights=fan_volume, minlength=len(chosen))
+    shell_volume = np.bincount(shell, weights=sign * face_volume, minlength=shell.max() + 1)
+    return np.where(shell_volume[shell] < 0, -1, 1)
+
+
 def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
     """Build the model mesh from the selected candidate faces.
 
@@ -261,20 +278,7 @@ def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
     )
 
     vertices = candidates.vertices
-    # Signed volume per shell, from the faces' fan triangles (exact for planar polygons).
-    # Each face's fan in its ring's own order, all faces at once; reversing a ring negates it.
-    rings = [candidates.faces[f].ring for f in chosen]
-    fans = np.array([len(r) - 2 for r in rings])
-    flat = np.concatenate(rings)
-    apex = np.repeat(np.cumsum([0] + [len(r) for r in rings[:-1]]), fans)
-    second = apex + 1 + np.arange(fans.sum()) - np.repeat(np.cumsum(fans) - fans, fans)
-    a, b, c = vertices[flat[apex]], vertices[flat[second]], vertices[flat[second + 1]]
-    fan_volume = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-    face_volume = np.bincount(np.repeat(np.arange(len(chosen)), fans), weights=fan_volume, minlength=len(chosen))
-    shell_volume = np.bincount(shell, weights=sign * face_volume, minlength=shell.max() + 1)
-    flip = np.where(shell_volume[shell] < 0, -1, 1)
-    sign = sign * flip
-
+    sign = sign * _outward(candidates, chosen, shell, sign)
     polygons, all_tris, tri_poly = [], [], []
     for r in range(region.max() + 1):
         members = np.flatnonzero(region == r)

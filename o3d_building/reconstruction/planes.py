@@ -168,8 +168,6 @@ def detect_planes(
     NotEnoughPlanesError
         When no plane reaches the minimum support.
     """
-    import open3d as o3d
-
     if config.ransac_engine not in ("numpy", "open3d"):
         raise ValueError(f"PlaneConfig.ransac_engine must be 'numpy' or 'open3d', not {config.ransac_engine!r}")
     n_points = len(points)
@@ -185,15 +183,7 @@ def detect_planes(
             break
         if len(remaining) < min_support:
             break
-        sample = remaining
-        if len(remaining) > config.ransac_sample:
-            sample = np.sort(rng.choice(remaining, config.ransac_sample, replace=False))
-        if config.ransac_engine == "open3d":
-            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[sample]))
-            o3d.utility.random.seed(seed + round_index)
-            model, _ = cloud.segment_plane(config.distance, 3, config.ransac_iterations)
-        else:
-            model = ransac_plane(points[sample], config.distance, config.ransac_iterations, rng)
+        model = _ransac_round(points, remaining, config, rng, seed + round_index)
         normal = np.asarray(model[:3], dtype=np.float64)
         scale = np.linalg.norm(normal)
         if not scale > 0:  # degenerate sample (collinear points): no plane here
@@ -223,9 +213,29 @@ def detect_planes(
             f"no plane with at least {min_support} points was found in {n_points} points; "
             "check units (metres) and PlaneConfig.distance"
         )
+    return _merged_and_snapped(points, found, config)
+
+
+def _ransac_round(points: np.ndarray, remaining: np.ndarray, config: PlaneConfig, rng: np.random.Generator, seed: int):
+    """One RANSAC plane ``(a, b, c, d)`` of the points left (a seeded sample of at most
+    ``ransac_sample`` of them), by our numpy RANSAC or Open3D's (seeded with ``seed``)."""
+    sample = remaining
+    if len(remaining) > config.ransac_sample:
+        sample = np.sort(rng.choice(remaining, config.ransac_sample, replace=False))
+    if config.ransac_engine == "open3d":
+        import open3d as o3d
+
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[sample]))
+        o3d.utility.random.seed(seed)
+        return cloud.segment_plane(config.distance, 3, config.ransac_iterations)[0]
+    return ransac_plane(points[sample], config.distance, config.ransac_iterations, rng)
+
+
+def _merged_and_snapped(points: np.ndarray, found: list, config: PlaneConfig) -> list:
+    """The planes found, near-coplanar ones merged, each refit (snapped planes keep the snapped
+    normal and refit only the offset), sorted by support, largest first."""
     planes = _merge(points, found, config)
     for plane in planes:
-        # Snapped planes keep the snapped normal and refit only the offset; others refit fully.
         snapped = _snap(plane.normal, config.snap_angle_deg)
         plane.normal, plane.offset = fit_plane(points[plane.inliers], snapped)
     planes.sort(key=lambda p: -len(p.inliers))

@@ -339,60 +339,11 @@ def predicted_support(
     if len(kept) == 0:
         return replace(empty, n_as_walls=n_as_walls)
 
-    # Snap onto the nearest observed plane whose inlier extent, grown by snap_reach, holds the point.
-    lo, hi = observed.min(axis=0), observed.max(axis=0)
-    reach = config.snap_reach * float(np.linalg.norm(hi[:2] - lo[:2]))
-    plane_of = np.full(len(kept), -1)
-    best = np.full(len(kept), np.inf)
-    for k, plane in enumerate(planes):
-        if len(plane.inliers) < 3:
-            continue
-        inl = observed[plane.inliers]
-        dist = np.abs(kept @ plane.normal + plane.offset)
-        box_lo, box_hi = inl.min(axis=0) - reach, inl.max(axis=0) + reach
-        inside = np.all((kept >= box_lo) & (kept <= box_hi), axis=1)
-        better = inside & (dist <= config.snap_distance) & (dist < best)
-        plane_of[better] = k
-        best[better] = dist[better]
-    normals = np.zeros_like(kept)
+    plane_of = _snap(kept, observed, planes, config)
     snapped = plane_of >= 0
-    if snapped.any():
-        plane_normals = np.array([p.normal for p in planes])[plane_of[snapped]]
-        plane_offsets = np.array([p.offset for p in planes])[plane_of[snapped]]
-        d = np.einsum("ij,ij->i", kept[snapped], plane_normals) + plane_offsets
-        kept[snapped] -= d[:, None] * plane_normals
-        normals[snapped] = plane_normals
-
-    # Each prediction's area from the k-nearest-neighbour density on a surface: k neighbours
-    # within r_k means pi r_k^2 / k square metres a point.
-    k = min(config.neighbours + 1, len(kept))
     tree = cKDTree(kept)
-    dist, index = tree.query(kept, k=k)
-    dist, index = np.atleast_2d(dist), np.atleast_2d(index)
-    step = np.sqrt(np.pi / (k - 1)) * dist[:, -1] if k > 1 else np.full(len(kept), spacing)
-    step = np.maximum(step, spacing)
-    free = ~snapped
-    if free.any():
-        neighbourhood = kept[index[free]]  # (F, k, 3)
-        centred = neighbourhood - neighbourhood.mean(axis=1, keepdims=True)
-        _, _, vt = np.linalg.svd(centred, full_matrices=False)
-        normals[free] = vt[:, -1, :] if k >= 3 else np.array([0.0, 0.0, 1.0])
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-
-    # A square patch of side `step` around each prediction, on its plane, at the observed spacing.
-    patch_spacing = spacing / np.sqrt(max(config.weight, 1e-6))
-    side = np.clip(np.round(step / patch_spacing).astype(int), 1, int(np.sqrt(config.max_patch)))
-    counts = side * side
-    owner = np.repeat(np.arange(len(kept)), counts)
-    local = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    rng = np.random.default_rng(seed)
-    grid_side = side[owner]
-    a = (local % grid_side + 0.5) / grid_side - 0.5 + rng.uniform(-0.25, 0.25, len(owner)) / grid_side
-    b = (local // grid_side + 0.5) / grid_side - 0.5 + rng.uniform(-0.25, 0.25, len(owner)) / grid_side
-    u, v = _tangent_basis(normals)
-    points = kept[owner] + (a * step[owner])[:, None] * u[owner] + (b * step[owner])[:, None] * v[owner]
-    out_normals = normals[owner].copy()
-    out_normals[out_normals[:, 2] < 0] *= -1.0
+    normals, step = _areas_and_normals(kept, tree, planes, plane_of, spacing, config)
+    points, out_normals, owner = _patches(kept, normals, step, spacing, config, seed)
     # Patches tile the predicted region without overlap: a patch point belongs to the prediction
     # nearest it (a Voronoi cell); and a patch must not spill onto observed surfaces.
     _, nearest = tree.query(points, k=1)
@@ -409,6 +360,74 @@ def predicted_support(
     return PredictedSupport(points[off_seen], out_normals[off_seen], plane_of[owner][off_seen], owner[off_seen],
                             kept, normals, step, plane_of, n_given=len(predicted), n_kept=len(kept), n_snapped=int(snapped.sum()),
                             n_as_walls=n_as_walls)
+
+
+def _snap(kept: np.ndarray, observed: np.ndarray, planes: list, config: PredictedConfig) -> np.ndarray:
+    """Snap ``kept`` (in place) onto the nearest observed plane whose inlier extent, grown by
+    ``snap_reach``, holds the point; returns each point's (K,) plane index, -1 where none."""
+    lo, hi = observed.min(axis=0), observed.max(axis=0)
+    reach = config.snap_reach * float(np.linalg.norm(hi[:2] - lo[:2]))
+    plane_of = np.full(len(kept), -1)
+    best = np.full(len(kept), np.inf)
+    for k, plane in enumerate(planes):
+        if len(plane.inliers) < 3:
+            continue
+        inl = observed[plane.inliers]
+        dist = np.abs(kept @ plane.normal + plane.offset)
+        box_lo, box_hi = inl.min(axis=0) - reach, inl.max(axis=0) + reach
+        inside = np.all((kept >= box_lo) & (kept <= box_hi), axis=1)
+        better = inside & (dist <= config.snap_distance) & (dist < best)
+        plane_of[better] = k
+        best[better] = dist[better]
+    snapped = plane_of >= 0
+    if snapped.any():
+        plane_normals = np.array([p.normal for p in planes])[plane_of[snapped]]
+        plane_offsets = np.array([p.offset for p in planes])[plane_of[snapped]]
+        d = np.einsum("ij,ij->i", kept[snapped], plane_normals) + plane_offsets
+        kept[snapped] -= d[:, None] * plane_normals
+    return plane_of
+
+
+def _areas_and_normals(kept: np.ndarray, tree, planes: list, plane_of: np.ndarray, spacing: float, config: PredictedConfig):
+    """Each prediction's unit normal (its plane's where snapped, else its neighbours' fit) and
+    side of the square it stands for (metres), from the k-nearest-neighbour density on a
+    surface: k neighbours within r_k means pi r_k^2 / k square metres a point."""
+    snapped = plane_of >= 0
+    normals = np.zeros_like(kept)
+    if snapped.any():
+        normals[snapped] = np.array([p.normal for p in planes])[plane_of[snapped]]
+    k = min(config.neighbours + 1, len(kept))
+    dist, index = tree.query(kept, k=k)
+    dist, index = np.atleast_2d(dist), np.atleast_2d(index)
+    step = np.sqrt(np.pi / (k - 1)) * dist[:, -1] if k > 1 else np.full(len(kept), spacing)
+    step = np.maximum(step, spacing)
+    free = ~snapped
+    if free.any():
+        neighbourhood = kept[index[free]]  # (F, k, 3)
+        centred = neighbourhood - neighbourhood.mean(axis=1, keepdims=True)
+        _, _, vt = np.linalg.svd(centred, full_matrices=False)
+        normals[free] = vt[:, -1, :] if k >= 3 else np.array([0.0, 0.0, 1.0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return normals, step
+
+
+def _patches(kept: np.ndarray, normals: np.ndarray, step: np.ndarray, spacing: float, config: PredictedConfig, seed: int):
+    """A square patch of side ``step`` around each prediction, on its plane, at the observed
+    spacing (jittered, seeded): the (Q, 3) points, their upward (Q, 3) normals and (Q,) owners."""
+    patch_spacing = spacing / np.sqrt(max(config.weight, 1e-6))
+    side = np.clip(np.round(step / patch_spacing).astype(int), 1, int(np.sqrt(config.max_patch)))
+    counts = side * side
+    owner = np.repeat(np.arange(len(kept)), counts)
+    local = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    rng = np.random.default_rng(seed)
+    grid_side = side[owner]
+    a = (local % grid_side + 0.5) / grid_side - 0.5 + rng.uniform(-0.25, 0.25, len(owner)) / grid_side
+    b = (local // grid_side + 0.5) / grid_side - 0.5 + rng.uniform(-0.25, 0.25, len(owner)) / grid_side
+    u, v = _tangent_basis(normals)
+    points = kept[owner] + (a * step[owner])[:, None] * u[owner] + (b * step[owner])[:, None] * v[owner]
+    out_normals = normals[owner].copy()
+    out_normals[out_normals[:, 2] < 0] *= -1.0
+    return points, out_normals, owner
 
 
 # Planes within 10 degrees of vertical are walls.

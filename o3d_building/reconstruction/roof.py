@@ -293,6 +293,25 @@ def _fit_tier(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng, bin_
     return normals[subset], offsets[subset], [regions[k] for k in subset]
 
 
+def _walls_outline_grid(points: np.ndarray, walls: list, spacing: float, outline_config, rng: np.random.Generator):
+    """The walls' plan outline (its holes filled: wall points ring an interior no one scanned)
+    and the (G, 2) grid of virtual roof points inside it, as dense as the cloud over that area."""
+    import shapely
+
+    from .outline import OutlineConfig, roof_outline
+
+    wall_xy = np.concatenate([points[p.inliers, :2] for p in walls])
+    if len(wall_xy) > 3000:
+        wall_xy = wall_xy[rng.choice(len(wall_xy), 3000, replace=False)]
+    polygon = shapely.Polygon(roof_outline(wall_xy, outline_config or OutlineConfig(), fill_holes=True).exterior)
+    step = max(float(np.sqrt(polygon.area / max(len(points), 1))), spacing)
+    lo, hi = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
+    gx, gy = np.meshgrid(np.arange(lo[0] + step / 2, hi[0], step), np.arange(lo[1] + step / 2, hi[1], step))
+    gx, gy = gx.ravel(), gy.ravel()
+    inside = shapely.contains_xy(polygon, gx, gy)
+    return polygon, np.column_stack([gx[inside], gy[inside]])
+
+
 def infer_roof(
     points: np.ndarray,
     planes: list,
@@ -321,10 +340,6 @@ def infer_roof(
         The planes given, then the inferred roof planes (kind ``"roof"``).
     report : RoofReport
     """
-    import shapely
-
-    from .outline import OutlineConfig, roof_outline
-
     report = RoofReport()
     if config.mode == "never" or not lacks_roof(points, planes, config):
         return points, planes, report
@@ -349,18 +364,8 @@ def infer_roof(
     heights, _ = _envelope(normals, offsets, tops[:, :2], regions)
     report.top_residual = float(np.median(np.abs(heights - tops[:, 2])))
 
-    wall_xy = np.concatenate([points[p.inliers, :2] for p in walls])
-    if len(wall_xy) > 3000:
-        wall_xy = wall_xy[rng.choice(len(wall_xy), 3000, replace=False)]
-    # Wall points in plan ring an interior no one scanned: the outline's holes are filled.
-    polygon = shapely.Polygon(roof_outline(wall_xy, outline_config or OutlineConfig(), fill_holes=True).exterior)
+    polygon, xy = _walls_outline_grid(points, walls, spacing, outline_config, rng)
     report.outline = polygon
-    step = max(float(np.sqrt(polygon.area / max(len(points), 1))), spacing)
-    lo, hi = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
-    gx, gy = np.meshgrid(np.arange(lo[0] + step / 2, hi[0], step), np.arange(lo[1] + step / 2, hi[1], step))
-    gx, gy = gx.ravel(), gy.ravel()
-    inside = shapely.contains_xy(polygon, gx, gy)
-    xy = np.column_stack([gx[inside], gy[inside]])
     if len(xy) == 0:
         return points, planes, report
     z, which = _envelope(normals, offsets, xy, regions)

@@ -278,6 +278,14 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
     points, labels = points[keep], labels[keep]
     if len(points) < 3:
         return []
+    jumps = _step_jumps(points, labels, planes, cell, config, planes_only)
+    return _step_lines(*jumps, cell, config, seed) if jumps is not None else []
+
+
+def _step_jumps(points: np.ndarray, labels: np.ndarray, planes: list[Plane], cell: float, config: WallConfig,
+                planes_only: bool):
+    """The (J, 2) plan midpoints of the raster cell edges where the roof jumps by more than
+    ``step_min``, with the (J,) low and high z of each jump; None where there is none."""
     lo = points[:, :2].min(axis=0)
     ij = np.floor((points[:, :2] - lo) / cell).astype(int)
     shape = ij.max(axis=0) + 1
@@ -324,8 +332,13 @@ def _step_segments(points: np.ndarray, labels: np.ndarray, planes: list[Plane], 
         lows.append(np.minimum(za, zb)[jump])
         highs.append(np.maximum(za, zb)[jump])
     if not mids:
-        return []
-    mids, lows, highs = np.concatenate(mids), np.concatenate(lows), np.concatenate(highs)
+        return None
+    return np.concatenate(mids), np.concatenate(lows), np.concatenate(highs)
+
+
+def _step_lines(mids: np.ndarray, lows: np.ndarray, highs: np.ndarray, cell: float, config: WallConfig, seed: int) -> list:
+    """Straight runs of jump midpoints (seeded RANSAC of lines), each a plan `Segment` with the
+    median low and high z of its jumps."""
     rng = np.random.default_rng(seed)
     found = []
     remaining = np.arange(len(mids))
@@ -449,7 +462,7 @@ def infer_walls(
     offset : (3,) float64
         Local frame origin in the input frame (for ``ground_z`` and ``footprint``).
     footprint : optional
-        A user footprint (see `outline.footprint_polygon`); replaces the roof outline.
+        A user footprint (see `io.footprints.footprint_polygon`); replaces the roof outline.
     raw : (R, 3) float64, optional
         The recentred cloud before optimisation, for the ground estimate.
     n_observed : int, optional
@@ -464,8 +477,6 @@ def infer_walls(
         Detected planes (some with virtual inliers added) and inferred ones.
     report : WallReport
     """
-    import shapely
-
     report = WallReport()
     if config.mode == "never":
         return points, planes, report
@@ -474,44 +485,72 @@ def infer_walls(
     is_above = points[:, 2] > ground_z + 0.5 * config.ground_gap if config.ground_z is None else np.ones(len(points), dtype=bool)
     if is_above.sum() < 3:
         is_above[:] = True
-    above = points[is_above]
-    if footprint is not None:
-        polygon = footprint_polygon(footprint, offset)
-        report.outline_area = filled_area(polygon)
-    else:
-        polygon = _points_outline(above, spacing, config, seed)
-        report.outline_area = filled_area(polygon)
-        scanned = is_above & (np.arange(len(points)) < (n_observed if n_observed is not None else len(points)))
-        if 3 <= scanned.sum() < is_above.sum():
-            # The quality gate measures the model against the scan's own outline, not one that
-            # holds a network's scatter or an inferred roof's grid.
-            try:
-                report.outline_area = filled_area(_points_outline(points[scanned], spacing, config, seed))
-            except DegenerateInputError:
-                report.outline_area = 0.0  # scanned points on a line: nothing to measure against
+    polygon = _outline_of(points, is_above, spacing, offset, footprint, config, seed, n_observed, report)
     segments = regularise(polygon, config.outline)
     report.outline_segments = len(segments)
     # Virtual points as dense as the roof's points in plan, so that inferred planes weigh in
     # the energy like scanned ones would.
-    step = max(_plan_spacing(polygon, len(above), spacing), 0.05)
-
+    step = max(_plan_spacing(polygon, int(is_above.sum()), spacing), 0.05)
     vertical = [k for k, p in enumerate(planes) if abs(p.normal[2]) < 0.1]
     roof_ids = np.concatenate(
         [p.inliers for p in planes if abs(p.normal[2]) >= 0.1 and np.median(points[p.inliers, 2]) > ground_z + 0.5]
         or [np.zeros(0, dtype=np.int64)]
     )
-    roof_points = points[roof_ids] if len(roof_ids) else above
-    virtual_parts: list[np.ndarray] = []
+    roof_points = points[roof_ids] if len(roof_ids) else points[is_above]
     planes = [Plane(p.normal.copy(), p.offset, p.inliers.copy(), p.kind) for p in planes]
-    n_base = len(points)
-    covered_length = 0.0
+    virtual = _Virtual(len(points))
+    _outline_walls(points, planes, vertical, segments, polygon, roof_points, ground_z, step, spacing, config, virtual, report)
+    _step_walls(points, planes, vertical, ground_z, step, spacing, config, seed, n_observed, virtual, report)
+    _ground(points, planes, polygon, ground_z, step, config, virtual, report)
+    points = virtual.joined(points)
+    report.n_virtual = virtual.count
+    report.virtual_step = step
+    return points, _merge_coplanar_walls(points, planes), report
 
-    def add(new_points: np.ndarray) -> np.ndarray:
-        start = n_base + sum(len(v) for v in virtual_parts)
-        virtual_parts.append(new_points)
+
+class _Virtual:
+    """Virtual support points, appended in turn after the cloud's ``n_base`` points."""
+
+    def __init__(self, n_base: int):
+        self.n_base, self.parts, self.count = n_base, [], 0
+
+    def add(self, new_points: np.ndarray) -> np.ndarray:
+        """Append (K, 3) points; returns their (K,) indices in the joined cloud."""
+        start = self.n_base + self.count
+        self.parts.append(new_points)
+        self.count += len(new_points)
         return np.arange(start, start + len(new_points))
 
+    def joined(self, points: np.ndarray) -> np.ndarray:
+        return np.concatenate([points] + self.parts) if self.parts else points
+
+
+def _outline_of(points, is_above, spacing, offset, footprint, config: WallConfig, seed, n_observed, report: WallReport):
+    """The outline the walls stand on (local frame): the footprint, else the points' regularised
+    hull; sets ``report.outline_area`` from the scanned points' own outline."""
+    if footprint is not None:
+        polygon = footprint_polygon(footprint, offset)
+        report.outline_area = filled_area(polygon)
+        return polygon
+    polygon = _points_outline(points[is_above], spacing, config, seed)
+    report.outline_area = filled_area(polygon)
+    scanned = is_above & (np.arange(len(points)) < (n_observed if n_observed is not None else len(points)))
+    if 3 <= scanned.sum() < is_above.sum():
+        # The quality gate measures the model against the scan's own outline, not one that
+        # holds a network's scatter or an inferred roof's grid.
+        try:
+            report.outline_area = filled_area(_points_outline(points[scanned], spacing, config, seed))
+        except DegenerateInputError:
+            report.outline_area = 0.0  # scanned points on a line: nothing to measure against
+    return polygon
+
+
+def _outline_walls(points, planes, vertical, segments, polygon, roof_points, ground_z, step, spacing, config: WallConfig,
+                   virtual: _Virtual, report: WallReport) -> None:
+    """Walls through the outline's edges that no scanned wall covers (virtual points on a
+    detected wall in line with the edge, else a wall of their own), up to the roof's edge."""
     matches, seens = [], []
+    covered_length = 0.0
     for segment in segments:
         match = next(iter(_walls_on(planes, vertical, segment, config)), None)
         matches.append(match)
@@ -520,9 +559,7 @@ def infer_walls(
     perimeter = sum(s.length for s in segments)
     report.seen_share = covered_length / perimeter if perimeter > 0 else 0.0
     report.lacks_walls = perimeter > 0 and covered_length < config.observed_share * perimeter
-
     for segment, match, seen in zip(segments, matches, seens):
-        normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
         if config.mode == "auto" and seen >= config.observed_share:
             continue
         if config.mode == "auto" and not report.lacks_walls and _hole_edge(points, planes, vertical, segment, config, polygon):
@@ -536,14 +573,26 @@ def infer_walls(
         if match is not None:
             plane = planes[match]
             strip = strip - np.outer(plane.distance(strip), plane.normal)
-            plane.inliers = np.concatenate([plane.inliers, add(strip)])
+            plane.inliers = np.concatenate([plane.inliers, virtual.add(strip)])
         else:
-            offset_d = -float(normal3 @ np.array([*segment.start, 0.0]))
-            planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
+            planes.append(_wall_through(segment, virtual.add(strip)))
         report.inferred_walls += 1
 
-    # A walled scan can miss a step wall too (the one wall a viewpoint did not see): steps are
-    # sought in every scan, and in a walled one a step a detected wall covers is left to it.
+
+def _wall_through(segment: Segment, inliers: np.ndarray) -> Plane:
+    """The vertical plane through an outline segment, supported by ``inliers``."""
+    normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
+    return Plane(normal3, -float(normal3 @ np.array([*segment.start, 0.0])), inliers, kind="wall")
+
+
+def _step_walls(points, planes, vertical, ground_z, step, spacing, config: WallConfig, seed, n_observed,
+                virtual: _Virtual, report: WallReport) -> None:
+    """Walls under the roof's height steps (`_step_segments`).
+
+    A walled scan can miss a step wall too (the one wall a viewpoint did not see): steps are
+    sought in every scan, and in a walled one a step a detected wall covers is left to it.
+    """
+    n_base = len(points)
     cell = config.step_cell if config.step_cell is not None else max(2.0 * spacing, 0.4)
     # Roof points carry their plane's index, roof points on no plane -1; wall and ground
     # points (-3) take no part.
@@ -564,17 +613,20 @@ def infer_walls(
         if scanned:
             labels[points[:n_base, 2] <= points[:scanned, 2].min() + 0.5 * config.ground_gap] = -3
     for segment, low, high in _step_segments(points, labels, planes, cell, config, seed, planes_only=walled):
-        normal3 = np.array([segment.normal[0], segment.normal[1], 0.0])
         if walled and _seen_wall(points, planes, vertical, segment, config):
             continue
         strip = _grid_on_segment(segment, lambda u, h=high: np.full(len(u), h), low, step)
         if len(strip) == 0:
             continue
-        offset_d = -float(normal3 @ np.array([*segment.start, 0.0]))
-        planes.append(Plane(normal3, offset_d, add(strip), kind="wall"))
+        planes.append(_wall_through(segment, virtual.add(strip)))
         report.step_walls += 1
 
-    # Scanned ground: a horizontal detected plane at the ground height.
+
+def _ground(points, planes, polygon, ground_z, step, config: WallConfig, virtual: _Virtual, report: WallReport) -> None:
+    """A ground plane of virtual points over the outline, unless the scan saw its ground (a
+    horizontal detected plane at the ground height covering the outline)."""
+    import shapely
+
     bottom = [p for p in planes if p.kind == "detected" and abs(p.normal[2]) > 0.99 and abs(-p.offset / p.normal[2] - ground_z) < 0.5]
     ground_seen = False
     if bottom:
@@ -588,14 +640,8 @@ def infer_walls(
         inside = shapely.contains_xy(polygon, gx, gy)
         floor = np.column_stack([gx[inside], gy[inside], np.full(int(inside.sum()), ground_z)])
         if len(floor):
-            planes.append(Plane(np.array([0.0, 0.0, 1.0]), -float(ground_z), add(floor), kind="ground"))
+            planes.append(Plane(np.array([0.0, 0.0, 1.0]), -float(ground_z), virtual.add(floor), kind="ground"))
             report.inferred_ground = True
-
-    if virtual_parts:
-        points = np.concatenate([points] + virtual_parts)
-    report.n_virtual = len(points) - n_base
-    report.virtual_step = step
-    return points, _merge_coplanar_walls(points, planes), report
 
 
 def _merge_coplanar_walls(points: np.ndarray, planes: list[Plane], angle_deg: float = 5.0, distance: float = 0.5):
