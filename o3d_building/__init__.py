@@ -4,25 +4,30 @@ Free functions that take Open3D objects (or numpy arrays) and return Open3D obje
 """
 
 from . import samples, synthetic
-from .errors import BuildingError, DegenerateInputError, DoubtfulModelWarning, EmptyInputError, FootprintError, MissingDependencyError, ModelFileError, NonFiniteInputError, NotEnoughPlanesError, PointCloudReadError, PredictedPointsError, ReconstructionFailed, SeveralBuildingsError, UpAxisError
+from .errors import (
+    BuildingError, DegenerateInputError, DoubtfulModelWarning, EmptyInputError, FootprintError,
+    MissingDependencyError, ModelFileError, NonFiniteInputError, NotEnoughPlanesError, PointCloudReadError,
+    PredictedPointsError, ReconstructionFailed, SeveralBuildingsError, UpAxisError,
+)
 from .io.clouds import read_mesh, read_point_cloud, write_mesh, write_point_cloud
-from .reconstruction.candidates import CandidateConfig
-from .completion.network import CompletionModel, complete
-from .reconstruction.energy import EnergyConfig
 from .io.cityjson import to_cityjson, write_cityjson
-from .city.batch import BatchItem, reconstruct_files
 from .reconstruction.optimize import OptimizeConfig
 from .reconstruction.planes import PlaneConfig
-from .completion.policy import CompletionPolicy
-from .reconstruction.quality import QualityGate
 from .reconstruction.predicted import PredictedConfig
 from .reconstruction.roof import RoofConfig
-from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
+from .reconstruction.walls import WallConfig
+from .reconstruction.candidates import CandidateConfig
+from .reconstruction.energy import EnergyConfig
 from .reconstruction.select import SelectConfig
+from .reconstruction.search import SearchConfig
+from .reconstruction.quality import QualityGate
 from .reconstruction.split import SplitConfig, split_buildings
+from .completion.network import CompletionModel, complete
+from .completion.policy import CompletionPolicy
+from .pipeline import ReconstructionConfig, ReconstructionResult, reconstruct
+from .city.batch import BatchItem, reconstruct_files
 from .city.tile import TileConfig, reconstruct_tile
 from .render import render
-from .reconstruction.walls import WallConfig
 
 __version__ = "0.1.0"
 
@@ -43,6 +48,7 @@ __all__ = [
     "CandidateConfig",
     "EnergyConfig",
     "SelectConfig",
+    "SearchConfig",
     "read_point_cloud",
     "write_point_cloud",
     "read_mesh",

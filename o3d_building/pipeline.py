@@ -51,7 +51,7 @@ class ReconstructionConfig:
     complete : bool or "auto"
         True: run the completion network and join its predicted points to the input through
         the ``predicted`` door (METHOD.md part 2, step 1). ``"auto"``: reconstruct without it
-        first, and complete only when that model shows a hole (`policy.CompletionPolicy`):
+        first, and complete only when that model shows a hole (`completion.policy.CompletionPolicy`):
         the default, since on the incomplete benchmark it is never worse than False on a
         pattern's mean volume error and leaves the complete, airborne and real sets as they are
         or better (benchmarks/results/incomplete.md, reconstruction_complete_auto.md). False:
@@ -61,13 +61,13 @@ class ReconstructionConfig:
     quality : QualityGate
         When a closed model is doubtful against its points (``ReconstructionResult.flags``).
     completion_model : str or None
-        Path of the generator's ``.onnx``. None: the bundled ones, `complete.DEFAULT_MODEL`,
-        and `complete.AIRBORNE_MODEL` for an airborne scan: with ``"auto"`` one whose outline
-        looks cut (`policy.CompletionPolicy.model_for`), with True one whose planes hold hardly
-        any wall (`policy.CompletionPolicy.model_for_planes`).
+        Path of the generator's ``.onnx``. None: the bundled ones, `network.DEFAULT_MODEL`,
+        and `network.AIRBORNE_MODEL` for an airborne scan: with ``"auto"`` one whose outline
+        looks cut (`completion.policy.CompletionPolicy.model_for`), with True one whose planes hold hardly
+        any wall (`completion.policy.CompletionPolicy.model_for_planes`).
     completion_draws : int
         Samplings of the network's input whose points together complete the scan
-        (`complete.predict_missing`'s ``draws``), with ``complete=True`` and in ``"auto"``'s
+        (`network.predict_missing`'s ``draws``), with ``complete=True`` and in ``"auto"``'s
         completed reconstruction. The checks that ask the network without completing
         (``"auto"``'s extent check and a cut above the walls' roof) take one.
     predicted : PredictedConfig
@@ -158,7 +158,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     o3d.geometry.TriangleMesh or ReconstructionResult
         The mesh is closed, manifold and outward-oriented. With ``return_result=True`` a model
         that failed the check is returned with ``watertight=False``; without it, that raises.
-        A closed model that fails the quality checks against its points (`policy.QualityGate`)
+        A closed model that fails the quality checks against its points (`quality.QualityGate`)
         comes back with ``flags`` set, or with a `DoubtfulModelWarning` without
         ``return_result``; one that explains too few of its points to be the building
         (``"explains_little"``) raises without ``return_result`` and is not
@@ -177,7 +177,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
         Fewer than four planes found (one wall, a line of points, ...).
     ReconstructionFailed
         No closed model could be selected, or (``return_result=False``) the model failed the
-        manifold check or explains too few of its points (`policy.QualityGate.min_explained`).
+        manifold check or explains too few of its points (`quality.QualityGate.min_explained`).
     """
     config = config or ReconstructionConfig()
     try:
@@ -287,7 +287,7 @@ def _turned_back(out, rotation: np.ndarray, up: str):
 
 def _refuse_or_warn(flags: list, fit: FitReport, solver: SolverReport) -> None:
     """What a caller that asked for the mesh alone (no flags to read) is told of a closed model's
-    flags: a model that explains too few of its points (`policy.QualityGate.min_explained`) is
+    flags: a model that explains too few of its points (`quality.QualityGate.min_explained`) is
     no model of the building, worse than an error, so it is one; a doubtful one comes with a
     `DoubtfulModelWarning`."""
     if "explains_little" in flags:

@@ -1,9 +1,8 @@
 import pytest
 import numpy as np
 
-from o3d_building.errors import DegenerateInputError, FootprintError
+from o3d_building.errors import DegenerateInputError
 from o3d_building.reconstruction.outline import OutlineConfig, oblique_edges, oblique_share, regularise, roof_outline
-from o3d_building.io.footprints import footprint_polygon
 
 
 def _l_shape_points(rng, angle_deg):
@@ -26,61 +25,11 @@ def test_l_outline_regularises_to_six_perpendicular_segments():
     assert abs(sum(s.length for s in segments) - 110.0) < 3.0
 
 
-def test_footprint_ring_is_moved_to_the_local_frame():
-    ring = np.array([[500000.0, 6500000.0], [500010, 6500000], [500010, 6500005], [500000, 6500005]])
-    polygon = footprint_polygon(ring, np.array([500005.0, 6500002.5, 0.0]))
-    assert abs(polygon.area - 50.0) < 1e-6
-    assert np.allclose(polygon.centroid.coords[0], (0.0, 0.0))
-
-
-def test_an_obj_footprint_takes_its_faces_ring_order(tmp_path):
-
-    # City3D writes the ring as a face ("f 3//3 1//1 ..."), its vertices in another order.
-    square = np.array([[0, 0], [10, 0], [10, 10], [0, 10.0]])
-    order = [2, 0, 3, 1]  # vertex lines in a scrambled order
-    text = "".join(f"v {square[i, 0]} {square[i, 1]} 0\n" for i in order)
-    ring = [order.index(k) + 1 for k in range(4)]
-    text += "f " + " ".join(f"{i}//{i}" for i in ring) + "\n"
-    path = tmp_path / "fp.obj"
-    path.write_text(text)
-    polygon = footprint_polygon(path, np.zeros(3))
-    assert polygon.area == pytest.approx(100.0)
-    # Without the face, the scrambled vertex order is a bow tie: a typed error that says why.
-    (tmp_path / "bad.obj").write_text("".join(f"v {square[i, 0]} {square[i, 1]} 0\n" for i in order))
-    with pytest.raises(FootprintError, match="Self-intersection"):
-        footprint_polygon(tmp_path / "bad.obj", np.zeros(3))
-
-
-def test_bad_footprints_and_flat_outlines_have_their_own_types(tmp_path):
-    with pytest.raises(FootprintError, match="not found"):
-        footprint_polygon(tmp_path / "missing.geojson", np.zeros(3))
-    with pytest.raises(FootprintError, match="at least 3 points"):
-        footprint_polygon(np.array([[0.0, 0.0], [1.0, 1.0]]), np.zeros(3))
+def test_a_flat_outline_is_a_degenerate_input():
     # Points on a line in plan (a wall seen edge-on) have no outline.
     line = np.stack([np.linspace(0, 10, 200), np.linspace(0, 5, 200)], axis=1)
     with pytest.raises(DegenerateInputError, match="no area"):
         roof_outline(line)
-
-
-def test_city3d_large_block_footprint_is_read(tmp_path):
-    from .conftest import shared_folder
-
-    folder = shared_folder("city3d_large")
-    polygon = footprint_polygon(folder / "001_footprint.obj", np.zeros(3))
-    assert polygon.area == pytest.approx(993, abs=1.0)
-
-
-def test_crop_to_footprint_keeps_the_points_over_it_and_its_overhang():
-    from o3d_building.io.footprints import crop_to_footprint
-
-    xy = np.random.default_rng(0).uniform(-20, 20, size=(20000, 2))
-    points = np.column_stack([xy, np.zeros(len(xy))])
-    square = np.array([[-5, -5], [5, -5], [5, 5], [-5, 5.0]])
-    inside = crop_to_footprint(points, square, buffer=0.0)
-    assert np.all(np.abs(inside[:, :2]) <= 5.0)
-    assert len(inside) == pytest.approx(len(points) * 100 / 1600, rel=0.1)
-    grown = crop_to_footprint(points, square, buffer=1.0)
-    assert np.abs(grown[:, :2]).max() > 5.5 and np.all(np.abs(grown[:, :2]) <= 6.0)
 
 
 def test_a_ring_of_wall_points_fills_to_the_whole_outline():

@@ -118,40 +118,6 @@ def test_points_by_footprint_matches_a_plain_test():
         assert np.array_equal(got, want)
 
 
-def test_footprints_from_geojson_multipolygon_with_holes(tmp_path):
-    ring = [[0, 0], [20, 0], [20, 20], [0, 20], [0, 0]]
-    hole = [[5, 5], [5, 10], [10, 10], [10, 5], [5, 5]]
-    other = [[30, 0], [40, 0], [40, 10], [30, 10], [30, 0]]
-    path = tmp_path / "fp.geojson"
-    path.write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {"id": "a"}, "geometry": {"type": "MultiPolygon", "coordinates": [[ring, hole], [other]]}}]}))
-    footprints = read_footprints(path, id_field="id")
-    assert [name for name, _ in footprints] == ["a-0", "a-1"]
-    assert footprints[0][1].area == pytest.approx(400 - 25)
-    from o3d_building.errors import FootprintError
-
-    with pytest.raises(FootprintError, match="no field"):
-        read_footprints(path, id_field="fid")
-
-
-@pytest.mark.parametrize("suffix", [".gpkg", ".shp"])
-def test_footprints_from_geopackage_and_shapefile(tmp_path, suffix):
-    pytest.importorskip("pyogrio", reason="the gis extra (pyogrio) is not installed")
-    import shapely
-    from pyogrio.raw import write
-
-    polygons = [shapely.box(0, 0, 10, 8), shapely.box(20, 0, 32, 9).difference(shapely.box(24, 3, 27, 6))]
-    path = tmp_path / f"footprints{suffix}"
-    write(path, geometry=shapely.to_wkb(polygons), field_data=[np.array(["x1", "x2"])], fields=["bag_id"],
-                  geometry_type="Polygon", crs="EPSG:28992")
-    footprints = read_footprints(path, id_field="bag_id")
-    assert [name for name, _ in footprints] == ["x1", "x2"]
-    assert [p.area for _, p in footprints] == pytest.approx([80.0, 108.0 - 9.0])
-    from o3d_building.io.footprints import footprint_polygon
-
-    assert footprint_polygon(path, np.zeros(3)).area == pytest.approx(80.0)  # reconstruct(footprint=path)
-
-
 def test_six_houses_on_ground_every_one_closed_within_ten_percent(tmp_path):
     pytest.importorskip("laspy", reason="the las extra (laspy, lazrs) is not installed")
     tile = synthetic.make_tile(("gable", "hip", "flat", "shed", "pyramid", "L"), seed=3)

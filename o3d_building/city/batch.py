@@ -50,7 +50,7 @@ class BatchItem:
     faces, volume, rms : int, float, float
         The model's polygons, volume (m^3) and RMS of its points to it (m); 0 / NaN on failure.
     flags : str
-        Its quality flags (`policy.QualityGate`), ";"-joined; "" when it passes them.
+        Its quality flags (`quality.QualityGate`), ";"-joined; "" when it passes them.
     status : str
         ``"ok"``, ``"failed"``, ``"timeout"`` (stopped at the time limit), ``"crashed"`` (its
         worker died) or ``"resumed"`` (a valid output from an earlier run was kept).

@@ -72,7 +72,7 @@ class TileBuilding:
     status : str
         ``"ok"``, ``"doubtful"`` (closed but flagged), ``"not closed"``, ``"explains little"``
         (closed but explaining too few of its points to be the building: written as its
-        footprint, `policy.QualityGate.min_explained`), ``"failed"``, or ``"timeout"`` /
+        footprint, `quality.QualityGate.min_explained`), ``"failed"``, or ``"timeout"`` /
         ``"crashed"`` (its worker was stopped at the time limit, or died).
     feature : dict
         Its ``CityJSONFeature``.
@@ -147,7 +147,7 @@ def _las_epsg(header) -> int | None:
     return None
 
 
-# Points a LAS/LAZ tile is read in at a time (`io.LAS_CHUNK_POINTS`): only the building and
+# Points a LAS/LAZ tile is read in at a time (`io.clouds.LAS_CHUNK_POINTS`): only the building and
 # ground classes of each chunk are kept, so a tile costs the memory of those points, not of
 # every point and dimension.
 _LAS_CHUNK = LAS_CHUNK_POINTS

@@ -31,8 +31,8 @@ DEFAULT_MODEL = "cpu_mix.onnx"
 #: The bundled generator for airborne scans (roofs, hardly any walls): the same cpu network
 #: trained on the real roofs' tuning halves of City3D, Building3D and RoofN3D, cropped, and on
 #: synthetic airborne scans (models/cpu_roof.json). ``complete="auto"`` takes it for an airborne
-#: scan whose outline looks cut (`policy.CompletionPolicy.model_for`), ``complete=True`` for a
-#: scan whose planes hold hardly any wall (`policy.CompletionPolicy.model_for_planes`).
+#: scan whose outline looks cut (`completion.policy.CompletionPolicy.model_for`), ``complete=True`` for a
+#: scan whose planes hold hardly any wall (`completion.policy.CompletionPolicy.model_for_planes`).
 AIRBORNE_MODEL = "cpu_roof.onnx"
 
 

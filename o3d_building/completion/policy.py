@@ -18,7 +18,7 @@ add planes the building does not have). The scan's model without completion says
   points as a smaller building, and only the outline shows the cut.
 
 An airborne scan is completed by the network trained on real roofs (`CompletionPolicy.model_for`,
-`complete.AIRBORNE_MODEL`), any other by the default one. An airborne scan that shows none of these
+`network.AIRBORNE_MODEL`), any other by the default one. An airborne scan that shows none of these
 is still asked of that network: where it puts its points well beyond the model's footprint, the
 model is flagged ``"completion_extends"`` and left as it is (`CompletionPolicy.checks_extent`): a
 part cut off and an L's notch look alike in the points, the network fills both.
@@ -124,7 +124,7 @@ class CompletionPolicy:
         before. It completes the whole buildings flagged so too (walls at odd angles: 4 of 93
         changed, all flagged before and after; `reconstruction.md`).
     airborne_model : str
-        The bundled model (`complete.default_model_path`) that completes an airborne scan whose
+        The bundled model (`network.default_model_path`) that completes an airborne scan whose
         outline looks cut (`model_for`); "" for the default model. On those crops, through ``predicted=`` always,
         within 5% of the uncropped scan's volume: Building3D first (tuning) half 18% with the
         synthetic-trained model -> 29% with this one, second (held-out) 25% -> 36%, City3D
@@ -482,7 +482,7 @@ def observed_sample(cloud, seed: int, size: int = 20000) -> np.ndarray:
 
 def _flag_if_the_completion_extends(cloud, plain, config):
     """Flag ``plain`` ``"completion_extends"`` where the airborne completion model puts its
-    points well beyond the model's footprint (`policy.CompletionPolicy.checks_extent`); the
+    points well beyond the model's footprint (`completion.policy.CompletionPolicy.checks_extent`); the
     model stays as it is. Returns those points ((M, 3), the cloud's frame) when flagged, else
     None; nothing happens without that model installed."""
     from .network import default_model_path

@@ -104,7 +104,7 @@ def _extent(unique: np.ndarray, translate: np.ndarray, scale: float) -> list:
 
 def model_status(model) -> str:
     """``"not closed"``, ``"explains little"`` (flagged ``"explains_little"``: not
-    `pipeline.ReconstructionResult.usable`), ``"doubtful"`` (any other flag) or ``"ok"``; a
+    `result.ReconstructionResult.usable`), ``"doubtful"`` (any other flag) or ``"ok"``; a
     model without ``watertight`` (polygons alone) counts as closed."""
     flags = list(getattr(model, "flags", []) or [])
     if not bool(getattr(model, "watertight", True)):
@@ -116,9 +116,9 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
     """Attributes of a result in the manner of 3DBAG's, for a Building.
 
     ``rmse`` (metres, the observed points to the model), ``points`` (observed, after thinning),
-    ``faces``, ``status`` (``"ok"``, ``"doubtful"`` when `policy.QualityGate` flags it,
+    ``faces``, ``status`` (``"ok"``, ``"doubtful"`` when `quality.QualityGate` flags it,
     ``"explains little"`` when it flags it ``"explains_little"``: not
-    `pipeline.ReconstructionResult.usable`, which `reconstruct` alone would have raised for; or
+    `result.ReconstructionResult.usable`, which `reconstruct` alone would have raised for; or
     ``"not closed"``), ``seconds`` (given, or the sum of the stage timings), the roof's
     heights ``b3_h_dak_min`` / ``_50p`` / ``_70p`` / ``_max`` (area-weighted over the roof
     faces, metres in the input's vertical frame, after 3DBAG's ``b3_h_dak_50p`` /
@@ -126,7 +126,7 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
     inferred rather than seen (``o3d_building_inferred_share``: faces resting mainly on
     virtual or predicted support, or on none), ``o3d_building_completion_outside`` (the share
     of the airborne completion model's points beyond the footprint, where `"auto"` measured
-    it: `pipeline.ReconstructionResult.completion_outside`). ``timed=False`` leaves ``seconds`` out: the one
+    it: `result.ReconstructionResult.completion_outside`). ``timed=False`` leaves ``seconds`` out: the one
     attribute that differs between two runs of the same input, so that their files are
     byte-identical.
     """
@@ -152,7 +152,7 @@ def model_attributes(model, seconds: float | None = None, timed: bool = True) ->
     outside = float(getattr(model, "completion_outside", float("nan")))
     if np.isfinite(outside):
         # The airborne completion model's points beyond the model's footprint: over
-        # `policy.CompletionPolicy.max_outside` the flag "completion_extends".
+        # `completion.policy.CompletionPolicy.max_outside` the flag "completion_extends".
         attributes["o3d_building_completion_outside"] = round(outside, 3)
     if flags:
         attributes["o3d_building_flags"] = flags
@@ -248,7 +248,7 @@ def _building_attributes(model, attributes: dict | None, timed: bool) -> dict:
     if getattr(model, "predictions_given", 0):
         # How many of a completion's points were used: those on seen surfaces, on a roof the
         # walls show, or scattered about a wall under a roof the scan saw whole, are dropped
-        # (`pipeline.ReconstructionResult.predictions_kept`, ``predictions_as_walls``).
+        # (`result.ReconstructionResult.predictions_kept`, ``predictions_as_walls``).
         extra.setdefault("o3d_building_predictions_given", int(model.predictions_given))
         extra.setdefault("o3d_building_predictions_kept", int(model.predictions_kept))
         extra.setdefault("o3d_building_predictions_as_walls", int(getattr(model, "predictions_as_walls", 0)))
@@ -271,7 +271,7 @@ def _building_attributes(model, attributes: dict | None, timed: bool) -> dict:
         extra.setdefault("o3d_building_hole_share", round(float(walls.hole_share), 3))
     if walls is not None and walls.outline_area > 0:
         # The plan area the points drew and how much of it the model builds on: under 0.9 the
-        # model left part of it out (`policy.QualityGate.min_outline_fill`).
+        # model left part of it out (`quality.QualityGate.min_outline_fill`).
         extra.setdefault("o3d_building_outline_area_m2", round(float(walls.outline_area), 2))
         fill = float(getattr(model, "outline_fill", float("nan")))
         if np.isfinite(fill):

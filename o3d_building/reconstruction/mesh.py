@@ -15,7 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .candidates import CandidateSet
-from ..geometry.polygons import Polygon, _chain_loops, label_for_normal, manifold_check, signed_ring_area, triangulate_polygon
+from ..geometry.polygons import (
+    Polygon, _chain_loops, label_for_normal, manifold_check, signed_ring_area, triangulate_polygon,
+)
 
 __all__ = ["ModelMesh", "assemble_mesh", "self_intersections"]
 

@@ -32,7 +32,7 @@ from ..errors import EmptyInputError, PredictedPointsError
 
 # A scan whose near-vertical planes hold at least this share of its points saw its walls
 # (terrestrial, mobile, photogrammetric); the real airborne scans hold at most 0.22
-# (`PredictedConfig.roofless_min_walls`, `policy.QualityGate.walled_share`).
+# (`PredictedConfig.roofless_min_walls`, `quality.QualityGate.walled_share`).
 WALLED_SHARE = 0.25
 
 __all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "prediction_scatter", "predicted_support",
@@ -80,7 +80,7 @@ class PredictedConfig:
         shed's sloped sides: `roof.infer_roof`'s ``"sloped"``), predictions above that roof, or
         less than this (metres) below it, are dropped, and the rest may only extend observed
         planes: the walls' evidence is sharper than a network's points, which lie a metre or
-        more off the surface. None keeps them all (see `pipeline._under_shown_roof`).
+        more off the surface. None keeps them all (see `steps._under_shown_roof`).
     cut_top_rise, cut_top_share : float
         ... unless more than ``cut_top_share`` of the predictions lie more than
         ``cut_top_rise`` (metres) above that roof: then the walls' tops are where a scan cut

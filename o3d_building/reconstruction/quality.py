@@ -89,7 +89,7 @@ class QualityGate:
         closed model is no model of the scanned building (a near-empty box, a sliver left by a
         face selection stopped at its time limit on a huge arrangement). `pipeline.reconstruct`
         raises `errors.ReconstructionFailed` for it, and a result that carries the flag is not
-        `pipeline.ReconstructionResult.usable`. 0.15: of the 5 115 real five-view crop models
+        `result.ReconstructionResult.usable`. 0.15: of the 5 115 real five-view crop models
         of `benchmarks/results/incomplete_real_views.csv` (every row, before the flag), 45
         closed ones explain under 0.2 of their points: 44 are more than 29% off the uncropped
         scan's volume (42 more than 80%), and the one within 10% explains 0.1996 (Building3D

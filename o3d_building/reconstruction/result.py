@@ -69,13 +69,13 @@ class ReconstructionResult:
     fit : FitReport
         How well the model explains the observed points (RMS, share within two spacings).
     flags : list[str]
-        The quality checks a closed model fails (`policy.QualityGate`): a doubtful model. With
+        The quality checks a closed model fails (`quality.QualityGate`): a doubtful model. With
         ``complete="auto"``, also ``"shape_from_completion"`` on a kept completion that changed
-        the volume by more than 5% (`policy.CompletionPolicy.carried_flags`); with predictions,
+        the volume by more than 5% (`completion.policy.CompletionPolicy.carried_flags`); with predictions,
         ``"rests_on_predictions"`` when a face rests mainly on a network's points; with
         ``complete="auto"`` on an airborne scan not completed, ``"completion_extends"`` when the
         airborne completion model puts its points beyond the footprint
-        (`policy.CompletionPolicy.checks_extent`). Empty for a model that passes them.
+        (`completion.policy.CompletionPolicy.checks_extent`). Empty for a model that passes them.
     completion : str
         With ``complete="auto"``: why the scan was completed, or why the completion model was
         asked and its points not used ("" when neither).
@@ -85,19 +85,19 @@ class ReconstructionResult:
         ``planes`` and ``frame`` in the turned ones.
     outline_fill : float
         The area inside the model's footprint over the area inside its points' outline
-        (`walls.WallReport.outline_area`; `policy.outline_fill`): under
-        `policy.QualityGate.min_outline_fill` the model is flagged ``"outline_unfilled"``.
+        (`walls.WallReport.outline_area`; `quality.outline_fill`): under
+        `quality.QualityGate.min_outline_fill` the model is flagged ``"outline_unfilled"``.
         NaN for an open model or where there is no outline.
     oblique_edges : (E, 2, 2) float64
-        The model's footprint edges more than `policy.QualityGate.oblique_deg` off its two main
+        The model's footprint edges more than `quality.QualityGate.oblique_deg` off its two main
         axes (`outline.oblique_edges`), each edge's two plan (x, y) ends in the input's frame
         (of the z-up cloud where ``up`` is not ``"z"``): where to look when the model is flagged
         ``"outline_oblique"``, a crop's edge or walls at odd angles. Empty for an open model.
     completion_outside : float
         With ``complete="auto"`` on an airborne scan's model that nothing else sent to
-        completion (`policy.CompletionPolicy.checks_extent`): the share of the airborne
+        completion (`completion.policy.CompletionPolicy.checks_extent`): the share of the airborne
         completion model's points off the scan and outside the scan's own model's footprint
-        (`policy.predictions_outside`); above `policy.CompletionPolicy.max_outside` the model
+        (`completion.policy.predictions_outside`); above `completion.policy.CompletionPolicy.max_outside` the model
         is flagged ``"completion_extends"``. A completed model kept in its place carries the
         share of the model it replaced. NaN where not measured.
     """
@@ -133,7 +133,7 @@ class ReconstructionResult:
     @property
     def usable(self) -> bool:
         """Closed, and explaining enough of its points to be a model of the building (not
-        flagged ``"explains_little"``, `policy.QualityGate.min_explained`): what
+        flagged ``"explains_little"``, `quality.QualityGate.min_explained`): what
         `reconstruct` returns a mesh for rather than raising."""
         return bool(self.watertight) and "explains_little" not in self.flags
 

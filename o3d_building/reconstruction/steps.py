@@ -21,7 +21,10 @@ from ..geometry.polygons import to_open3d_mesh
 from .optimize import optimize_cloud
 from .outline import oblique_edges
 from .planes import detect_planes
-from .predicted import height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share, wall_share
+from .predicted import (
+    height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share,
+    wall_share,
+)
 from .quality import FitReport, footprint_faces, model_fit, outline_fill, plan_footprint, plan_rings
 from .result import ReconstructionResult
 from .roof import RoofReport, infer_roof

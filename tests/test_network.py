@@ -3,7 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from o3d_building.completion.network import CompletionModel, complete, curvature, default_model_path, farthest_point_sample, network_inputs, normalise
+from o3d_building.completion.network import (
+    CompletionModel, complete, curvature, default_model_path, farthest_point_sample, network_inputs, normalise,
+)
 from o3d_building.errors import ModelFileError
 
 

@@ -1,0 +1,215 @@
+"""The ledger of rules, measured: each rule switched off by config, one row each, against the
+defaults, on four kinds of scan and on both halves of each.
+
+    python benchmarks/rules.py                         # every rule (about 25 minutes on 2 cores)
+    python benchmarks/rules.py --rules sliver dropped_roof --workers 2
+
+Scans (a case each; ``first`` is the half the rules were tuned on, ``second`` is held out):
+- ``synthetic_whole``: every synthetic kind, complete scans (20 000 points, 2 cm noise) and
+  airborne scans (8 000 points, walls at 2%), seeds 0-1 (first) and 2-3 (second); truth: the
+  building;
+- ``real_whole``: City3D and Building3D, the first and the second half of each in file order;
+  no truth, so measured by the RMS of the points to the model;
+- ``synthetic_incomplete``: every kind x `incomplete.PATTERNS`, the kind's first test seed
+  (first) and its second (second), as `incomplete.py` draws them; truth: the building;
+- ``real_crops``: every City3D and Building3D building cropped by 25% from the top viewpoint;
+  truth: the whole scan's model (as `incomplete.py`).
+
+Against the default model of the same case, a rule's model is ``moved`` when its faces, volume
+(by more than 0.1%), closedness or flags differ; ``better`` / ``worse`` when its volume error
+against the truth changes by more than a point (real whole: its RMS by more than 1%), or it is
+usable where the other is not. Writes ``benchmarks/results/rules.md`` (the tables) and
+``rules.csv`` (a row a case and rule). The flags table measures each quality flag of the default
+models: how many models it marks, and how many of those are off (more than 5% in volume where a
+truth exists) against the unmarked ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import o3d_building as ob  # noqa: E402
+from o3d_building import synthetic  # noqa: E402
+
+import incomplete  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results"
+DATA = ROOT.parent / "shared" / "data"
+
+#: Each rule: the failure it fixes, and the config that switches it off (stage -> field -> value).
+RULES = {
+    "sliver": ("a sliver face kept by a hair (`SelectConfig.sliver_width`)", {"select": {"sliver_width": None}}),
+    "dropped_roof": ("a detected roof part left out of a closed model (`SearchConfig.dropped_roof`)",
+                     {"search": {"dropped_roof": None}}),
+    "roof_only_weights": ("higher or lower roof parts left open on an airborne scan (`roof_only_weights`)",
+                          {"roof_only_weights": None}),
+    "cut_outlines": ("an airborne crop explained as a smaller building (`CompletionPolicy.complete_cut_outlines`)",
+                     {"completion_policy": {"complete_cut_outlines": False}}),
+    "check_extent": ("an airborne crop's missing part left unflagged (`CompletionPolicy.check_extent`)",
+                     {"completion_policy": {"check_extent": False}}),
+    "shown_roof_band": ("a network's roof points against the roof the walls show (`PredictedConfig.shown_roof_band`)",
+                        {"predicted": {"shown_roof_band": None}}),
+    "roofless_walls": ("a network's scattered wall under a roof seen whole (`PredictedConfig.roofless_margin`)",
+                       {"predicted": {"roofless_margin": None}}),
+    "completion": ("holes left open (`complete=\"auto\"`; off: `complete=False`)", {"complete": False}),
+}
+
+
+def switched(config, changes: dict):
+    """``config`` with ``changes`` (a field -> value, or a stage -> {field: value}) applied."""
+    values = {}
+    for name, value in changes.items():
+        values[name] = replace(getattr(config, name), **value) if isinstance(value, dict) else value
+    return replace(config, **values)
+
+
+def _halves(files: list) -> list:
+    half = len(files) // 2
+    return [("first" if k < half else "second", path) for k, path in enumerate(files)]
+
+
+def cases() -> list:
+    """Every case: (set, half, name, points, truth volume or None)."""
+    out = []
+    for kind in synthetic.KINDS:
+        for seed in range(4):
+            building = synthetic.make_building(kind, seed=seed)
+            half = "first" if seed < 2 else "second"
+            for scan, cloud in (("complete", synthetic.sample_surface(building, 20000, seed=seed, noise=0.02)),
+                                ("airborne", synthetic.scan_airborne(building, 8000, seed=seed, noise=0.03, wall_density=0.02))):
+                out.append(("synthetic_whole", half, f"{scan}-{kind}-{seed}", cloud.points, building.volume))
+    for label, folder, pattern in (("city3d", "city3d", "*.ply"), ("building3d", "building3d/xyz", "*.xyz")):
+        for half, path in _halves(sorted((DATA / folder).glob(pattern))):
+            out.append(("real_whole", half, f"{label}-{path.stem}", np.asarray(ob.read_point_cloud(str(path)).points), None))
+    for case in incomplete.synthetic_cases(synthetic.KINDS, incomplete.PATTERNS, 2):
+        _, pattern, kind, seed, kept, _, _, volume, _ = case
+        half = "first" if (seed - incomplete.SEED0) % 100 == 0 else "second"
+        out.append(("synthetic_incomplete", half, f"{pattern}-{kind}-{seed}", kept, volume))
+    if DATA.exists():
+        for case in incomplete.real_cases(10**6, views=1):
+            label, _, stem, _, kept, _, _, volume, _ = case
+            set_, half = label.rsplit("_", 1)
+            out.append(("real_crops", half, f"{set_}-{stem}", kept, volume))
+    return out
+
+
+def run_case(job) -> dict:
+    """One case under one rule switched off (``rule`` None: the defaults)."""
+    set_, half, name, points, truth_volume, rule = job
+    config = ob.ReconstructionConfig()
+    if rule is not None:
+        config = switched(config, RULES[rule][1])
+    row = {"set": set_, "half": half, "case": name, "rule": rule or "default"}
+    try:
+        result = ob.reconstruct(points, config, return_result=True)
+    except ob.BuildingError as error:
+        return {**row, "usable": False, "error": type(error).__name__}
+    row.update(usable=result.usable, faces=len(result.polygons), volume=result.volume if result.watertight else float("nan"),
+               rms=result.fit.rms, flags=";".join(sorted(result.flags)), error="")
+    if truth_volume is not None and result.watertight:
+        row["volume_error"] = result.volume / truth_volume - 1.0
+    return row
+
+
+def _error(row: dict) -> float:
+    """|volume error|, 1 for no usable model."""
+    return abs(row["volume_error"]) if row.get("usable") and "volume_error" in row else 1.0
+
+
+def verdict(base: dict, other: dict) -> str:
+    """``same``, ``moved``, ``better`` or ``worse`` (see the module docstring)."""
+    if base.get("usable") != other.get("usable"):
+        return "better" if other.get("usable") else "worse"
+    if not base.get("usable"):
+        return "same"
+    same = (base["faces"] == other["faces"] and base.get("flags", "") == other.get("flags", "")
+            and abs(other["volume"] / base["volume"] - 1.0) <= 1e-3)
+    if same:
+        return "same"
+    if "volume_error" in base:
+        change = _error(other) - _error(base)
+    else:
+        change = (other["rms"] - base["rms"]) / max(base["rms"], 1e-9) if np.isfinite(base["rms"]) else 0.0
+    return "better" if change < -0.01 else "worse" if change > 0.01 else "moved"
+
+
+def rule_table(rows: list, rules: list) -> list[str]:
+    base = {(r["set"], r["case"]): r for r in rows if r["rule"] == "default"}
+    lines = ["| rule | what it fixes | set | half | cases | moved | better | worse | within 5% (default -> off) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for rule in rules:
+        mine = [r for r in rows if r["rule"] == rule]
+        for set_ in ("synthetic_whole", "real_whole", "synthetic_incomplete", "real_crops"):
+            for half in ("first", "second"):
+                part = [r for r in mine if r["set"] == set_ and r["half"] == half]
+                if not part:
+                    continue
+                verdicts = [verdict(base[(r["set"], r["case"])], r) for r in part]
+                within = ("-" if set_ == "real_whole" else
+                          f"{sum(_error(base[(r['set'], r['case'])]) <= 0.05 for r in part)} -> {sum(_error(r) <= 0.05 for r in part)}")
+                lines.append(f"| {rule} | {RULES[rule][0]} | {set_} | {half} | {len(part)} | "
+                             f"{sum(v != 'same' for v in verdicts)} | {verdicts.count('better')} | {verdicts.count('worse')} | {within} |")
+    return lines
+
+
+def flag_table(rows: list) -> list[str]:
+    """Each flag of the default models that have a truth: models it marks, of them off by more
+    than 5% in volume; and the unmarked models off."""
+    judged = [r for r in rows if r["rule"] == "default" and r.get("usable") and "volume_error" in r]
+    flags = sorted({f for r in judged for f in r["flags"].split(";") if f})
+    lines = ["| flag | set | marked | of them off | unmarked off |", "|---|---|---|---|---|"]
+    for flag in flags:
+        for set_ in ("synthetic_whole", "synthetic_incomplete", "real_crops"):
+            part = [r for r in judged if r["set"] == set_]
+            marked = [r for r in part if flag in r["flags"].split(";")]
+            if not marked:
+                continue
+            clean = [r for r in part if not r["flags"]]
+            lines.append(f"| {flag} | {set_} | {len(marked)} of {len(part)} | {sum(_error(r) > 0.05 for r in marked)} | "
+                         f"{sum(_error(r) > 0.05 for r in clean)} of {len(clean)} |")
+    return lines
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rules", nargs="+", choices=sorted(RULES), default=list(RULES))
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    all_cases = cases()
+    jobs = [(*case, rule) for rule in [None, *args.rules] for case in all_cases]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run_case, jobs, chunksize=4))
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    keys = ["set", "half", "case", "rule", "usable", "faces", "volume", "volume_error", "rms", "flags", "error"]
+    with open(RESULTS / "rules.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    lines = [f"# Rules switched off (benchmarks/rules.py, {time.strftime('%Y-%m-%d')}, {commit})", "",
+             f"`python benchmarks/rules.py{' --rules ' + ' '.join(args.rules) if args.rules != list(RULES) else ''}`: "
+             f"{len(all_cases)} cases, {time.perf_counter() - start:.0f} s. Each row: the rule switched off against the "
+             "defaults, case by case (the module docstring says what moved, better and worse mean).", "",
+             *rule_table(rows, args.rules), "",
+             "Flags of the default models, where a truth exists: the models a flag marks, how many of them are more "
+             "than 5% off in volume, and how many of the unflagged models are.", "", *flag_table(rows)]
+    (RESULTS / "rules.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,96 @@
+"""io.footprints: footprints read from files or given as rings, and the points over one."""
+
+import json
+
+import numpy as np
+import pytest
+
+from o3d_building.errors import FootprintError
+from o3d_building.io.footprints import footprint_polygon, read_footprints
+
+
+def test_footprint_ring_is_moved_to_the_local_frame():
+    ring = np.array([[500000.0, 6500000.0], [500010, 6500000], [500010, 6500005], [500000, 6500005]])
+    polygon = footprint_polygon(ring, np.array([500005.0, 6500002.5, 0.0]))
+    assert abs(polygon.area - 50.0) < 1e-6
+    assert np.allclose(polygon.centroid.coords[0], (0.0, 0.0))
+
+
+def test_an_obj_footprint_takes_its_faces_ring_order(tmp_path):
+
+    # City3D writes the ring as a face ("f 3//3 1//1 ..."), its vertices in another order.
+    square = np.array([[0, 0], [10, 0], [10, 10], [0, 10.0]])
+    order = [2, 0, 3, 1]  # vertex lines in a scrambled order
+    text = "".join(f"v {square[i, 0]} {square[i, 1]} 0\n" for i in order)
+    ring = [order.index(k) + 1 for k in range(4)]
+    text += "f " + " ".join(f"{i}//{i}" for i in ring) + "\n"
+    path = tmp_path / "fp.obj"
+    path.write_text(text)
+    polygon = footprint_polygon(path, np.zeros(3))
+    assert polygon.area == pytest.approx(100.0)
+    # Without the face, the scrambled vertex order is a bow tie: a typed error that says why.
+    (tmp_path / "bad.obj").write_text("".join(f"v {square[i, 0]} {square[i, 1]} 0\n" for i in order))
+    with pytest.raises(FootprintError, match="Self-intersection"):
+        footprint_polygon(tmp_path / "bad.obj", np.zeros(3))
+
+
+def test_city3d_large_block_footprint_is_read(tmp_path):
+    from .conftest import shared_folder
+
+    folder = shared_folder("city3d_large")
+    polygon = footprint_polygon(folder / "001_footprint.obj", np.zeros(3))
+    assert polygon.area == pytest.approx(993, abs=1.0)
+
+
+def test_crop_to_footprint_keeps_the_points_over_it_and_its_overhang():
+    from o3d_building.io.footprints import crop_to_footprint
+
+    xy = np.random.default_rng(0).uniform(-20, 20, size=(20000, 2))
+    points = np.column_stack([xy, np.zeros(len(xy))])
+    square = np.array([[-5, -5], [5, -5], [5, 5], [-5, 5.0]])
+    inside = crop_to_footprint(points, square, buffer=0.0)
+    assert np.all(np.abs(inside[:, :2]) <= 5.0)
+    assert len(inside) == pytest.approx(len(points) * 100 / 1600, rel=0.1)
+    grown = crop_to_footprint(points, square, buffer=1.0)
+    assert np.abs(grown[:, :2]).max() > 5.5 and np.all(np.abs(grown[:, :2]) <= 6.0)
+
+
+def test_footprints_from_geojson_multipolygon_with_holes(tmp_path):
+    ring = [[0, 0], [20, 0], [20, 20], [0, 20], [0, 0]]
+    hole = [[5, 5], [5, 10], [10, 10], [10, 5], [5, 5]]
+    other = [[30, 0], [40, 0], [40, 10], [30, 10], [30, 0]]
+    path = tmp_path / "fp.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"id": "a"}, "geometry": {"type": "MultiPolygon", "coordinates": [[ring, hole], [other]]}}]}))
+    footprints = read_footprints(path, id_field="id")
+    assert [name for name, _ in footprints] == ["a-0", "a-1"]
+    assert footprints[0][1].area == pytest.approx(400 - 25)
+    from o3d_building.errors import FootprintError
+
+    with pytest.raises(FootprintError, match="no field"):
+        read_footprints(path, id_field="fid")
+
+
+@pytest.mark.parametrize("suffix", [".gpkg", ".shp"])
+def test_footprints_from_geopackage_and_shapefile(tmp_path, suffix):
+    pytest.importorskip("pyogrio", reason="the gis extra (pyogrio) is not installed")
+    import shapely
+    from pyogrio.raw import write
+
+    polygons = [shapely.box(0, 0, 10, 8), shapely.box(20, 0, 32, 9).difference(shapely.box(24, 3, 27, 6))]
+    path = tmp_path / f"footprints{suffix}"
+    write(path, geometry=shapely.to_wkb(polygons), field_data=[np.array(["x1", "x2"])], fields=["bag_id"],
+                  geometry_type="Polygon", crs="EPSG:28992")
+    footprints = read_footprints(path, id_field="bag_id")
+    assert [name for name, _ in footprints] == ["x1", "x2"]
+    assert [p.area for _, p in footprints] == pytest.approx([80.0, 108.0 - 9.0])
+    from o3d_building.io.footprints import footprint_polygon
+
+    assert footprint_polygon(path, np.zeros(3)).area == pytest.approx(80.0)  # reconstruct(footprint=path)
+
+
+def test_a_missing_or_degenerate_footprint_is_a_footprint_error(tmp_path):
+    with pytest.raises(FootprintError, match="not found"):
+        footprint_polygon(tmp_path / "missing.geojson", np.zeros(3))
+    with pytest.raises(FootprintError, match="at least 3 points"):
+        footprint_polygon(np.array([[0.0, 0.0], [1.0, 1.0]]), np.zeros(3))

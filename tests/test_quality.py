@@ -1,0 +1,107 @@
+"""reconstruction.quality: a model's fit to its points, and the checks that flag it doubtful."""
+
+import numpy as np
+
+from o3d_building import synthetic
+from o3d_building.reconstruction.quality import FitReport, footprint_faces, model_fit
+
+
+def test_model_fit_measures_points_against_the_surface():
+    building = synthetic.make_building("gable", seed=3)
+    scan = synthetic.sample_surface(building, 3000, seed=0)
+    on = model_fit(scan.points, building.vertices, building.triangles, 0.1)
+    assert on.within == 1.0 and on.rms < 1e-6
+    off = model_fit(scan.points + [0, 0, 1.0], building.vertices, building.triangles, 0.1)
+    assert off.within < 0.7 and off.rms > 0.3
+
+
+def test_a_model_doubtful_against_its_points_is_flagged():
+    from o3d_building.reconstruction.quality import QualityGate
+
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    gate = QualityGate()
+    good = model_fit(points, building.vertices, building.triangles, 0.2)
+    assert gate.flags(good, points, building.vertices) == []
+    # A sliver a quarter of the building's height: most points far from it.
+    sliver = building.vertices.copy()
+    sliver[:, 2] = sliver[:, 2].min() + 0.25 * (sliver[:, 2] - sliver[:, 2].min())
+    fit = model_fit(points, sliver, building.triangles, 0.2)
+    assert {"misses_points", "too_low"} <= set(gate.flags(fit, points, sliver))
+    # It still explains a third of the points (the ground and the walls' feet): doubtful, not empty.
+    assert "explains_little" not in gate.flags(fit, points, sliver)
+
+
+def test_a_near_empty_closed_model_explains_little():
+    """A closed box a tenth of the building's size in each axis, in one corner (what a face
+    selection stopped at its time limit can leave on a huge arrangement): it explains under
+    0.15 of the points."""
+    from o3d_building.reconstruction.quality import QualityGate
+
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    corner = building.vertices.min(axis=0)
+    box = corner + 0.1 * (building.vertices - corner)
+    fit = model_fit(points, box, building.triangles, 0.2)
+    assert fit.within < 0.15
+    assert "explains_little" in QualityGate().flags(fit, points, box)
+
+
+def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():
+    """A scan that saw its walls saw the whole surface but a part: its model misses points
+    below 0.9 of them explained; an airborne roof's (trees, chimneys) only below 0.8."""
+    from o3d_building.reconstruction.quality import QualityGate
+
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    # A part the model left out: 450 points 20 m away (0.87 of the points explained).
+    cloud = np.concatenate([points, points[:450] + [20.0, 0.0, 0.0]])
+    fit = model_fit(cloud, building.vertices, building.triangles, 0.2)
+    assert 0.85 < fit.within < 0.9
+    gate = QualityGate()
+    assert "misses_points" in gate.flags(fit, cloud, building.vertices, wall_share=0.5)
+    assert "misses_points" not in gate.flags(fit, cloud, building.vertices, wall_share=0.1)
+
+
+def test_surface_support_is_the_share_of_a_surface_near_points():
+    from o3d_building.reconstruction.quality import surface_support
+
+    building = synthetic.make_building("gable", seed=3)
+    mesh = building.to_open3d()
+    points = synthetic.sample_surface(building, 5000, seed=0).points
+    assert surface_support(mesh, points, 0.5) > 0.99
+    roof_only = points[points[:, 2] > np.percentile(points[:, 2], 60)]
+    assert surface_support(mesh, roof_only, 0.5) < 0.8
+
+
+def test_the_oblique_outline_check_takes_a_footprint_split_in_faces_and_a_self_touching_ring():
+    from o3d_building.reconstruction.quality import QualityGate
+
+    gate = QualityGate()
+    fit = FitReport(rms=0.05, within=1.0, tolerance=0.2)
+    points = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0], [0, 0, 3], [2, 1, 3]], dtype=float)
+    vertices = points.copy()
+    halves = [np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), np.array([[1, 0], [2, 0], [2, 1], [1, 1]], float)]
+    assert "outline_oblique" not in gate.flags(fit, points, vertices, ground_rings=halves)
+    chamfered = [np.array([[0, 0], [2, 0], [2, 0.2], [1.2, 1], [0, 1]], float)]  # 20% of the perimeter at 45 degrees
+    assert "outline_oblique" in gate.flags(fit, points, vertices, ground_rings=chamfered)
+    bow_tie = [np.array([[0, 0], [2, 1], [2, 0], [0, 1]], float)]
+    gate.flags(fit, points, vertices, ground_rings=bow_tie)  # no exception from shapely
+    assert "outline_oblique" not in gate.flags(fit, points, vertices, ground_rings=None)
+
+
+def test_the_footprint_is_the_ground_faces_or_else_the_downward_ones():
+    from o3d_building.geometry.polygons import Polygon
+
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    ground = Polygon(square, [], np.array([0.0, 0.0, -1.0]), "ground")
+    bottom = Polygon(square, [], np.array([0.0, 0.0, -1.0]), "roof")
+    top = Polygon(square + [0, 0, 3], [], np.array([0.0, 0.0, 1.0]), "roof")
+    assert footprint_faces([top, ground]) == [ground]
+    assert footprint_faces([top, bottom]) == [bottom]  # no ground face: the faces facing down
+    assert footprint_faces([top]) == []
+
+
+def test_the_fit_of_no_points_is_not_a_number():
+    fit = model_fit(np.zeros((0, 3)), np.eye(3), np.array([[0, 1, 2]]), 0.2)
+    assert isinstance(fit, FitReport) and np.isnan(fit.rms) and np.isnan(fit.within) and fit.tolerance == 0.2
