@@ -29,7 +29,24 @@ _OPEN3D_RUNS: bool | None = None
 
 
 def _labelled_triangles(model):
-    """(vertices (V, 3), triangles (T, 3), labels (T,) str) of a result, mesh, or model file."""
+    """(vertices (V, 3), triangles (T, 3), labels (T,) str) of a result, mesh, model file, folder
+    of CityJSON files, or a list of any of these (drawn together, in their shared frame)."""
+    if isinstance(model, (str, Path)) and Path(os.fspath(model)).is_dir():
+        folder = Path(os.fspath(model))
+        model = sorted(folder.glob("*.city.json")) + sorted(folder.glob("*.city.jsonl"))
+        if not model:
+            raise BuildingError(f"{folder}: holds no .city.json or .city.jsonl file to draw")
+    if isinstance(model, (list, tuple)):
+        if not model:
+            raise BuildingError("no model to draw")
+        parts = [_labelled_triangles(m) for m in model]
+        starts = np.cumsum([0] + [len(v) for v, _, _ in parts[:-1]])
+        return (np.concatenate([v for v, _, _ in parts]), np.concatenate([t + k for (_, t, _), k in zip(parts, starts)]),
+                np.concatenate([labels for _, _, labels in parts]))
+    return _one_model(model)
+
+
+def _one_model(model):
     from .geometry.polygons import label_for_normal, polygons_to_mesh
 
     polygons = None
@@ -37,6 +54,8 @@ def _labelled_triangles(model):
         path = Path(os.fspath(model))
         if path.name.endswith(".json"):
             polygons = _cityjson_polygons(path)
+        elif path.name.endswith(".jsonl"):
+            polygons = _cityjsonseq_polygons(path)
         else:
             from .io.clouds import read_mesh
 
@@ -58,18 +77,46 @@ def _labelled_triangles(model):
 def _cityjson_polygons(path: Path) -> list:
     """The surfaces of a CityJSON file as `polygons.Polygon` (input frame), labelled by their
     semantic surfaces (by their normals where a surface has none)."""
+    try:
+        document = json.loads(path.read_text())
+        transform = document["transform"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise BuildingError(f"{path}: not a CityJSON file with a transform: {exc}") from exc
+    polygons = _document_polygons(document, transform, path)
+    if not polygons:
+        raise BuildingError(f"{path}: holds no surfaces to draw")
+    return polygons
+
+
+def _cityjsonseq_polygons(path: Path) -> list:
+    """The surfaces of every feature of a CityJSONSeq (``.city.jsonl``: a header line with the
+    transform, then one CityJSONFeature a line, each with its own vertices)."""
+    try:
+        lines = [line for line in path.read_text().splitlines() if line.strip()]
+        transform = json.loads(lines[0])["transform"]
+        features = [json.loads(line) for line in lines[1:]]
+    except (OSError, ValueError, KeyError, IndexError) as exc:
+        raise BuildingError(f"{path}: not a CityJSONSeq file with a transform in its first line: {exc}") from exc
+    polygons = [p for feature in features for p in _document_polygons(feature, transform, path)]
+    if not polygons:
+        raise BuildingError(f"{path}: holds no surfaces to draw")
+    return polygons
+
+
+def _document_polygons(document: dict, transform: dict, path: Path) -> list:
+    """The surfaces of a CityJSON document or CityJSONFeature under ``transform``."""
     from .geometry.polygons import Polygon, label_for_normal
 
     try:
-        document = json.loads(path.read_text())
-        scale = np.asarray(document["transform"]["scale"])
-        translate = np.asarray(document["transform"]["translate"])
-        points = np.asarray(document["vertices"], dtype=float) * scale + translate
-    except (OSError, ValueError, KeyError) as exc:
-        raise BuildingError(f"{path}: not a CityJSON file with a transform: {exc}") from exc
+        points = np.asarray(document["vertices"], dtype=float).reshape(-1, 3) * np.asarray(transform["scale"]) \
+            + np.asarray(transform["translate"])
+    except (KeyError, ValueError) as exc:
+        raise BuildingError(f"{path}: a document without readable vertices: {exc}") from exc
     polygons = []
     for city_object in document.get("CityObjects", {}).values():
         for geometry in city_object.get("geometry", []):
+            if geometry["type"] not in ("Solid", "MultiSurface", "CompositeSurface"):
+                continue
             shells = geometry["boundaries"] if geometry["type"] == "Solid" else [geometry["boundaries"]]
             surfaces = geometry.get("semantics", {}).get("surfaces", [])
             values = geometry.get("semantics", {}).get("values", [])
@@ -85,8 +132,6 @@ def _cityjson_polygons(path: Path) -> list:
                     kind = surfaces[index]["type"] if index is not None and index < len(surfaces) else ""
                     label = _SEMANTIC_LABELS.get(kind) or str(label_for_normal(normal)[0])
                     polygons.append(Polygon(outer, rings[1:], normal, label))
-    if not polygons:
-        raise BuildingError(f"{path}: holds no surfaces to draw")
     return polygons
 
 
@@ -208,10 +253,11 @@ def render(model, path, points=None, size=(800, 600), azimuth: float = -60.0, el
 
     Parameters
     ----------
-    model : ReconstructionResult, o3d.geometry.TriangleMesh, or a path
+    model : ReconstructionResult, o3d.geometry.TriangleMesh, a path, or a list of them
         A result carries its faces' semantics; a mesh (or an ``.obj`` / ``.ply`` file) is
-        labelled by its normals (up: roof, down: ground, else wall); a ``.city.json`` file by
-        its semantic surfaces.
+        labelled by its normals (up: roof, down: ground, else wall); a ``.city.json`` file, a
+        ``.city.jsonl`` CityJSONSeq (a tile: every feature) or a folder of them by their
+        semantic surfaces. A list is drawn together, in its shared frame.
     path : str or Path
         The PNG to write.
     points : o3d.geometry.PointCloud, (N, 3) array or path, optional

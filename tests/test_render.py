@@ -79,3 +79,36 @@ def test_auto_backend_falls_back_headless(gable, tmp_path):
 def test_bad_backend_is_refused(gable, tmp_path):
     with pytest.raises(ValueError, match="backend"):
         ob.render(gable[1], tmp_path / "x.png", backend="vtk")
+
+
+def test_a_cityjsonseq_a_folder_and_a_list_draw_every_building(tmp_path):
+    """A tile's `.city.jsonl` (a header, then a feature a line with its own vertices) draws all of
+    its buildings, as does the folder holding it and a list of the models."""
+    import json
+
+    from o3d_building.city.batch import SEQUENCE_NAME
+
+    paths = []
+    for name in ("gable", "L"):
+        path = tmp_path / f"{name}.ply"
+        ob.write_point_cloud(ob.samples.load(name), path)
+        paths.append(path)
+    out = tmp_path / "models"
+    items = ob.reconstruct_files(paths, out, fmt=".city.jsonl", time_limit=None)
+    assert all(item.ok for item in items)
+    sequence = out / SEQUENCE_NAME
+    lines = sequence.read_text().splitlines()
+    assert len(lines) == 3 and "transform" in json.loads(lines[0])
+    vertices, triangles, labels = _labelled_triangles(sequence)
+    alone = [_labelled_triangles(ob.reconstruct(ob.samples.load(n), return_result=True)) for n in ("gable", "L")]
+    assert len(triangles) == sum(len(t) for _, t, _ in alone) and set(labels) >= {"roof", "wall"}
+    assert len(_labelled_triangles(out)[1]) == len(triangles)  # the folder: its one CityJSONSeq
+    both = _labelled_triangles([ob.reconstruct(ob.samples.load(n), return_result=True) for n in ("gable", "L")])
+    assert len(both[1]) == len(triangles) and both[1].max() == len(both[0]) - 1
+    image = _image(ob.render(sequence, tmp_path / "tile.png", backend="matplotlib", size=(300, 200)))
+    assert _share_near(image, ROOF_COLOUR) > 0.01
+
+
+def test_a_folder_without_cityjson_is_refused_with_its_name(tmp_path):
+    with pytest.raises(ob.BuildingError, match="no .city.json"):
+        _labelled_triangles(tmp_path)
