@@ -15,7 +15,9 @@ Scans (a case each; ``first`` is the half the rules were tuned on, ``second`` is
 - ``real_crops``: every City3D and Building3D building cropped by 25% from the top viewpoint;
   truth: the whole scan's model (as `incomplete.py`).
 
-Against the default model of the same case, a rule's model is ``moved`` when its faces, volume
+Against the default model of the same case (with ``complete=True`` for the rules of the
+``predicted=`` door, which act on a completion's points: the row ``always_complete``), a rule's
+model is ``moved`` when its faces, volume
 (by more than 0.1%), closedness or flags differ; ``better`` / ``worse`` when its volume error
 against the truth changes by more than a point (real whole: its RMS by more than 1%), or it is
 usable where the other is not. Writes ``benchmarks/results/rules.md`` (the tables) and
@@ -60,12 +62,23 @@ RULES = {
                      {"completion_policy": {"complete_cut_outlines": False}}),
     "check_extent": ("an airborne crop's missing part left unflagged (`CompletionPolicy.check_extent`)",
                      {"completion_policy": {"check_extent": False}}),
+    # The door's rules act on a completion's points: measured with `complete=True` against it.
     "shown_roof_band": ("a network's roof points against the roof the walls show (`PredictedConfig.shown_roof_band`)",
-                        {"predicted": {"shown_roof_band": None}}),
+                        {"complete": True, "predicted": {"shown_roof_band": None}}),
     "roofless_walls": ("a network's scattered wall under a roof seen whole (`PredictedConfig.roofless_margin`)",
-                       {"predicted": {"roofless_margin": None}}),
+                       {"complete": True, "predicted": {"roofless_margin": None}}),
+    "snap": ("predictions off the observed planes they continue (`PredictedConfig.snap_distance`)",
+             {"complete": True, "predicted": {"snap_distance": 0.0}}),
     "completion": ("holes left open (`complete=\"auto\"`; off: `complete=False`)", {"complete": False}),
 }
+
+
+#: The reference a rule is measured against: the defaults, or ``complete=True`` for the door's rules.
+ALWAYS = "always_complete"
+
+
+def reference(rule: str) -> str:
+    return ALWAYS if RULES[rule][1].get("complete") is True else "default"
 
 
 def switched(config, changes: dict):
@@ -110,7 +123,9 @@ def run_case(job) -> dict:
     """One case under one rule switched off (``rule`` None: the defaults)."""
     set_, half, name, points, truth_volume, rule = job
     config = ob.ReconstructionConfig()
-    if rule is not None:
+    if rule == ALWAYS:
+        config = replace(config, complete=True)
+    elif rule is not None:
         config = switched(config, RULES[rule][1])
     row = {"set": set_, "half": half, "case": name, "rule": rule or "default"}
     try:
@@ -122,6 +137,21 @@ def run_case(job) -> dict:
     if truth_volume is not None and result.watertight:
         row["volume_error"] = result.volume / truth_volume - 1.0
     return row
+
+
+def _typed(row: dict) -> dict:
+    """A rules.csv row with its numbers and flags read back."""
+    out = dict(row)
+    out["usable"] = row["usable"] == "True"
+    for key in ("volume", "volume_error", "rms"):
+        if row.get(key) not in (None, ""):
+            out[key] = float(row[key])
+        else:
+            out.pop(key, None)
+    if row.get("faces") not in (None, ""):
+        out["faces"] = int(row["faces"])
+    out["flags"] = row.get("flags") or ""
+    return out
 
 
 def _error(row: dict) -> float:
@@ -147,11 +177,12 @@ def verdict(base: dict, other: dict) -> str:
 
 
 def rule_table(rows: list, rules: list) -> list[str]:
-    base = {(r["set"], r["case"]): r for r in rows if r["rule"] == "default"}
+    bases = {name: {(r["set"], r["case"]): r for r in rows if r["rule"] == name} for name in ("default", ALWAYS)}
     lines = ["| rule | what it fixes | set | half | cases | moved | better | worse | within 5% (default -> off) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for rule in rules:
         mine = [r for r in rows if r["rule"] == rule]
+        base = bases[reference(rule)]
         for set_ in ("synthetic_whole", "real_whole", "synthetic_incomplete", "real_crops"):
             for half in ("first", "second"):
                 part = [r for r in mine if r["set"] == set_ and r["half"] == half]
@@ -187,12 +218,19 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rules", nargs="+", choices=sorted(RULES), default=list(RULES))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--append", action="store_true",
+                        help="keep the other rules' rows of an existing rules.csv and rewrite the tables with all of them")
     args = parser.parse_args(argv)
     start = time.perf_counter()
     all_cases = cases()
-    jobs = [(*case, rule) for rule in [None, *args.rules] for case in all_cases]
+    references = [None] + ([ALWAYS] if any(reference(rule) == ALWAYS for rule in args.rules) else [])
+    jobs = [(*case, rule) for rule in [*references, *args.rules] for case in all_cases]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run_case, jobs, chunksize=4))
+    ran = {row["rule"] for row in rows}
+    if args.append and (RESULTS / "rules.csv").exists():
+        rows = [_typed(r) for r in csv.DictReader(open(RESULTS / "rules.csv")) if r["rule"] not in ran] + rows
+    every = [rule for rule in RULES if any(r["rule"] == rule for r in rows)]
     RESULTS.mkdir(parents=True, exist_ok=True)
     keys = ["set", "half", "case", "rule", "usable", "faces", "volume", "volume_error", "rms", "flags", "error"]
     with open(RESULTS / "rules.csv", "w", newline="") as handle:
@@ -201,10 +239,12 @@ def main(argv=None) -> None:
         writer.writerows(rows)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     lines = [f"# Rules switched off (benchmarks/rules.py, {time.strftime('%Y-%m-%d')}, {commit})", "",
-             f"`python benchmarks/rules.py{' --rules ' + ' '.join(args.rules) if args.rules != list(RULES) else ''}`: "
-             f"{len(all_cases)} cases, {time.perf_counter() - start:.0f} s. Each row: the rule switched off against the "
-             "defaults, case by case (the module docstring says what moved, better and worse mean).", "",
-             *rule_table(rows, args.rules), "",
+             f"`python benchmarks/rules.py{' --rules ' + ' '.join(args.rules) if args.rules != list(RULES) else ''}"
+             f"{' --append' if args.append else ''}`: {len(all_cases)} cases, {time.perf_counter() - start:.0f} s"
+             + ("; the other rules' rows were run earlier (`git log` on rules.csv says when)" if args.append else "")
+             + ". Each row: the rule switched off against the defaults (the door's rules against `complete=True`), "
+             "case by case (the module docstring says what moved, better and worse mean).", "",
+             *rule_table(rows, every), "",
              "Flags of the default models, where a truth exists: the models a flag marks, how many of them are more "
              "than 5% off in volume, and how many of the unflagged models are.", "", *flag_table(rows)]
     (RESULTS / "rules.md").write_text("\n".join(lines) + "\n")

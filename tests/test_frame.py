@@ -95,3 +95,27 @@ def test_real_airborne_roofs_stay_z_up():
 
     files = sorted(shared_folder("city3d").glob("*.ply"))[:25] + sorted(shared_folder("building3d").glob("xyz/*.xyz"))[:25]
     assert all(detect_up(np.asarray(ob.read_point_cloud(str(f)).points)) == "z" for f in files)
+
+
+def test_a_closed_y_up_scan_is_told_by_its_floor_and_a_closed_box_is_refused():
+    """Photogrammetry gives closed scans, floor included: the floor cancels the roof in the
+    up-facing count, and a Y-up gable house was taken as Z-up (26% too large). Its floor, a
+    plane under the whole plan at one end, tells its up axis; a box reads the same both ways
+    along its up axis and is refused unless that axis is z."""
+    import o3d_building as ob
+    from o3d_building import synthetic
+    from o3d_building.errors import UpAxisError
+    from o3d_building.geometry.frame import UP_AXES, detect_up
+
+    building = synthetic.make_building("gable", seed=7)
+    scan = synthetic.sample_surface(building, 15000, seed=1, noise=0.02)  # the floor scanned
+    for up in ("y", "x", "-y"):
+        assert detect_up(scan.points @ UP_AXES[up]) == up
+    assert detect_up(scan.points) == "z"
+    result = ob.reconstruct(scan.points @ UP_AXES["y"], return_result=True)
+    assert result.up == "y" and result.watertight
+    assert result.volume == pytest.approx(building.volume, rel=0.02)
+    box = synthetic.sample_surface(synthetic.make_building("flat", seed=7), 15000, seed=1, noise=0.02)
+    assert detect_up(box.points) == "z"  # Z-up, the convention
+    with pytest.raises(UpAxisError, match="box"):
+        ob.reconstruct(box.points @ UP_AXES["y"])

@@ -107,6 +107,21 @@ _Z_UP_MIN = 0.05
 _UP_MIN = 0.3
 _WALLS_ONLY = 0.9
 _WALLS_ONLY_UP = 0.45
+# A closed scan's floor (`_closed_scan_up`): a plane within 3% of the extent of an end of the
+# cloud, under at least 60% of its plan on a grid of 5% of the extent; measured floors of the
+# synthetic buildings cover 0.67-0.87, their roofs' tops 0.01-0.22 (flat roofs 0.77-0.87).
+# A scan goes to that test where at least 4% of its normals face down along z (0.048-0.329 of a
+# closed scan's with another axis up, its walls along z), and z's score is under 0.09 (closed
+# scans with another axis up: -0.085 to 0.085; open Z-up scans, no floor: 0.096 and more; every
+# synthetic kind, seeds 0-9).
+_CLOSED_DOWN = 0.04
+_CLOSED_Z = 0.09
+_FLOOR_BAND = 0.03
+_FLOOR_COVER = 0.6
+_FLOOR_CELL = 0.05
+# z wins a closed scan's floors within 0.03 of the best: a Z-up shed's high wall scored 0.209
+# against its floor's 0.208; a Y-up L's wall along z at most 0.05 under its floor.
+_Z_FLOOR_TIE = 0.03
 
 
 def detect_up(points: np.ndarray, seed: int = 0) -> str:
@@ -126,8 +141,6 @@ def detect_up(points: np.ndarray, seed: int = 0) -> str:
         ``ReconstructionConfig(up=...)``.
     """
     import open3d as o3d
-
-    from ..errors import UpAxisError
 
     rng = np.random.default_rng(seed)
     sample = points if len(points) <= 5000 else points[rng.choice(len(points), 5000, replace=False)]
@@ -149,17 +162,72 @@ def detect_up(points: np.ndarray, seed: int = 0) -> str:
         cosine = normals @ direction
         scores[name] = float(np.mean(cosine > 0.5) - np.mean(cosine < -0.5))
     best = max(scores.values())
-    if scores["z"] >= _Z_UP_MIN or best < _UP_MIN:
-        return "z"
     # Walls without their roof (a terrestrial scan): nearly every normal is horizontal, and one
     # wall larger than its opposite scores as up. Measured: 0.99 of a roofless scan's normals
     # lie within 12 degrees of horizontal, at most 0.84 of a Y-up scan's with walls and roof.
-    if np.mean(np.abs(normals[:, 2]) < 0.2) >= _WALLS_ONLY and best < _WALLS_ONLY_UP:
+    walls_only = np.mean(np.abs(normals[:, 2]) < 0.2) >= _WALLS_ONLY
+    if (best < _UP_MIN and abs(scores["z"]) < _CLOSED_Z and not walls_only
+            and np.mean(normals[:, 2] < -0.5) >= _CLOSED_DOWN):
+        # Nothing clearly faces up, and as much faces down along z as up: a closed scan (its
+        # floor cancels its roof), whichever axis is up.
+        return _closed_scan_up(np.asarray(cloud.points), normals)
+    if scores["z"] >= _Z_UP_MIN or best < _UP_MIN:
         return "z"
+    if walls_only and best < _WALLS_ONLY_UP:
+        return "z"
+    return _leader(scores, "face up alike")
+
+
+def _leader(scores: dict, how: str) -> str:
+    """The axis of the best score; `UpAxisError` where others come within 0.02 of it."""
+    from ..errors import UpAxisError
+
+    best = max(scores.values())
     leaders = [name for name, score in scores.items() if score >= best - 0.02]
     if len(leaders) > 1:
         raise UpAxisError(
-            f"the up axis cannot be decided: {', '.join(leaders)} face up alike (scores "
+            f"the up axis cannot be decided: {', '.join(leaders)} {how} (scores "
             f"{', '.join(f'{k} {v:.2f}' for k, v in scores.items())}); pass ReconstructionConfig(up='z') or up='y'"
         )
     return max(scores, key=scores.get)
+
+
+def _closed_scan_up(centred: np.ndarray, normals: np.ndarray) -> str:
+    """The up axis of a scan whose normals face every way alike: where a floor is.
+
+    A floor is a plane at one end of the cloud, facing out, under nearly all of it: along a
+    signed axis d, the points within `_FLOOR_BAND` of the extent of the lowest end whose normals
+    face -d, covering at least `_FLOOR_COVER` of the cloud's plan (cells of `_FLOOR_CELL` of the
+    extent). Without it, the rest scores as a floorless scan does (the share of normals facing d
+    less the share facing away); the roof makes the up axis win. A box (flat top, flat bottom)
+    reads the same both ways: ``"z"`` where that axis is z (the convention of LiDAR and GIS),
+    `UpAxisError` otherwise; ``"z"`` where no axis has a floor, or where z scores within
+    `_Z_FLOOR_TIE` of the best (a tall Z-up shed's high wall reads as a floor too). ``-z`` is
+    never chosen.
+
+    Measured on closed synthetic scans (20 000 points, 2 cm noise, floor scanned; every kind,
+    seeds 0-4, turned to each of z, y, x, -y up): every non-box building's up axis found; its
+    score 0.11-0.49 against at most 0.17 for a wall taken for a floor (L and multi with walls
+    along the axes).
+    """
+    extent = float(np.ptp(centred, axis=0).max())
+    cell = _FLOOR_CELL * extent
+    scores = {}
+    for name, rotation in UP_AXES.items():
+        direction = rotation.T @ np.array([0.0, 0.0, 1.0])
+        height = centred @ direction
+        floor = (height <= height.min() + _FLOOR_BAND * extent) & (normals @ direction < -0.95)
+        plan = np.linalg.svd(np.eye(3) - np.outer(direction, direction))[0][:, :2]
+        cells = len(np.unique(np.floor(centred @ plan / cell).astype(int), axis=0))
+        covered = len(np.unique(np.floor(centred[floor] @ plan / cell).astype(int), axis=0))
+        if floor.sum() >= 3 and covered >= _FLOOR_COVER * cells:
+            cosine = normals[~floor] @ direction
+            scores[name] = float(np.mean(cosine > 0.5) - np.mean(cosine < -0.5))
+    scores.pop("-z", None)  # as for open scans: a roof's top taken for a floor (4 of 43 Building3D roofs)
+    if not scores or ("z" in scores and scores["z"] >= max(scores.values()) - _Z_FLOOR_TIE):
+        return "z"
+    best = max(scores, key=scores.get)
+    opposite = {"y": "-y", "-y": "y", "x": "-x", "-x": "x"}[best]
+    if opposite in scores and scores[opposite] >= scores[best] - 0.05:
+        return _leader({best: scores[best], opposite: scores[best]}, "end in a floor alike (a box)")
+    return _leader(scores, "stand on a floor alike")
