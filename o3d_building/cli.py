@@ -99,17 +99,19 @@ def _cmd_tile(args) -> int:
 
     if not args.output.endswith(".jsonl"):
         raise BuildingError(f"{args.output}: a tile is written as CityJSONSeq, name it .city.jsonl")
+    attributes = False if args.no_attributes else tuple(args.attributes.split(",")) if args.attributes else True
     config = TileConfig(classes=tuple(args.classes) if args.classes else None, ground_classes=tuple(args.ground_classes),
-                        buffer=args.buffer, workers=args.workers, time_limit=args.time_limit if args.time_limit > 0 else None)
+                        buffer=args.buffer, workers=args.workers, time_limit=args.time_limit if args.time_limit > 0 else None,
+                        lods=tuple(args.lod), attributes=attributes, all_footprints=args.all_footprints)
     buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg,
-                                 resume=args.resume)
+                                 resume=args.resume, layer=args.layer)
     counts = {status: sum(b.status == status for b in buildings)
-              for status in ("ok", "doubtful", "not closed", "failed", "timeout", "crashed")}
+              for status in ("ok", "doubtful", "not closed", "failed", "timeout", "crashed", "no points")}
     for building in buildings:
         if building.status != "ok":
             print(f"{building.id}: {building.status}: {building.error or 'see its attributes'}", file=sys.stderr)
     print(f"{len(buildings)} footprints -> {args.output}: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
-    return 0 if counts["ok"] + counts["doubtful"] == len(buildings) else 1
+    return 0 if counts["ok"] + counts["doubtful"] + counts["no points"] == len(buildings) else 1
 
 
 def _cmd_render(args) -> int:
@@ -119,6 +121,33 @@ def _cmd_render(args) -> int:
                   elevation=args.elevation, backend=args.backend, title=args.title or "")
     print(f"{args.model} -> {path}")
     return 0
+
+
+def _tile_parser(sub) -> None:
+    tile = sub.add_parser("tile", help="reconstruct every footprint that LiDAR tiles cover into one CityJSONSeq")
+    tile.add_argument("tile", nargs="+",
+                      help="point cloud tiles: files, folders or globs (.las .laz, classified; or .ply, all points building points)")
+    tile.add_argument("--footprints", required=True, help="footprints (.geojson, City3D's .obj, or any layer GDAL reads: .gpkg .shp ...)")
+    tile.add_argument("--layer", default=None, help="the footprint file's layer (default: the first)")
+    tile.add_argument("--lod", nargs="+", choices=["1.2", "2.2"], default=["1.2", "2.2"],
+                      help="LoDs each building gets (default: 1.2 2.2)")
+    tile.add_argument("--attributes", default=None, help="footprint fields to carry, comma-separated (default: all)")
+    tile.add_argument("--no-attributes", action="store_true", help="carry no footprint field")
+    tile.add_argument("--all-footprints", action="store_true",
+                      help="also write the footprints no tile covers (LoD 0, status 'no points')")
+    tile.add_argument("-o", "--output", required=True, help="CityJSONSeq to write (.city.jsonl)")
+    tile.add_argument("--id-field", default=None, help="footprint property holding the building id (default: numbered)")
+    tile.add_argument("--classes", type=int, nargs="*", default=[6], help="LAS classes of building points (default: 6)")
+    tile.add_argument("--ground-classes", type=int, nargs="*", default=[2], help="LAS classes of ground points (default: 2)")
+    tile.add_argument("--buffer", type=float, default=0.5, help="metres a footprint is grown by for its points (default 0.5)")
+    tile.add_argument("--workers", type=int, default=1, help="parallel processes")
+    tile.add_argument("--time-limit", type=float, default=600.0,
+                      help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
+    tile.add_argument("--epsg", type=int, default=None, help="the tile's EPSG code (default: from the LAS header's WKT)")
+    tile.add_argument("--resume", action="store_true",
+                      help="keep the buildings an earlier run to OUTPUT finished (also a stopped run's OUTPUT.part); "
+                           "run the rest, and those it stopped at the time limit")
+    tile.set_defaults(func=_cmd_tile)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -169,22 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="with --engine dask: a running scheduler's address (default: a LocalCluster of --workers)")
     batch.add_argument("--epsg", type=int, default=None, help="EPSG code recorded in CityJSON output")
     batch.set_defaults(func=_cmd_batch)
-    tile = sub.add_parser("tile", help="reconstruct every footprint of a LiDAR tile into one CityJSONSeq")
-    tile.add_argument("tile", help="point cloud tile (.las .laz, classified; or .ply, all points building points)")
-    tile.add_argument("--footprints", required=True, help="footprints (.geojson, .gpkg, .shp, or City3D's .obj)")
-    tile.add_argument("-o", "--output", required=True, help="CityJSONSeq to write (.city.jsonl)")
-    tile.add_argument("--id-field", default=None, help="footprint property holding the building id (default: numbered)")
-    tile.add_argument("--classes", type=int, nargs="*", default=[6], help="LAS classes of building points (default: 6)")
-    tile.add_argument("--ground-classes", type=int, nargs="*", default=[2], help="LAS classes of ground points (default: 2)")
-    tile.add_argument("--buffer", type=float, default=0.5, help="metres a footprint is grown by for its points (default 0.5)")
-    tile.add_argument("--workers", type=int, default=1, help="parallel processes")
-    tile.add_argument("--time-limit", type=float, default=600.0,
-                      help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
-    tile.add_argument("--epsg", type=int, default=None, help="the tile's EPSG code (default: from the LAS header's WKT)")
-    tile.add_argument("--resume", action="store_true",
-                      help="keep the buildings an earlier run to OUTPUT finished (also a stopped run's OUTPUT.part); "
-                           "run the rest, and those it stopped at the time limit")
-    tile.set_defaults(func=_cmd_tile)
+    _tile_parser(sub)
     view = sub.add_parser("render", help="draw a model (faces coloured roof / wall / ground) and its points to a PNG")
     view.add_argument("model", help="model file (.obj, .ply, or .city.json with semantics)")
     view.add_argument("--points", default=None, help="point cloud file drawn over the faces")

@@ -1,6 +1,5 @@
 """reconstruction.search: the arrangement search, widened and retried until a closed model."""
 
-from dataclasses import replace
 
 import numpy as np
 import pytest

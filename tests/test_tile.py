@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import o3d_building as ob
+
 from o3d_building import synthetic
 from o3d_building.cli import main
 from o3d_building.city.tile import TileConfig, points_by_footprint, reconstruct_tile
@@ -21,12 +23,13 @@ def tile_files(tmp_path_factory):
     tile = synthetic.make_tile(seed=0)
     las = tile.write_las(folder / "tile.laz", epsg=28992)
     footprints = tile.write_footprints(folder / "footprints.geojson")
-    # A footprint over no building points: it must still get its feature.
+    # A footprint over no building points inside the tile: it must still get its feature; and
+    # one outside the tile, which belongs to another run.
     document = json.loads(footprints.read_text())
-    document["features"].append({"type": "Feature", "properties": {"identificatie": "empty-lot"},
-                                 "geometry": {"type": "Polygon", "coordinates": [[[85100, 446100], [85110, 446100],
-                                                                                  [85110, 446110], [85100, 446110],
-                                                                                  [85100, 446100]]]}})
+    for name, (x, y) in (("empty-yard", (85052, 445995)), ("empty-lot", (85100, 446100))):
+        ring = [[x, y], [x + 4, y], [x + 4, y + 4], [x, y + 4], [x, y]]
+        document["features"].append({"type": "Feature", "properties": {"identificatie": name, "bouwjaar": 1930},
+                                     "geometry": {"type": "Polygon", "coordinates": [ring]}})
     footprints.write_text(json.dumps(document))
     return tile, las, footprints, folder
 
@@ -43,7 +46,7 @@ def test_tile_to_cityjsonseq_one_valid_feature_a_footprint(tile_files):
     tile, las, footprints, folder = tile_files
     out = folder / "tile.city.jsonl"
     buildings = reconstruct_tile(las, footprints, out, id_field="identificatie")
-    assert [b.id for b in buildings] == [f"building-{k}" for k in range(3)] + ["empty-lot"]
+    assert [b.id for b in buildings] == [f"building-{k}" for k in range(3)] + ["empty-yard"]  # empty-lot: no tile has it
     lines = [json.loads(line) for line in out.read_text().splitlines()]
     header, features = lines[0], lines[1:]
     file_schema, feature_schema = _validators()
@@ -67,9 +70,10 @@ def test_tile_to_cityjsonseq_one_valid_feature_a_footprint(tile_files):
         # Vertices decode into the tile's frame under the shared transform.
         decoded = np.array(feature["vertices"]) * scale + translate
         np.testing.assert_allclose(decoded.min(axis=0)[:2], truth.vertices.min(axis=0)[:2], atol=0.15)
-    empty = features[-1]["CityObjects"]["empty-lot"]
+    empty = features[-1]["CityObjects"]["empty-yard"]
     assert buildings[-1].status == "failed" and "building points" in empty["attributes"]["o3d_building_error"]
     assert empty["geometry"][0]["lod"] == "0" and empty["geometry"][0]["type"] == "MultiSurface"
+    assert empty["attributes"]["bouwjaar"] == 1930  # the footprint's fields are carried
 
 
 def test_a_model_that_explains_little_is_written_as_its_footprint(tile_files):
@@ -90,8 +94,8 @@ def test_tile_command_and_exit_code(tile_files, capsys):
     _, las, footprints, folder = tile_files
     out = folder / "cli.city.jsonl"
     code = main(["tile", str(las), "--footprints", str(footprints), "-o", str(out), "--id-field", "identificatie", "--epsg", "7415"])
-    assert code == 1  # the empty lot failed
-    assert "empty-lot: failed" in capsys.readouterr().err
+    assert code == 1  # the empty yard failed
+    assert "empty-yard: failed" in capsys.readouterr().err
     header = json.loads(out.read_text().splitlines()[0])
     assert header["metadata"]["referenceSystem"].endswith("/7415")  # --epsg wins over the header
     assert len(out.read_text().splitlines()) == 5
@@ -153,8 +157,10 @@ def test_a_building_past_the_time_limit_keeps_its_footprint_feature(tile_files):
         assert a.status == b.status and a.feature["vertices"] == b.feature["vertices"]
         assert a.feature["CityObjects"][a.id]["geometry"] == b.feature["CityObjects"][b.id]["geometry"]
     # What the pool writes for a building it stopped (the pool itself: tests/test_workers.py).
+    from o3d_building.city.tile import _Job
+
     name, polygon = read_footprints(footprints, "identificatie")[0]
-    job = (name, np.zeros((0, 3)), polygon, 0.0, None, np.zeros(3), TileConfig())
+    job = _Job(name, np.zeros((0, 3)), polygon, 0.0, None, np.zeros(3), TileConfig())
     stopped = _footprint_only(job, "timeout", "stopped at the time limit of 600 s", 600.0)
     attributes = stopped.feature["CityObjects"][name]["attributes"]
     assert stopped.status == "timeout" and attributes["status"] == "timeout"
@@ -207,9 +213,9 @@ def test_a_stopped_tile_resumes_where_it_stopped(tile_files, monkeypatch):
     Path(f"{out}.part").write_text("\n".join(lines[:3] + [lines[3][:40]]) + "\n")  # two buildings, then a cut line
     ran = []
     building = tile_module._building
-    monkeypatch.setattr(tile_module, "_building", lambda job: ran.append(job[0]) or building(job))
+    monkeypatch.setattr(tile_module, "_building", lambda job: ran.append(job.name) or building(job))
     resumed = reconstruct_tile(las, footprints, out, id_field="identificatie", config=config, resume=True)
-    assert ran == ["building-2", "empty-lot"]
+    assert ran == ["building-2", "empty-yard"]
     assert [b.status for b in resumed[:2]] == ["ok", "ok"] and resumed[0].feature == json.loads(lines[1])
     assert out.read_text().splitlines()[:3] == lines[:3]  # the kept buildings, as they were written
     assert [json.loads(line)["id"] for line in out.read_text().splitlines()[1:]] == [json.loads(line)["id"] for line in lines[1:]]
@@ -231,3 +237,102 @@ def test_resuming_from_another_tiles_file_is_refused(tile_files, tmp_path):
     out.write_text(json.dumps({"type": "CityJSON", "transform": {"scale": [0.001] * 3, "translate": [1.0, 2.0, 3.0]}}) + "\n")
     with pytest.raises(BuildingError, match="another tile"):
         reconstruct_tile(las, footprints, out, id_field="identificatie", config=TileConfig(time_limit=None), resume=True)
+
+
+def _split_las(las_path, folder, x_cut):
+    """The tile cut in two at ``x_cut``: two LAZ files, each with the other's header CRS."""
+    import laspy
+
+    whole = laspy.read(str(las_path))
+    x = np.asarray(whole.x)
+    paths = []
+    for name, keep in (("west", x < x_cut), ("east", x >= x_cut)):
+        part = laspy.LasData(whole.header)
+        part.points = whole.points[keep]
+        path = folder / f"{name}.laz"
+        part.write(str(path))
+        paths.append(path)
+    return paths
+
+
+def test_several_tiles_give_each_footprint_the_points_of_all_of_them(tile_files, tmp_path):
+    """Building 1 stands across the cut: with both tiles (a list, a folder, a glob) it is whole;
+    with the west tile alone it is flagged cut by the tile's edge and the east footprint left
+    out, or written as 'no points' with `all_footprints`."""
+    from o3d_building.city.tile import tile_paths
+
+    tile, las, footprints, _ = tile_files
+    west, east = _split_las(las, tmp_path, 85035.0)
+    whole = {b.id: b for b in reconstruct_tile(las, footprints, id_field="identificatie")}
+    for given in ([west, east], tmp_path, str(tmp_path / "*.laz")):
+        assert tile_paths(given) == [east.resolve(), west.resolve()]
+        both = {b.id: b for b in reconstruct_tile(given, footprints, id_field="identificatie")}
+        assert both.keys() == whole.keys()
+        for name in whole:
+            assert both[name].feature["CityObjects"][name]["geometry"] == whole[name].feature["CityObjects"][name]["geometry"]
+    alone = {b.id: b for b in reconstruct_tile(west, footprints, id_field="identificatie")}
+    assert "building-0" in alone and "building-2" not in alone and "empty-lot" not in alone
+    cut = alone["building-1"].feature["CityObjects"]["building-1"]["attributes"]
+    assert cut["o3d_building_cut_by_tile_edge"] is True and "building-0" in alone
+    assert "o3d_building_cut_by_tile_edge" not in alone["building-0"].feature["CityObjects"]["building-0"]["attributes"]
+    if alone["building-1"].status != "failed":
+        assert "cut_by_tile_edge" in cut["o3d_building_flags"] and alone["building-1"].status == "doubtful"
+    every = {b.id: b for b in reconstruct_tile(west, footprints, id_field="identificatie",
+                                                config=TileConfig(all_footprints=True))}
+    assert every["building-2"].status == "no points" and every["empty-lot"].status == "no points"
+
+
+def test_tiles_in_two_crss_are_refused(tile_files, tmp_path):
+    tile, las, footprints, _ = tile_files
+    other = tile.write_las(tmp_path / "other.laz", epsg=7415)
+    with pytest.raises(ob.BuildingError, match="coordinate reference systems"):
+        reconstruct_tile([las, other], footprints, id_field="identificatie")
+
+
+def test_each_building_gets_its_lod_1_2_block_and_the_footprint_s_fields_as_asked(tile_files):
+    _, las, footprints, _ = tile_files
+    default = reconstruct_tile(las, footprints, id_field="identificatie")
+    for building in default:
+        city_object = building.feature["CityObjects"][building.id]
+        lods = [g["lod"] for g in city_object["geometry"]]
+        assert lods == (["2.2", "1.2"] if building.status == "ok" else ["0"])
+        assert city_object["attributes"]["bouwjaar"] == 1930 if building.id.startswith("empty") else True
+    block = default[0].feature["CityObjects"][default[0].id]
+    solid = block["geometry"][1]
+    assert solid["type"] == "Solid" and block["attributes"]["o3d_building_lod12_height"] == "b3_h_dak_70p"
+    scale, vertices = 0.001, np.array(default[0].feature["vertices"])
+    tops = {float(vertices[ring[0], 2]) * scale for surface in solid["boundaries"][0] for ring in surface}
+    assert len(tops) == 2  # a flat block: its ground and its roof height
+    only = reconstruct_tile(las, footprints, id_field="identificatie",
+                            config=TileConfig(lods=("1.2",), attributes=("bouwjaar",)))
+    for building in only:
+        city_object = building.feature["CityObjects"][building.id]
+        assert all(g["lod"] in ("0", "1.2") for g in city_object["geometry"])
+        assert "identificatie" not in city_object["attributes"]
+    bare = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(attributes=False))
+    assert all("bouwjaar" not in b.feature["CityObjects"][b.id]["attributes"] for b in bare)
+    with pytest.raises(ValueError, match="lods"):
+        TileConfig(lods=("1.3",))
+
+
+@pytest.mark.data
+@pytest.mark.slow
+def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature():
+    """Two real AHN tiles and 31 BAG footprints: the 22 footprints the tiles cover each get a
+    schema-valid feature (9 lie on neither tile and are left out); those the tiles' edges cut
+    are flagged so; the BAG fields ride on each Building."""
+    from .conftest import shared_folder
+
+    folder = shared_folder("amsterdam_tiles")
+    buildings = reconstruct_tile(folder / "*.laz", folder / "bag_footprints.geojson", config=TileConfig(time_limit=None))
+    assert len(buildings) == 22
+    _, feature_schema = _validators()
+    for building in buildings:
+        feature_schema.validate(building.feature)
+        attributes = building.feature["CityObjects"][building.id]["attributes"]
+        assert attributes["bgt_type"] == "pand"
+        if attributes.get("o3d_building_cut_by_tile_edge") and building.status not in ("failed", "not closed"):
+            assert building.status == "doubtful" and "cut_by_tile_edge" in attributes["o3d_building_flags"]
+    cut = [b for b in buildings if b.feature["CityObjects"][b.id]["attributes"].get("o3d_building_cut_by_tile_edge")]
+    assert len(cut) == 13
+    assert sum(b.status in ("ok", "doubtful") for b in buildings) >= 20

@@ -61,6 +61,34 @@ def test_a_stopped_run_is_the_full_schedules_run_cut_at_that_epoch(tmp_path):
     assert rows["stopped"] == rows["full"][:2]
 
 
+def test_a_resumed_run_ends_with_the_uninterrupted_runs_weights(tmp_path):
+    """A run stopped after one epoch and resumed (from last.pt: weights, optimisers, both random
+    states) ends where the run that never stopped does: the same log and the same weights."""
+    full = get_config("tiny", epochs=3, minutes=30.0)
+    train(full, tmp_path / "full", quiet=True)
+    first = train(replace(full, stop_epoch=1), tmp_path / "resumed", quiet=True)
+    assert first["epochs"] == 1 and not first["finished"]
+    summary = train(full, tmp_path / "resumed", quiet=True, resume=True)
+    assert summary["epochs"] == 3 and summary["finished"]
+    logs = {name: [r.split(",")[1:6] for r in (tmp_path / name / "log.csv").read_text().splitlines()[1:]]
+            for name in ("full", "resumed")}
+    assert logs["resumed"] == logs["full"]
+    weights = {name: torch.load(tmp_path / name / "last.pt", weights_only=False)["generator"] for name in ("full", "resumed")}
+    assert all(torch.equal(weights["full"][k], weights["resumed"][k]) for k in weights["full"])
+
+
+def test_a_run_resumes_only_with_its_own_config(tmp_path):
+    config = get_config("tiny", epochs=2, minutes=30.0, stop_epoch=1)
+    train(config, tmp_path / "run", quiet=True)
+    with pytest.raises(ValueError, match="w_geo"):
+        train(replace(config, w_geo=0.0, stop_epoch=None), tmp_path / "run", quiet=True, resume=True)
+    done = train(replace(config, stop_epoch=None), tmp_path / "run", quiet=True, resume=True)
+    assert done["epochs"] == 2 and done["finished"]
+    # A finished run resumed trains nothing more.
+    again = train(replace(config, stop_epoch=None), tmp_path / "run", quiet=True, resume=True)
+    assert again["epochs"] == 2 and again["train_seconds"] < 1.0
+
+
 def test_attention_is_a_distribution_and_deterministic_in_eval(tiny):
     torch.manual_seed(0)
     generator = Generator(tiny).eval()
@@ -133,11 +161,11 @@ def test_train_cli_overrides_reach_the_config(monkeypatch, tmp_path):
 
     seen = {}
     monkeypatch.setattr(train_module, "RUNS", tmp_path)
-    monkeypatch.setattr(train_module, "train", lambda config, out_dir, quiet=False: seen.update(config=config, out=out_dir) or {})
+    monkeypatch.setattr(train_module, "train", lambda config, out_dir, quiet=False, resume=False: seen.update(config=config, out=out_dir, resume=resume) or {})
     train_module.main(["--config", "tiny", "--variant", "ours", "--fusion", "mlp", "--seed", "3", "--run", "diag"])
     config = seen["config"]
     assert (config.fusion, config.resolutions, config.attention, config.seed) == ("mlp", 2, True, 3)
-    assert seen["out"] == tmp_path / "diag"
+    assert seen["out"] == tmp_path / "diag" and seen["resume"] is False
     coarse, fine = Generator(config).eval()(torch.rand(2, config.n_high, 4), torch.rand(2, config.n_low, 4))
     assert coarse.shape == (2, config.n_coarse, 3) and fine.shape == (2, config.n_fine, 3)
 

@@ -13,16 +13,20 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import BuildingError, MeshWriteError
+from ..errors import BuildingError, MeshWriteError, PointCloudReadError
 from ..io.clouds import LAS_CHUNK_POINTS
-from ..io.footprints import read_footprints
 
-__all__ = ["TileConfig", "TileBuilding", "points_by_footprint", "reconstruct_tile"]
+__all__ = ["TileConfig", "TileBuilding", "points_by_footprint", "reconstruct_tile", "tile_paths", "LODS"]
+
+#: The LoDs a tile writes (`TileConfig.lods`).
+LODS = ("1.2", "2.2")
+# The roof-height percentile of an LoD 1.2 block (3DBAG's ``b3_h_dak_70p``).
+_BLOCK_PERCENTILE = 70
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,16 @@ class TileConfig:
         Seconds one building may take (in a worker process): past it the building is stopped,
         its feature is its footprint with ``status`` ``"timeout"``, and the worker is replaced.
         None with ``workers=1`` runs in this process, with no limit.
+    lods : tuple of str
+        The LoDs each Building gets: ``"2.2"`` (the model) and ``"1.2"`` (its footprint
+        extruded to the roof's 70th-percentile height, `io.cityjson.block_geometry`, as 3DBAG's
+        LoD 1.2; a building that could not be modelled gets it from its points).
+    attributes : bool or tuple of str
+        The footprint's fields carried onto its Building: all (True), none (False), or those
+        named. A field whose name one of ours takes is carried as ``footprint_<name>``.
+    all_footprints : bool
+        Footprints that no tile covers are left out (they belong to another run); True writes
+        them too, as their LoD 0 footprint with ``status`` ``"no points"``.
     """
 
     classes: tuple | None = (6,)
@@ -60,6 +74,13 @@ class TileConfig:
     scale: float = 0.001
     workers: int = 1
     time_limit: float | None = 600.0
+    lods: tuple = ("1.2", "2.2")
+    attributes: bool | tuple = True
+    all_footprints: bool = False
+
+    def __post_init__(self):
+        if not self.lods or set(self.lods) - set(LODS):
+            raise ValueError(f"lods must be some of {LODS}, not {self.lods!r}")
 
 
 @dataclass
@@ -182,21 +203,39 @@ def _read_las_tile(path: Path, config: TileConfig):
             np.concatenate(ground) if ground else np.zeros((0, 3)), epsg)
 
 
-def _building(job) -> TileBuilding:
+@dataclass
+class _Job:
+    """One footprint's work: its points (the tile's frame), footprint, ground height, fields."""
+
+    name: str
+    points: np.ndarray
+    footprint: object
+    ground_z: float | None
+    reconstruction: object
+    translate: np.ndarray
+    config: TileConfig
+    attributes: dict = field(default_factory=dict)
+    cut: bool = False  # the tiles' edge cuts the footprint
+
+
+def _building(job: _Job) -> TileBuilding:
     """One footprint's feature: its model, or its footprint with why; never raises."""
     from ..io.cityjson import building_object, cityjson_feature, model_attributes, model_status
     from ..pipeline import reconstruct
 
-    name, points, footprint, ground_z, reconstruction, translate, config = job
     start = time.perf_counter()
     result, status, error = None, "failed", ""
-    if len(points) < config.min_points:
-        error = f"{len(points)} building points over the footprint (at least {config.min_points} needed)"
+    if len(job.points) < job.config.min_points:
+        error = f"{len(job.points)} building points over the footprint (at least {job.config.min_points} needed)"
     else:
-        if ground_z is not None:
-            reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(ground_z)))
+        reconstruction = job.reconstruction
+        if job.ground_z is not None:
+            reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(job.ground_z)))
         try:
-            result = reconstruct(points, reconstruction, return_result=True, footprint=footprint)
+            result = reconstruct(job.points, reconstruction, return_result=True, footprint=job.footprint)
+            if job.cut and result.watertight:
+                # The tiles hold part of the building: its model is of that part.
+                result.flags.append("cut_by_tile_edge")
             status = model_status(result)
         except BuildingError as exc:
             error = f"{type(exc).__name__}: {exc}"
@@ -205,28 +244,75 @@ def _building(job) -> TileBuilding:
     seconds = time.perf_counter() - start
     if result is None or not result.usable:
         return _footprint_only(job, status, error or f"{result.unusable_reason}: {result.summary()}", seconds)
+    attributes = _with_fields(model_attributes(result, seconds), job)
     try:
-        building, vertices = building_object(result, translate, config.scale, model_attributes(result, seconds))
+        building, vertices = building_object(result, job.translate, job.config.scale, attributes)
     except ValueError as exc:  # a model that collapses at the vertex scale
-        return _footprint_only(job, "failed", f"cannot be written at scale {config.scale} m: {exc}", seconds)
-    return TileBuilding(name, status, cityjson_feature(name, building, vertices), "", seconds)
+        return _footprint_only(job, "failed", f"cannot be written at scale {job.config.scale} m: {exc}", seconds)
+    if "2.2" not in job.config.lods:
+        building["geometry"], vertices = [], []
+    if "1.2" in job.config.lods:
+        ground = building.get("attributes", {}).get("b3_h_maaiveld", job.ground_z)
+        vertices = _add_block(building, vertices, job, ground, building.get("attributes", {}).get("b3_h_dak_70p"))
+    return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), "", seconds)
 
 
-def _footprint_only(job, status: str, error: str, seconds: float) -> TileBuilding:
-    """A footprint's feature without a model: its LoD 0 footprint at the ground, and why
-    (also for a building whose worker was stopped at the time limit or died)."""
+def _with_fields(ours: dict, job: _Job) -> dict:
+    """Our attributes and the footprint's chosen fields (`TileConfig.attributes`); a field whose
+    name we use is carried as ``footprint_<name>``."""
+    chosen = job.config.attributes
+    if chosen is False:
+        fields = {}
+    elif chosen is True:
+        fields = dict(job.attributes)
+    else:
+        fields = {name: job.attributes[name] for name in chosen if name in job.attributes}
+    out = dict(ours)
+    for name, value in fields.items():
+        out[name if name not in ours else f"footprint_{name}"] = value
+    if job.cut:
+        out["o3d_building_cut_by_tile_edge"] = True
+    return out
+
+
+def _add_block(building: dict, vertices: list, job: _Job, ground_z, top_z) -> list:
+    """The Building with its LoD 1.2 block (top: ``top_z``, else the 70th percentile of its
+    points' heights) appended; returns the vertices of all its geometries."""
+    from ..io.cityjson import block_geometry
+
+    if ground_z is None:
+        ground_z = float(job.points[:, 2].min()) if len(job.points) else None
+    if top_z is None and len(job.points) >= job.config.min_points:
+        top_z = float(np.percentile(job.points[:, 2], _BLOCK_PERCENTILE))
+    if ground_z is None or top_z is None:
+        return vertices
+    try:
+        geometry, block = block_geometry(job.footprint, float(ground_z), float(top_z), job.translate, job.config.scale,
+                                         first_vertex=len(vertices))
+    except ValueError:
+        return vertices  # a roof at the ground, or a footprint that collapses at the scale
+    building["geometry"] = [*building.get("geometry", []), geometry]
+    building.setdefault("attributes", {})["o3d_building_lod12_height"] = f"b3_h_dak_{_BLOCK_PERCENTILE}p"
+    return vertices + block
+
+
+def _footprint_only(job: _Job, status: str, error: str, seconds: float) -> TileBuilding:
+    """A footprint's feature without a model: its LoD 0 footprint at the ground and, from its
+    points, its LoD 1.2 block; and why (also for a building whose worker was stopped at the
+    time limit or died)."""
     from ..io.cityjson import cityjson_feature, footprint_object
 
-    name, points, footprint, ground_z, _, translate, config = job
-    z = ground_z if ground_z is not None else (float(points[:, 2].min()) if len(points) else float(translate[2]))
+    points = job.points
+    z = job.ground_z if job.ground_z is not None else (float(points[:, 2].min()) if len(points) else float(job.translate[2]))
+    ours = {"status": status, "o3d_building_error": error, "points": int(len(points)), "seconds": round(seconds, 3)}
     try:
-        building, vertices = footprint_object(footprint, z, translate, config.scale,
-                                              {"status": status, "o3d_building_error": error,
-                                               "points": int(len(points)), "seconds": round(seconds, 3)})
+        building, vertices = footprint_object(job.footprint, z, job.translate, job.config.scale, _with_fields(ours, job))
     except ValueError as exc:  # a footprint that collapses at the vertex scale
-        error = f"{error}; the footprint cannot be written at scale {config.scale} m: {exc}"
-        building, vertices = {"type": "Building", "attributes": {"status": status, "o3d_building_error": error}}, []
-    return TileBuilding(name, status, cityjson_feature(name, building, vertices), error, seconds)
+        error = f"{error}; the footprint cannot be written at scale {job.config.scale} m: {exc}"
+        building, vertices = {"type": "Building", "attributes": {**ours, "o3d_building_error": error}}, []
+    if "1.2" in job.config.lods and vertices:
+        vertices = _add_block(building, vertices, job, z, None)
+    return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), error, seconds)
 
 
 def _run(jobs: list, config: TileConfig, on_done) -> None:
@@ -326,49 +412,115 @@ def _unique_ids(named: list) -> list:
     return out
 
 
+def tile_paths(tile) -> list[Path]:
+    """The point files a tile argument names: a file, a folder (its point files), a glob pattern
+    (``"tiles/*.laz"``), or a list of these; sorted, each once."""
+    import glob
+
+    from ..io.clouds import POINT_FORMATS
+
+    items = list(tile) if isinstance(tile, (list, tuple)) else [tile]
+    paths: list[Path] = []
+    for item in items:
+        item = Path(os.fspath(item))
+        if item.is_dir():
+            paths += sorted(p for p in item.iterdir() if p.suffix.lower() in POINT_FORMATS)
+        elif any(ch in str(item) for ch in "*?["):
+            paths += sorted(Path(p) for p in glob.glob(str(item)))
+        else:
+            paths.append(item)
+    unique = sorted(set(p.resolve() for p in paths))
+    missing = [str(p) for p in unique if not p.is_file()]
+    if not unique or missing:
+        raise PointCloudReadError(f"no tile file at {', '.join(missing) or tile}")
+    return unique
+
+
+@dataclass
+class _Tiles:
+    """The tiles' building and ground points (one frame), their CRS, and the plan area they cover."""
+
+    building: np.ndarray
+    ground: np.ndarray
+    epsg: int | None
+    extent: object  # shapely geometry: the union of the tiles' boxes
+
+
+def _read_tiles(tile, config: TileConfig) -> _Tiles:
+    """Every tile's points, gathered: a building over two tiles gets the points of both."""
+    import shapely
+
+    if not isinstance(tile, (str, Path, list, tuple)):
+        points = np.asarray(tile, dtype=np.float64)
+        box = shapely.box(*points[:, :2].min(axis=0), *points[:, :2].max(axis=0)) if len(points) else shapely.Polygon()
+        return _Tiles(points, np.zeros((0, 3)), None, box)
+    building, ground, boxes, codes = [], [], [], {}
+    for path in tile_paths(tile):
+        points, on_ground, epsg = _read_tile(path, config)
+        building.append(points)
+        ground.append(on_ground)
+        boxes.append(_tile_box(path, np.concatenate([points, on_ground])))
+        if epsg is not None:
+            codes[epsg] = path
+    if len(codes) > 1:
+        raise BuildingError("the tiles are in different coordinate reference systems: "
+                            + ", ".join(f"EPSG:{code} ({path.name})" for code, path in codes.items()))
+    return _Tiles(np.concatenate(building), np.concatenate(ground), next(iter(codes), None), shapely.union_all(boxes))
+
+
+def _tile_box(path: Path, points: np.ndarray):
+    """The plan box a tile covers: its LAS header's bounds, else its points'."""
+    import shapely
+
+    if path.suffix.lower() in (".las", ".laz"):
+        from ..errors import require
+
+        laspy = require("laspy", "las", "reading LAS/LAZ files")
+        with laspy.open(str(path)) as reader:
+            return shapely.box(*reader.header.mins[:2], *reader.header.maxs[:2])
+    if len(points) == 0:
+        return shapely.Polygon()
+    return shapely.box(*points[:, :2].min(axis=0), *points[:, :2].max(axis=0))
+
+
 def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None, config: TileConfig = TileConfig(),
-                     reconstruction=None, epsg: int | None = None, resume: bool = False) -> list[TileBuilding]:
-    """Reconstruct every footprint of a tile; optionally write the CityJSONSeq.
+                     reconstruction=None, epsg: int | None = None, resume: bool = False, layer=None) -> list[TileBuilding]:
+    """Reconstruct every footprint that a set of tiles covers; optionally write the CityJSONSeq.
 
     Parameters
     ----------
-    tile : str or Path, or (N, 3) array
-        ``.las`` / ``.laz`` (classified: ``config.classes`` are building points,
-        ``config.ground_classes`` ground), or any cloud `read_point_cloud` reads (all points
-        are building points, no ground), or the building points themselves.
-    footprints : str or Path, or list of (id, shapely Polygon)
-        See `read_footprints`; same frame as the tile.
+    tile : str or Path, list of them, or (N, 3) array
+        Point files (`tile_paths`), each ``.las`` / ``.laz`` (classified by `TileConfig`) or
+        any cloud `read_point_cloud` reads (all building points), or the building points
+        themselves; gathered, so that a building over two tiles gets the points of both.
+    footprints : str or Path, or list of (id, shapely Polygon) or `io.footprints.Footprint`
+        See `io.footprints.read_footprint_layer`; same frame as the tiles. Footprints that no
+        tile covers are left out (`TileConfig.all_footprints`); one the tiles' edge cuts is
+        flagged ``cut_by_tile_edge``.
     output : str or Path, optional
-        ``.city.jsonl`` to write: a header line with ``transform`` and ``referenceSystem``,
-        then one ``CityJSONFeature`` a footprint, in the footprints' order. It is written as
-        the buildings finish, to ``<output>.part``, renamed to ``output`` at the end.
+        ``.city.jsonl`` to write (a header line, then a ``CityJSONFeature`` a footprint, in
+        order), written as the buildings finish to ``<output>.part``, renamed at the end.
     resume : bool
-        Keep the buildings that an earlier run of this tile to ``output`` finished (its
-        ``output``, or the ``.part`` a stopped run left), and reconstruct the others, and those
-        it stopped at the time limit or lost with their worker.
+        Keep what an earlier run to ``output`` finished (its ``output`` or ``.part``); run the
+        rest, and the buildings it stopped at the time limit or lost with their worker.
     reconstruction : ReconstructionConfig, optional
-    epsg : int, optional
-        The tile's CRS; by default the LAS header's (when pyproj can read it).
+    epsg, layer : optional
+        The tiles' CRS (default: the LAS headers', which must agree); the footprints' layer.
 
     Returns
     -------
     list[TileBuilding]
-        One a footprint, in order. A failed building's feature is its LoD 0 footprint.
+        One a footprint written, in order. A failed building's feature is its LoD 0 footprint.
     """
     from ..io.cityjson import cityjsonseq_header
     from ..pipeline import ReconstructionConfig
 
     reconstruction = reconstruction or ReconstructionConfig()
-    if isinstance(tile, (str, Path)):
-        building_points, ground_points, crs = _read_tile(Path(os.fspath(tile)), config)
-    else:
-        building_points, ground_points, crs = np.asarray(tile, dtype=np.float64), np.zeros((0, 3)), None
-    epsg = epsg if epsg is not None else crs
-    named = read_footprints(footprints, id_field) if isinstance(footprints, (str, Path)) else list(footprints)
-    named = _unique_ids(named)
-    polygons = [polygon for _, polygon in named]
-    index = points_by_footprint(building_points[:, :2], polygons, config.buffer)
-    rings = points_by_footprint(ground_points[:, :2], polygons, config.ground_ring) if len(ground_points) else None
+    tiles = _read_tiles(tile, config)
+    epsg = epsg if epsg is not None else tiles.epsg
+    named, covered, cut = _covered(_footprints(footprints, id_field, layer), tiles.extent, config)
+    building_points, ground_points = tiles.building, tiles.ground
+    index, rings = _points_of(tiles, [f.polygon for f in named], config)
     low = building_points.min(axis=0) if len(building_points) else np.zeros(3)
     translate = np.floor(low / config.scale) * config.scale
     # A tile is Z-up; reconstruct crops to the footprint (grown by the tile's buffer) itself.
@@ -389,13 +541,17 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
             writer(k, building)
 
     jobs = []
-    for k, (name, polygon) in enumerate(named):
-        kept = _resumed(earlier[name]) if name in earlier else None
+    for k, footprint in enumerate(named):
+        kept = _resumed(earlier[footprint.id]) if footprint.id in earlier else None
         if kept is not None and kept.status not in _RUN_AGAIN:
             finished(k, kept)
             continue
-        ground_z = float(np.median(ground_points[rings[k], 2])) if rings is not None and len(rings[k]) else None
-        jobs.append((k, (name, building_points[index[k]], polygon, ground_z, per_building, translate, config)))
+        job = _Job(footprint.id, building_points[index[k]], footprint.polygon, _ground_z(ground_points, rings, k),
+                   per_building, translate, config, footprint.attributes, cut[k])
+        if covered[k]:
+            jobs.append((k, job))
+        else:
+            finished(k, _footprint_only(job, "no points", "no tile covers the footprint", 0.0))
     try:
         _run(jobs, config, finished)
     finally:
@@ -406,3 +562,43 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
         for path in _partial_paths(output):
             path.unlink(missing_ok=True)
     return done
+
+
+def _ground_z(ground_points: np.ndarray, rings, k: int) -> float | None:
+    """The median height of the ground points around footprint ``k``; None without them."""
+    return float(np.median(ground_points[rings[k], 2])) if rings is not None and len(rings[k]) else None
+
+
+def _points_of(tiles: _Tiles, polygons: list, config: TileConfig):
+    """Per footprint, the indices of its building points (grown by ``buffer``) and of the ground
+    points around it (``ground_ring``; None without ground points)."""
+    index = points_by_footprint(tiles.building[:, :2], polygons, config.buffer)
+    rings = points_by_footprint(tiles.ground[:, :2], polygons, config.ground_ring) if len(tiles.ground) else None
+    return index, rings
+
+
+def _footprints(footprints, id_field, layer) -> list:
+    """The footprints as `Footprint` records, their ids made unique."""
+    from ..io.footprints import Footprint, read_footprint_layer
+
+    if isinstance(footprints, (str, Path)):
+        records = read_footprint_layer(footprints, id_field, layer)
+    else:
+        records = [f if isinstance(f, Footprint) else Footprint(str(f[0]), f[1]) for f in footprints]
+    ids = _unique_ids([(f.id, f.polygon) for f in records])
+    return [Footprint(name, f.polygon, f.attributes) for (name, _), f in zip(ids, records)]
+
+
+def _covered(records: list, extent, config: TileConfig) -> tuple[list, list, list]:
+    """The footprints to write (those the tiles' extent reaches, or all with
+    `TileConfig.all_footprints`), whether each is covered, and whether the extent's edge cuts it."""
+    keep, covered, cut = [], [], []
+    inside_extent = extent.buffer(1e-6) if not extent.is_empty else extent
+    for record in records:
+        reached = not extent.is_empty and extent.intersects(record.polygon)
+        if not reached and not config.all_footprints:
+            continue
+        keep.append(record)
+        covered.append(reached)
+        cut.append(reached and not inside_extent.contains(record.polygon))
+    return keep, covered, cut

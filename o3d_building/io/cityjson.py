@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import MeshWriteError
 
-__all__ = ["to_cityjson", "write_cityjson", "model_status", "model_attributes", "building_object", "footprint_object",
+__all__ = ["to_cityjson", "write_cityjson", "model_status", "model_attributes", "building_object", "footprint_object", "block_geometry",
            "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features", "write_document",
            "model_translate"]
 
@@ -315,6 +315,48 @@ def footprint_object(footprint, ground_z: float, translate: np.ndarray, scale: f
     if attributes:
         building["attributes"] = dict(attributes)
     return building, unique.tolist()
+
+
+def block_geometry(footprint, ground_z: float, top_z: float, translate: np.ndarray, scale: float = 0.001,
+                   first_vertex: int = 0, lod: str = "1.2"):
+    """An LoD 1 block: the footprint extruded from ``ground_z`` to ``top_z`` (metres, input
+    frame), a Solid with ground, wall and roof surfaces, outward-oriented, holes kept.
+
+    Returns
+    -------
+    geometry : dict
+        Its vertex ids start at ``first_vertex`` (the vertices of the Building's other
+        geometries come first).
+    vertices : list of [int, int, int]
+    """
+    import shapely
+
+    polygon = shapely.geometry.polygon.orient(footprint, sign=1.0)  # outer ring counter-clockwise, holes clockwise
+    rings = [np.asarray(polygon.exterior.coords)[:-1, :2]] + [np.asarray(r.coords)[:-1, :2] for r in polygon.interiors]
+    rings = [ring for ring in rings if len(ring) >= 3]
+    if not rings or not top_z > ground_z:
+        raise ValueError(f"no block: {len(rings)} rings, top {top_z:.3f} m not above ground {ground_z:.3f} m")
+    flat = np.concatenate(rings)
+    points = np.concatenate([np.column_stack([flat, np.full(len(flat), ground_z)]), np.column_stack([flat, np.full(len(flat), top_z)])])
+    unique, index = _quantised(points, np.asarray(translate, dtype=float), scale)
+    index = index + first_vertex
+    starts = np.cumsum([0] + [len(r) for r in rings])
+    ground, roof, walls = [], [], []
+    for a, b in zip(starts[:-1], starts[1:]):
+        bottom, top = index[a:b], index[len(flat) + a:len(flat) + b]
+        kept = bottom != np.roll(bottom, 1)  # a vertex the scale merged with the one before it
+        bottom, top = bottom[kept], top[kept]
+        if len(bottom) < 3:
+            continue
+        ground.append(bottom[::-1].tolist())
+        roof.append(top.tolist())
+        walls += [[[int(i), int(j), int(k), int(m)]] for i, j, k, m in zip(bottom, np.roll(bottom, -1), np.roll(top, -1), top)]
+    if not ground:
+        raise ValueError(f"the footprint collapses below three vertices at scale {scale} m")
+    surfaces = [ground, *walls, roof]
+    values = [0] + [1] * len(walls) + [2]
+    semantics = {"surfaces": [{"type": "GroundSurface"}, {"type": "WallSurface"}, {"type": "RoofSurface"}], "values": [values]}
+    return {"type": "Solid", "lod": lod, "boundaries": [surfaces], "semantics": semantics}, unique.tolist()
 
 
 def cityjsonseq_header(translate, scale: float = 0.001, epsg: int | None = None) -> dict:

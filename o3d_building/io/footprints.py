@@ -9,69 +9,111 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import FootprintError, PointCloudReadError, require
 
-__all__ = ["read_footprints", "footprint_polygon", "crop_to_footprint"]
+__all__ = ["Footprint", "read_footprints", "read_footprint_layer", "footprint_polygon", "crop_to_footprint"]
 
 
-def read_footprints(path, id_field: str | None = None) -> list:
-    """Footprints as ``(id, shapely Polygon)`` pairs in the file's frame.
+@dataclass
+class Footprint:
+    """One footprint of a layer: its id, its polygon (the file's frame, metres) and its fields."""
+
+    id: str
+    polygon: object
+    attributes: dict = field(default_factory=dict)
+
+
+def read_footprints(path, id_field: str | None = None, layer=None) -> list:
+    """Footprints as ``(id, shapely Polygon)`` pairs in the file's frame (`read_footprint_layer`)."""
+    return [(f.id, f.polygon) for f in read_footprint_layer(path, id_field, layer)]
+
+
+def read_footprint_layer(path, id_field: str | None = None, layer=None) -> list[Footprint]:
+    """The footprints of a file, with their fields, in the file's frame.
 
     Parameters
     ----------
     path : str or Path
-        GeoJSON (``.geojson`` / ``.json``: Polygon and MultiPolygon features, holes kept; a
-        MultiPolygon gives one footprint a part), GeoPackage or Shapefile (``.gpkg``, ``.shp``,
-        through pyogrio: the ``gis`` extra), or an OBJ of one footprint (City3D's).
+        GeoJSON (``.geojson`` / ``.json``), an OBJ of one footprint (City3D's), or any vector
+        format GDAL reads through pyogrio (the ``gis`` extra): GeoPackage, Shapefile,
+        FlatGeobuf, GML, SQLite, ... Polygon and MultiPolygon features, holes kept; a
+        MultiPolygon gives one footprint a part (ids ``<id>-0``, ``<id>-1``, ...).
     id_field : str, optional
-        Property holding each footprint's id; None numbers them (``"0"``, ``"1"``, ...).
-    """
-    import shapely
+        The field holding each footprint's id. None: a GeoJSON feature's ``id``, else its
+        number (``"0"``, ``"1"``, ...).
+    layer : str or int, optional
+        The layer of a file that holds several (GeoPackage, SQLite); None: the first.
 
+    Returns
+    -------
+    list[Footprint]
+        In the file's order; ``attributes`` are the feature's fields as JSON values.
+    """
     path = Path(os.fspath(path))
     if not path.is_file():
         raise PointCloudReadError(f"{path}: footprint file not found")
     suffix = path.suffix.lower()
     if suffix == ".obj":
-        return [(path.stem, footprint_polygon(path, np.zeros(3)))]
-    if suffix in (".geojson", ".json"):
-        try:
-            document = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise PointCloudReadError(f"{path}: not a GeoJSON file: {exc}") from exc
-        features = document.get("features", [document]) if document.get("type") == "FeatureCollection" else [document]
-        records = [(f.get("properties") or {}, f.get("geometry", f)) for f in features]
-        geometries = [shapely.geometry.shape(g) if g else None for _, g in records]
-        properties = [p for p, _ in records]
-    elif suffix in (".gpkg", ".shp"):
-        require("pyogrio", "gis", "reading GeoPackage and Shapefile footprints")
-        from pyogrio.raw import read
-
-        try:
-            meta, _, wkb, fields = read(path)
-        except Exception as exc:  # GDAL's errors come as several types
-            raise PointCloudReadError(f"{path}: cannot be read: {exc}") from exc
-        geometries = list(shapely.from_wkb(wkb))
-        names = list(meta["fields"])
-        properties = [{n: (v.item() if hasattr(v, "item") else v) for n, v in zip(names, row)} for row in zip(*fields)] \
-            if names else [{} for _ in geometries]
-    else:
-        raise PointCloudReadError(f"{path}: footprints must be .geojson, .gpkg, .shp or .obj, not {suffix!r}")
+        return [Footprint(path.stem, footprint_polygon(path, np.zeros(3)))]
+    geometries, properties, ids = _geojson(path) if suffix in (".geojson", ".json") else _ogr(path, layer)
     out = []
-    for number, (geometry, props) in enumerate(zip(geometries, properties)):
+    for number, (geometry, props, feature_id) in enumerate(zip(geometries, properties, ids)):
         if geometry is None or geometry.is_empty or geometry.geom_type not in ("Polygon", "MultiPolygon"):
             continue
         if id_field is not None and id_field not in props:
             raise FootprintError(f"{path}: footprint {number} has no field {id_field!r} (fields: {sorted(props)})")
-        name = str(props[id_field]) if id_field is not None else str(number)
+        name = str(props[id_field]) if id_field is not None else str(feature_id if feature_id is not None else number)
         parts = list(geometry.geoms) if geometry.geom_type == "MultiPolygon" else [geometry]
+        values = {key: _json_value(value) for key, value in props.items()}
         for k, part in enumerate(parts):
-            out.append((name if len(parts) == 1 else f"{name}-{k}", part))
+            out.append(Footprint(name if len(parts) == 1 else f"{name}-{k}", part, values))
     return out
+
+
+def _geojson(path: Path):
+    """A GeoJSON file's geometries, properties and feature ids."""
+    import shapely.geometry
+
+    try:
+        document = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise PointCloudReadError(f"{path}: not a GeoJSON file: {exc}") from exc
+    features = document.get("features", [document]) if document.get("type") == "FeatureCollection" else [document]
+    geometries = [shapely.geometry.shape(f.get("geometry", f)) if f.get("geometry", f) else None for f in features]
+    return geometries, [f.get("properties") or {} for f in features], [f.get("id") for f in features]
+
+
+def _ogr(path: Path, layer):
+    """Any vector file GDAL reads (pyogrio): its geometries, fields and (no) feature ids."""
+    import shapely
+
+    require("pyogrio", "gis", "reading GeoPackage, Shapefile and other GDAL footprint layers")
+    from pyogrio.raw import read
+
+    try:
+        meta, _, wkb, fields = read(path, layer=layer)
+    except Exception as exc:  # GDAL's errors come as several types
+        raise PointCloudReadError(f"{path}: cannot be read as a footprint layer: {exc}") from exc
+    geometries = list(shapely.from_wkb(wkb))
+    names = list(meta["fields"])
+    properties = [dict(zip(names, row)) for row in zip(*fields)] if names else [{} for _ in geometries]
+    return geometries, properties, [None] * len(geometries)
+
+
+def _json_value(value):
+    """A field's value as JSON has it: numpy scalars as numbers, dates as ISO text."""
+    if hasattr(value, "item"):
+        value = value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return None if isinstance(value, float) and not np.isfinite(value) else value
+    if hasattr(value, "isoformat"):
+        return value.isoformat()
+    return str(value)
 
 
 def footprint_polygon(footprint, offset: np.ndarray):
@@ -96,7 +138,7 @@ def footprint_polygon(footprint, offset: np.ndarray):
             raise FootprintError(f"{path}: footprint file not found")
         if path.suffix.lower() == ".obj":
             footprint = _obj_footprint(path)
-        elif path.suffix.lower() in (".gpkg", ".shp"):
+        elif path.suffix.lower() not in (".geojson", ".json"):
             layer = read_footprints(path)
             if not layer:
                 raise FootprintError(f"{path}: holds no polygon")

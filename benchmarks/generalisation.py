@@ -1,0 +1,203 @@
+"""Completion on scans the project was never tuned on (issue 41's measure).
+
+    python benchmarks/generalisation.py                        # houses x 3 patterns, real crops
+    python benchmarks/generalisation.py --seeds 3 --real 6 --views 2
+
+Two families, apart from `benchmarks/incomplete.py`'s own generator's test seeds:
+
+- ``houses``: `benchmarks/houses.py`'s houses (box, shed, gable, hip; a generator that shares no
+  code with `o3d_building.synthetic`, on which every model was trained and every policy
+  constant tuned), floors never scanned; patterns ``crop25`` (PF-Net's viewpoint crop, a
+  viewpoint drawn by the seed), ``roof`` (every roof face unseen) and ``wall`` (a long wall
+  unseen). Truth: the house itself.
+- ``real``: the City3D and Building3D airborne scans of `../shared/data`, 25% viewpoint crops
+  from PF-Net's first ``--views`` viewpoints; truth: the uncropped scan's model (as in
+  `incomplete.real_cases`). The first half of each set is the tuning half (policy constants and
+  `cpu_roof` were fitted on it), the second is held out.
+
+Rows (`incomplete._run`): ``plain`` (``complete=False``), ``auto`` (the default), ``true``
+(``complete=True``) and ``oracle256`` (256 of the true missing points through ``predicted=``).
+Columns per (family, half, pattern): cases; within 5% of the true volume; silently wrong (closed,
+more than 5% off, no flag); worse than plain (|volume error| more than 0.01 above plain's, a
+model that is not closed counting as 1). And the network's own points (``net``: the model the
+default path would use, `CompletionPolicy.model_for`'s choice, one draw): their p90 distance to
+the true surface over the building's radius, and the missing region's mean distance to the nearest
+point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import houses  # noqa: E402
+import incomplete  # noqa: E402
+
+import o3d_building as ob  # noqa: E402
+from o3d_building import synthetic  # noqa: E402
+from o3d_building.completion.network import CompletionModel, farthest_point_sample, predict_missing  # noqa: E402
+from o3d_building.geometry.evaluate import sample_mesh  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results"
+OFFSET = (5e5, 6.5e6, 30.0)
+SEED0 = 7_000_000
+PATTERNS = ("crop25", "roof", "wall")
+ROWS = ("plain", "auto", "true", "oracle256")
+
+
+def house_cases(seeds: int, patterns=PATTERNS):
+    """(family, half, pattern, kind, seed, kept, removed, truth mesh, volume, faces) of the houses;
+    every house is held out (none was ever trained or tuned on)."""
+    for k, roof in enumerate(houses.ROOFS):
+        for i in range(seeds):
+            seed = SEED0 + 100 * k + i
+            house = houses.make_house(roof, seed, OFFSET)
+            points, normals, face = houses.scan_house(house, seed)
+            for pattern in patterns:
+                if pattern == "crop25":
+                    scan = synthetic.Scan(points, normals, face)
+                    kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=seed)
+                    kept, removed = kept.points, removed.points
+                else:
+                    kept, removed = houses.remove_pattern(house, points, face, pattern, seed)
+                yield ("houses", "held_out", pattern, roof, seed, kept, removed, (house.vertices, house.triangles),
+                       house.volume, house.n_polygons)
+
+
+def real_crop_cases(per_half: int, views: int):
+    for case in incomplete.real_cases(per_half, views):
+        label, pattern, *rest = case
+        family, half = label.rsplit("_", 1)
+        yield (family, "tuning" if half == "first" else "held_out", pattern, *rest)
+
+
+def _row_args(name: str, removed: np.ndarray, seed: int) -> dict:
+    if name == "plain":
+        return {}
+    if name == "auto":
+        return {"auto": "default"}
+    if name == "true":
+        return {"always": True}
+    if name == "oracle256":
+        return {"predicted": removed[farthest_point_sample(removed, 256, seed)]}
+    raise ValueError(name)
+
+
+def network_points(kept: np.ndarray, airborne: bool, models: dict) -> np.ndarray:
+    """The points the default path's network gives this scan (one draw, seed 0)."""
+    return predict_missing(kept, models["roof" if airborne else "mix"], seed=0)
+
+
+def prediction_quality(kept, removed, predicted, truth_mesh) -> dict:
+    """p90 distance of ``predicted`` to the truth's surface over the truth's radius, and the
+    removed points' mean distance to the nearest scan point with ``predicted`` over without."""
+    vertices = np.asarray(truth_mesh[0])
+    surface = sample_mesh(vertices, np.asarray(truth_mesh[1]), 40000, 0)
+    radius = float(np.linalg.norm(vertices - vertices.mean(axis=0), axis=1).max())
+    p90 = float(np.percentile(cKDTree(surface).query(predicted)[0], 90)) / radius
+    before = cKDTree(kept).query(removed)[0].mean()
+    after = cKDTree(np.r_[kept, predicted]).query(removed)[0].mean()
+    return {"p90_over_r": p90, "missing_ratio": float(after / before)}
+
+
+def run_case(case, models: dict, rows=ROWS) -> list[dict]:
+    family, half, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
+    out = []
+    for name in rows:
+        result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed))
+        out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
+    quality = prediction_quality(kept, removed, network_points(kept, family != "houses", models), truth_mesh)
+    out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": "net", **quality})
+    return out
+
+
+def _error(row: dict) -> float:
+    """|volume error|, a model that is not closed counting as 1."""
+    return min(abs(row["volume_error"]), 1.0) if row.get("closed") and row.get("volume_error") not in (None, "") else 1.0
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault((row["family"], row["half"], row["pattern"]), []).append(row)
+    table = []
+    for (family, half, pattern), items in sorted(groups.items()):
+        plain = {(r["kind"], r["seed"]): _error(r) for r in items if r["row"] == "plain"}
+        for name in ROWS:
+            got = [r for r in items if r["row"] == name]
+            if not got:
+                continue
+            table.append({"family": family, "half": half, "pattern": pattern, "row": name, "n": len(got),
+                          "within_5pct": sum(_error(r) <= 0.05 for r in got),
+                          "silently_wrong": sum(bool(r["closed"]) and _error(r) > 0.05 and r.get("flags") == "none" for r in got),
+                          "worse_than_plain": sum(_error(r) > plain[(r["kind"], r["seed"])] + 0.01 for r in got
+                                                  if (r["kind"], r["seed"]) in plain)})
+        net = [r for r in items if r["row"] == "net"]
+        if net:
+            table.append({"family": family, "half": half, "pattern": pattern, "row": "net", "n": len(net),
+                          "p90_over_r": float(np.median([r["p90_over_r"] for r in net])),
+                          "missing_ratio": float(np.median([r["missing_ratio"] for r in net]))})
+    return table
+
+
+def write(rows: list[dict], argv) -> None:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    keys = ["family", "half", "pattern", "kind", "seed", "row", "closed", "volume_error", "flags", "completion", "error",
+            "seconds", "p90_over_r", "missing_ratio"]
+    with open(RESULTS / "generalisation.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    lines = [f"# Completion on scans never tuned on ({time.strftime('%Y-%m-%d')}, {commit})", "",
+             f"Command: `python benchmarks/generalisation.py {' '.join(argv if argv is not None else sys.argv[1:])}`. "
+             "Per-case rows in `generalisation.csv`; the module docstring says what each column means. "
+             "`tuning`: the half the policy constants and the airborne network were fitted on; `held_out`: the rest "
+             "(every house is held out).", "",
+             "| family | half | pattern | row | cases | within 5% | silently wrong | worse than plain |", "|---|---|---|---|---|---|---|---|"]
+    summary = summarise(rows)
+    for s in summary:
+        if s["row"] != "net":
+            lines.append(f"| {s['family']} | {s['half']} | {s['pattern']} | {s['row']} | {s['n']} | {s['within_5pct']} | "
+                         f"{s['silently_wrong']} | {s['worse_than_plain']} |")
+    lines += ["", "The default path's network points (one draw), medians over cases:", "",
+              "| family | half | pattern | cases | p90 distance to the surface / r | missing-region distance after / before |",
+              "|---|---|---|---|---|---|"]
+    lines += [f"| {s['family']} | {s['half']} | {s['pattern']} | {s['n']} | {s['p90_over_r']:.3f} | {s['missing_ratio']:.2f} |"
+              for s in summary if s["row"] == "net"]
+    (RESULTS / "generalisation.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seeds", type=int, default=3, help="houses of each roof")
+    parser.add_argument("--real", type=int, default=6, help="real scans from each half of City3D and Building3D (0: none)")
+    parser.add_argument("--views", type=int, default=2, help="PF-Net viewpoints a real building is cropped from")
+    args = parser.parse_args(argv)
+    root = ROOT / "models"
+    models = {"mix": CompletionModel.load(root / "cpu_mix.onnx"), "roof": CompletionModel.load(root / "cpu_roof.onnx")}
+    cases = list(house_cases(args.seeds))
+    if args.real and incomplete.SHARED.exists():
+        cases += list(real_crop_cases(args.real, args.views))
+    rows = []
+    for case in cases:
+        got = run_case(case, models)
+        rows += got
+        print(*case[:5], " ".join(f"{r['row']}:{r.get('volume_error', float('nan')):+.3f}" for r in got[:-1]), flush=True)
+    write(rows, argv)
+
+
+if __name__ == "__main__":
+    main()
