@@ -161,7 +161,8 @@ def write(rows: list[dict], argv) -> None:
         writer.writerows(rows)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     lines = [f"# Completion on scans never tuned on ({time.strftime('%Y-%m-%d')}, {commit})", "",
-             f"Command: `python benchmarks/generalisation.py {' '.join(argv if argv is not None else sys.argv[1:])}`. "
+             f"Command: `{' '.join(['python benchmarks/generalisation.py', *(argv if argv is not None else sys.argv[1:])])}`"
+             + (" (the cases it did not run were run earlier: `git log` on the csv)" if "--append" in (argv or sys.argv) else "") + ". "
              "Per-case rows in `generalisation.csv`; the module docstring says what each column means. "
              "`tuning`: the half the policy constants and the airborne network were fitted on; `held_out`: the rest "
              "(every house is held out).", "",
@@ -185,10 +186,14 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, default=3, help="houses of each roof")
     parser.add_argument("--real", type=int, default=6, help="real scans from each half of City3D and Building3D (0: none)")
     parser.add_argument("--views", type=int, default=2, help="PF-Net viewpoints a real building is cropped from")
+    parser.add_argument("--patterns", nargs="+", default=list(PATTERNS), help="the houses' patterns")
+    parser.add_argument("--houses", action=argparse.BooleanOptionalAction, default=True, help="run the houses")
+    parser.add_argument("--append", action="store_true",
+                        help="keep the other cases of an existing generalisation.csv (a re-run replaces its own)")
     args = parser.parse_args(argv)
     root = ROOT / "models"
     models = {"mix": CompletionModel.load(root / "cpu_mix.onnx"), "roof": CompletionModel.load(root / "cpu_roof.onnx")}
-    cases = list(house_cases(args.seeds))
+    cases = list(house_cases(args.seeds, args.patterns)) if args.houses else []
     if args.real and incomplete.SHARED.exists():
         cases += list(real_crop_cases(args.real, args.views))
     rows = []
@@ -196,7 +201,24 @@ def main(argv=None) -> None:
         got = run_case(case, models)
         rows += got
         print(*case[:5], " ".join(f"{r['row']}:{r.get('volume_error', float('nan')):+.3f}" for r in got[:-1]), flush=True)
+    if args.append and (RESULTS / "generalisation.csv").exists():
+        done = {_key(r) for r in rows}
+        rows = [_typed(r) for r in csv.DictReader(open(RESULTS / "generalisation.csv")) if _key(r) not in done] + rows
     write(rows, argv)
+
+
+def _key(row: dict) -> tuple:
+    return tuple(str(row[k]) for k in ("family", "half", "pattern", "kind", "seed", "row"))
+
+
+def _typed(row: dict) -> dict:
+    """A CSV row back to the types `summarise` reads."""
+    out = {k: v for k, v in row.items() if v != ""}
+    out["closed"] = row.get("closed") == "True"
+    for key in ("volume_error", "p90_over_r", "missing_ratio", "seconds"):
+        if key in out:
+            out[key] = float(out[key])
+    return out
 
 
 if __name__ == "__main__":

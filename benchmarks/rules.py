@@ -62,6 +62,9 @@ RULES = {
                      {"completion_policy": {"complete_cut_outlines": False}}),
     "check_extent": ("an airborne crop's missing part left unflagged (`CompletionPolicy.check_extent`)",
                      {"completion_policy": {"check_extent": False}}),
+    # Off means on here: the rule is that a roof nothing showed is not completed for that alone.
+    "keep_unseen_cap": ("a flat roof the scan never saw given a network's sloped roof (`CompletionPolicy.complete_unseen_roof`)",
+                        {"completion_policy": {"complete_unseen_roof": True}}),
     # The door's rules act on a completion's points: measured with `complete=True` against it.
     "shown_roof_band": ("a network's roof points against the roof the walls show (`PredictedConfig.shown_roof_band`)",
                         {"complete": True, "predicted": {"shown_roof_band": None}}),

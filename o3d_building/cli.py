@@ -143,7 +143,7 @@ def _tile_parser(sub) -> None:
     tile.add_argument("--workers", type=int, default=1, help="parallel processes")
     tile.add_argument("--time-limit", type=float, default=600.0,
                       help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
-    tile.add_argument("--epsg", type=int, default=None, help="the tile's EPSG code (default: from the LAS header's WKT)")
+    tile.add_argument("--epsg", type=int, default=None, help="the tiles' EPSG code (default: from the LAS headers' WKT); footprints in another CRS are reprojected to it")
     tile.add_argument("--resume", action="store_true",
                       help="keep the buildings an earlier run to OUTPUT finished (also a stopped run's OUTPUT.part); "
                            "run the rest, and those it stopped at the time limit")

@@ -94,3 +94,55 @@ def test_a_missing_or_degenerate_footprint_is_a_footprint_error(tmp_path):
         footprint_polygon(tmp_path / "missing.geojson", np.zeros(3))
     with pytest.raises(FootprintError, match="at least 3 points"):
         footprint_polygon(np.array([[0.0, 0.0], [1.0, 1.0]]), np.zeros(3))
+
+
+def _lonlat_copy(path, out, crs_member=None):
+    """The GeoJSON at ``path`` (EPSG:28992) with every coordinate turned to lon/lat."""
+    pyproj = pytest.importorskip("pyproj", reason="the gis extra (pyproj) is not installed")
+    to_lonlat = pyproj.Transformer.from_crs(28992, 4326, always_xy=True)
+    document = json.loads(path.read_text())
+    for feature in document["features"]:
+        feature["geometry"]["coordinates"] = [[list(to_lonlat.transform(x, y)) for x, y in ring]
+                                              for ring in feature["geometry"]["coordinates"]]
+    document.pop("crs", None)
+    if crs_member:
+        document["crs"] = {"type": "name", "properties": {"name": crs_member}}
+    out.write_text(json.dumps(document))
+    return out
+
+
+def _rd_boxes(tmp_path):
+    rings = [[[85000.0, 446000.0], [85012.0, 446000.0], [85012.0, 446009.0], [85000.0, 446009.0], [85000.0, 446000.0]],
+             [[85030.0, 446020.0], [85041.0, 446020.0], [85041.0, 446035.0], [85030.0, 446035.0], [85030.0, 446020.0]]]
+    path = tmp_path / "rd.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::28992"}},
+                                "features": [{"type": "Feature", "id": f"b{k}", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [r]}}
+                                             for k, r in enumerate(rings)]}))
+    return path
+
+
+def test_footprints_in_lon_lat_are_reprojected_to_the_tiles_crs(tmp_path):
+    from o3d_building.io.footprints import read_footprint_layer
+
+    rd = _rd_boxes(tmp_path)
+    native = read_footprint_layer(rd, crs=28992)
+    for crs_member in (None, "urn:ogc:def:crs:OGC:1.3:CRS84"):
+        lonlat = _lonlat_copy(rd, tmp_path / "lonlat.geojson", crs_member)
+        # EPSG:7415 is RD New with NAP heights: the same plan frame.
+        for target in (28992, "EPSG:7415"):
+            moved = read_footprint_layer(lonlat, crs=target)
+            assert [f.id for f in moved] == ["b0", "b1"]
+            for a, b in zip(native, moved):
+                assert b.polygon.area == pytest.approx(a.polygon.area, rel=1e-3)
+                assert a.polygon.centroid.distance(b.polygon.centroid) < 0.01
+    # A projected file asked for in its own CRS, or in another horizontally equal one, is left as it is.
+    assert read_footprint_layer(rd, crs="EPSG:7415")[0].polygon.equals(native[0].polygon)
+
+
+def test_footprints_in_degrees_with_no_crs_to_reproject_to_are_refused(tmp_path):
+    lonlat = _lonlat_copy(_rd_boxes(tmp_path), tmp_path / "lonlat.geojson", "urn:ogc:def:crs:OGC:1.3:CRS84")
+    with pytest.raises(FootprintError, match="in degrees"):
+        read_footprints(lonlat)
+    # With no crs member the frame is unknown: read as given (a local frame in metres looks alike).
+    plain = _lonlat_copy(_rd_boxes(tmp_path), tmp_path / "plain.geojson")
+    assert read_footprints(plain)[0][1].bounds[0] == pytest.approx(5.0, abs=1.0)

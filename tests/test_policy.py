@@ -30,7 +30,11 @@ def test_policy_reasons_and_choice():
     assert policy.reason(None) == "no closed model"
     assert policy.reason(_Result(watertight=False)) == "no closed model"
     assert "hole" in policy.reason(_Result(hole_edges=2))
-    assert policy.reason(_Result(lacks_roof=True, from_walls="flat")) == "the roof was not seen"
+    # Level tops show no roof: a flat cap and a network's roof are both guesses, so the roof
+    # alone sends no scan to completion unless asked to (complete_unseen_roof).
+    assert policy.reason(_Result(lacks_roof=True, from_walls="flat")) is None
+    assert CompletionPolicy(complete_unseen_roof=True).reason(_Result(lacks_roof=True, from_walls="flat")) == "the roof was not seen"
+    assert "misses 20%" in policy.reason(_Result(lacks_roof=True, from_walls="flat", within=0.8))
     # The walls showed it, unless the scan was cut off from above: only the completion can tell.
     assert "sloped tops" in policy.reason(_Result(lacks_roof=True, from_walls="sloped"))
     assert "misses 20%" in policy.reason(_Result(within=0.8))

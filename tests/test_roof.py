@@ -82,9 +82,13 @@ def test_a_hip_roof_the_walls_cannot_show_is_capped_flat_and_closed():
     assert result.watertight and result.roof.from_walls == "flat" and "roof_guessed" in result.flags
     with pytest.warns(ob.DoubtfulModelWarning, match="roof_guessed"):
         ob.reconstruct(points, ob.ReconstructionConfig(complete=False))
-    # complete="auto" completes it; the completed roof stands on predictions alone: still a guess.
+    # complete="auto" leaves the cap (a network's roof would be as much a guess), flagged; asked
+    # to complete it (complete_unseen_roof), the completed roof still carries the flag.
     auto = ob.reconstruct(points, return_result=True)
-    assert "the roof was not seen" in auto.completion and "roof_guessed" in auto.flags
+    assert auto.volume == pytest.approx(result.volume) and "roof_guessed" in auto.flags
+    asked = ob.ReconstructionConfig(completion_policy=ob.CompletionPolicy(complete_unseen_roof=True))
+    completed = ob.reconstruct(points, asked, return_result=True)
+    assert "the roof was not seen" in completed.completion and "roof_guessed" in completed.flags
     # The cap sits at the eaves: the model holds the walls' volume, less than the truth.
     assert result.volume < building.volume
 

@@ -336,3 +336,26 @@ def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature
     cut = [b for b in buildings if b.feature["CityObjects"][b.id]["attributes"].get("o3d_building_cut_by_tile_edge")]
     assert len(cut) == 13
     assert sum(b.status in ("ok", "doubtful") for b in buildings) >= 20
+
+
+def test_footprints_in_lon_lat_meet_a_tile_in_rd(tile_files, tmp_path):
+    """The LAS header says EPSG:28992; footprints written in RFC 7946's lon/lat are reprojected
+    to it and give the same buildings as the RD footprints."""
+    pyproj = pytest.importorskip("pyproj", reason="the gis extra (pyproj) is not installed")
+    tile, las, footprints, folder = tile_files
+    to_lonlat = pyproj.Transformer.from_crs(28992, 4326, always_xy=True)
+    document = json.loads(footprints.read_text())
+    for feature in document["features"]:
+        feature["geometry"]["coordinates"] = [[list(to_lonlat.transform(x, y)) for x, y in ring]
+                                              for ring in feature["geometry"]["coordinates"]]
+    lonlat = tmp_path / "lonlat.geojson"
+    lonlat.write_text(json.dumps(document))
+    config = TileConfig(lods=("2.2",))
+    native = reconstruct_tile(las, footprints, id_field="identificatie", config=config)
+    moved = reconstruct_tile(las, lonlat, id_field="identificatie", config=config)
+    assert [(b.id, b.status) for b in moved] == [(b.id, b.status) for b in native]
+    volume = lambda b: b.feature["CityObjects"][b.id]["attributes"].get("o3d_building_volume_m3")  # noqa: E731
+    assert sum(b.status == "ok" for b in native) == 3
+    for a, b in zip(native, moved):
+        if a.status == "ok":
+            assert volume(b) == pytest.approx(volume(a), rel=0.01)

@@ -154,6 +154,15 @@ CONFIGS = {
                                   n_train=6000, n_val=200, n_test=200, batch=32, epochs=20, minutes=30.0,
                                   patterns=(("airborne_part", 1.0),), airborne_fraction=(0.1, 0.4), frame="partial",
                                   real_roofs=0.75, whole_share=0.25),
+    # cpu_general (issue 41): cpu_mix's patterns on two in five samples' real roofs (the tuning
+    # halves of City3D, Building3D and RoofN3D, `data.real_roof_files`), with 512 input points
+    # (cpu_mix: 256, one point every 2-5 m on a house), trained twice as long; resumable.
+    "cpu_general": TrainConfig("cpu_general", n_points=2048, n_high=512, n_low=256, n_coarse=32, n_fine=256,
+                               widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
+                               n_train=6000, n_val=200, n_test=200, batch=32, epochs=40, minutes=90.0,
+                               patterns=(("viewpoint", 0.35), ("wall", 0.15), ("two_walls", 0.1), ("roof", 0.15),
+                                         ("band", 0.1), ("airborne_part", 0.15)),
+                               frame="partial", real_roofs=0.4),
     "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
                          n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
 }

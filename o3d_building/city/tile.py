@@ -505,7 +505,8 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
         rest, and the buildings it stopped at the time limit or lost with their worker.
     reconstruction : ReconstructionConfig, optional
     epsg, layer : optional
-        The tiles' CRS (default: the LAS headers', which must agree); the footprints' layer.
+        The tiles' CRS (default: the LAS headers', which must agree), to which footprints in
+        another CRS are reprojected (`io.footprints.read_footprint_layer`); the footprints' layer.
 
     Returns
     -------
@@ -518,7 +519,7 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
     reconstruction = reconstruction or ReconstructionConfig()
     tiles = _read_tiles(tile, config)
     epsg = epsg if epsg is not None else tiles.epsg
-    named, covered, cut = _covered(_footprints(footprints, id_field, layer), tiles.extent, config)
+    named, covered, cut = _covered(_footprints(footprints, id_field, layer, epsg), tiles.extent, config)
     building_points, ground_points = tiles.building, tiles.ground
     index, rings = _points_of(tiles, [f.polygon for f in named], config)
     low = building_points.min(axis=0) if len(building_points) else np.zeros(3)
@@ -577,12 +578,13 @@ def _points_of(tiles: _Tiles, polygons: list, config: TileConfig):
     return index, rings
 
 
-def _footprints(footprints, id_field, layer) -> list:
-    """The footprints as `Footprint` records, their ids made unique."""
+def _footprints(footprints, id_field, layer, epsg) -> list:
+    """The footprints as `Footprint` records in the tiles' CRS (``epsg``, None: unknown), their
+    ids made unique."""
     from ..io.footprints import Footprint, read_footprint_layer
 
     if isinstance(footprints, (str, Path)):
-        records = read_footprint_layer(footprints, id_field, layer)
+        records = read_footprint_layer(footprints, id_field, layer, crs=epsg)
     else:
         records = [f if isinstance(f, Footprint) else Footprint(str(f[0]), f[1]) for f in footprints]
     ids = _unique_ids([(f.id, f.polygon) for f in records])

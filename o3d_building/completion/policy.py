@@ -3,9 +3,10 @@
 A completion network's points help where the scan has a hole and hurt where it has none (they
 add planes the building does not have). The scan's model without completion says which it is:
 
-- it is not closed, or the scan had no roof and the walls' tops are level
-  (`roof.RoofReport`): a flat cap on them is a guess, while sloped tops (gable ends, a shed's
-  sides) show the roof;
+- it is not closed;
+- with ``complete_unseen_roof`` only (off by default), the scan had no roof and the walls' tops
+  are level (`roof.RoofReport`): a flat cap on them is a guess (flagged ``"roof_guessed"``), but
+  so is any roof a network puts there, and sloped tops (gable ends, a shed's sides) show it;
 - the walls stage left outline edges to close as a hole's edges (`walls.WallReport.hole_edges`):
   a crop or an occlusion cut the building there;
 - the model misses its own points: fewer than ``min_within`` of the observed points lie within
@@ -156,6 +157,20 @@ class CompletionPolicy:
         ``"shape_from_completion"`` where the volume changed by more than ``flag_change``.
         Off by default: it fills an L's notch as readily as a cut-off part (the flag cannot tell
         them apart; see ``max_outside``). For a user who knows the scans were cropped.
+    complete_unseen_roof : bool
+        Complete a scan that showed no roof and whose walls' tops are level (`_roof_unseen`)
+        for that alone; off, its model keeps the flat cap at the walls' tops, flagged
+        ``"roof_guessed"``, unless something else sends it to completion (a hole in its outline,
+        points it misses). A flat roof and a hip one leave the same level tops: the networks
+        put a sloped roof on both. Off by default, measured on houses of a generator no model
+        was trained on (`benchmarks/results/generalisation.md`, roof pattern, 12 houses): on,
+        the 3 flat boxes went from 1-3% off to 11-38% off, 2 of the 3 hips from 20-25% to
+        10-15% off (all flagged either way), sheds and gables unchanged (their sloped tops show
+        the roof): 6 of 12 within 5% against 9 off, 3 worse than plain against none. The
+        project's own generator's roof-gone test scans (`incomplete.md`): on, the 3 flat ones
+        1-2% off -> 3-31%, one multi 20% -> 32%; hips 11-14% -> 3-9%, pyramids 24% and 10% ->
+        11% and 1%; within 5% 19 of 30 on, 18 off. Off, a flat roof stays flat and a guessed
+        roof is flagged (`benchmarks/rules.py`, ``keep_unseen_cap``).
     max_airborne_walls : float
         ``complete=True`` without a caller's model completes a scan whose near-vertical planes
         (within 10 degrees) hold under this share of its thinned points with `airborne_model`
@@ -182,12 +197,14 @@ class CompletionPolicy:
     outside_margin: float = 1.0
     max_airborne_walls: float = 0.1
     complete_extending: bool = False
+    complete_unseen_roof: bool = False
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
         if result is None or not result.watertight:
             return "no closed model"
-        if _roof_unseen(result):
+        unseen = _roof_unseen(result)
+        if unseen and self.complete_unseen_roof:
             return "the roof was not seen"
         if result.walls.hole_edges:
             return f"{result.walls.hole_edges} outline edge(s) of a hole"
@@ -196,7 +213,7 @@ class CompletionPolicy:
         cut = self.outline_cut(result)
         if cut:
             return f"an airborne scan whose outline looks cut ({', '.join(cut)})"
-        if result.roof.lacks_roof:
+        if result.roof.lacks_roof and not unseen:
             return _ROOF_FROM_SLOPED_TOPS
         return None
 

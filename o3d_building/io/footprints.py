@@ -16,7 +16,8 @@ import numpy as np
 
 from ..errors import FootprintError, PointCloudReadError, require
 
-__all__ = ["Footprint", "read_footprints", "read_footprint_layer", "footprint_polygon", "crop_to_footprint"]
+__all__ = ["Footprint", "read_footprints", "read_footprint_layer", "reproject_footprints", "footprint_polygon",
+           "crop_to_footprint"]
 
 
 @dataclass
@@ -33,8 +34,8 @@ def read_footprints(path, id_field: str | None = None, layer=None) -> list:
     return [(f.id, f.polygon) for f in read_footprint_layer(path, id_field, layer)]
 
 
-def read_footprint_layer(path, id_field: str | None = None, layer=None) -> list[Footprint]:
-    """The footprints of a file, with their fields, in the file's frame.
+def read_footprint_layer(path, id_field: str | None = None, layer=None, crs=None) -> list[Footprint]:
+    """The footprints of a file, with their fields, in the file's frame or in ``crs``.
 
     Parameters
     ----------
@@ -48,11 +49,21 @@ def read_footprint_layer(path, id_field: str | None = None, layer=None) -> list[
         number (``"0"``, ``"1"``, ...).
     layer : str or int, optional
         The layer of a file that holds several (GeoPackage, SQLite); None: the first.
+    crs : int or str, optional
+        The frame wanted (an EPSG code, ``"EPSG:7415"``, WKT): footprints in another CRS (the
+        layer's own, or a GeoJSON's ``crs`` member) are reprojected to it
+        (`reproject_footprints`). A GeoJSON without a ``crs`` member is taken to be in RFC
+        7946's lon/lat when every coordinate is in degrees' range, else in ``crs`` already.
 
     Returns
     -------
     list[Footprint]
         In the file's order; ``attributes`` are the feature's fields as JSON values.
+
+    Raises
+    ------
+    FootprintError
+        The footprints are in degrees and no ``crs`` was given: they cannot meet a tile in metres.
     """
     path = Path(os.fspath(path))
     if not path.is_file():
@@ -60,7 +71,14 @@ def read_footprint_layer(path, id_field: str | None = None, layer=None) -> list[
     suffix = path.suffix.lower()
     if suffix == ".obj":
         return [Footprint(path.stem, footprint_polygon(path, np.zeros(3)))]
-    geometries, properties, ids = _geojson(path) if suffix in (".geojson", ".json") else _ogr(path, layer)
+    geometries, properties, ids, source = _geojson(path) if suffix in (".geojson", ".json") else _ogr(path, layer)
+    if crs is not None and source is None and suffix in (".geojson", ".json") and _all_degrees(geometries):
+        source = _LONLAT  # RFC 7946's frame, for a GeoJSON with no crs member whose coordinates are all degrees
+    if crs is not None and source is not None:
+        geometries = reproject_footprints(geometries, source, crs)
+    elif source is not None and _in_degrees(source):
+        raise FootprintError(f"{path}: the footprints are in degrees ({source}); give the tiles' CRS (epsg= / --epsg) "
+                             "to reproject them")
     out = []
     for number, (geometry, props, feature_id) in enumerate(zip(geometries, properties, ids)):
         if geometry is None or geometry.is_empty or geometry.geom_type not in ("Polygon", "MultiPolygon"):
@@ -76,7 +94,7 @@ def read_footprint_layer(path, id_field: str | None = None, layer=None) -> list[
 
 
 def _geojson(path: Path):
-    """A GeoJSON file's geometries, properties and feature ids."""
+    """A GeoJSON file's geometries, properties, feature ids and CRS (None: unknown)."""
     import shapely.geometry
 
     try:
@@ -85,11 +103,14 @@ def _geojson(path: Path):
         raise PointCloudReadError(f"{path}: not a GeoJSON file: {exc}") from exc
     features = document.get("features", [document]) if document.get("type") == "FeatureCollection" else [document]
     geometries = [shapely.geometry.shape(f.get("geometry", f)) if f.get("geometry", f) else None for f in features]
-    return geometries, [f.get("properties") or {} for f in features], [f.get("id") for f in features]
+    # The pre-RFC 7946 crs member names the frame; without it the frame is unknown here (RFC
+    # 7946 says lon/lat, but many files in a projected frame leave the member out).
+    named = (document.get("crs") or {}).get("properties", {}).get("name")
+    return geometries, [f.get("properties") or {} for f in features], [f.get("id") for f in features], named
 
 
 def _ogr(path: Path, layer):
-    """Any vector file GDAL reads (pyogrio): its geometries, fields and (no) feature ids."""
+    """Any vector file GDAL reads (pyogrio): its geometries, fields, (no) feature ids and CRS."""
     import shapely
 
     require("pyogrio", "gis", "reading GeoPackage, Shapefile and other GDAL footprint layers")
@@ -102,7 +123,61 @@ def _ogr(path: Path, layer):
     geometries = list(shapely.from_wkb(wkb))
     names = list(meta["fields"])
     properties = [dict(zip(names, row)) for row in zip(*fields)] if names else [{} for _ in geometries]
-    return geometries, properties, [None] * len(geometries)
+    return geometries, properties, [None] * len(geometries), meta.get("crs")
+
+
+# RFC 7946's frame: WGS 84 longitude, latitude (in that order).
+_LONLAT = "OGC:CRS84"
+
+
+def _all_degrees(geometries: list) -> bool:
+    import shapely
+
+    present = [g for g in geometries if g is not None and not g.is_empty]
+    if not present:
+        return False
+    x0, y0, x1, y1 = shapely.total_bounds(present)
+    return max(abs(x0), abs(x1)) <= 180.0 and max(abs(y0), abs(y1)) <= 90.0
+
+
+def _in_degrees(crs) -> bool:
+    """Whether a CRS is geographic (lon/lat); without pyproj only the names RFC 7946 and
+    EPSG:4326 give are known to be."""
+    if str(crs).upper() in (_LONLAT, "EPSG:4326", "URN:OGC:DEF:CRS:OGC:1.3:CRS84", "URN:OGC:DEF:CRS:EPSG::4326"):
+        return True
+    try:
+        import pyproj
+    except ImportError:
+        return False
+    return pyproj.CRS.from_user_input(crs).is_geographic
+
+
+def _epsg_text(crs) -> str:
+    """``"EPSG:n"`` for an int, the text otherwise."""
+    return f"EPSG:{crs}" if isinstance(crs, (int, np.integer)) else str(crs)
+
+
+def reproject_footprints(geometries: list, source, target) -> list:
+    """Shapely geometries from CRS ``source`` to ``target`` (EPSG codes, ``"EPSG:n"``, URNs,
+    WKT), in x = easting / longitude order. The same horizontal frame (a compound CRS's
+    horizontal part counts: EPSG:7415 is EPSG:28992 with NAP heights) leaves them as they are;
+    another needs pyproj (the ``gis`` extra)."""
+    source, target = _epsg_text(source), _epsg_text(target)
+    if source.upper().replace("URN:OGC:DEF:CRS:EPSG::", "EPSG:") == target.upper():
+        return list(geometries)
+    pyproj = require("pyproj", "gis", "reprojecting footprints to the tiles' CRS")
+    import shapely
+
+    def horizontal(crs):
+        crs = pyproj.CRS.from_user_input(crs)
+        return crs.sub_crs_list[0] if crs.is_compound else crs
+
+    a, b = horizontal(source), horizontal(target)
+    if a.equals(b, ignore_axis_order=True):
+        return list(geometries)
+    transformer = pyproj.Transformer.from_crs(a, b, always_xy=True)
+    return [None if g is None else shapely.transform(g, lambda xy: np.column_stack(transformer.transform(xy[:, 0], xy[:, 1])))
+            for g in geometries]
 
 
 def _json_value(value):
