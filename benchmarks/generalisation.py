@@ -16,10 +16,13 @@ Two families, apart from `benchmarks/incomplete.py`'s own generator's test seeds
   `cpu_roof` were fitted on it), the second is held out.
 
 Rows (`incomplete._run`): ``plain`` (``complete=False``), ``auto`` (the default), ``true``
-(``complete=True``) and ``oracle256`` (256 of the true missing points through ``predicted=``).
+(``complete=True``), ``oracle256`` (256 of the true missing points through ``predicted=``), and
+``plain_footprint`` / ``auto_footprint``: plain and auto given the truth's plan as the footprint
+(the union of its triangles' shadows; with a footprint, completion may add roof, never take away
+what the footprint shows).
 Columns per (family, half, pattern): cases; within 5% of the true volume; silently wrong (closed,
-more than 5% off, no flag); worse than plain (|volume error| more than 0.01 above plain's, a
-model that is not closed counting as 1). And the network's own points (``net``: the model the
+more than 5% off, no flag); worse than plain (|volume error| more than 0.01 above plain's, with
+the same footprint or none, a model that is not closed counting as 1). And the network's own points (``net``: the model the
 default path would use, `CompletionPolicy.model_for`'s choice, one draw): their p90 distance to
 the true surface over the building's radius, and the missing region's mean distance to the nearest
 point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``.
@@ -53,7 +56,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 OFFSET = (5e5, 6.5e6, 30.0)
 SEED0 = 7_000_000
 PATTERNS = ("crop25", "roof", "wall")
-ROWS = ("plain", "auto", "true", "oracle256")
+ROWS = ("plain", "auto", "true", "oracle256", "plain_footprint", "auto_footprint")
 
 
 def house_cases(seeds: int, patterns=PATTERNS):
@@ -82,7 +85,18 @@ def real_crop_cases(per_half: int, views: int):
         yield (family, "tuning" if half == "first" else "held_out", pattern, *rest)
 
 
-def _row_args(name: str, removed: np.ndarray, seed: int) -> dict:
+def truth_footprint(truth_mesh):
+    """The plan of a closed truth mesh: the union of its triangles' shadows (shapely)."""
+    import shapely
+
+    vertices, triangles = np.asarray(truth_mesh[0]), np.asarray(truth_mesh[1])
+    shadows = shapely.polygons(vertices[triangles][:, :, :2])
+    return shapely.union_all(shadows[shapely.area(shadows) > 1e-9]).buffer(0)
+
+
+def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh) -> dict:
+    if name.endswith("_footprint"):
+        return {**_row_args(name[:-len("_footprint")], removed, seed, truth_mesh), "footprint": truth_footprint(truth_mesh)}
     if name == "plain":
         return {}
     if name == "auto":
@@ -115,7 +129,7 @@ def run_case(case, models: dict, rows=ROWS) -> list[dict]:
     family, half, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
     out = []
     for name in rows:
-        result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed))
+        result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed, truth_mesh))
         out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
     quality = prediction_quality(kept, removed, network_points(kept, family != "houses", models), truth_mesh)
     out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": "net", **quality})
@@ -133,11 +147,14 @@ def summarise(rows: list[dict]) -> list[dict]:
         groups.setdefault((row["family"], row["half"], row["pattern"]), []).append(row)
     table = []
     for (family, half, pattern), items in sorted(groups.items()):
-        plain = {(r["kind"], r["seed"]): _error(r) for r in items if r["row"] == "plain"}
+        plains = {base: {(r["kind"], r["seed"]): _error(r) for r in items if r["row"] == base}
+                  for base in ("plain", "plain_footprint")}
         for name in ROWS:
             got = [r for r in items if r["row"] == name]
             if not got:
                 continue
+            # A footprint row is measured against plain with the same footprint.
+            plain = plains["plain_footprint" if name.endswith("_footprint") else "plain"]
             table.append({"family": family, "half": half, "pattern": pattern, "row": name, "n": len(got),
                           "within_5pct": sum(_error(r) <= 0.05 for r in got),
                           "silently_wrong": sum(bool(r["closed"]) and _error(r) > 0.05 and r.get("flags") == "none" for r in got),
@@ -188,6 +205,7 @@ def main(argv=None) -> None:
     parser.add_argument("--views", type=int, default=2, help="PF-Net viewpoints a real building is cropped from")
     parser.add_argument("--patterns", nargs="+", default=list(PATTERNS), help="the houses' patterns")
     parser.add_argument("--houses", action=argparse.BooleanOptionalAction, default=True, help="run the houses")
+    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="the rows to run")
     parser.add_argument("--append", action="store_true",
                         help="keep the other cases of an existing generalisation.csv (a re-run replaces its own)")
     args = parser.parse_args(argv)
@@ -198,7 +216,7 @@ def main(argv=None) -> None:
         cases += list(real_crop_cases(args.real, args.views))
     rows = []
     for case in cases:
-        got = run_case(case, models)
+        got = run_case(case, models, args.rows)
         rows += got
         print(*case[:5], " ".join(f"{r['row']}:{r.get('volume_error', float('nan')):+.3f}" for r in got[:-1]), flush=True)
     if args.append and (RESULTS / "generalisation.csv").exists():

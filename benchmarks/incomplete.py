@@ -105,10 +105,10 @@ def _models() -> dict:
 
 
 def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False,
-         policy=None, door=None, draw=0, seed=0, draws=1) -> dict:
+         policy=None, door=None, draw=0, seed=0, draws=1, footprint=None) -> dict:
     """One scan through one row. ``draw`` seeds the sampling of the network's input
     (`complete.predict_missing`); ``seed`` is the whole pipeline's (`ReconstructionConfig.seed`,
-    which seeds the completion's input too)."""
+    which seeds the completion's input too); ``footprint`` is handed to `reconstruct`."""
     start = time.perf_counter()
     try:
         # Every row but ours_auto without the library's default completion: plain is the scan
@@ -129,7 +129,7 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
             config = replace(config, seed=seed)
         if draws != 1:
             config = replace(config, completion_draws=draws)
-        result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted)
+        result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted, footprint=footprint)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}
     seconds = time.perf_counter() - start

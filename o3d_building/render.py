@@ -114,13 +114,11 @@ def _document_polygons(document: dict, transform: dict, path: Path) -> list:
         raise BuildingError(f"{path}: a document without readable vertices: {exc}") from exc
     polygons = []
     for city_object in document.get("CityObjects", {}).values():
-        for geometry in city_object.get("geometry", []):
-            if geometry["type"] not in ("Solid", "MultiSurface", "CompositeSurface"):
-                continue
-            shells = geometry["boundaries"] if geometry["type"] == "Solid" else [geometry["boundaries"]]
+        geometry = _finest(city_object.get("geometry", []))
+        if geometry is not None:
+            shells, values = _shells(geometry)
             surfaces = geometry.get("semantics", {}).get("surfaces", [])
-            values = geometry.get("semantics", {}).get("values", [])
-            for s, shell in enumerate(shells):
+            for shell, shell_values in zip(shells, values):
                 for f, face in enumerate(shell):
                     rings = [points[np.asarray(ring)] for ring in face]
                     outer = rings[0]
@@ -128,11 +126,34 @@ def _document_polygons(document: dict, transform: dict, path: Path) -> list:
                     if np.linalg.norm(normal) < 1e-12:
                         continue
                     normal = normal / np.linalg.norm(normal)
-                    index = values[s][f] if values and geometry["type"] == "Solid" else (values[f] if values else None)
+                    index = shell_values[f] if shell_values else None
                     kind = surfaces[index]["type"] if index is not None and index < len(surfaces) else ""
                     label = _SEMANTIC_LABELS.get(kind) or str(label_for_normal(normal)[0])
                     polygons.append(Polygon(outer, rings[1:], normal, label))
     return polygons
+
+
+# The geometry types drawn, and how deep their shells lie in ``boundaries``.
+_DRAWN = ("Solid", "CompositeSolid", "MultiSurface", "CompositeSurface")
+
+
+def _finest(geometries: list):
+    """An object's geometry of the highest LoD that can be drawn (a tile's Building holds its
+    LoD 2.2 model and its LoD 1.2 and 1.3 blocks: one of them is drawn, not all three)."""
+    drawn = [g for g in geometries if g.get("type") in _DRAWN]
+    return max(drawn, key=lambda g: float(g.get("lod", 0))) if drawn else None
+
+
+def _shells(geometry: dict) -> tuple[list, list]:
+    """A geometry's shells (lists of faces) and each shell's semantic values (or None)."""
+    values = geometry.get("semantics", {}).get("values")
+    kind, boundaries = geometry["type"], geometry["boundaries"]
+    if kind == "Solid":
+        return boundaries, values or [None] * len(boundaries)
+    if kind == "CompositeSolid":
+        shells = [shell for solid in boundaries for shell in solid]
+        return shells, [v for solid in values for v in solid] if values else [None] * len(shells)
+    return [boundaries], [values]
 
 
 def _open3d_runs() -> bool:

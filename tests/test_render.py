@@ -112,3 +112,23 @@ def test_a_cityjsonseq_a_folder_and_a_list_draw_every_building(tmp_path):
 def test_a_folder_without_cityjson_is_refused_with_its_name(tmp_path):
     with pytest.raises(ob.BuildingError, match="no .city.json"):
         _labelled_triangles(tmp_path)
+
+
+def test_a_tile_building_is_drawn_once_at_its_finest_lod(tmp_path):
+    """A tile's Building holds its LoD 2.2 model and its LoD 1.2 and 1.3 blocks: the model is
+    drawn, not the three on top of each other; with the blocks alone, the stepped one."""
+    from o3d_building import synthetic
+    from o3d_building.city.tile import TileConfig, reconstruct_tile
+
+    tile = synthetic.make_tile(seed=0)
+    points = tile.points[tile.classes == 6]
+    footprints = [(f"b{k}", polygon) for k, polygon in enumerate(tile.footprints)]
+    every = reconstruct_tile(points, footprints, tmp_path / "all.city.jsonl")
+    assert all(b.status in ("ok", "doubtful") for b in every)  # no ground points here: a flag on the ground
+    model_only = reconstruct_tile(points, footprints, tmp_path / "model.city.jsonl", config=TileConfig(lods=("2.2",)))
+    assert len(_labelled_triangles(tmp_path / "all.city.jsonl")[1]) == len(_labelled_triangles(tmp_path / "model.city.jsonl")[1])
+    reconstruct_tile(points, footprints, tmp_path / "blocks.city.jsonl", config=TileConfig(lods=("1.2", "1.3")))
+    stepped = reconstruct_tile(points, footprints, tmp_path / "stepped.city.jsonl", config=TileConfig(lods=("1.3",)))
+    _, triangles, labels = _labelled_triangles(tmp_path / "blocks.city.jsonl")
+    assert len(triangles) == len(_labelled_triangles(tmp_path / "stepped.city.jsonl")[1]) and set(labels) >= {"roof", "wall"}
+    assert len(model_only) == len(stepped) == len(every)

@@ -289,17 +289,18 @@ def test_tiles_in_two_crss_are_refused(tile_files, tmp_path):
         reconstruct_tile([las, other], footprints, id_field="identificatie")
 
 
-def test_each_building_gets_its_lod_1_2_block_and_the_footprint_s_fields_as_asked(tile_files):
+def test_each_building_gets_its_lod_1_2_and_1_3_blocks_and_the_footprint_s_fields_as_asked(tile_files):
     _, las, footprints, _ = tile_files
     default = reconstruct_tile(las, footprints, id_field="identificatie")
     for building in default:
         city_object = building.feature["CityObjects"][building.id]
         lods = [g["lod"] for g in city_object["geometry"]]
-        assert lods == (["2.2", "1.2"] if building.status == "ok" else ["0"])
+        assert lods == (["2.2", "1.2", "1.3"] if building.status == "ok" else ["0"])
         assert city_object["attributes"]["bouwjaar"] == 1930 if building.id.startswith("empty") else True
     block = default[0].feature["CityObjects"][default[0].id]
     solid = block["geometry"][1]
     assert solid["type"] == "Solid" and block["attributes"]["o3d_building_lod12_height"] == "b3_h_dak_70p"
+    assert block["geometry"][2]["type"] == "CompositeSolid"
     scale, vertices = 0.001, np.array(default[0].feature["vertices"])
     tops = {float(vertices[ring[0], 2]) * scale for surface in solid["boundaries"][0] for ring in surface}
     assert len(tops) == 2  # a flat block: its ground and its roof height
@@ -312,7 +313,7 @@ def test_each_building_gets_its_lod_1_2_block_and_the_footprint_s_fields_as_aske
     bare = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(attributes=False))
     assert all("bouwjaar" not in b.feature["CityObjects"][b.id]["attributes"] for b in bare)
     with pytest.raises(ValueError, match="lods"):
-        TileConfig(lods=("1.3",))
+        TileConfig(lods=("1.4",))
 
 
 @pytest.mark.data

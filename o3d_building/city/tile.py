@@ -20,11 +20,12 @@ import numpy as np
 
 from ..errors import BuildingError, MeshWriteError, PointCloudReadError
 from ..io.clouds import LAS_CHUNK_POINTS
+from .blocks import StepConfig, height_tiers
 
 __all__ = ["TileConfig", "TileBuilding", "points_by_footprint", "reconstruct_tile", "tile_paths", "LODS"]
 
 #: The LoDs a tile writes (`TileConfig.lods`).
-LODS = ("1.2", "2.2")
+LODS = ("1.2", "1.3", "2.2")
 # The roof-height percentile of an LoD 1.2 block (3DBAG's ``b3_h_dak_70p``).
 _BLOCK_PERCENTILE = 70
 
@@ -55,9 +56,13 @@ class TileConfig:
         its feature is its footprint with ``status`` ``"timeout"``, and the worker is replaced.
         None with ``workers=1`` runs in this process, with no limit.
     lods : tuple of str
-        The LoDs each Building gets: ``"2.2"`` (the model) and ``"1.2"`` (its footprint
-        extruded to the roof's 70th-percentile height, `io.cityjson.block_geometry`, as 3DBAG's
-        LoD 1.2; a building that could not be modelled gets it from its points).
+        The LoDs each Building gets: ``"2.2"`` (the model), ``"1.2"`` (its footprint extruded
+        to the roof's 70th-percentile height, `io.cityjson.block_geometry`, as 3DBAG's LoD 1.2)
+        and ``"1.3"`` (the footprint split at the roof's height jumps, each part extruded to its
+        own height, `city.blocks.height_tiers`, a CompositeSolid). A building that could not be
+        modelled gets its blocks from its points.
+    steps : blocks.StepConfig
+        How the LoD 1.3 block is stepped.
     attributes : bool or tuple of str
         The footprint's fields carried onto its Building: all (True), none (False), or those
         named. A field whose name one of ours takes is carried as ``footprint_<name>``.
@@ -74,7 +79,8 @@ class TileConfig:
     scale: float = 0.001
     workers: int = 1
     time_limit: float | None = 600.0
-    lods: tuple = ("1.2", "2.2")
+    lods: tuple = ("1.2", "1.3", "2.2")
+    steps: StepConfig = StepConfig()
     attributes: bool | tuple = True
     all_footprints: bool = False
 
@@ -251,9 +257,11 @@ def _building(job: _Job) -> TileBuilding:
         return _footprint_only(job, "failed", f"cannot be written at scale {job.config.scale} m: {exc}", seconds)
     if "2.2" not in job.config.lods:
         building["geometry"], vertices = [], []
+    ground = building.get("attributes", {}).get("b3_h_maaiveld", job.ground_z)
     if "1.2" in job.config.lods:
-        ground = building.get("attributes", {}).get("b3_h_maaiveld", job.ground_z)
         vertices = _add_block(building, vertices, job, ground, building.get("attributes", {}).get("b3_h_dak_70p"))
+    if "1.3" in job.config.lods:
+        vertices = _add_stepped(building, vertices, job, ground)
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), "", seconds)
 
 
@@ -296,6 +304,22 @@ def _add_block(building: dict, vertices: list, job: _Job, ground_z, top_z) -> li
     return vertices + block
 
 
+def _add_stepped(building: dict, vertices: list, job: _Job, ground_z) -> list:
+    """The Building with its LoD 1.3 block (`blocks.height_tiers` of its points) appended;
+    returns the vertices of all its geometries."""
+    from ..io.cityjson import stepped_geometry
+
+    if ground_z is None or len(job.points) < job.config.min_points:
+        return vertices
+    try:
+        geometry, block = stepped_geometry(height_tiers(job.points, job.footprint, job.config.steps), float(ground_z),
+                                           job.translate, job.config.scale, first_vertex=len(vertices))
+    except ValueError:
+        return vertices  # every part at the ground, or collapsed at the scale
+    building["geometry"] = [*building.get("geometry", []), geometry]
+    return vertices + block
+
+
 def _footprint_only(job: _Job, status: str, error: str, seconds: float) -> TileBuilding:
     """A footprint's feature without a model: its LoD 0 footprint at the ground and, from its
     points, its LoD 1.2 block; and why (also for a building whose worker was stopped at the
@@ -312,6 +336,8 @@ def _footprint_only(job: _Job, status: str, error: str, seconds: float) -> TileB
         building, vertices = {"type": "Building", "attributes": {**ours, "o3d_building_error": error}}, []
     if "1.2" in job.config.lods and vertices:
         vertices = _add_block(building, vertices, job, z, None)
+    if "1.3" in job.config.lods and vertices:
+        vertices = _add_stepped(building, vertices, job, z)
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), error, seconds)
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import MeshWriteError
 
 __all__ = ["to_cityjson", "write_cityjson", "model_status", "model_attributes", "building_object", "footprint_object", "block_geometry",
+           "stepped_geometry",
            "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features", "write_document",
            "model_translate"]
 
@@ -357,6 +358,44 @@ def block_geometry(footprint, ground_z: float, top_z: float, translate: np.ndarr
     values = [0] + [1] * len(walls) + [2]
     semantics = {"surfaces": [{"type": "GroundSurface"}, {"type": "WallSurface"}, {"type": "RoofSurface"}], "values": [values]}
     return {"type": "Solid", "lod": lod, "boundaries": [surfaces], "semantics": semantics}, unique.tolist()
+
+
+def stepped_geometry(parts: list, ground_z: float, translate: np.ndarray, scale: float = 0.001, first_vertex: int = 0,
+                     lod: str = "1.3"):
+    """An LoD 1.3 block: a CompositeSolid of `block_geometry` prisms, one a part of the
+    footprint, each from ``ground_z`` to its own height.
+
+    A CompositeSolid (which CityJSON allows a Building, where it does not allow a MultiSolid),
+    not one Solid: the parts touch along walls that a lower part shares with only the foot of a
+    higher one's, which a single shell would have to split face by face. Their interiors do not
+    meet (the parts partition the footprint) and each touches another along a wall.
+
+    Parameters
+    ----------
+    parts : list of (shapely Polygon or MultiPolygon, float)
+        The footprint's parts and their roof heights (`city.blocks.height_tiers`); a part not
+        above the ground is left out.
+
+    Returns
+    -------
+    geometry, vertices : as `block_geometry`'s. Raises ValueError where no part is left.
+    """
+    import shapely
+
+    solids, values, vertices = [], [], []
+    for region, top in parts:
+        for polygon in shapely.get_parts(region):
+            try:
+                block, more = block_geometry(polygon, ground_z, top, translate, scale, first_vertex + len(vertices), lod)
+            except ValueError:
+                continue  # a sliver the scale collapses, or a part at the ground
+            solids.append(block["boundaries"])
+            values.append(block["semantics"]["values"])
+            vertices += more
+    if not solids:
+        raise ValueError("no part of the footprint stands above the ground")
+    surfaces = [{"type": "GroundSurface"}, {"type": "WallSurface"}, {"type": "RoofSurface"}]
+    return {"type": "CompositeSolid", "lod": lod, "boundaries": solids, "semantics": {"surfaces": surfaces, "values": values}}, vertices
 
 
 def cityjsonseq_header(translate, scale: float = 0.001, epsg: int | None = None) -> dict:
