@@ -19,13 +19,19 @@ Rows (`incomplete._run`): ``plain`` (``complete=False``), ``auto`` (the default)
 (``complete=True``), ``oracle256`` (256 of the true missing points through ``predicted=``), and
 ``plain_footprint`` / ``auto_footprint``: plain and auto given the truth's plan as the footprint
 (the union of its triangles' shadows; with a footprint, completion may add roof, never take away
-what the footprint shows).
+what the footprint shows), and ``auto_shrinking_footprint``: auto with a footprint and
+`CompletionPolicy.max_footprint_shrink` off. Real crops from PF-Net's viewpoints past the first
+`TUNING_VIEWS` (``--first-view``) are the pattern ``crop25_other_views``: no rule was chosen on
+them.
 Columns per (family, half, pattern): cases; within 5% of the true volume; silently wrong (closed,
 more than 5% off, no flag); worse than plain (|volume error| more than 0.01 above plain's, with
 the same footprint or none, a model that is not closed counting as 1). And the network's own points (``net``: the model the
 default path would use, `CompletionPolicy.model_for`'s choice, one draw): their p90 distance to
 the true surface over the building's radius, and the missing region's mean distance to the nearest
-point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``.
+point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``. The table there was built by three
+runs: the defaults (houses, and real crops from the first two viewpoints); ``--no-houses --views 5
+--first-view 2 --rows plain_footprint auto_footprint auto_shrinking_footprint --append`` (the
+other viewpoints); ``--real 0 --append`` (the houses again, with every row).
 """
 
 from __future__ import annotations
@@ -56,7 +62,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 OFFSET = (5e5, 6.5e6, 30.0)
 SEED0 = 7_000_000
 PATTERNS = ("crop25", "roof", "wall")
-ROWS = ("plain", "auto", "true", "oracle256", "plain_footprint", "auto_footprint")
+ROWS = ("plain", "auto", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint")
+# PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_footprint_shrink`).
+TUNING_VIEWS = 2
 
 
 def house_cases(seeds: int, patterns=PATTERNS):
@@ -78,11 +86,14 @@ def house_cases(seeds: int, patterns=PATTERNS):
                        house.volume, house.n_polygons)
 
 
-def real_crop_cases(per_half: int, views: int):
-    for case in incomplete.real_cases(per_half, views):
-        label, pattern, *rest = case
+def real_crop_cases(per_half: int, views: int, first_view: int = 0):
+    """The real crops; those from viewpoints from `TUNING_VIEWS` on are the pattern
+    ``crop25_other_views`` (no rule was chosen on them)."""
+    for case in incomplete.real_cases(per_half, views, first_view):
+        label, pattern, kind, view, *rest = case
         family, half = label.rsplit("_", 1)
-        yield (family, "tuning" if half == "first" else "held_out", pattern, *rest)
+        pattern = pattern if views == 1 or view < TUNING_VIEWS else f"{pattern}_other_views"
+        yield (family, "tuning" if half == "first" else "held_out", pattern, kind, view, *rest)
 
 
 def truth_footprint(truth_mesh):
@@ -101,6 +112,8 @@ def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh) -> dict:
         return {}
     if name == "auto":
         return {"auto": "default"}
+    if name == "auto_shrinking":
+        return {"auto": "default", "policy": ob.CompletionPolicy(max_footprint_shrink=None)}
     if name == "true":
         return {"always": True}
     if name == "oracle256":
@@ -203,6 +216,7 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, default=3, help="houses of each roof")
     parser.add_argument("--real", type=int, default=6, help="real scans from each half of City3D and Building3D (0: none)")
     parser.add_argument("--views", type=int, default=2, help="PF-Net viewpoints a real building is cropped from")
+    parser.add_argument("--first-view", type=int, default=0, help="the first of PF-Net's viewpoints to crop real buildings from")
     parser.add_argument("--patterns", nargs="+", default=list(PATTERNS), help="the houses' patterns")
     parser.add_argument("--houses", action=argparse.BooleanOptionalAction, default=True, help="run the houses")
     parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="the rows to run")
@@ -213,7 +227,7 @@ def main(argv=None) -> None:
     models = {"mix": CompletionModel.load(root / "cpu_mix.onnx"), "roof": CompletionModel.load(root / "cpu_roof.onnx")}
     cases = list(house_cases(args.seeds, args.patterns)) if args.houses else []
     if args.real and incomplete.SHARED.exists():
-        cases += list(real_crop_cases(args.real, args.views))
+        cases += list(real_crop_cases(args.real, args.views, args.first_view))
     rows = []
     for case in cases:
         got = run_case(case, models, args.rows)

@@ -164,13 +164,13 @@ def synthetic_cases(kinds, patterns, seeds):
                        (building.vertices, building.triangles), building.volume, building.n_polygons)
 
 
-def real_cases(seeds_per_set: int, views: int = 1):
+def real_cases(seeds_per_set: int, views: int = 1, first_view: int = 0):
     """Real airborne roofs cropped by 25% from a viewpoint; truth: the uncropped scan's model
     (``complete="auto"`` without `CompletionPolicy.complete_cut_outlines`).
 
     ``views`` 1: the viewpoint ``crop_viewpoint`` draws with seed 0 (the top); more: each of
-    PF-Net's first ``views`` viewpoints in turn (`synthetic.PFNET_VIEWPOINTS`), the case's seed
-    the viewpoint's index."""
+    PF-Net's first ``views`` viewpoints in turn (`synthetic.PFNET_VIEWPOINTS`) from
+    ``first_view`` on, the case's seed the viewpoint's index."""
     sets = []
     city = sorted((SHARED / "city3d").glob("*.ply"))
     b3d = sorted((SHARED / "building3d" / "xyz").glob("*.xyz"))
@@ -194,7 +194,7 @@ def real_cases(seeds_per_set: int, views: int = 1):
             continue
         scan = synthetic.Scan(points, np.zeros_like(points), np.zeros(len(points), dtype=np.int64))
         truth_mesh = (np.asarray(truth.mesh.vertices), np.asarray(truth.mesh.triangles))
-        for view in range(views):
+        for view in range(first_view, views):
             if views == 1:
                 kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=0)
             else:

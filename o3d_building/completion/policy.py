@@ -171,6 +171,17 @@ class CompletionPolicy:
         1-2% off -> 3-31%, one multi 20% -> 32%; hips 11-14% -> 3-9%, pyramids 24% and 10% ->
         11% and 1%; within 5% 19 of 30 on, 18 off. Off, a flat roof stays flat and a guessed
         roof is flagged (`benchmarks/rules.py`, ``keep_unseen_cap``).
+    max_footprint_shrink : float or None
+        With a footprint given, a completed model whose volume is more than this share below
+        the first model's is not kept: the footprint shows the plan, and the walls stand on
+        it, so a completion may add roof but a smaller model is one whose roof the network's
+        points pulled down. None: off. Chosen on the real 25% crops of
+        `benchmarks/results/generalisation.md` (first two of PF-Net's viewpoints, 48 crops,
+        ``auto_footprint``): every completion kept there that helped grew the volume (or
+        shrank it by at most 3%); the 3 kept that shrank it by 22-32% each left the model
+        15-24 points further off than plain. On the crops from PF-Net's three other
+        viewpoints (72, not looked at when choosing): within 5% 50 with the rule, 49 without
+        (plain 48), worse than plain 2 against 5.
     max_airborne_walls : float
         ``complete=True`` without a caller's model completes a scan whose near-vertical planes
         (within 10 degrees) hold under this share of its thinned points with `airborne_model`
@@ -198,6 +209,7 @@ class CompletionPolicy:
     max_airborne_walls: float = 0.1
     complete_extending: bool = False
     complete_unseen_roof: bool = False
+    max_footprint_shrink: float | None = 0.05
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -217,19 +229,24 @@ class CompletionPolicy:
             return _ROOF_FROM_SLOPED_TOPS
         return None
 
-    def choose(self, plain, completed, observed: np.ndarray | None = None):
+    def choose(self, plain, completed, observed: np.ndarray | None = None, footprint_given: bool = False):
         """The model to keep (see the module's docstring): the completed one when closed and
         about as true to the observed points, and then, where the first model's hole shows in
         its outline, when the first model misses some of its points; where the roof was not
         seen, when its surface is at least as well supported by points (observed, and its kept
         predictions, ``completed.predictions``) as the first model's: a completion that gives
         the roof puts points where the first model has only a guessed cap, one that goes wrong
-        builds surface that no point asked for."""
+        builds surface that no point asked for. With a footprint given (``footprint_given``), a
+        completed model smaller than the first by over ``max_footprint_shrink`` is not kept."""
         if completed is None or not completed.watertight:
             return plain if plain is not None else completed
         if plain is None or not plain.watertight:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
+            return plain
+        if (footprint_given and self.max_footprint_shrink is not None
+                and completed.volume < (1.0 - self.max_footprint_shrink) * plain.volume):
+            # The footprint shows the plan: completion may add roof over it, not take it away.
             return plain
         if self.outline_cut(plain) or "completion_extends" in plain.flags:
             # An airborne roof with a part cut off explains its points as a smaller building:
@@ -395,7 +412,7 @@ def reconstruct_auto(world: np.ndarray, config, footprint=None):
     completed = _second_pass(world, plain, prepared, reason, predicted, footprint, config)
     if plain is None and completed is None:
         raise plain_error from None
-    result = policy.choose(plain, completed, observed_sample(world, config.seed))
+    result = policy.choose(plain, completed, observed_sample(world, config.seed), footprint_given=footprint is not None)
     if plain is None and not result.watertight:
         raise plain_error  # the completion did not rescue a scan that failed on its own
     if result is plain and plain is not None:
