@@ -15,7 +15,10 @@ Two families, apart from `benchmarks/incomplete.py`'s own generator's test seeds
   `incomplete.real_cases`). The first half of each set is the tuning half (policy constants and
   `cpu_roof` were fitted on it), the second is held out.
 
-Rows (`incomplete._run`): ``plain`` (``complete=False``), ``auto`` (the default), ``true``
+Rows (`incomplete._run`), and, where ``models/ablations/cpu_general.onnx`` is exported (the
+candidate network of `training/config.py`'s ``cpu_general``, for every scan), ``auto_general``
+(auto with it), ``door_general`` (its points through ``predicted=``, always) and ``net_general``
+(its points' distances), run when named in ``--rows``: ``plain`` (``complete=False``), ``auto`` (the default), ``true``
 (``complete=True``), ``oracle256`` (256 of the true missing points through ``predicted=``), and
 ``plain_footprint`` / ``auto_footprint``: plain and auto given the truth's plan as the footprint
 (the union of its triangles' shadows; with a footprint, completion may add roof, never take away
@@ -63,6 +66,9 @@ OFFSET = (5e5, 6.5e6, 30.0)
 SEED0 = 7_000_000
 PATTERNS = ("crop25", "roof", "wall")
 ROWS = ("plain", "auto", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint")
+# Rows of a candidate network (`GENERAL`), run where it is exported: auto and the door with it.
+GENERAL_ROWS = ("auto_general", "door_general", "net_general")
+GENERAL = "ablations/cpu_general.onnx"
 # PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_footprint_shrink`).
 TUNING_VIEWS = 2
 
@@ -105,9 +111,12 @@ def truth_footprint(truth_mesh):
     return shapely.union_all(shadows[shapely.area(shadows) > 1e-9]).buffer(0)
 
 
-def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh) -> dict:
+def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dict | None = None) -> dict:
     if name.endswith("_footprint"):
-        return {**_row_args(name[:-len("_footprint")], removed, seed, truth_mesh), "footprint": truth_footprint(truth_mesh)}
+        return {**_row_args(name[:-len("_footprint")], removed, seed, truth_mesh, models), "footprint": truth_footprint(truth_mesh)}
+    if name.endswith("_general"):
+        # The candidate network (`training/config.py` cpu_general) for every scan, airborne or not.
+        return {{"auto": "auto", "door": "model"}[name[:-len("_general")]]: models["general"]}
     if name == "plain":
         return {}
     if name == "auto":
@@ -141,11 +150,16 @@ def prediction_quality(kept, removed, predicted, truth_mesh) -> dict:
 def run_case(case, models: dict, rows=ROWS) -> list[dict]:
     family, half, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
     out = []
-    for name in rows:
-        result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed, truth_mesh))
+    for name in (r for r in rows if not r.startswith("net")):
+        result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed, truth_mesh, models))
         out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
-    quality = prediction_quality(kept, removed, network_points(kept, family != "houses", models), truth_mesh)
-    out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": "net", **quality})
+    nets = {"net": network_points(kept, family != "houses", models)}
+    if "general" in models:
+        nets["net_general"] = predict_missing(kept, models["general"], seed=0)
+    for name, points in nets.items():
+        if name in rows or name == "net":
+            quality = prediction_quality(kept, removed, points, truth_mesh)
+            out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **quality})
     return out
 
 
@@ -162,7 +176,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     for (family, half, pattern), items in sorted(groups.items()):
         plains = {base: {(r["kind"], r["seed"]): _error(r) for r in items if r["row"] == base}
                   for base in ("plain", "plain_footprint")}
-        for name in ROWS:
+        for name in ROWS + GENERAL_ROWS[:2]:
             got = [r for r in items if r["row"] == name]
             if not got:
                 continue
@@ -173,11 +187,12 @@ def summarise(rows: list[dict]) -> list[dict]:
                           "silently_wrong": sum(bool(r["closed"]) and _error(r) > 0.05 and r.get("flags") == "none" for r in got),
                           "worse_than_plain": sum(_error(r) > plain[(r["kind"], r["seed"])] + 0.01 for r in got
                                                   if (r["kind"], r["seed"]) in plain)})
-        net = [r for r in items if r["row"] == "net"]
-        if net:
-            table.append({"family": family, "half": half, "pattern": pattern, "row": "net", "n": len(net),
-                          "p90_over_r": float(np.median([r["p90_over_r"] for r in net])),
-                          "missing_ratio": float(np.median([r["missing_ratio"] for r in net]))})
+        for name in ("net", "net_general"):
+            net = [r for r in items if r["row"] == name]
+            if net:
+                table.append({"family": family, "half": half, "pattern": pattern, "row": name, "n": len(net),
+                              "p90_over_r": float(np.median([r["p90_over_r"] for r in net])),
+                              "missing_ratio": float(np.median([r["missing_ratio"] for r in net]))})
     return table
 
 
@@ -199,14 +214,15 @@ def write(rows: list[dict], argv) -> None:
              "| family | half | pattern | row | cases | within 5% | silently wrong | worse than plain |", "|---|---|---|---|---|---|---|---|"]
     summary = summarise(rows)
     for s in summary:
-        if s["row"] != "net":
+        if not s["row"].startswith("net"):
             lines.append(f"| {s['family']} | {s['half']} | {s['pattern']} | {s['row']} | {s['n']} | {s['within_5pct']} | "
                          f"{s['silently_wrong']} | {s['worse_than_plain']} |")
-    lines += ["", "The default path's network points (one draw), medians over cases:", "",
-              "| family | half | pattern | cases | p90 distance to the surface / r | missing-region distance after / before |",
-              "|---|---|---|---|---|---|"]
-    lines += [f"| {s['family']} | {s['half']} | {s['pattern']} | {s['n']} | {s['p90_over_r']:.3f} | {s['missing_ratio']:.2f} |"
-              for s in summary if s["row"] == "net"]
+    lines += ["", "The networks' points (one draw), medians over cases: `net`, the default path's network; `net_general`, "
+              f"`models/{GENERAL}` where it was run:", "",
+              "| family | half | pattern | network | cases | p90 distance to the surface / r | missing-region distance after / before |",
+              "|---|---|---|---|---|---|---|"]
+    lines += [f"| {s['family']} | {s['half']} | {s['pattern']} | {s['row']} | {s['n']} | {s['p90_over_r']:.3f} | {s['missing_ratio']:.2f} |"
+              for s in summary if s["row"].startswith("net")]
     (RESULTS / "generalisation.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -219,12 +235,14 @@ def main(argv=None) -> None:
     parser.add_argument("--first-view", type=int, default=0, help="the first of PF-Net's viewpoints to crop real buildings from")
     parser.add_argument("--patterns", nargs="+", default=list(PATTERNS), help="the houses' patterns")
     parser.add_argument("--houses", action=argparse.BooleanOptionalAction, default=True, help="run the houses")
-    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS), help="the rows to run")
+    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS + GENERAL_ROWS), help="the rows to run")
     parser.add_argument("--append", action="store_true",
                         help="keep the other cases of an existing generalisation.csv (a re-run replaces its own)")
     args = parser.parse_args(argv)
     root = ROOT / "models"
     models = {"mix": CompletionModel.load(root / "cpu_mix.onnx"), "roof": CompletionModel.load(root / "cpu_roof.onnx")}
+    if (root / GENERAL).exists():
+        models["general"] = CompletionModel.load(root / GENERAL)
     cases = list(house_cases(args.seeds, args.patterns)) if args.houses else []
     if args.real and incomplete.SHARED.exists():
         cases += list(real_crop_cases(args.real, args.views, args.first_view))
