@@ -32,6 +32,9 @@ the walls show),
 ``oracle256`` (the true missing points at the generator's output size, through ``predicted=``)
 and ``oracle_dense`` (all of them).
 
+Scans from elsewhere (houses of another generator, real crops by half and by viewpoint, with
+and without a footprint) are `benchmarks/generalisation.py`'s, through this module's `_run`.
+
 Columns: closed (watertight and usable: a model that explains under
 `policy.QualityGate.min_explained` of its points is refused by ``reconstruct`` and counts as none,
 with the error ``explains_little``), within 3% / 5% of the true volume, polygons equal to the truth's,
