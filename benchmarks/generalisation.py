@@ -15,9 +15,9 @@ Two families, apart from `benchmarks/incomplete.py`'s own generator's test seeds
   `incomplete.real_cases`). The first half of each set is the tuning half (policy constants and
   `cpu_roof` were fitted on it), the second is held out.
 
-Rows (`incomplete._run`), and, where ``models/ablations/cpu_general.onnx`` is exported (the
-candidate network of `training/config.py`'s ``cpu_general``, for every scan), ``auto_general``
-(auto with it), ``door_general`` (its points through ``predicted=``, always) and ``net_general``
+Rows (`incomplete._run`), and, for each candidate network of `CANDIDATES` that is exported
+(`training/config.py`'s ``cpu_general``, two seeds, for every scan), ``auto_<name>``
+(auto with it), ``door_<name>`` (its points through ``predicted=``, always) and ``net_<name>``
 (its points' distances), run when named in ``--rows``: ``plain`` (``complete=False``), ``auto`` (the default), ``true``
 (``complete=True``), ``oracle256`` (256 of the true missing points through ``predicted=``), and
 ``plain_footprint`` / ``auto_footprint``: plain and auto given the truth's plan as the footprint
@@ -66,9 +66,10 @@ OFFSET = (5e5, 6.5e6, 30.0)
 SEED0 = 7_000_000
 PATTERNS = ("crop25", "roof", "wall")
 ROWS = ("plain", "auto", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint")
-# Rows of a candidate network (`GENERAL`), run where it is exported: auto and the door with it.
-GENERAL_ROWS = ("auto_general", "door_general", "net_general")
-GENERAL = "ablations/cpu_general.onnx"
+# Candidate networks (`training/config.py` cpu_general, two training seeds), each for every
+# scan, airborne or not, run where exported: auto_<name>, door_<name> and net_<name>.
+CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablations/cpu_general_seed1.onnx"}
+GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "door", "net"))
 # PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_footprint_shrink`).
 TUNING_VIEWS = 2
 
@@ -114,9 +115,9 @@ def truth_footprint(truth_mesh):
 def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dict | None = None) -> dict:
     if name.endswith("_footprint"):
         return {**_row_args(name[:-len("_footprint")], removed, seed, truth_mesh, models), "footprint": truth_footprint(truth_mesh)}
-    if name.endswith("_general"):
-        # The candidate network (`training/config.py` cpu_general) for every scan, airborne or not.
-        return {{"auto": "auto", "door": "model"}[name[:-len("_general")]]: models["general"]}
+    kind, _, candidate = name.partition("_")
+    if candidate in CANDIDATES:
+        return {{"auto": "auto", "door": "model"}[kind]: models[candidate]}
     if name == "plain":
         return {}
     if name == "auto":
@@ -154,8 +155,7 @@ def run_case(case, models: dict, rows=ROWS) -> list[dict]:
         result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed, truth_mesh, models))
         out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
     nets = {"net": network_points(kept, family != "houses", models)}
-    if "general" in models:
-        nets["net_general"] = predict_missing(kept, models["general"], seed=0)
+    nets.update({f"net_{name}": predict_missing(kept, models[name], seed=0) for name in CANDIDATES if name in models})
     for name, points in nets.items():
         if name in rows or name == "net":
             quality = prediction_quality(kept, removed, points, truth_mesh)
@@ -176,7 +176,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     for (family, half, pattern), items in sorted(groups.items()):
         plains = {base: {(r["kind"], r["seed"]): _error(r) for r in items if r["row"] == base}
                   for base in ("plain", "plain_footprint")}
-        for name in ROWS + GENERAL_ROWS[:2]:
+        for name in ROWS + tuple(r for r in GENERAL_ROWS if not r.startswith("net")):
             got = [r for r in items if r["row"] == name]
             if not got:
                 continue
@@ -187,7 +187,7 @@ def summarise(rows: list[dict]) -> list[dict]:
                           "silently_wrong": sum(bool(r["closed"]) and _error(r) > 0.05 and r.get("flags") == "none" for r in got),
                           "worse_than_plain": sum(_error(r) > plain[(r["kind"], r["seed"])] + 0.01 for r in got
                                                   if (r["kind"], r["seed"]) in plain)})
-        for name in ("net", "net_general"):
+        for name in ("net", *(r for r in GENERAL_ROWS if r.startswith("net"))):
             net = [r for r in items if r["row"] == name]
             if net:
                 table.append({"family": family, "half": half, "pattern": pattern, "row": name, "n": len(net),
@@ -217,8 +217,8 @@ def write(rows: list[dict], argv) -> None:
         if not s["row"].startswith("net"):
             lines.append(f"| {s['family']} | {s['half']} | {s['pattern']} | {s['row']} | {s['n']} | {s['within_5pct']} | "
                          f"{s['silently_wrong']} | {s['worse_than_plain']} |")
-    lines += ["", "The networks' points (one draw), medians over cases: `net`, the default path's network; `net_general`, "
-              f"`models/{GENERAL}` where it was run:", "",
+    lines += ["", "The networks' points (one draw), medians over cases: `net`, the default path's network; `net_<name>`, "
+              f"the candidate of `CANDIDATES` ({', '.join(f'{k}: models/{v}' for k, v in CANDIDATES.items())}) where it was run:", "",
               "| family | half | pattern | network | cases | p90 distance to the surface / r | missing-region distance after / before |",
               "|---|---|---|---|---|---|---|"]
     lines += [f"| {s['family']} | {s['half']} | {s['pattern']} | {s['row']} | {s['n']} | {s['p90_over_r']:.3f} | {s['missing_ratio']:.2f} |"
@@ -241,8 +241,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     root = ROOT / "models"
     models = {"mix": CompletionModel.load(root / "cpu_mix.onnx"), "roof": CompletionModel.load(root / "cpu_roof.onnx")}
-    if (root / GENERAL).exists():
-        models["general"] = CompletionModel.load(root / GENERAL)
+    models.update({name: CompletionModel.load(root / path) for name, path in CANDIDATES.items() if (root / path).exists()})
     cases = list(house_cases(args.seeds, args.patterns)) if args.houses else []
     if args.real and incomplete.SHARED.exists():
         cases += list(real_crop_cases(args.real, args.views, args.first_view))
