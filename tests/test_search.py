@@ -46,8 +46,9 @@ def test_a_search_that_accepts_nothing_tries_every_widening_and_keeps_the_best_c
 
 
 def test_each_selection_s_time_limit_follows_the_attempt(monkeypatch):
-    """Restricted arrangements get `early_seconds`; the full one the caller's limit where the
-    closed model in hand explains under `min_explained` (here every model does)."""
+    """Restricted arrangements get `early_seconds`; the full one `improve_seconds` once a closed
+    model is in hand, even one that explains under `min_explained` (here every model does): it
+    can only improve on it."""
     from o3d_building.reconstruction import search
 
     limits = []
@@ -59,7 +60,7 @@ def test_each_selection_s_time_limit_follows_the_attempt(monkeypatch):
     selection = search_arrangements(inferred.planes, inferred.points, inferred.n_scanned, prepared.spacing, config.energy,
                                     config, {})
     # The second arrangement admitted no new cut: three attempts, two selections.
-    assert selection.report.attempts == 3 and limits == [1.5, config.select.time_limit]
+    assert selection.report.attempts == 3 and limits == [1.5, 0.7]
 
 
 def test_the_same_arrangement_is_told_apart_from_another():

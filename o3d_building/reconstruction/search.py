@@ -50,10 +50,15 @@ class SearchConfig:
         large block (with its footprint, 6400 variables) took 0.8-1.9 s to optimality, and at
         1 s its model hung on the machine's speed.
     improve_seconds : float
-        Seconds the full arrangement may take once a closed model explaining at least
-        ``min_explained`` is in hand: it can only improve on it (Building3D #1 took 4.5 s to gain
-        2 cm of RMS). After a sliver the full arrangement is the search for the building itself
-        and gets the caller's `SelectConfig.time_limit`.
+        Seconds the full arrangement may take once any closed model is in hand: it can only
+        improve on it (Building3D #1 took 4.5 s to gain 2 cm of RMS). With no closed model the
+        full arrangement is the search for the building itself and gets the caller's
+        `SelectConfig.time_limit`. It had that after a sliver too (a closed model explaining
+        under ``min_explained``): City3D's large block without its footprint spent 10.2 s of its
+        14.2 s on a 5198-face full arrangement that found nothing closed, and now takes 5.9 s
+        with the same model; on the 93 real buildings no full arrangement after a sliver took
+        over 0.15 s, and `benchmarks/reconstruction.py` (586 models) and `rules.py`'s 406
+        default cases give the same models either way.
     dropped_roof : float or None
         A closed model that keeps no face of detected roof planes holding more than this share
         of the scanned points is not accepted at once: the arrangement is widened (such a part
@@ -141,7 +146,7 @@ class _Search:
         limits, select = self.config.search, self.config.select
         if not final:
             return replace(select, time_limit=min(select.time_limit, limits.early_seconds))
-        if self.best is not None and self.best.explained >= limits.min_explained:
+        if self.best is not None:
             return replace(select, time_limit=min(select.time_limit, limits.improve_seconds))
         return select
 
