@@ -7,6 +7,10 @@ time ratios (working tree / base) beside each version's median time.
 
     python benchmarks/speed_ab.py --base 955106b            # Building3D and City3D, 2 runs each
     python benchmarks/speed_ab.py --base HEAD~3 --reps 3 --set building3d
+    python benchmarks/speed_ab.py --base f4869fe --set building3d city3d city3d_large
+
+A cold-start row times ``o3d-building reconstruct`` of the first building in a fresh process,
+each version (``--cold`` runs each).
 
 The base's ``o3d_building`` is extracted with ``git archive`` into a temporary folder and imported
 as ``o3d_building_base`` (the package uses relative imports only). Writes
@@ -35,7 +39,11 @@ import o3d_building as ob  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 RESULTS = ROOT / "benchmarks" / "results"
-SETS = {"building3d": ("building3d/xyz", "*.xyz"), "city3d": ("city3d", "*.ply")}
+SETS = {"building3d": ("building3d/xyz", "*.xyz"), "city3d": ("city3d", "*.ply"),
+        # City3D's large block (57 k points) without its footprint: one row of one building.
+        "city3d_large": ("city3d_large", "*.ply")}
+# The sets run by default: the large block is asked for by name (it takes seconds a run).
+DEFAULT_SETS = ("building3d", "city3d")
 
 
 def _git(*args) -> str:
@@ -103,11 +111,29 @@ def compare(base, files, reps: int) -> dict:
             "ratio_q75": float(np.quantile(ratios, 0.75)), "same": len(same), "better": better, "worse": worse}
 
 
+def cold_start(folder: Path, path: Path, reps: int) -> dict:
+    """Seconds of ``o3d-building reconstruct PATH -o model.obj`` in a fresh process, each version
+    (the base's CLI from ``folder``), alternating; the median of ``reps`` runs each."""
+    runs = {"base": [], "tree": []}
+    code = {"base": f"import sys; sys.path.insert(0, {str(folder)!r}); from o3d_building_base.cli import main; main(sys.argv[1:])",
+            "tree": "import sys; from o3d_building.cli import main; main(sys.argv[1:])"}
+    with tempfile.TemporaryDirectory() as out:
+        for rep in range(reps):
+            for name in (("base", "tree") if rep % 2 == 0 else ("tree", "base")):
+                start = time.perf_counter()
+                subprocess.run([sys.executable, "-c", code[name], "reconstruct", str(path), "-o", str(Path(out) / f"{name}.obj")],
+                               cwd=ROOT, check=True, capture_output=True)
+                runs[name].append(time.perf_counter() - start)
+    base, tree = statistics.median(runs["base"]), statistics.median(runs["tree"])
+    return {"base_s": base, "tree_s": tree, "ratio": tree / base}
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--base", required=True, help="git commit to compare the working tree against")
     parser.add_argument("--reps", type=int, default=2, help="timed runs of each version per building")
-    parser.add_argument("--set", choices=sorted(SETS), nargs="+", default=sorted(SETS))
+    parser.add_argument("--set", choices=sorted(SETS), nargs="+", default=list(DEFAULT_SETS))
+    parser.add_argument("--cold", type=int, default=3, help="fresh-process runs of each version for the cold-start row (0: none)")
     args = parser.parse_args(argv)
     file_sets = {}
     for name in args.set:
@@ -124,10 +150,13 @@ def main(argv=None) -> None:
         for lib in (base, ob):  # Open3D's first call pays for its own initialisation
             lib.reconstruct(warm, return_result=True)
         rows = {name: compare(base, files, args.reps) for name, files in file_sets.items()}
+        cold_file = next(iter(file_sets.values()))[0]
+        cold = cold_start(Path(tmp), cold_file, args.cold) if args.cold else None
     lines = ["# Side-by-side reconstruction speed (benchmarks/speed_ab.py)\n",
              f"{time.strftime('%Y-%m-%d %H:%M')}: working tree {tree} against {base_commit}, "
              f"`python benchmarks/speed_ab.py --base {args.base} --reps {args.reps}"
-             f"{' --set ' + ' '.join(args.set) if args.set != sorted(SETS) else ''}`; per building the median of "
+             f"{' --set ' + ' '.join(args.set) if list(args.set) != list(DEFAULT_SETS) else ''}"
+             f"{f' --cold {args.cold}' if args.cold != 3 else ''}`; per building the median of "
              f"{args.reps} runs of each version, alternated; ratio = working tree / base.\n",
              "Same model: equal polygon count and closedness, RMS from the input points within 1%. Better: "
              "closed where the base is not, lower RMS, or fewer faces at an RMS within 1%.\n",
@@ -137,6 +166,10 @@ def main(argv=None) -> None:
     for name, r in rows.items():
         lines.append(f"| {name} | {r['n']} | {r['base_median_s']:.3f} | {r['tree_median_s']:.3f} | {r['ratio_median']:.3f} "
                      f"| {r['ratio_q25']:.3f} to {r['ratio_q75']:.3f} | {r['same']} | {len(r['better'])} | {len(r['worse'])} |")
+    if cold is not None:
+        lines += ["", f"Cold start: `o3d-building reconstruct {cold_file.name} -o model.obj` in a fresh process, the median of "
+                  f"{args.cold} runs each, alternated: base {cold['base_s']:.2f} s, working tree {cold['tree_s']:.2f} s, "
+                  f"ratio **{cold['ratio']:.3f}**."]
     changed = [(name, m) for name, r in rows.items() for m in r["better"] + r["worse"]]
     if changed:
         lines += ["", "Models that changed (faces, RMS m, closed):", "",
