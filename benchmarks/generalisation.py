@@ -31,10 +31,12 @@ more than 5% off, no flag); worse than plain (|volume error| more than 0.01 abov
 the same footprint or none, a model that is not closed counting as 1). And the network's own points (``net``: the model the
 default path would use, `CompletionPolicy.model_for`'s choice, one draw): their p90 distance to
 the true surface over the building's radius, and the missing region's mean distance to the nearest
-point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``. The table there was built by three
-runs: the defaults (houses, and real crops from the first two viewpoints); ``--no-houses --views 5
---first-view 2 --rows plain_footprint auto_footprint auto_shrinking_footprint --append`` (the
-other viewpoints); ``--real 0 --append`` (the houses again, with every row).
+point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``. The table there was built by these
+runs, each adding its rows to the CSV: the defaults (houses, and real crops from the first two
+viewpoints); ``--no-houses --views 5 --first-view 2 --rows plain auto true plain_footprint
+auto_footprint auto_shrinking_footprint --append`` (the other viewpoints); ``--rows auto_general
+door_general net_general --append`` and the same with ``--no-houses --views 5 --first-view 2``
+(and again for ``general_seed1``); then ``--table-only``.
 """
 
 from __future__ import annotations
@@ -174,7 +176,8 @@ def summarise(rows: list[dict]) -> list[dict]:
         groups.setdefault((row["family"], row["half"], row["pattern"]), []).append(row)
     table = []
     for (family, half, pattern), items in sorted(groups.items()):
-        plains = {base: {(r["kind"], r["seed"]): _error(r) for r in items if r["row"] == base}
+        # Seeds as text: rows read back from the CSV and rows just run must meet.
+        plains = {base: {(r["kind"], str(r["seed"])): _error(r) for r in items if r["row"] == base}
                   for base in ("plain", "plain_footprint")}
         for name in ROWS + tuple(r for r in GENERAL_ROWS if not r.startswith("net")):
             got = [r for r in items if r["row"] == name]
@@ -185,8 +188,8 @@ def summarise(rows: list[dict]) -> list[dict]:
             table.append({"family": family, "half": half, "pattern": pattern, "row": name, "n": len(got),
                           "within_5pct": sum(_error(r) <= 0.05 for r in got),
                           "silently_wrong": sum(bool(r["closed"]) and _error(r) > 0.05 and r.get("flags") == "none" for r in got),
-                          "worse_than_plain": sum(_error(r) > plain[(r["kind"], r["seed"])] + 0.01 for r in got
-                                                  if (r["kind"], r["seed"]) in plain)})
+                          "worse_than_plain": sum(_error(r) > plain[(r["kind"], str(r["seed"]))] + 0.01 for r in got
+                                                  if (r["kind"], str(r["seed"])) in plain)})
         for name in ("net", *(r for r in GENERAL_ROWS if r.startswith("net"))):
             net = [r for r in items if r["row"] == name]
             if net:
@@ -236,9 +239,13 @@ def main(argv=None) -> None:
     parser.add_argument("--patterns", nargs="+", default=list(PATTERNS), help="the houses' patterns")
     parser.add_argument("--houses", action=argparse.BooleanOptionalAction, default=True, help="run the houses")
     parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS + GENERAL_ROWS), help="the rows to run")
+    parser.add_argument("--table-only", action="store_true", help="run nothing: rewrite the table from generalisation.csv")
     parser.add_argument("--append", action="store_true",
                         help="keep the other cases of an existing generalisation.csv (a re-run replaces its own)")
     args = parser.parse_args(argv)
+    if args.table_only:
+        write([_typed(r) for r in csv.DictReader(open(RESULTS / "generalisation.csv"))], argv)
+        return
     root = ROOT / "models"
     models = {"mix": CompletionModel.load(root / "cpu_mix.onnx"), "roof": CompletionModel.load(root / "cpu_roof.onnx")}
     models.update({name: CompletionModel.load(root / path) for name, path in CANDIDATES.items() if (root / path).exists()})
