@@ -200,16 +200,16 @@ def select_limits(monkeypatch):
     return limits
 
 
-def test_after_a_sliver_the_full_arrangement_gets_the_caller_s_time_limit(select_limits):
+def test_after_a_sliver_the_full_arrangement_gets_improve_seconds_and_finds_the_building(select_limits):
     """The T of `test_a_sliver_from_the_restricted_arrangement_sends_the_search_on_to_the_full_one`:
-    the restricted arrangements close only a sliver, so the full one is the search for the
-    building, not a chance to improve on a model in hand, and gets the caller's limit."""
+    the restricted arrangements close only a sliver; the full one, with a closed model in hand,
+    gets `SearchConfig.improve_seconds` (not the caller's 7 s) and still finds the building."""
     limits = select_limits
     truth = synthetic.make_building("T", seed=1)
     scan = synthetic.sample_surface(truth, 20000, seed=1, noise=0.02)
     result = ob.reconstruct(scan.points, ob.ReconstructionConfig(select=ob.SelectConfig(time_limit=7.0)), return_result=True)
     assert result.solver.attempts == 3 and len(result.polygons) == truth.n_polygons
-    assert limits[:-1] == [3.0] * (len(limits) - 1) and limits[-1] == 7.0
+    assert limits[:-1] == [3.0] * (len(limits) - 1) and limits[-1] == ob.SearchConfig().improve_seconds
 
 
 @pytest.mark.parametrize("weights", [(0.5, 0.5), (0.7, -0.1, 0.4), (0.7, float("nan"), 0.3)])
