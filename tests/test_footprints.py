@@ -137,6 +137,8 @@ def test_footprints_in_lon_lat_are_reprojected_to_the_tiles_crs(tmp_path):
                 assert a.polygon.centroid.distance(b.polygon.centroid) < 0.01
     # A projected file asked for in its own CRS, or in another horizontally equal one, is left as it is.
     assert read_footprint_layer(rd, crs="EPSG:7415")[0].polygon.equals(native[0].polygon)
+    with pytest.raises(FootprintError, match="cannot reproject"):
+        read_footprint_layer(rd, crs=999999)
 
 
 def test_footprints_in_degrees_with_no_crs_to_reproject_to_are_refused(tmp_path):

@@ -161,7 +161,7 @@ def reproject_footprints(geometries: list, source, target) -> list:
     """Shapely geometries from CRS ``source`` to ``target`` (EPSG codes, ``"EPSG:n"``, URNs,
     WKT), in x = easting / longitude order. The same horizontal frame (a compound CRS's
     horizontal part counts: EPSG:7415 is EPSG:28992 with NAP heights) leaves them as they are;
-    another needs pyproj (the ``gis`` extra)."""
+    another needs pyproj (the ``gis`` extra). An unknown CRS raises `FootprintError`."""
     source, target = _epsg_text(source), _epsg_text(target)
     if source.upper().replace("URN:OGC:DEF:CRS:EPSG::", "EPSG:") == target.upper():
         return list(geometries)
@@ -172,10 +172,14 @@ def reproject_footprints(geometries: list, source, target) -> list:
         crs = pyproj.CRS.from_user_input(crs)
         return crs.sub_crs_list[0] if crs.is_compound else crs
 
-    a, b = horizontal(source), horizontal(target)
-    if a.equals(b, ignore_axis_order=True):
+    try:
+        a, b = horizontal(source), horizontal(target)
+        same = a.equals(b, ignore_axis_order=True)
+        transformer = None if same else pyproj.Transformer.from_crs(a, b, always_xy=True)
+    except pyproj.exceptions.CRSError as exc:
+        raise FootprintError(f"cannot reproject the footprints from {source} to {target}: {exc}") from exc
+    if same:
         return list(geometries)
-    transformer = pyproj.Transformer.from_crs(a, b, always_xy=True)
     return [None if g is None else shapely.transform(g, lambda xy: np.column_stack(transformer.transform(xy[:, 0], xy[:, 1])))
             for g in geometries]
 
