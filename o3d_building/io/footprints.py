@@ -149,7 +149,10 @@ def _in_degrees(crs) -> bool:
         import pyproj
     except ImportError:
         return False
-    return pyproj.CRS.from_user_input(crs).is_geographic
+    try:
+        return pyproj.CRS.from_user_input(crs).is_geographic
+    except pyproj.exceptions.CRSError:
+        return False  # a name pyproj does not know: nothing says it is in degrees
 
 
 def _epsg_text(crs) -> str:
