@@ -124,13 +124,15 @@ def _cmd_render(args) -> int:
 
 
 def _tile_parser(sub) -> None:
+    from .city.tile import LODS
+
     tile = sub.add_parser("tile", help="reconstruct every footprint that LiDAR tiles cover into one CityJSONSeq")
     tile.add_argument("tile", nargs="+",
                       help="point cloud tiles: files, folders or globs (.las .laz, classified; or .ply, all points building points)")
     tile.add_argument("--footprints", required=True, help="footprints (.geojson, City3D's .obj, or any layer GDAL reads: .gpkg .shp ...)")
     tile.add_argument("--layer", default=None, help="the footprint file's layer (default: the first)")
-    tile.add_argument("--lod", nargs="+", choices=["1.2", "1.3", "2.2"], default=["1.2", "1.3", "2.2"],
-                      help="LoDs each building gets (default: 1.2 1.3 2.2)")
+    tile.add_argument("--lod", nargs="+", choices=list(LODS), default=list(LODS),
+                      help=f"LoDs each building gets (default: {' '.join(LODS)})")
     tile.add_argument("--attributes", default=None, help="footprint fields to carry, comma-separated (default: all)")
     tile.add_argument("--no-attributes", action="store_true", help="carry no footprint field")
     tile.add_argument("--all-footprints", action="store_true",

@@ -133,7 +133,7 @@ def _document_polygons(document: dict, transform: dict, path: Path) -> list:
     return polygons
 
 
-# The geometry types drawn, and how deep their shells lie in ``boundaries``.
+# The geometry types drawn (`_shells` finds their shells).
 _DRAWN = ("Solid", "CompositeSolid", "MultiSurface", "CompositeSurface")
 
 

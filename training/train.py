@@ -79,8 +79,6 @@ class TrainState:
         One log row an epoch so far.
     best : float
         Best validation Chamfer distance so far.
-    seconds : float
-        Training seconds spent by earlier invocations of the run.
     """
 
     generator: Generator
@@ -90,11 +88,15 @@ class TrainState:
     rng: np.random.Generator
     rows: list = field(default_factory=list)
     best: float = float("inf")
-    seconds: float = 0.0
 
     @property
     def next_epoch(self) -> int:
         return len(self.rows)
+
+    @property
+    def seconds(self) -> float:
+        """Training seconds of the run so far (its last logged epoch's, summed over invocations)."""
+        return self.rows[-1]["seconds"] if self.rows else 0.0
 
 
 # Config fields a resumed run may change: they stop a run, they do not change what it computes.
@@ -112,7 +114,7 @@ def new_state(config: TrainConfig) -> TrainState:
 
 def save_state(state: TrainState, config: TrainConfig, path: Path) -> None:
     """Write the run's state atomically (a run killed while saving keeps its last checkpoint)."""
-    payload = {"config": config.to_dict(), "rows": state.rows, "best": state.best, "seconds": state.seconds,
+    payload = {"config": config.to_dict(), "rows": state.rows, "best": state.best,
                "generator": state.generator.state_dict(), "discriminator": state.discriminator.state_dict(),
                "opt_g": state.opt_g.state_dict(), "opt_d": state.opt_d.state_dict(),
                "rng": state.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
@@ -138,7 +140,7 @@ def load_state(config: TrainConfig, path: Path) -> TrainState:
     state.opt_d.load_state_dict(saved["opt_d"])
     state.rng.bit_generator.state = saved["rng"]
     torch.set_rng_state(saved["torch_rng"])
-    state.rows, state.best, state.seconds = list(saved["rows"]), saved["best"], saved["seconds"]
+    state.rows, state.best = list(saved["rows"]), saved["best"]
     return state
 
 
@@ -204,7 +206,6 @@ def train(config: TrainConfig, out_dir: Path, quiet: bool = False, resume: bool 
             state.best = val_cd
             torch.save({"state_dict": state.generator.state_dict(), "config": config.to_dict(), "epoch": epoch}, out_dir / "best.pt")
         _write_log(state.rows, out_dir / "log.csv")
-        state.seconds = row["seconds"]
         save_state(state, config, last)
         if not quiet:
             done = int(20 * (epoch + 1) / config.epochs)

@@ -257,11 +257,8 @@ def _building(job: _Job) -> TileBuilding:
         return _footprint_only(job, "failed", f"cannot be written at scale {job.config.scale} m: {exc}", seconds)
     if "2.2" not in job.config.lods:
         building["geometry"], vertices = [], []
-    ground = building.get("attributes", {}).get("b3_h_maaiveld", job.ground_z)
-    if "1.2" in job.config.lods:
-        vertices = _add_block(building, vertices, job, ground, building.get("attributes", {}).get("b3_h_dak_70p"))
-    if "1.3" in job.config.lods:
-        vertices = _add_stepped(building, vertices, job, ground)
+    attributes = building.get("attributes", {})
+    vertices = _add_blocks(building, vertices, job, attributes.get("b3_h_maaiveld", job.ground_z), attributes.get("b3_h_dak_70p"))
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), "", seconds)
 
 
@@ -281,6 +278,16 @@ def _with_fields(ours: dict, job: _Job) -> dict:
     if job.cut:
         out["o3d_building_cut_by_tile_edge"] = True
     return out
+
+
+def _add_blocks(building: dict, vertices: list, job: _Job, ground_z, top_z) -> list:
+    """The Building with the LoD 1 blocks `TileConfig.lods` asks for appended (`_add_block`,
+    `_add_stepped`); returns the vertices of all its geometries."""
+    if "1.2" in job.config.lods:
+        vertices = _add_block(building, vertices, job, ground_z, top_z)
+    if "1.3" in job.config.lods:
+        vertices = _add_stepped(building, vertices, job, ground_z)
+    return vertices
 
 
 def _add_block(building: dict, vertices: list, job: _Job, ground_z, top_z) -> list:
@@ -334,10 +341,8 @@ def _footprint_only(job: _Job, status: str, error: str, seconds: float) -> TileB
     except ValueError as exc:  # a footprint that collapses at the vertex scale
         error = f"{error}; the footprint cannot be written at scale {job.config.scale} m: {exc}"
         building, vertices = {"type": "Building", "attributes": {**ours, "o3d_building_error": error}}, []
-    if "1.2" in job.config.lods and vertices:
-        vertices = _add_block(building, vertices, job, z, None)
-    if "1.3" in job.config.lods and vertices:
-        vertices = _add_stepped(building, vertices, job, z)
+    if vertices:
+        vertices = _add_blocks(building, vertices, job, z, None)
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), error, seconds)
 
 
@@ -485,7 +490,7 @@ def _read_tiles(tile, config: TileConfig) -> _Tiles:
         points, on_ground, epsg = _read_tile(path, config)
         building.append(points)
         ground.append(on_ground)
-        boxes.append(_tile_box(path, np.concatenate([points, on_ground])))
+        boxes.append(_tile_box(path, points))
         if epsg is not None:
             codes[epsg] = path
     if len(codes) > 1:
@@ -495,7 +500,8 @@ def _read_tiles(tile, config: TileConfig) -> _Tiles:
 
 
 def _tile_box(path: Path, points: np.ndarray):
-    """The plan box a tile covers: its LAS header's bounds, else its points'."""
+    """The plan box a tile covers: its LAS header's bounds, else its (building) points': a
+    file that is no LAS holds no ground class."""
     import shapely
 
     if path.suffix.lower() in (".las", ".laz"):
@@ -620,13 +626,10 @@ def _footprints(footprints, id_field, layer, epsg) -> list:
 def _covered(records: list, extent, config: TileConfig) -> tuple[list, list, list]:
     """The footprints to write (those the tiles' extent reaches, or all with
     `TileConfig.all_footprints`), whether each is covered, and whether the extent's edge cuts it."""
-    keep, covered, cut = [], [], []
-    inside_extent = extent.buffer(1e-6) if not extent.is_empty else extent
-    for record in records:
-        reached = not extent.is_empty and extent.intersects(record.polygon)
-        if not reached and not config.all_footprints:
-            continue
-        keep.append(record)
-        covered.append(reached)
-        cut.append(reached and not inside_extent.contains(record.polygon))
-    return keep, covered, cut
+    import shapely
+
+    polygons = [record.polygon for record in records]
+    reached = np.zeros(len(records), dtype=bool) if extent.is_empty else shapely.intersects(extent, polygons)
+    cut = reached & ~shapely.contains(extent.buffer(1e-6), polygons) if len(records) else reached
+    keep = np.flatnonzero(reached | config.all_footprints)
+    return [records[k] for k in keep], reached[keep].tolist(), cut[keep].tolist()

@@ -318,6 +318,10 @@ def footprint_object(footprint, ground_z: float, translate: np.ndarray, scale: f
     return building, unique.tolist()
 
 
+# An LoD 1 block's semantic surfaces, indexed by its values: 0 ground, 1 wall, 2 roof.
+_BLOCK_SURFACES = ({"type": "GroundSurface"}, {"type": "WallSurface"}, {"type": "RoofSurface"})
+
+
 def block_geometry(footprint, ground_z: float, top_z: float, translate: np.ndarray, scale: float = 0.001,
                    first_vertex: int = 0, lod: str = "1.2"):
     """An LoD 1 block: the footprint extruded from ``ground_z`` to ``top_z`` (metres, input
@@ -356,7 +360,7 @@ def block_geometry(footprint, ground_z: float, top_z: float, translate: np.ndarr
         raise ValueError(f"the footprint collapses below three vertices at scale {scale} m")
     surfaces = [ground, *walls, roof]
     values = [0] + [1] * len(walls) + [2]
-    semantics = {"surfaces": [{"type": "GroundSurface"}, {"type": "WallSurface"}, {"type": "RoofSurface"}], "values": [values]}
+    semantics = {"surfaces": [dict(surface) for surface in _BLOCK_SURFACES], "values": [values]}
     return {"type": "Solid", "lod": lod, "boundaries": [surfaces], "semantics": semantics}, unique.tolist()
 
 
@@ -394,7 +398,7 @@ def stepped_geometry(parts: list, ground_z: float, translate: np.ndarray, scale:
             vertices += more
     if not solids:
         raise ValueError("no part of the footprint stands above the ground")
-    surfaces = [{"type": "GroundSurface"}, {"type": "WallSurface"}, {"type": "RoofSurface"}]
+    surfaces = [dict(surface) for surface in _BLOCK_SURFACES]
     return {"type": "CompositeSolid", "lod": lod, "boundaries": solids, "semantics": {"surfaces": surfaces, "values": values}}, vertices
 
 
