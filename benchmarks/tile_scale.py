@@ -8,7 +8,7 @@ buildings of five roof kinds, ``--points`` points each, on ground points every 2
 LAZ with its footprints as GeoJSON, then run through `reconstruct_tile` to a CityJSONSeq in a
 fresh process, ``--workers`` workers, a 60 s limit a building. Per size: the seconds for the
 whole tile and per building, the buildings closed, the tile's points, and the peak resident
-memory of the main process and of its largest worker. Writes ``benchmarks/results/tile_scale.md``.
+memory of the main process and of its largest worker (its own high-water mark, polled). Writes ``benchmarks/results/tile_scale.md``.
 """
 
 from __future__ import annotations
@@ -27,17 +27,39 @@ sys.path.insert(0, str(ROOT))
 RESULTS = ROOT / "benchmarks" / "results"
 KINDS = ("gable", "hip", "flat", "shed", "pyramid")
 
-# The child: reconstruct the tile, then print what it measured as one JSON line.
+# The child: reconstruct the tile, then print what it measured as one JSON line. A worker's peak
+# is its own VmHWM, polled: ``RUSAGE_CHILDREN``'s ru_maxrss is not one, as a child forked to be
+# spawned starts with the parent's resident set (a worker replaced late counted the parent's).
 _CHILD = """
-import json, resource, sys, time
+import json, os, resource, sys, threading, time
 from o3d_building.city.tile import TileConfig, reconstruct_tile
 las, footprints, out, workers = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+peaks = {}
+def poll():
+    me = os.getpid()
+    while True:
+        try:
+            children = open(f"/proc/{me}/task/{me}/children").read().split()
+        except OSError:
+            children = []
+        for pid in children:
+            try:
+                status = open(f"/proc/{pid}/status").read()
+                cmd = open(f"/proc/{pid}/cmdline").read()
+            except OSError:
+                continue
+            if "resource_tracker" in cmd or "VmHWM" not in status:
+                continue
+            hwm = int(status.split("VmHWM:")[1].split()[0]) / 1024
+            peaks[pid] = max(peaks.get(pid, 0.0), hwm)
+        time.sleep(0.5)
+threading.Thread(target=poll, daemon=True).start()
 start = time.perf_counter()
 buildings = reconstruct_tile(las, footprints, out, config=TileConfig(workers=workers, time_limit=60.0))
 seconds = time.perf_counter() - start
 print(json.dumps({"seconds": seconds, "buildings": len(buildings), "ok": sum(b.status in ("ok", "doubtful") for b in buildings),
                   "main_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                  "worker_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}))
+                  "worker_mb": max(peaks.values(), default=0.0), "worker_processes": len(peaks)}))
 """
 
 

@@ -102,7 +102,8 @@ def _cmd_tile(args) -> int:
     attributes = False if args.no_attributes else tuple(args.attributes.split(",")) if args.attributes else True
     config = TileConfig(classes=tuple(args.classes) if args.classes else None, ground_classes=tuple(args.ground_classes),
                         buffer=args.buffer, workers=args.workers, time_limit=args.time_limit if args.time_limit > 0 else None,
-                        lods=tuple(args.lod), attributes=attributes, all_footprints=args.all_footprints)
+                        lods=tuple(args.lod), attributes=attributes, all_footprints=args.all_footprints,
+                        engine=args.engine, scheduler=args.scheduler)
     buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg,
                                  resume=args.resume, layer=args.layer)
     counts = {status: sum(b.status == status for b in buildings)
@@ -143,6 +144,10 @@ def _tile_parser(sub) -> None:
     tile.add_argument("--ground-classes", type=int, nargs="*", default=[2], help="LAS classes of ground points (default: 2)")
     tile.add_argument("--buffer", type=float, default=0.5, help="metres a footprint is grown by for its points (default 0.5)")
     tile.add_argument("--workers", type=int, default=1, help="parallel processes")
+    tile.add_argument("--engine", choices=["process", "dask"], default="process",
+                      help="our process pool (default; with the time limit), or a dask cluster (the dask extra)")
+    tile.add_argument("--scheduler", default=None,
+                      help="with --engine dask: a running scheduler's address (default: a LocalCluster of --workers)")
     tile.add_argument("--time-limit", type=float, default=600.0,
                       help="wall-clock seconds a building may take before it is stopped (default 600; 0: none)")
     tile.add_argument("--epsg", type=int, default=None, help="the tiles' EPSG code (default: from the LAS headers' WKT); footprints in another CRS are reprojected to it")

@@ -10,7 +10,7 @@ import o3d_building as ob
 
 from o3d_building import synthetic
 from o3d_building.cli import main
-from o3d_building.city.tile import TileConfig, points_by_footprint, reconstruct_tile
+from o3d_building.city.tile import TileConfig, reconstruct_tile
 from o3d_building.io.footprints import read_footprints
 
 SCHEMAS = Path(__file__).resolve().parents[2] / "shared" / "schemas" / "cityjson-2.0"
@@ -101,25 +101,23 @@ def test_tile_command_and_exit_code(tile_files, capsys):
     assert len(out.read_text().splitlines()) == 5
 
 
-def test_two_workers_give_the_same_features(tile_files):
+def test_two_workers_and_a_dask_cluster_give_the_same_features(tile_files):
     _, las, footprints, folder = tile_files
     one = reconstruct_tile(las, footprints, id_field="identificatie")
-    two = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(workers=2))
-    for a, b in zip(one, two):
-        assert a.feature["vertices"] == b.feature["vertices"]
-        assert a.feature["CityObjects"][a.id]["geometry"] == b.feature["CityObjects"][b.id]["geometry"]
-
-
-def test_points_by_footprint_matches_a_plain_test():
-    import shapely
-
-    rng = np.random.default_rng(0)
-    xy = rng.uniform(0, 200, size=(50000, 2))
-    squares = [shapely.box(x, y, x + 15, y + 10) for x, y in rng.uniform(0, 180, size=(20, 2))]
-    fast = points_by_footprint(xy, squares, buffer=0.5)
-    for square, got in zip(squares, fast):
-        want = np.flatnonzero(shapely.contains_xy(square.buffer(0.5), xy[:, 0], xy[:, 1]))
-        assert np.array_equal(got, want)
+    runs = [reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(workers=2))]
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        pass  # the dask extra is not installed: the pool alone
+    else:
+        runs.append(reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(workers=2, engine="dask")))
+    untimed = lambda b: {k: v for k, v in b.feature["CityObjects"][b.id]["attributes"].items() if k != "seconds"}  # noqa: E731
+    for other in runs:
+        assert [b.id for b in other] == [b.id for b in one]
+        for a, b in zip(one, other):
+            assert a.status == b.status and a.feature["vertices"] == b.feature["vertices"]
+            assert a.feature["CityObjects"][a.id]["geometry"] == b.feature["CityObjects"][b.id]["geometry"]
+            assert untimed(a) == untimed(b)
 
 
 def test_six_houses_on_ground_every_one_closed_within_ten_percent(tmp_path):
@@ -166,24 +164,6 @@ def test_a_building_past_the_time_limit_keeps_its_footprint_feature(tile_files):
     assert stopped.status == "timeout" and attributes["status"] == "timeout"
     assert "time limit" in attributes["o3d_building_error"]
     assert stopped.feature["CityObjects"][name]["geometry"][0]["lod"] == "0"
-
-
-def test_a_las_tile_read_in_chunks_keeps_exactly_the_classes_asked_for(tile_files, monkeypatch):
-    import laspy
-
-    from o3d_building.city import tile as tile_module
-
-    _, las, _, _ = tile_files
-    whole = laspy.read(str(las))
-    classes = np.asarray(whole.classification)
-    xyz = np.column_stack([whole.x, whole.y, whole.z])
-    monkeypatch.setattr(tile_module, "_LAS_CHUNK", 997)  # many chunks, the last one partial
-    building, ground, epsg = tile_module._read_tile(las, TileConfig())
-    np.testing.assert_array_equal(building, xyz[classes == 6])
-    np.testing.assert_array_equal(ground, xyz[classes == 2])
-    assert len(xyz) > 5 * 997 and epsg == tile_module._las_epsg(whole.header)
-    everything, _, _ = tile_module._read_tile(las, TileConfig(classes=None))
-    np.testing.assert_array_equal(everything, xyz)
 
 
 def test_a_corrupt_las_tile_is_a_typed_read_error(tmp_path):

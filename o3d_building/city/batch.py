@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import BuildingError, require
+from ..errors import BuildingError
 
 __all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS", "SEQUENCE_NAME", "MERGED_NAME"]
 
@@ -290,7 +290,9 @@ def _resumed_items(sources: list, outputs: list, out: Path, collect: bool, merge
 def _run(jobs: list, engine: str, workers: int, time_limit: float | None, scheduler, done) -> None:
     """Run ``jobs`` on the engine, calling ``done(index, item)`` as each building finishes."""
     if engine == "dask":
-        for index, item in _run_dask(jobs, workers, scheduler):
+        from .workers import run_on_dask
+
+        for index, item in run_on_dask(_one, jobs, workers, scheduler):
             done(index, item)
     elif workers <= 1 and time_limit is None:
         for index, payload in jobs:
@@ -300,33 +302,6 @@ def _run(jobs: list, engine: str, workers: int, time_limit: float | None, schedu
 
         with WorkerPool(min(max(workers, 1), len(jobs)), time_limit, _one, _lost) as pool:
             pool.run(jobs, done)
-
-
-def _run_dask(jobs: list, workers: int, scheduler: str | None):
-    """(index, item) of each job on a dask.distributed cluster: the one at ``scheduler``, the
-    client already running in this process, or a LocalCluster of ``workers`` processes."""
-    require("dask", "dask", "a dask batch run")
-    distributed = require("distributed", "dask", "a dask batch run")
-    own = None
-    if scheduler is not None:
-        client = own = distributed.Client(scheduler)
-    else:
-        try:
-            client = distributed.default_client()
-        except ValueError:
-            cluster = distributed.LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                                               dashboard_address=None)
-            client = own = distributed.Client(cluster)
-    try:
-        futures = client.map(_one, [payload for _, payload in jobs], pure=False)
-        for (index, _), future in zip(jobs, futures):
-            yield index, future.result()
-    finally:
-        if own is not None:
-            cluster = own.cluster
-            own.close()
-            if cluster is not None and scheduler is None:
-                cluster.close()
 
 
 def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers: int = 1,

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import BuildingError, MeshWriteError, PointCloudReadError
-from ..io.clouds import LAS_CHUNK_POINTS
+from ..errors import BuildingError, MeshWriteError
 from .blocks import StepConfig, height_tiers
+from .gather import FootprintPoints, open_tiles, points_by_footprint, tile_paths
 
 __all__ = ["TileConfig", "TileBuilding", "points_by_footprint", "reconstruct_tile", "tile_paths", "LODS"]
 
@@ -50,7 +50,13 @@ class TileConfig:
     scale : float
         Vertex quantum of the CityJSONSeq (metres).
     workers : int
-        Parallel processes.
+        Parallel processes (of our pool, or of a dask LocalCluster).
+    engine : str
+        ``"process"`` (our pool, with the time limit) or ``"dask"`` (a ``dask.distributed``
+        cluster, the ``dask`` extra: ``scheduler``'s, the client running in this process, or a
+        LocalCluster of ``workers`` processes; no time limit), each giving the same features.
+    scheduler : str or None
+        With ``engine="dask"``: a running scheduler's address (``"tcp://host:8786"``).
     time_limit : float or None
         Seconds one building may take (in a worker process): past it the building is stopped,
         its feature is its footprint with ``status`` ``"timeout"``, and the worker is replaced.
@@ -69,6 +75,10 @@ class TileConfig:
     all_footprints : bool
         Footprints that no tile covers are left out (they belong to another run); True writes
         them too, as their LoD 0 footprint with ``status`` ``"no points"``.
+    walls_on_footprint : bool
+        The LoD 2.2 model is cut to its footprint and the slits it leaves along the footprint's
+        edges are filled (`reconstruction.footprint_walls`), so that neighbours share their
+        party walls (`benchmarks/party_walls.py`). False keeps the model as reconstructed.
     """
 
     classes: tuple | None = (6,)
@@ -78,13 +88,18 @@ class TileConfig:
     min_points: int = 30
     scale: float = 0.001
     workers: int = 1
+    engine: str = "process"
+    scheduler: str | None = None
     time_limit: float | None = 600.0
     lods: tuple = ("1.2", "1.3", "2.2")
     steps: StepConfig = StepConfig()
     attributes: bool | tuple = True
     all_footprints: bool = False
+    walls_on_footprint: bool = True
 
     def __post_init__(self):
+        if self.engine not in ("process", "dask"):
+            raise ValueError(f"engine must be 'process' or 'dask', not {self.engine!r}")
         if not self.lods or set(self.lods) - set(LODS):
             raise ValueError(f"lods must be some of {LODS}, not {self.lods!r}")
 
@@ -113,100 +128,6 @@ class TileBuilding:
     feature: dict
     error: str = ""
     seconds: float = 0.0
-
-
-def points_by_footprint(xy: np.ndarray, footprints: list, buffer: float, cell: float = 10.0) -> list[np.ndarray]:
-    """Indices of the points over each footprint (grown by ``buffer`` metres).
-
-    A grid of ``cell``-metre cells indexes the points once (one sort); each footprint tests only
-    the points of the cells its box covers, with shapely's vectorised ``contains_xy``. Cost
-    grows with the points near footprints, not with points times footprints.
-
-    Parameters
-    ----------
-    xy : (N, 2) float64
-    footprints : list of shapely Polygon
-    """
-    import shapely
-
-    if len(xy) == 0:
-        return [np.zeros(0, dtype=np.int64) for _ in footprints]
-    origin = xy.min(axis=0)
-    cells = np.floor((xy - origin) / cell).astype(np.int64)
-    n_rows = int(cells[:, 1].max()) + 1
-    key = cells[:, 0] * n_rows + cells[:, 1]
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
-    out = []
-    for polygon in footprints:
-        grown = polygon.buffer(buffer) if buffer > 0 else polygon
-        x0, y0, x1, y1 = grown.bounds
-        c0 = np.floor((np.array([x0, y0]) - origin) / cell).astype(np.int64)
-        c1 = np.floor((np.array([x1, y1]) - origin) / cell).astype(np.int64)
-        columns = np.arange(max(c0[0], 0), c1[0] + 1)
-        low, high = max(c0[1], 0), min(c1[1], n_rows - 1)
-        if len(columns) == 0 or low > high:
-            out.append(np.zeros(0, dtype=np.int64))
-            continue
-        starts = np.searchsorted(sorted_key, columns * n_rows + low, side="left")
-        ends = np.searchsorted(sorted_key, columns * n_rows + high, side="right")
-        near = np.concatenate([order[a:b] for a, b in zip(starts, ends)]) if len(columns) else np.zeros(0, np.int64)
-        inside = shapely.contains_xy(grown, xy[near, 0], xy[near, 1])
-        out.append(np.sort(near[inside]))
-    return out
-
-
-def _las_epsg(header) -> int | None:
-    """The EPSG code of a LAS header's WKT coordinate system VLR, or None.
-
-    Read from the WKT itself (the outermost ``AUTHORITY["EPSG", "N"]`` of WKT 1, or ``ID["EPSG", N]``
-    of WKT 2, which close the string), so that pyproj is not needed.
-    """
-    import re
-
-    for vlr in list(getattr(header, "vlrs", [])) + list(getattr(header, "evlrs", None) or []):
-        text = getattr(vlr, "string", None)
-        if not text:
-            continue
-        codes = re.findall(r'(?:AUTHORITY|ID)\[\s*"EPSG"\s*,\s*"?(\d+)"?\s*\]', text)
-        if codes:
-            return int(codes[-1])
-    return None
-
-
-# Points a LAS/LAZ tile is read in at a time (`io.clouds.LAS_CHUNK_POINTS`): only the building and
-# ground classes of each chunk are kept, so a tile costs the memory of those points, not of
-# every point and dimension.
-_LAS_CHUNK = LAS_CHUNK_POINTS
-
-
-def _read_tile(path: Path, config: TileConfig):
-    """Building points and ground points of a tile, and its CRS's EPSG code (or None)."""
-    suffix = path.suffix.lower()
-    if suffix in (".las", ".laz"):
-        return _read_las_tile(path, config)
-    from ..io.clouds import read_point_cloud
-
-    return np.asarray(read_point_cloud(path).points), np.zeros((0, 3)), None
-
-
-def _read_las_tile(path: Path, config: TileConfig):
-    """`_read_tile` of a LAS/LAZ file, in chunks of `_LAS_CHUNK` points."""
-    from ..io.clouds import las_chunks, las_points
-
-    building, ground, header = [], [], None
-    for header, chunk in las_chunks(path, _LAS_CHUNK):
-        classes = np.asarray(chunk.classification)
-        wanted = np.ones(len(classes), dtype=bool) if config.classes is None else np.isin(classes, list(config.classes))
-        on_ground = np.isin(classes, list(config.ground_classes))
-        kept = wanted | on_ground
-        points = las_points(chunk[kept])
-        building.append(points[wanted[kept]])
-        ground.append(points[on_ground[kept]])
-    # One header a file: its coordinate system is read once, not once a chunk.
-    epsg = _las_epsg(header) if header is not None else None
-    return (np.concatenate(building) if building else np.zeros((0, 3)),
-            np.concatenate(ground) if ground else np.zeros((0, 3)), epsg)
 
 
 @dataclass
@@ -239,6 +160,8 @@ def _building(job: _Job) -> TileBuilding:
             reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(job.ground_z)))
         try:
             result = reconstruct(job.points, reconstruction, return_result=True, footprint=job.footprint)
+            if job.config.walls_on_footprint and result.watertight:
+                _put_on_footprint(result, job.footprint)
             if job.cut and result.watertight:
                 # The tiles hold part of the building: its model is of that part.
                 result.flags.append("cut_by_tile_edge")
@@ -260,6 +183,23 @@ def _building(job: _Job) -> TileBuilding:
     attributes = building.get("attributes", {})
     vertices = _add_blocks(building, vertices, job, attributes.get("b3_h_maaiveld", job.ground_z), attributes.get("b3_h_dak_70p"))
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), "", seconds)
+
+
+def _put_on_footprint(result, footprint) -> None:
+    """The model's walls moved onto its footprint's edges in place (`footprint_walls`); a model
+    the booleans cannot mend stays as it was, flagged ``walls_off_footprint``."""
+    from ..geometry.polygons import to_open3d_mesh
+    from ..reconstruction.footprint_walls import polygon_shares, walls_on_footprint
+
+    try:
+        moved = walls_on_footprint(result.polygons, footprint)
+    except ValueError:
+        result.flags.append("walls_off_footprint")
+        return
+    result.predicted_share = polygon_shares(result.polygons, moved.polygons, result.predicted_share, 0.0)
+    result.inferred_share = polygon_shares(result.polygons, moved.polygons, result.inferred_share, 1.0)
+    result.polygons, result.volume = moved.polygons, moved.volume
+    result.mesh = to_open3d_mesh(moved.vertices, moved.triangles)
 
 
 def _with_fields(ours: dict, job: _Job) -> dict:
@@ -346,17 +286,24 @@ def _footprint_only(job: _Job, status: str, error: str, seconds: float) -> TileB
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), error, seconds)
 
 
-def _run(jobs: list, config: TileConfig, on_done) -> None:
-    """``on_done(k, TileBuilding)`` for every footprint's job as it ends: in this process when
-    there is no time limit and one worker, else in a `workers.WorkerPool` that stops a building
-    at the limit."""
-    if not jobs or (config.time_limit is None and config.workers <= 1):
+def _run(jobs, count: int, config: TileConfig, on_done) -> None:
+    """``on_done(k, TileBuilding)`` for every footprint's job (``count`` of them, from an
+    iterable) as it ends: on a dask cluster (`TileConfig.engine`), in this process when there is
+    no time limit and one worker, else in a `workers.WorkerPool` that stops a building at the
+    limit."""
+    if config.engine == "dask" and count:
+        from .workers import run_on_dask
+
+        for k, building in run_on_dask(_building, jobs, config.workers, config.scheduler):
+            on_done(k, building)
+        return
+    if not count or (config.time_limit is None and config.workers <= 1):
         for k, job in jobs:
             on_done(k, _building(job))
         return
     from .workers import WorkerPool
 
-    with WorkerPool(min(max(config.workers, 1), len(jobs)), config.time_limit, _building, _footprint_only) as pool:
+    with WorkerPool(min(max(config.workers, 1), count), config.time_limit, _building, _footprint_only) as pool:
         pool.run(jobs, on_done)
 
 
@@ -443,78 +390,6 @@ def _unique_ids(named: list) -> list:
     return out
 
 
-def tile_paths(tile) -> list[Path]:
-    """The point files a tile argument names: a file, a folder (its point files), a glob pattern
-    (``"tiles/*.laz"``), or a list of these; sorted, each once."""
-    import glob
-
-    from ..io.clouds import POINT_FORMATS
-
-    items = list(tile) if isinstance(tile, (list, tuple)) else [tile]
-    paths: list[Path] = []
-    for item in items:
-        item = Path(os.fspath(item))
-        if item.is_dir():
-            paths += sorted(p for p in item.iterdir() if p.suffix.lower() in POINT_FORMATS)
-        elif any(ch in str(item) for ch in "*?["):
-            paths += sorted(Path(p) for p in glob.glob(str(item)))
-        else:
-            paths.append(item)
-    unique = sorted(set(p.resolve() for p in paths))
-    missing = [str(p) for p in unique if not p.is_file()]
-    if not unique or missing:
-        raise PointCloudReadError(f"no tile file at {', '.join(missing) or tile}")
-    return unique
-
-
-@dataclass
-class _Tiles:
-    """The tiles' building and ground points (one frame), their CRS, and the plan area they cover."""
-
-    building: np.ndarray
-    ground: np.ndarray
-    epsg: int | None
-    extent: object  # shapely geometry: the union of the tiles' boxes
-
-
-def _read_tiles(tile, config: TileConfig) -> _Tiles:
-    """Every tile's points, gathered: a building over two tiles gets the points of both."""
-    import shapely
-
-    if not isinstance(tile, (str, Path, list, tuple)):
-        points = np.asarray(tile, dtype=np.float64)
-        box = shapely.box(*points[:, :2].min(axis=0), *points[:, :2].max(axis=0)) if len(points) else shapely.Polygon()
-        return _Tiles(points, np.zeros((0, 3)), None, box)
-    building, ground, boxes, codes = [], [], [], {}
-    for path in tile_paths(tile):
-        points, on_ground, epsg = _read_tile(path, config)
-        building.append(points)
-        ground.append(on_ground)
-        boxes.append(_tile_box(path, points))
-        if epsg is not None:
-            codes[epsg] = path
-    if len(codes) > 1:
-        raise BuildingError("the tiles are in different coordinate reference systems: "
-                            + ", ".join(f"EPSG:{code} ({path.name})" for code, path in codes.items()))
-    return _Tiles(np.concatenate(building), np.concatenate(ground), next(iter(codes), None), shapely.union_all(boxes))
-
-
-def _tile_box(path: Path, points: np.ndarray):
-    """The plan box a tile covers: its LAS header's bounds, else its (building) points': a
-    file that is no LAS holds no ground class."""
-    import shapely
-
-    if path.suffix.lower() in (".las", ".laz"):
-        from ..errors import require
-
-        laspy = require("laspy", "las", "reading LAS/LAZ files")
-        with laspy.open(str(path)) as reader:
-            return shapely.box(*reader.header.mins[:2], *reader.header.maxs[:2])
-    if len(points) == 0:
-        return shapely.Polygon()
-    return shapely.box(*points[:, :2].min(axis=0), *points[:, :2].max(axis=0))
-
-
 def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None, config: TileConfig = TileConfig(),
                      reconstruction=None, epsg: int | None = None, resume: bool = False, layer=None) -> list[TileBuilding]:
     """Reconstruct every footprint that a set of tiles covers; optionally write the CityJSONSeq.
@@ -549,65 +424,55 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
     from ..pipeline import ReconstructionConfig
 
     reconstruction = reconstruction or ReconstructionConfig()
-    tiles = _read_tiles(tile, config)
+    tiles = open_tiles(tile)
     epsg = epsg if epsg is not None else tiles.epsg
     named, covered, cut = _covered(_footprints(footprints, id_field, layer, epsg), tiles.extent, config)
-    building_points, ground_points = tiles.building, tiles.ground
-    index, rings = _points_of(tiles, [f.polygon for f in named], config)
-    low = building_points.min(axis=0) if len(building_points) else np.zeros(3)
-    translate = np.floor(low / config.scale) * config.scale
-    # A tile is Z-up; reconstruct crops to the footprint (grown by the tile's buffer) itself.
-    per_building = replace(reconstruction, footprint_buffer=config.buffer,
-                           up="z" if reconstruction.up == "auto" else reconstruction.up)
-    output = Path(os.fspath(output)) if output is not None else None
-    earlier = _earlier_features(output, translate, config.scale) if resume and output is not None else {}
-    done: list = [None] * len(named)
-    writer = None
-    if output is not None:
-        partial, fresh = _partial_paths(output)
-        # A resumed run reads the files it was given before it writes a new one beside them.
-        writer = _InOrder(fresh if earlier else partial, cityjsonseq_header(translate, config.scale, epsg), len(named))
+    with FootprintPoints([f.polygon for f in named], config.buffer, config.ground_ring, wanted=covered) as gathered:
+        gathered.gather(tiles, config.classes, config.ground_classes)
+        low = gathered.low if gathered.low is not None else np.zeros(3)
+        translate = np.floor(low / config.scale) * config.scale
+        # A tile is Z-up; reconstruct crops to the footprint (grown by the tile's buffer) itself.
+        per_building = replace(reconstruction, footprint_buffer=config.buffer,
+                               up="z" if reconstruction.up == "auto" else reconstruction.up)
+        output = Path(os.fspath(output)) if output is not None else None
+        earlier = _earlier_features(output, translate, config.scale) if resume and output is not None else {}
+        done: list = [None] * len(named)
+        writer = None
+        if output is not None:
+            partial, fresh = _partial_paths(output)
+            # A resumed run reads the files it was given before it writes a new one beside them.
+            writer = _InOrder(fresh if earlier else partial, cityjsonseq_header(translate, config.scale, epsg), len(named))
 
-    def finished(k: int, building: TileBuilding) -> None:
-        done[k] = building
-        if writer is not None:
-            writer(k, building)
+        def finished(k: int, building: TileBuilding) -> None:
+            done[k] = building
+            if writer is not None:
+                writer(k, building)
 
-    jobs = []
-    for k, footprint in enumerate(named):
-        kept = _resumed(earlier[footprint.id]) if footprint.id in earlier else None
-        if kept is not None and kept.status not in _RUN_AGAIN:
-            finished(k, kept)
-            continue
-        job = _Job(footprint.id, building_points[index[k]], footprint.polygon, _ground_z(ground_points, rings, k),
-                   per_building, translate, config, footprint.attributes, cut[k])
-        if covered[k]:
-            jobs.append((k, job))
-        else:
-            finished(k, _footprint_only(job, "no points", "no tile covers the footprint", 0.0))
-    try:
-        _run(jobs, config, finished)
-    finally:
-        if writer is not None:
-            writer.close()
+        def job(k: int) -> _Job:
+            f = named[k]
+            return _Job(f.id, gathered.points(k), f.polygon, gathered.ground_z(k), per_building, translate, config,
+                        f.attributes, cut[k])
+
+        todo = []
+        for k, footprint in enumerate(named):
+            kept = _resumed(earlier[footprint.id]) if footprint.id in earlier else None
+            if kept is not None and kept.status not in _RUN_AGAIN:
+                finished(k, kept)
+            elif covered[k]:
+                todo.append(k)
+            else:
+                finished(k, _footprint_only(job(k), "no points", "no tile covers the footprint", 0.0))
+        try:
+            # Each building's points are read back as its turn comes, not all at once.
+            _run(((k, job(k)) for k in todo), len(todo), config, finished)
+        finally:
+            if writer is not None:
+                writer.close()
     if writer is not None:
         writer.path.replace(output)
         for path in _partial_paths(output):
             path.unlink(missing_ok=True)
     return done
-
-
-def _ground_z(ground_points: np.ndarray, rings, k: int) -> float | None:
-    """The median height of the ground points around footprint ``k``; None without them."""
-    return float(np.median(ground_points[rings[k], 2])) if rings is not None and len(rings[k]) else None
-
-
-def _points_of(tiles: _Tiles, polygons: list, config: TileConfig):
-    """Per footprint, the indices of its building points (grown by ``buffer``) and of the ground
-    points around it (``ground_ring``; None without ground points)."""
-    index = points_by_footprint(tiles.building[:, :2], polygons, config.buffer)
-    rings = points_by_footprint(tiles.ground[:, :2], polygons, config.ground_ring) if len(tiles.ground) else None
-    return index, rings
 
 
 def _footprints(footprints, id_field, layer, epsg) -> list:

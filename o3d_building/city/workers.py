@@ -1,4 +1,5 @@
-"""Worker processes with a wall-clock limit a job: the pool `batch` and `tile` run buildings in.
+"""Worker processes with a wall-clock limit a job: the pool `batch` and `tile` run buildings in;
+or a dask cluster (`run_on_dask`).
 
 A job that runs past the limit is stopped with its process, a process that dies (a crash
 inside a dependency) is noticed, and either way the job is reported and its process replaced,
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["WorkerPool"]
+__all__ = ["WorkerPool", "run_on_dask"]
 
 
 def _worker(function, tasks, results) -> None:
@@ -63,16 +64,19 @@ class WorkerPool:
         sender.close()  # the child holds its end: the parent's read then ends when the child dies
         return {"process": process, "tasks": tasks, "results": results, "job": None, "since": None}
 
-    def run(self, jobs: list, on_done) -> None:
-        """Run ``jobs`` ((index, payload) pairs); ``on_done(index, item)`` as each ends."""
+    def run(self, jobs, on_done) -> None:
+        """Run ``jobs`` ((index, payload) pairs, any iterable: each is taken only when a process
+        is free for it); ``on_done(index, item)`` as each ends."""
         from multiprocessing.connection import wait
 
-        pending = list(reversed(jobs))
-        while pending or any(slot["job"] is not None for slot in self._slots):
+        pending = iter(jobs)
+        upcoming = next(pending, None)
+        while upcoming is not None or any(slot["job"] is not None for slot in self._slots):
             for slot in self._slots:
-                if slot["job"] is None and pending:
-                    slot["job"], slot["since"] = pending.pop(), None
+                if slot["job"] is None and upcoming is not None:
+                    slot["job"], slot["since"] = upcoming, None
                     slot["tasks"].put(slot["job"])
+                    upcoming = next(pending, None)
             ready = wait([slot["results"] for slot in self._slots], timeout=0.2)
             for slot in self._slots:
                 if slot["results"] not in ready:
@@ -133,3 +137,51 @@ class WorkerPool:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def run_on_dask(function, jobs, workers: int, scheduler: str | None = None):
+    """``(index, function(payload))`` for each of ``jobs`` ((index, payload) pairs, any iterable)
+    on a dask.distributed cluster, as each ends: the cluster at ``scheduler``, the client already
+    running in this process, or a LocalCluster of ``workers`` processes (the ``dask`` extra).
+
+    At most twice as many jobs as the cluster has threads are handed out at once, each taken from
+    ``jobs`` only then: a tile's buildings are read back one by one, not all held at once. No
+    time limit applies; ``function`` must not raise.
+    """
+    from ..errors import require
+
+    require("dask", "dask", "a dask run")
+    distributed = require("distributed", "dask", "a dask run")
+    own = None
+    if scheduler is not None:
+        client = own = distributed.Client(scheduler)
+    else:
+        try:
+            client = distributed.default_client()
+        except ValueError:
+            cluster = distributed.LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+                                               dashboard_address=None)
+            client = own = distributed.Client(cluster)
+    try:
+        pending, index_of, finished = iter(jobs), {}, distributed.as_completed()
+
+        def submit() -> None:
+            job = next(pending, None)
+            if job is not None:
+                future = client.submit(function, job[1], pure=False)
+                index_of[future.key] = job[0]
+                finished.add(future)
+
+        for _ in range(2 * max(sum(client.nthreads().values()), 1)):
+            submit()
+        for future in finished:
+            item = future.result()
+            yield index_of.pop(future.key), item
+            future.release()
+            submit()
+    finally:
+        if own is not None:
+            cluster = own.cluster
+            own.close()
+            if cluster is not None and scheduler is None:
+                cluster.close()
