@@ -11,10 +11,8 @@ shared edge (within ``--band`` metres of it):
   two roofs' 70th-percentile heights over the ground (m^3, an estimate of the overlap volume);
 - gap: the area of the two footprints near the shared edge that neither solid covers (m^2).
 
-Both with the models' walls put on their footprints' edges (`TileConfig.walls_on_footprint`,
-the default) and without, in one run. Per variant also the fit: each modelled building's median
-distance from its building points over its footprint to its LoD 2.2 solid, and the median and
-90th percentile of that over the buildings (m).
+Also the fit: each modelled building's median distance from its building points over its
+footprint to its LoD 2.2 solid, and the median and 90th percentile of that over the buildings (m).
 
 Writes ``benchmarks/results/party_walls.md``.
 """
@@ -137,13 +135,13 @@ def measure(pair, footprints, plans, heights, band: float) -> dict:
             "gap_m2": gap}
 
 
-def run(on_footprint: bool, args, footprints: dict, points: np.ndarray) -> dict:
-    """One variant's buildings, pairs measured, and fit."""
+def run(args, footprints: dict, points: np.ndarray) -> dict:
+    """The tile's buildings, pairs measured, and fit."""
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "tile.city.jsonl"
         buildings = reconstruct_tile(sorted(DATA.glob("*.laz")), DATA / "bag_footprints.geojson", out,
-                                     config=TileConfig(time_limit=None, walls_on_footprint=on_footprint))
+                                     config=TileConfig(time_limit=None))
         transform = json.loads(out.read_text().splitlines()[0])["transform"]
     plans = {b.id: solid_plan(b, transform) for b in buildings}
     attributes = {b.id: b.feature["CityObjects"][b.id]["attributes"] for b in buildings}
@@ -165,8 +163,7 @@ def main(argv=None) -> None:
 
     footprints = {f.id: f.polygon for f in read_footprint_layer(DATA / "bag_footprints.geojson")}
     points = building_points()
-    variants = {"walls on the footprint (default)": run(True, args, footprints, points),
-                "as reconstructed (`walls_on_footprint=False`)": run(False, args, footprints, points)}
+    variants = {"default": run(args, footprints, points)}
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     first = next(iter(variants.values()))
     lines = [f"# Party walls ({time.strftime('%Y-%m-%d')}, {commit})", "",

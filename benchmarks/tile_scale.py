@@ -27,11 +27,12 @@ sys.path.insert(0, str(ROOT))
 RESULTS = ROOT / "benchmarks" / "results"
 KINDS = ("gable", "hip", "flat", "shed", "pyramid")
 
-# The child: reconstruct the tile, then print what it measured as one JSON line. A worker's peak
-# is its own VmHWM, polled: ``RUSAGE_CHILDREN``'s ru_maxrss is not one, as a child forked to be
-# spawned starts with the parent's resident set (a worker replaced late counted the parent's).
+# The child: reconstruct the tile, then print what it measured as one JSON line. Peaks are each
+# process's own VmHWM (a worker's polled): ru_maxrss is not one, as a forked child starts with its
+# parent's resident set (this child counted the synthetic tile its parent held; a worker
+# replaced late counted the parent's).
 _CHILD = """
-import json, os, resource, sys, threading, time
+import json, os, sys, threading, time
 from o3d_building.city.tile import TileConfig, reconstruct_tile
 las, footprints, out, workers = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 peaks = {}
@@ -58,7 +59,7 @@ start = time.perf_counter()
 buildings = reconstruct_tile(las, footprints, out, config=TileConfig(workers=workers, time_limit=60.0))
 seconds = time.perf_counter() - start
 print(json.dumps({"seconds": seconds, "buildings": len(buildings), "ok": sum(b.status in ("ok", "doubtful") for b in buildings),
-                  "main_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "main_mb": int(open("/proc/self/status").read().split("VmHWM:")[1].split()[0]) / 1024,
                   "worker_mb": max(peaks.values(), default=0.0), "worker_processes": len(peaks)}))
 """
 

@@ -75,10 +75,6 @@ class TileConfig:
     all_footprints : bool
         Footprints that no tile covers are left out (they belong to another run); True writes
         them too, as their LoD 0 footprint with ``status`` ``"no points"``.
-    walls_on_footprint : bool
-        The LoD 2.2 model is cut to its footprint and the slits it leaves along the footprint's
-        edges are filled (`reconstruction.footprint_walls`), so that neighbours share their
-        party walls (`benchmarks/party_walls.py`). False keeps the model as reconstructed.
     """
 
     classes: tuple | None = (6,)
@@ -95,7 +91,6 @@ class TileConfig:
     steps: StepConfig = StepConfig()
     attributes: bool | tuple = True
     all_footprints: bool = False
-    walls_on_footprint: bool = True
 
     def __post_init__(self):
         if self.engine not in ("process", "dask"):
@@ -160,8 +155,6 @@ def _building(job: _Job) -> TileBuilding:
             reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(job.ground_z)))
         try:
             result = reconstruct(job.points, reconstruction, return_result=True, footprint=job.footprint)
-            if job.config.walls_on_footprint and result.watertight:
-                _put_on_footprint(result, job.footprint)
             if job.cut and result.watertight:
                 # The tiles hold part of the building: its model is of that part.
                 result.flags.append("cut_by_tile_edge")
@@ -183,23 +176,6 @@ def _building(job: _Job) -> TileBuilding:
     attributes = building.get("attributes", {})
     vertices = _add_blocks(building, vertices, job, attributes.get("b3_h_maaiveld", job.ground_z), attributes.get("b3_h_dak_70p"))
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), "", seconds)
-
-
-def _put_on_footprint(result, footprint) -> None:
-    """The model's walls moved onto its footprint's edges in place (`footprint_walls`); a model
-    the booleans cannot mend stays as it was, flagged ``walls_off_footprint``."""
-    from ..geometry.polygons import to_open3d_mesh
-    from ..reconstruction.footprint_walls import polygon_shares, walls_on_footprint
-
-    try:
-        moved = walls_on_footprint(result.polygons, footprint)
-    except ValueError:
-        result.flags.append("walls_off_footprint")
-        return
-    result.predicted_share = polygon_shares(result.polygons, moved.polygons, result.predicted_share, 0.0)
-    result.inferred_share = polygon_shares(result.polygons, moved.polygons, result.inferred_share, 1.0)
-    result.polygons, result.volume = moved.polygons, moved.volume
-    result.mesh = to_open3d_mesh(moved.vertices, moved.triangles)
 
 
 def _with_fields(ours: dict, job: _Job) -> dict:
