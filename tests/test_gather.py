@@ -72,7 +72,6 @@ def test_gathered_chunk_by_chunk_each_footprint_gets_what_the_whole_tile_gives(t
                 assert len(gathered.points(k)) == 0 and gathered.ground_z(k) is None
                 continue
             np.testing.assert_array_equal(gathered.points(k), building[want_points[k]])
-            assert gathered.counts[k] == len(want_points[k])
             if len(want_rings[k]):
                 assert gathered.ground_z(k) == np.median(ground[want_rings[k], 2])
             else:

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BuildingError
+from .workers import run_jobs
 
 __all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS", "SEQUENCE_NAME", "MERGED_NAME"]
 
@@ -287,23 +288,6 @@ def _resumed_items(sources: list, outputs: list, out: Path, collect: bool, merge
     return items, lines
 
 
-def _run(jobs: list, engine: str, workers: int, time_limit: float | None, scheduler, done) -> None:
-    """Run ``jobs`` on the engine, calling ``done(index, item)`` as each building finishes."""
-    if engine == "dask":
-        from .workers import run_on_dask
-
-        for index, item in run_on_dask(_one, jobs, workers, scheduler):
-            done(index, item)
-    elif workers <= 1 and time_limit is None:
-        for index, payload in jobs:
-            done(index, _one(payload))
-    elif jobs:
-        from .workers import WorkerPool
-
-        with WorkerPool(min(max(workers, 1), len(jobs)), time_limit, _one, _lost) as pool:
-            pool.run(jobs, done)
-
-
 def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers: int = 1,
                       engine: str = "process", epsg: int | None = None, time_limit: float | None = 600.0,
                       resume: bool = False, progress: bool = False, reader=None,
@@ -375,7 +359,7 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
             bar.update(1)
 
     try:
-        _run(jobs, engine, workers, time_limit, scheduler, done)
+        run_jobs(_one, _lost, jobs, len(jobs), engine, workers, time_limit, scheduler, done)
         if collect:
             _write_collected(items, lines, out, epsg, merged=merged)
     finally:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import BuildingError, PointCloudReadError, require
+from ..errors import BuildingError, PointCloudReadError
 from ..io.clouds import LAS_CHUNK_POINTS
 
 __all__ = ["TileSources", "FootprintPoints", "open_tiles", "tile_chunks", "tile_paths", "points_by_footprint"]
@@ -105,12 +105,9 @@ def open_tiles(tile) -> TileSources:
     items, boxes, codes = [], [], {}
     for path in tile_paths(tile):
         if _is_las(path):
-            laspy = require("laspy", "las", "reading LAS/LAZ files")
-            try:
-                with laspy.open(str(path)) as reader:
-                    header = reader.header
-            except Exception as exc:  # laspy raises several unrelated types on corrupt files
-                raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
+            from ..io.clouds import las_header
+
+            header = las_header(path)
             items.append(path)
             boxes.append(shapely.box(*header.mins[:2], *header.maxs[:2]))
             epsg = _las_epsg(header)
@@ -228,7 +225,6 @@ class FootprintPoints:
         self._bounds = np.array([p.bounds for p in self._rings]).reshape(-1, 4)
         self._folder = tempfile.TemporaryDirectory(prefix="o3d_building_tile_", dir=folder)
         self.low = None  # (3,) the lowest building point's coordinates, each axis on its own
-        self.counts = np.zeros(len(footprints), dtype=np.int64)
 
     def gather(self, tiles: TileSources, classes, ground_classes) -> "FootprintPoints":
         """Read every tile once, chunk by chunk (`tile_chunks`), appending each footprint's points."""
@@ -250,8 +246,6 @@ class FootprintPoints:
         for k, inside in _hits(points[:, :2], polygons, near):
             with open(self._path(k, kind), "ab") as handle:
                 handle.write(np.ascontiguousarray(keep(points[inside]), dtype="<f8").tobytes())
-            if kind == "b":
-                self.counts[k] += len(inside)
 
     def _path(self, k: int, kind: str) -> str:
         return os.path.join(self._folder.name, f"{k}.{kind}")

@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import BuildingError, MeshWriteError
 from .blocks import StepConfig, height_tiers
 from .gather import FootprintPoints, open_tiles, points_by_footprint, tile_paths
+from .workers import run_jobs
 
 __all__ = ["TileConfig", "TileBuilding", "points_by_footprint", "reconstruct_tile", "tile_paths", "LODS"]
 
@@ -262,27 +263,6 @@ def _footprint_only(job: _Job, status: str, error: str, seconds: float) -> TileB
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), error, seconds)
 
 
-def _run(jobs, count: int, config: TileConfig, on_done) -> None:
-    """``on_done(k, TileBuilding)`` for every footprint's job (``count`` of them, from an
-    iterable) as it ends: on a dask cluster (`TileConfig.engine`), in this process when there is
-    no time limit and one worker, else in a `workers.WorkerPool` that stops a building at the
-    limit."""
-    if config.engine == "dask" and count:
-        from .workers import run_on_dask
-
-        for k, building in run_on_dask(_building, jobs, config.workers, config.scheduler):
-            on_done(k, building)
-        return
-    if not count or (config.time_limit is None and config.workers <= 1):
-        for k, job in jobs:
-            on_done(k, _building(job))
-        return
-    from .workers import WorkerPool
-
-    with WorkerPool(min(max(config.workers, 1), count), config.time_limit, _building, _footprint_only) as pool:
-        pool.run(jobs, on_done)
-
-
 # What a resumed tile runs again: the buildings whose worker was stopped or died.
 _RUN_AGAIN = ("timeout", "crashed")
 
@@ -327,11 +307,14 @@ def _resumed(feature: dict) -> TileBuilding:
 
 
 class _InOrder:
-    """Writes features to a CityJSONSeq in footprint order as they arrive in any order, each line
-    flushed: a tile stopped part-way leaves every building before the first unfinished one."""
+    """Every footprint's `TileBuilding` (``done``) as they arrive in any order and, with a
+    ``path``, each written to that CityJSONSeq in footprint order, each line flushed: a tile
+    stopped part-way leaves every building before the first unfinished one."""
 
-    def __init__(self, path: Path, header: dict, count: int):
-        self.path, self.done, self.next = path, [None] * count, 0
+    def __init__(self, path: Path | None, header: dict, count: int):
+        self.path, self.done, self.next, self.handle = path, [None] * count, 0, None
+        if path is None:
+            return
         try:
             self.handle = open(path, "w", encoding="utf-8")
             self._line(header)
@@ -344,6 +327,8 @@ class _InOrder:
 
     def __call__(self, k: int, building: TileBuilding) -> None:
         self.done[k] = building
+        if self.handle is None:
+            return
         try:
             while self.next < len(self.done) and self.done[self.next] is not None:
                 self._line(self.done[self.next].feature)
@@ -352,7 +337,8 @@ class _InOrder:
             raise MeshWriteError(f"{self.path}: {exc}") from exc
 
     def close(self) -> None:
-        self.handle.close()
+        if self.handle is not None:
+            self.handle.close()
 
 
 def _unique_ids(named: list) -> list:
@@ -412,17 +398,9 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
                                up="z" if reconstruction.up == "auto" else reconstruction.up)
         output = Path(os.fspath(output)) if output is not None else None
         earlier = _earlier_features(output, translate, config.scale) if resume and output is not None else {}
-        done: list = [None] * len(named)
-        writer = None
-        if output is not None:
-            partial, fresh = _partial_paths(output)
-            # A resumed run reads the files it was given before it writes a new one beside them.
-            writer = _InOrder(fresh if earlier else partial, cityjsonseq_header(translate, config.scale, epsg), len(named))
-
-        def finished(k: int, building: TileBuilding) -> None:
-            done[k] = building
-            if writer is not None:
-                writer(k, building)
+        # A resumed run reads the files it was given before it writes a new one beside them.
+        path = None if output is None else _partial_paths(output)[1 if earlier else 0]
+        finished = _InOrder(path, cityjsonseq_header(translate, config.scale, epsg), len(named))
 
         def job(k: int) -> _Job:
             f = named[k]
@@ -440,15 +418,15 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
                 finished(k, _footprint_only(job(k), "no points", "no tile covers the footprint", 0.0))
         try:
             # Each building's points are read back as its turn comes, not all at once.
-            _run(((k, job(k)) for k in todo), len(todo), config, finished)
+            run_jobs(_building, _footprint_only, ((k, job(k)) for k in todo), len(todo), config.engine, config.workers,
+                     config.time_limit, config.scheduler, finished)
         finally:
-            if writer is not None:
-                writer.close()
-    if writer is not None:
-        writer.path.replace(output)
+            finished.close()
+    if output is not None:
+        finished.path.replace(output)
         for path in _partial_paths(output):
             path.unlink(missing_ok=True)
-    return done
+    return finished.done
 
 
 def _footprints(footprints, id_field, layer, epsg) -> list:

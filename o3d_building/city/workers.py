@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["WorkerPool", "run_on_dask"]
+__all__ = ["WorkerPool", "run_jobs", "run_on_dask"]
 
 
 def _worker(function, tasks, results) -> None:
@@ -185,3 +185,22 @@ def run_on_dask(function, jobs, workers: int, scheduler: str | None = None):
             own.close()
             if cluster is not None and scheduler is None:
                 cluster.close()
+
+
+def run_jobs(function, lost, jobs, count: int, engine: str, workers: int, time_limit: float | None,
+             scheduler: str | None, on_done) -> None:
+    """``on_done(index, function(payload))`` for each of ``count`` jobs ((index, payload) pairs,
+    any iterable) as it ends: on a dask cluster (``engine="dask"``, `run_on_dask`), in this
+    process when there is no time limit and one worker, else in a `WorkerPool` that stops a job
+    at the limit (``lost`` gives its item)."""
+    if not count:
+        return
+    if engine == "dask":
+        for index, item in run_on_dask(function, jobs, workers, scheduler):
+            on_done(index, item)
+    elif workers <= 1 and time_limit is None:
+        for index, payload in jobs:
+            on_done(index, function(payload))
+    else:
+        with WorkerPool(min(max(workers, 1), count), time_limit, function, lost) as pool:
+            pool.run(jobs, on_done)

@@ -135,6 +135,16 @@ def las_chunks(path: Path, chunk_points: int = LAS_CHUNK_POINTS):
         raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
 
 
+def las_header(path: Path):
+    """A LAS/LAZ file's header (laspy's), its points unread; `PointCloudReadError` when it is not one."""
+    laspy = require("laspy", "las", "reading LAS/LAZ files")
+    try:
+        with laspy.open(str(path)) as reader:
+            return reader.header
+    except Exception as exc:  # laspy raises several unrelated types on corrupt files
+        raise PointCloudReadError(f"{path}: cannot be read as LAS/LAZ: {exc}") from exc
+
+
 def las_points(data) -> np.ndarray:
     """(N, 3) float64 x y z of a ``LasData`` or point record, its scale and offset applied (metres)."""
     return np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)]).astype(np.float64)
