@@ -28,6 +28,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import tables  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
 from o3d_building.geometry.evaluate import roof_distances  # noqa: E402
@@ -89,7 +92,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     override = json.loads(args.override)
     config = configured(override)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    commit = tables.commit()
     # Rows measured on uncommitted library code say so.
     if subprocess.run(["git", "status", "--porcelain", "--", "o3d_building"], cwd=ROOT, capture_output=True, text=True).stdout.strip():
         commit += "+dirty"

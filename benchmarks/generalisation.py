@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -54,6 +53,8 @@ from scipy.spatial import cKDTree
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import tables  # noqa: E402
 
 import houses  # noqa: E402
 import incomplete  # noqa: E402
@@ -203,11 +204,8 @@ def write(rows: list[dict], argv) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     keys = ["family", "half", "pattern", "kind", "seed", "row", "closed", "volume_error", "flags", "completion", "error",
             "seconds", "p90_over_r", "missing_ratio"]
-    with open(RESULTS / "generalisation.csv", "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    tables.write_csv(RESULTS / "generalisation.csv", rows, keys)
+    commit = tables.commit()
     lines = [f"# Completion on scans never tuned on ({time.strftime('%Y-%m-%d')}, {commit})", "",
              f"Command: `{' '.join(['python benchmarks/generalisation.py', *(argv if argv is not None else sys.argv[1:])])}`"
              + (" (the cases it did not run were run earlier: `git log` on the csv)" if "--append" in (argv or sys.argv) else "") + ". "

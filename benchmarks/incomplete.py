@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -57,6 +56,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import tables  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
@@ -428,17 +430,14 @@ def main(argv=None) -> None:
         rows = old + rows
     keys = ["set", "pattern", "kind", "seed", "row", "closed", "volume_error", "faces", "faces_equal", "predicted_faces",
             "hausdorff", "fit_within", "predictions_kept", "seconds", "completion", "flags", "error", "solver"]
-    with open(RESULTS / f"{args.out}.csv", "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
+    tables.write_csv(RESULTS / f"{args.out}.csv", rows, keys)
     _write_table(rows, args, argv)
 
 
 def _write_table(rows: list[dict], args, argv) -> None:
     """``<out>.md``: the command, the commit, and the tables of ``rows`` (every (case, row) pair
     of ``<out>.csv``; with ``--append`` or ``--table-only`` the other pairs were run earlier)."""
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    commit = tables.commit()
     summary = summarise(rows)
     lines = [f"# Incomplete scans end to end ({time.strftime('%Y-%m-%d')}, {commit})", "",
              f"Command: `python benchmarks/incomplete.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "

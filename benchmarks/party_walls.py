@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -31,6 +30,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import tables  # noqa: E402
 
 from o3d_building.city.tile import TileConfig, reconstruct_tile  # noqa: E402
 
@@ -164,7 +166,7 @@ def main(argv=None) -> None:
     footprints = {f.id: f.polygon for f in read_footprint_layer(DATA / "bag_footprints.geojson")}
     points = building_points()
     variants = {"default": run(args, footprints, points)}
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    commit = tables.commit()
     first = next(iter(variants.values()))
     lines = [f"# Party walls ({time.strftime('%Y-%m-%d')}, {commit})", "",
              f"Command: `{' '.join(['python benchmarks/party_walls.py', *(argv if argv is not None else sys.argv[1:])])}`"

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -42,6 +41,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import tables  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
@@ -236,11 +237,8 @@ def main(argv=None) -> None:
     every = [rule for rule in RULES if any(r["rule"] == rule for r in rows)]
     RESULTS.mkdir(parents=True, exist_ok=True)
     keys = ["set", "half", "case", "rule", "usable", "faces", "volume", "volume_error", "rms", "flags", "error"]
-    with open(RESULTS / "rules.csv", "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    tables.write_csv(RESULTS / "rules.csv", rows, keys)
+    commit = tables.commit()
     lines = [f"# Rules switched off (benchmarks/rules.py, {time.strftime('%Y-%m-%d')}, {commit})", "",
              f"`python benchmarks/rules.py{' --rules ' + ' '.join(args.rules) if args.rules != list(RULES) else ''}"
              f"{' --append' if args.append else ''}`: {len(all_cases)} cases, {time.perf_counter() - start:.0f} s"

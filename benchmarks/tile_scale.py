@@ -23,6 +23,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import tables  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 KINDS = ("gable", "hip", "flat", "shed", "pyramid")
@@ -88,7 +91,7 @@ def main(argv=None) -> None:
         for n in args.sizes:
             rows.append(run_size(n, args.points, args.workers, Path(folder)))
             print(rows[-1], flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    commit = tables.commit()
     lines = [f"# A tile at growing numbers of buildings ({time.strftime('%Y-%m-%d')}, {commit})", "",
              f"Command: `{' '.join(['python benchmarks/tile_scale.py', *(argv if argv is not None else sys.argv[1:])])}`; "
              f"{args.points} points a building, {args.workers} workers. Seconds are wall-clock for the whole tile "
