@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .city.workers import ENGINES
 from .errors import BuildingError
 
 
@@ -144,7 +145,7 @@ def _tile_parser(sub) -> None:
     tile.add_argument("--ground-classes", type=int, nargs="*", default=[2], help="LAS classes of ground points (default: 2)")
     tile.add_argument("--buffer", type=float, default=0.5, help="metres a footprint is grown by for its points (default 0.5)")
     tile.add_argument("--workers", type=int, default=1, help="parallel processes")
-    tile.add_argument("--engine", choices=["process", "dask"], default="process",
+    tile.add_argument("--engine", choices=list(ENGINES), default="process",
                       help="our process pool (default; with the time limit), or a dask cluster (the dask extra)")
     tile.add_argument("--scheduler", default=None,
                       help="with --engine dask: a running scheduler's address (default: a LocalCluster of --workers)")
@@ -200,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--resume", action="store_true", help="skip buildings whose output exists and is valid")
     batch.add_argument("--quiet", action="store_true", help="no progress bar")
     batch.add_argument("--workers", type=int, default=1, help="parallel processes")
-    batch.add_argument("--engine", choices=["process", "dask"], default="process")
+    batch.add_argument("--engine", choices=list(ENGINES), default="process")
     batch.add_argument("--scheduler", default=None,
                        help="with --engine dask: a running scheduler's address (default: a LocalCluster of --workers)")
     batch.add_argument("--epsg", type=int, default=None, help="EPSG code recorded in CityJSON output")

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BuildingError
-from .workers import run_jobs
+from .workers import ENGINES, run_jobs
 
 __all__ = ["BatchItem", "reconstruct_files", "write_summary", "SUMMARY_COLUMNS", "SEQUENCE_NAME", "MERGED_NAME"]
 
@@ -253,8 +253,8 @@ def _outputs(sources: list, out: Path, fmt: str, merge: bool) -> tuple[bool, boo
 def _check_run(fmt: str, engine: str, time_limit: float | None) -> None:
     if fmt not in _FORMATS:
         raise ValueError(f"fmt must be one of {_FORMATS}, not {fmt!r}")
-    if engine not in ("process", "dask"):
-        raise ValueError(f"engine must be 'process' or 'dask', not {engine!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, not {engine!r}")
     if time_limit is not None and not time_limit > 0:
         raise ValueError(f"time_limit must be a positive number of seconds or None, not {time_limit!r}")
 

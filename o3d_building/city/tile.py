@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import BuildingError, MeshWriteError
 from .blocks import StepConfig, height_tiers
 from .gather import FootprintPoints, open_tiles, points_by_footprint, tile_paths
-from .workers import run_jobs
+from .workers import ENGINES, run_jobs
 
 __all__ = ["TileConfig", "TileBuilding", "points_by_footprint", "reconstruct_tile", "tile_paths", "LODS"]
 
@@ -94,8 +94,8 @@ class TileConfig:
     all_footprints: bool = False
 
     def __post_init__(self):
-        if self.engine not in ("process", "dask"):
-            raise ValueError(f"engine must be 'process' or 'dask', not {self.engine!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, not {self.engine!r}")
         if not self.lods or set(self.lods) - set(LODS):
             raise ValueError(f"lods must be some of {LODS}, not {self.lods!r}")
 

@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["WorkerPool", "run_jobs", "run_on_dask"]
+__all__ = ["ENGINES", "WorkerPool", "run_jobs", "run_on_dask"]
+
+#: Where jobs can run (`run_jobs`): our process pool, or a dask cluster.
+ENGINES = ("process", "dask")
 
 
 def _worker(function, tasks, results) -> None:
