@@ -3,7 +3,9 @@
     python benchmarks/party_walls.py          # the shared Amsterdam tile pair, BAG footprints
 
 Each footprint the tiles cover is reconstructed on its own (`reconstruct_tile`, the footprint as
-its outline). For every pair of footprints whose boundaries share more than ``--min-shared``
+its outline), in two rows: ``as_reconstructed`` (`TileConfig.walls_on_footprint` off) and
+``walls_on_footprint`` (the default: the model's roof put on its footprint,
+`reconstruction.extrude`). For every pair of footprints whose boundaries share more than ``--min-shared``
 metres, the two LoD 2.2 solids' plans (their GroundSurface polygons) are compared near the
 shared edge (within ``--band`` metres of it):
 
@@ -38,6 +40,8 @@ from o3d_building.city.tile import TileConfig, reconstruct_tile  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = ROOT.parent / "shared" / "data" / "amsterdam_tiles"
+#: Rows: the model as reconstructed, and its roof put on its footprint (the default).
+VARIANTS = {"as_reconstructed": False, "walls_on_footprint": True}
 
 
 def solid_plan(building, transform: dict):
@@ -137,13 +141,13 @@ def measure(pair, footprints, plans, heights, band: float) -> dict:
             "gap_m2": gap}
 
 
-def run(args, footprints: dict, points: np.ndarray) -> dict:
-    """The tile's buildings, pairs measured, and fit."""
+def run(args, footprints: dict, points: np.ndarray, config: TileConfig) -> dict:
+    """The tile's buildings under ``config``, pairs measured, and fit."""
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "tile.city.jsonl"
         buildings = reconstruct_tile(sorted(DATA.glob("*.laz")), DATA / "bag_footprints.geojson", out,
-                                     config=TileConfig(time_limit=None))
+                                     config=config)
         transform = json.loads(out.read_text().splitlines()[0])["transform"]
     plans = {b.id: solid_plan(b, transform) for b in buildings}
     attributes = {b.id: b.feature["CityObjects"][b.id]["attributes"] for b in buildings}
@@ -165,7 +169,8 @@ def main(argv=None) -> None:
 
     footprints = {f.id: f.polygon for f in read_footprint_layer(DATA / "bag_footprints.geojson")}
     points = building_points()
-    variants = {"default": run(args, footprints, points)}
+    variants = {name: run(args, footprints, points, TileConfig(time_limit=None, walls_on_footprint=on))
+                for name, on in VARIANTS.items()}
     commit = tables.commit()
     first = next(iter(variants.values()))
     lines = [f"# Party walls ({time.strftime('%Y-%m-%d')}, {commit})", "",

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BuildingError, MeshWriteError
+from ..reconstruction.extrude import result_on_footprint
 from .blocks import StepConfig, height_tiers
 from .gather import FootprintPoints, open_tiles, points_by_footprint, tile_paths
 from .workers import ENGINES, run_jobs
@@ -76,6 +77,10 @@ class TileConfig:
     all_footprints : bool
         Footprints that no tile covers are left out (they belong to another run); True writes
         them too, as their LoD 0 footprint with ``status`` ``"no points"``.
+    walls_on_footprint : bool
+        The closed LoD 2.2 model's roof is put on its footprint (`reconstruction.extrude`): its
+        walls stand on the footprint's edges, so that neighbours share their party walls. A
+        model that this would leave open stays as it was. False: the model as reconstructed.
     """
 
     classes: tuple | None = (6,)
@@ -92,6 +97,7 @@ class TileConfig:
     steps: StepConfig = StepConfig()
     attributes: bool | tuple = True
     all_footprints: bool = False
+    walls_on_footprint: bool = True
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -156,6 +162,8 @@ def _building(job: _Job) -> TileBuilding:
             reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(job.ground_z)))
         try:
             result = reconstruct(job.points, reconstruction, return_result=True, footprint=job.footprint)
+            if job.config.walls_on_footprint and result.watertight:
+                result = result_on_footprint(result, job.footprint)[0]
             if job.cut and result.watertight:
                 # The tiles hold part of the building: its model is of that part.
                 result.flags.append("cut_by_tile_edge")

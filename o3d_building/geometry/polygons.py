@@ -266,6 +266,7 @@ def region_polygons(
     triangles: np.ndarray,
     regions: np.ndarray,
     bottom_z: float | None = None,
+    drop_collinear: bool = True,
 ) -> list[Polygon]:
     """Boundary polygons (with holes) of each planar region.
 
@@ -279,6 +280,9 @@ def region_polygons(
     bottom_z : float, optional
         z of the model's bottom (metres); downward faces there are labelled ground.
         Defaults to the lowest vertex.
+    drop_collinear : bool
+        Drop ring vertices between collinear edges; False keeps them, where a neighbouring
+        face's edge ends there (a written solid then has no T-junction).
 
     Returns
     -------
@@ -305,7 +309,7 @@ def region_polygons(
         normal = (normals[in_region] * weights[:, None]).sum(axis=0)
         normal /= np.linalg.norm(normal)
         loops = _chain_loops(half[boundary & in_region[owner]])
-        rings = [_drop_collinear(vertices[loop]) for loop in loops]
+        rings = [_drop_collinear(vertices[loop]) if drop_collinear else vertices[loop] for loop in loops]
         signed = [signed_ring_area(r, normal) for r in rings]
         outer_index = int(np.argmax(signed))
         outer = rings[outer_index]
