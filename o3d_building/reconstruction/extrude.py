@@ -100,6 +100,33 @@ _ON_EDGE = 1e-7
 # is a sliver of the noding, joined to its neighbour.
 _MIN_WIDTH = 5
 
+# Metres: heights at one vertex closer than this are one (the roofs there move to it): two roof
+# faces of a model meet along a hip or at a corner a few millimetres apart, and a wall between
+# them would be a sliver (synthetic hip houses of the tile tests: 2-6 mm, up to seven such
+# walls a house). Under CityJSON validators' usual planarity tolerance (val3dity's 1 cm), which
+# the moved roofs then keep.
+_SAME_HEIGHT = 0.008
+
+# Metres: two neighbouring roof parts whose heights agree this well along their shared boundary
+# meet at a ridge or valley there (their planes' intersection), which a slit beside them carries on.
+_RIDGE_TOLERANCE = 0.05
+
+# Metres: roof shadows' vertices this close to the footprint's (or its edges) move onto them.
+# Under AHN's point spacing (0.3 m and more), so never a corner the points show.
+_SNAP = 0.02
+
+# Metres: a roof part narrower than this (twice its area over its perimeter) where it shows from
+# above is the model's roof face edging past its neighbour's, not a roof of its own: it is left
+# to the slits (one such 4 cm triangle a synthetic gable's ridge end).
+_MIN_PART_WIDTH = 0.05
+
+# The extruded faces are merged into one polygon a plane when they are this parallel (degrees)
+# and within this many grid steps of each other (`planar_regions`): the grid's rounding kinks a
+# straight wall by half a step at a node, and judged on the plane of one piece, the other's far
+# end is off by twice that (a synthetic gable's end wall in two).
+_MERGE_ANGLE = 1.0
+_MERGE_GRIDS = 3
+
 # A roof face whose unit normal's z is below this is too steep to carry a cell (a wall labelled
 # roof by a hair): its plan is a sliver and its plane's height runs away over a slit.
 _MIN_NORMAL_Z = 0.05
@@ -136,7 +163,7 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
     shift = np.r_[origin, 0.0]
     planes = np.array([[*p.normal, p.offset + float(p.normal @ shift)] for p in roofs])
     parts, cut = _roof_parts([p.translated(-shift) for p in roofs], plan, config.grid)
-    parts, filled = _fill_slits(parts, plan, config.grid)
+    parts, filled = _fill_slits(parts, plan, planes, config.grid)
     cells = _cells(parts, plan, config.grid)
     if not cells:
         return Extruded(cut=cut, filled=filled)
@@ -151,11 +178,20 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
         return Extruded([f.translated(shift) for f in faces], vertices + shift, triangles, status, 0.0, filled, cut)
     # One polygon a plane: the arrangement's cells of one roof and a wall's pieces along one
     # footprint edge are merged, their rings keeping every vertex a neighbour needs.
-    regions = planar_regions(vertices, triangles, distance_tol=config.grid)
+    regions = planar_regions(vertices, triangles, angle_tol_deg=_MERGE_ANGLE, distance_tol=_MERGE_GRIDS * config.grid)
     merged = [p.translated(shift) for p in region_polygons(vertices, triangles, regions, float(ground_z), drop_collinear=False)]
+    if any(_collapses(p.outer, config.grid) for p in merged):
+        # A face under a grid step across would be dropped when written: the shell would open.
+        return Extruded(merged, vertices + shift, triangles, "CollapsesAtGrid", 0.0, filled, cut)
     first = np.unique(regions, return_index=True)[1]
     sources = np.array([chosen[on_roof[f]] if on_roof[f] >= 0 else -1 for f in face[first]], dtype=np.int64)
     return Extruded(merged, vertices + shift, triangles, status, volume, filled, cut, sources)
+
+
+def _collapses(ring: np.ndarray, grid: float) -> bool:
+    """Whether a ring keeps fewer than three distinct vertices on the grid."""
+    q = np.round(ring / grid).astype(np.int64)
+    return int(np.any(q != np.roll(q, 1, axis=0), axis=1).sum()) < 3
 
 
 def _two_faces_an_edge(triangles: np.ndarray) -> bool:
@@ -196,12 +232,15 @@ def _roof_parts(roofs: list, plan, grid: float) -> tuple[dict, float]:
     import shapely
 
     shadows = [shapely.make_valid(shapely.Polygon(p.outer[:, :2], [h[:, :2] for h in p.holes])) for p in roofs]
+    # A model's corner a few millimetres from the footprint's is that corner: clipped as it is,
+    # it leaves a wall a few millimetres wide beside it.
+    shadows = [_areal(shapely.make_valid(shapely.snap(s, plan, _SNAP))) for s in shadows]
     order = np.argsort([-p.outer[:, 2].mean() for p in roofs], kind="stable")
     parts, taken = {}, shapely.Polygon()
     for k in order:
         part = shapely.set_precision(shadows[k].intersection(plan).difference(taken), grid)
         part = _areal(part)
-        if part.area > grid * grid:
+        if part.area > grid * grid and 2 * part.area / part.length >= _MIN_PART_WIDTH:
             parts[int(k)] = part
             taken = taken.union(part)
     cut = shapely.union_all(shadows).difference(plan).area
@@ -216,10 +255,11 @@ def _areal(geometry):
     return shapely.union_all(pieces) if pieces else shapely.Polygon()
 
 
-def _fill_slits(parts: dict, plan, grid: float, spacing: float = _SLIT_SPACING) -> tuple[dict, float]:
+def _fill_slits(parts: dict, plan, planes: np.ndarray, grid: float, spacing: float = _SLIT_SPACING) -> tuple[dict, float]:
     """``parts`` with the pieces of ``plan`` they leave uncovered shared out among them, each
     place to the part nearest it (Voronoi cells of points ``spacing`` metres apart along the
-    parts' boundaries); and the area shared out (m^2)."""
+    parts' boundaries), then split where two neighbours meet at a ridge or valley along its
+    line (`_split_at_ridges`); and the area shared out (m^2)."""
     import shapely
 
     if not parts:
@@ -242,14 +282,57 @@ def _fill_slits(parts: dict, plan, grid: float, spacing: float = _SLIT_SPACING) 
     # voronoi_polygons keeps no order: each cell is matched to the sample inside it.
     tree = shapely.STRtree(cells)
     site, cell = tree.query(shapely.points(samples), predicate="within")
+    shares = {k: _areal(shapely.set_precision(left.intersection(shapely.union_all(cells[cell[owner[site] == k]])), grid))
+              for k in keys if np.any(owner[site] == k)}
+    shares = _split_at_ridges(shares, parts, planes, grid)
     out = dict(parts)
-    for k in keys:
-        mine = cells[cell[owner[site] == k]]
-        if len(mine):
-            extra = _areal(shapely.set_precision(left.intersection(shapely.union_all(mine)), grid))
-            if extra.area > grid * grid:
-                out[k] = _areal(shapely.set_precision(out[k].union(extra), grid))
+    for k, extra in shares.items():
+        if extra.area > grid * grid:
+            out[k] = _areal(shapely.set_precision(out[k].union(extra), grid))
     return out, float(left.area)
+
+
+def _split_at_ridges(shares: dict, parts: dict, planes: np.ndarray, grid: float) -> dict:
+    """Each pair of neighbouring parts whose planes meet along their shared boundary (within
+    `_RIDGE_TOLERANCE`) gets the slit beside them split along that meeting line, each side to
+    the part on it: the ridge (or valley) carried on to the footprint's edge, where a nearest-
+    part split would leave a step in the gable wall."""
+    import shapely
+
+    keys = list(shares)
+    for i, a in enumerate(keys):
+        for b in keys[i + 1:]:
+            line = shapely.boundary(parts[a]).intersection(parts[b].buffer(2 * grid))
+            if line.length <= 10 * grid:
+                continue
+            samples = shapely.get_coordinates(shapely.line_interpolate_point(line, np.linspace(0, 1, 9), normalized=True))
+            if np.abs(_height(planes[a], samples) - _height(planes[b], samples)).max() > _RIDGE_TOLERANCE:
+                continue
+            both = shares[a].union(shares[b])
+            side = _half_plane(planes[a] / planes[a, 2] - planes[b] / planes[b, 2], parts[a].representative_point(),
+                               both.bounds)
+            shares[a], shares[b] = _areal(both.intersection(side)), _areal(both.difference(side))
+    return shares
+
+
+def _half_plane(difference: np.ndarray, inside, bounds):
+    """The box ``bounds`` grown by a metre, cut to the side of the plan line
+    ``difference[0] x + difference[1] y + difference[3] = 0`` where ``inside`` lies."""
+    import shapely
+
+    x0, y0, x1, y1 = np.asarray(bounds) + [-1, -1, 1, 1]
+    box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    value = lambda xy: difference[0] * xy[:, 0] + difference[1] * xy[:, 1] + difference[3]  # noqa: E731
+    sign = np.sign(value(np.array([[inside.x, inside.y]]))[0]) or 1.0
+    # Clip the box (convex) to value * sign >= 0, edge by edge.
+    out = []
+    for p, q in zip(box, np.roll(box, -1, axis=0)):
+        vp, vq = value(p[None])[0] * sign, value(q[None])[0] * sign
+        if vp >= 0:
+            out.append(p)
+        if vp * vq < 0:
+            out.append(p + (q - p) * vp / (vp - vq))
+    return shapely.Polygon(out) if len(out) >= 3 else shapely.Polygon()
 
 
 def _cells(parts: dict, plan, grid: float) -> list[tuple[int, np.ndarray, list]]:
@@ -292,7 +375,7 @@ def _cells(parts: dict, plan, grid: float) -> list[tuple[int, np.ndarray, list]]
 def _solid_faces(cells: list, planes: np.ndarray, ground: float, grid: float) -> list:
     """The roof cells lifted to their planes, the walls between them and round them, and the
     ground: a closed solid's polygons (local frame), and each one's roof (-1: not a roof)."""
-    cells = _with_nodes(cells, grid)
+    cells = _with_nodes(_without_lone_bends(cells, grid), grid)
     cells = _with_nodes(cells, grid, extra=_crossings(_Table(cells, planes, ground, grid)))
     table = _Table(cells, planes, ground, grid)
     faces = [Polygon(np.column_stack([table.xy[s], table.z[s]]), [np.column_stack([table.xy[h], table.z[h]]) for h in holes],
@@ -307,6 +390,33 @@ def _height(plane: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """(K,) heights of plane(s) (a, b, c, d) over plan points (K, 2); one plane, or one a point."""
     plane = np.broadcast_to(plane, (len(xy), 4))
     return -(plane[:, 0] * xy[:, 0] + plane[:, 1] * xy[:, 1] + plane[:, 3]) / plane[:, 2]
+
+
+def _without_lone_bends(cells: list, grid: float) -> list:
+    """The rings without the vertices where the arrangement does not branch (two neighbours in
+    all its rings) and that bend its edge by under a grid step: a snapped vertex of a roof's
+    shadow on a straight footprint edge, a model's vertex mid-ridge. Kept, the triangulation
+    joins it to the edge's ends in a roof triangle of no area, a polygon of its own."""
+    rings = [r for _, outer, holes in cells for r in [outer, *holes]]
+    key = [_keys(r, grid) @ np.array([1, 1 << 32]) for r in rings]
+    pairs = np.concatenate([np.column_stack([np.r_[k, k], np.r_[np.roll(k, 1), np.roll(k, -1)]]) for k in key])
+    pairs = np.unique(pairs, axis=0)
+    vertex, degree = np.unique(pairs[:, 0], return_counts=True)
+    straight = set(vertex[degree == 2].tolist())
+
+    def thinned(ring, k):
+        before, after = np.roll(ring, 1, axis=0), np.roll(ring, -1, axis=0)
+        chord = after - before
+        offset = np.abs(chord[:, 0] * (ring - before)[:, 1] - chord[:, 1] * (ring - before)[:, 0])
+        bend = offset / np.maximum(np.linalg.norm(chord, axis=1), 1e-12) < grid
+        keep = ~(bend & np.array([v in straight for v in k.tolist()]))
+        return ring[keep] if keep.sum() >= 3 else ring
+
+    out, i = [], 0
+    for k, outer, holes in cells:
+        out.append((k, thinned(outer, key[i]), [thinned(h, key[i + 1 + j]) for j, h in enumerate(holes)]))
+        i += 1 + len(holes)
+    return out
 
 
 def _with_nodes(cells: list, grid: float, extra: np.ndarray | None = None) -> list:
@@ -354,7 +464,7 @@ class _Table:
     exact : (E,) float64
         That roof's height at the start.
     z : (E,) float64
-        The same, merged with the other heights at that vertex within ``grid`` (the ground wins),
+        The same, merged with the other heights at that vertex within `_SAME_HEIGHT` (the ground wins),
         so that the roofs, walls and ground meeting there share the vertex.
     twin : (E,) int64
         The reverse edge (the right-hand cell's), -1 on the footprint's boundary.
@@ -377,7 +487,7 @@ class _Table:
         keys = _keys(self.xy, grid)
         index = {(a, b, c, d): i for i, (a, b, c, d) in enumerate(np.column_stack([keys, keys[self.after]]).tolist())}
         self.twin = np.array([index.get((c, d, a, b), -1) for a, b, c, d in np.column_stack([keys, keys[self.after]]).tolist()])
-        self.z, self.levels = _merged_heights(keys, self.exact, ground, grid)
+        self.z, self.levels = _merged_heights(keys, self.exact, ground, max(grid, _SAME_HEIGHT))
         self.cells, cursor = [], 0
         for k, outer, holes in cells:
             spans = []
@@ -388,7 +498,7 @@ class _Table:
 
 
 def _merged_heights(keys: np.ndarray, z: np.ndarray, ground: float, grid: float):
-    """Each height merged with the others at its vertex lying within ``grid`` of it (sorted
+    """Each height merged with the others at its vertex lying within ``grid`` metres of it (sorted
     chains; a chain with the ground takes the ground, any other its lowest), and vertex key ->
     the sorted distinct merged heights there."""
     vertex, inverse = np.unique(keys, axis=0, return_inverse=True)
@@ -420,7 +530,8 @@ def _crossings(table: _Table) -> np.ndarray:
     # Edge i runs u -> w on the left roof; its twin j runs w -> u on the right one.
     du = table.exact[i] - table.exact[table.after[j]]
     dw = table.exact[table.after[i]] - table.exact[j]
-    crossing = du * dw < 0
+    # Heights within _SAME_HEIGHT at an end are one there (`_merged_heights`): no crossing.
+    crossing = (du * dw < 0) & (np.abs(du) > _SAME_HEIGHT) & (np.abs(dw) > _SAME_HEIGHT)
     u, w = table.xy[i][crossing], table.xy[table.after[i]][crossing]
     t = du[crossing] / (du[crossing] - dw[crossing])
     return u + t[:, None] * (w - u)
