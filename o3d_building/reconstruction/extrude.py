@@ -45,9 +45,17 @@ class ExtrudeConfig:
     grid : float
         Metres: the footprint and the roof parts are snapped to this grid in plan, CityJSON's
         vertex quantum (1 mm), so that no cell narrower than it is written to collapse.
+    max_filled : float or None
+        `result_on_footprint` leaves a model as it is where more than this share of the
+        footprint lies beyond its roof: its planes carried that far are a guess (a model of
+        4.7 times the volume). The slits between a model and its footprint are a few square
+        metres: on the 20 closed models of the shared Amsterdam tiles (the only real
+        footprints here, so chosen on them), 13 under 5% of the footprint, the next two 12%
+        and 17%; the other five 41-81%, models of a part of the building. None: always.
     """
 
     grid: float = 1e-3
+    max_filled: float | None = 0.2
 
 
 @dataclass
@@ -96,10 +104,6 @@ _SLIT_SPACING = 0.1
 # would make a spike of no area, which no triangulation covers.
 _ON_EDGE = 1e-7
 
-# Grid steps: a cell of the arrangement narrower than this (twice its area over its perimeter)
-# is a sliver of the noding, joined to its neighbour.
-_MIN_WIDTH = 5
-
 # Metres: heights at one vertex closer than this are one (the roofs there move to it): two roof
 # faces of a model meet along a hip or at a corner a few millimetres apart, and a wall between
 # them would be a sliver (synthetic hip houses of the tile tests: 2-6 mm, up to seven such
@@ -117,19 +121,15 @@ _SNAP = 0.02
 
 # Metres: a roof part narrower than this (twice its area over its perimeter) where it shows from
 # above is the model's roof face edging past its neighbour's, not a roof of its own: it is left
-# to the slits (one such 4 cm triangle a synthetic gable's ridge end).
-_MIN_PART_WIDTH = 0.05
+# to the slits (one such 4 cm triangle a synthetic gable's ridge end); a cell of the arrangement
+# that narrow is a sliver of the noding, joined to its neighbour.
+_MIN_WIDTH = 0.05
 
-# The extruded faces are merged into one polygon a plane when they are this parallel (degrees)
-# and within this many grid steps of each other (`planar_regions`): the grid's rounding kinks a
-# straight wall by half a step at a node, and judged on the plane of one piece, the other's far
-# end is off by twice that (a synthetic gable's end wall in two).
+# Degrees: the extruded faces are merged into one polygon a plane when they are this parallel
+# and within `_SAME_HEIGHT` of each other (`planar_regions`): the grid's rounding kinks a
+# straight wall by half a step at a node, which tilts a short piece of it by a few hundredths of
+# a degree (a synthetic gable's end wall in two), and merged heights tilt a roof triangle more.
 _MERGE_ANGLE = 1.0
-_MERGE_GRIDS = 3
-
-# A roof face whose unit normal's z is below this is too steep to carry a cell (a wall labelled
-# roof by a hair): its plan is a sliver and its plane's height runs away over a slit.
-_MIN_NORMAL_Z = 0.05
 
 
 def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeConfig = ExtrudeConfig()) -> Extruded:
@@ -153,9 +153,8 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
     """
     import shapely
 
-    chosen = [i for i, p in enumerate(polygons) if p.label == "roof" and p.normal[2] >= _MIN_NORMAL_Z]
+    chosen = [i for i, p in enumerate(polygons) if p.label == "roof" and p.normal[2] > 0]
     roofs = [polygons[i] for i in chosen]
-    area = shapely.make_valid(footprint).area
     origin = np.round(np.asarray(shapely.get_coordinates(footprint)).mean(axis=0) / config.grid) * config.grid
     plan = shapely.set_precision(shapely.transform(shapely.make_valid(footprint), lambda xy: xy - origin), config.grid)
     if not roofs or plan.is_empty:
@@ -163,6 +162,8 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
     shift = np.r_[origin, 0.0]
     planes = np.array([[*p.normal, p.offset + float(p.normal @ shift)] for p in roofs])
     parts, cut = _roof_parts([p.translated(-shift) for p in roofs], plan, config.grid)
+    if not parts:
+        return Extruded(cut=cut)
     parts, filled = _fill_slits(parts, plan, planes, config.grid)
     cells = _cells(parts, plan, config.grid)
     if not cells:
@@ -178,7 +179,7 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
         return Extruded([f.translated(shift) for f in faces], vertices + shift, triangles, status, 0.0, filled, cut)
     # One polygon a plane: the arrangement's cells of one roof and a wall's pieces along one
     # footprint edge are merged, their rings keeping every vertex a neighbour needs.
-    regions = planar_regions(vertices, triangles, angle_tol_deg=_MERGE_ANGLE, distance_tol=_MERGE_GRIDS * config.grid)
+    regions = planar_regions(vertices, triangles, angle_tol_deg=_MERGE_ANGLE, distance_tol=max(_SAME_HEIGHT, config.grid))
     merged = [p.translated(shift) for p in region_polygons(vertices, triangles, regions, float(ground_z), drop_collinear=False)]
     if any(_collapses(p.outer, config.grid) for p in merged):
         # A face under a grid step across would be dropped when written: the shell would open.
@@ -203,14 +204,18 @@ def _two_faces_an_edge(triangles: np.ndarray) -> bool:
 def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig()):
     """A closed `ReconstructionResult` with its roof on its footprint (`extrude_on_footprint`,
     from the model's lowest point), and the `Extruded`; the result unchanged where that is not
-    closed. The fit, flags and reports stay the model's: they judge the roof planes."""
+    closed, or fills more than ``config.max_filled`` of the footprint. The fit, flags and
+    reports stay the model's: they judge the roof planes."""
     from dataclasses import replace
 
     from ..geometry.polygons import to_open3d_mesh
 
+    import shapely
+
     ground = min(float(p.outer[:, 2].min()) for p in result.polygons)
     extruded = extrude_on_footprint(result.polygons, footprint, ground, config)
-    if not extruded.closed:
+    too_far = config.max_filled is not None and extruded.filled > config.max_filled * shapely.area(footprint)
+    if not extruded.closed or too_far:
         return result, extruded
     per_face = {name: _on_sources(np.asarray(getattr(result, name), dtype=float), extruded.sources, len(result.polygons))
                 for name in ("predicted_share", "inferred_share")}
@@ -240,7 +245,7 @@ def _roof_parts(roofs: list, plan, grid: float) -> tuple[dict, float]:
     for k in order:
         part = shapely.set_precision(shadows[k].intersection(plan).difference(taken), grid)
         part = _areal(part)
-        if part.area > grid * grid and 2 * part.area / part.length >= _MIN_PART_WIDTH:
+        if part.area > grid * grid and 2 * part.area / part.length >= _MIN_WIDTH:
             parts[int(k)] = part
             taken = taken.union(part)
     cut = shapely.union_all(shadows).difference(plan).area
@@ -348,11 +353,11 @@ def _cells(parts: dict, plan, grid: float) -> list[tuple[int, np.ndarray, list]]
     keys = list(parts)
     label = np.array([keys[int(np.argmax([face.intersection(parts[k]).area for k in keys]))] for face in faces])
     inside = np.array([face.intersection(plan).area > 0.5 * face.area for face in faces])
-    # A sliver of the noding (narrower than a few grid steps) joins the neighbour it shares the
-    # most edge with: on its own it would collapse when written.
+    # A sliver of the noding joins the neighbour it shares the most edge with: on its own it
+    # would collapse when written.
     width = np.array([2 * f.area / max(f.length, 1e-12) for f in faces])
-    for i in np.flatnonzero(inside & (width < _MIN_WIDTH * grid)):
-        shared = np.array([faces[i].boundary.intersection(f.boundary).length if j != i and inside[j] and width[j] >= _MIN_WIDTH * grid
+    for i in np.flatnonzero(inside & (width < _MIN_WIDTH)):
+        shared = np.array([faces[i].boundary.intersection(f.boundary).length if j != i and inside[j] and width[j] >= _MIN_WIDTH
                            else 0.0 for j, f in enumerate(faces)])
         if shared.max() > 0:
             label[i] = label[int(np.argmax(shared))]
