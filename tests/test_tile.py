@@ -340,3 +340,35 @@ def test_footprints_in_lon_lat_meet_a_tile_in_rd(tile_files, tmp_path):
     for a, b in zip(native, moved):
         if a.status == "ok":
             assert volume(b) == pytest.approx(volume(a), rel=0.01)
+
+
+def test_models_stand_on_their_footprints_unless_asked_not_to(tile_files, tmp_path):
+    """By default each LoD 2.2 solid's plan is its footprint (neighbours then share their
+    party walls); ``--model-walls`` writes the models as reconstructed."""
+    import shapely
+
+    from o3d_building.io.footprints import read_footprint_layer
+
+    _, las, footprints, _ = tile_files
+    polygons = {f.id: f.polygon for f in read_footprint_layer(footprints, id_field="identificatie")}
+    out = tmp_path / "on.city.jsonl"
+    buildings = reconstruct_tile(las, footprints, out, id_field="identificatie")
+    header = json.loads(out.read_text().splitlines()[0])
+    scale, translate = np.array(header["transform"]["scale"]), np.array(header["transform"]["translate"])
+    for building in buildings[:3]:
+        city_object = building.feature["CityObjects"][building.id]
+        vertices = np.array(building.feature["vertices"]) * scale + translate
+        solid = [g for g in city_object["geometry"] if g["lod"] == "2.2"][0]
+        kinds = [s["type"] for s in solid["semantics"]["surfaces"]]
+        ground = [shapely.Polygon(vertices[face[0]][:, :2]) for face, v in zip(solid["boundaries"][0], solid["semantics"]["values"][0])
+                  if kinds[v] == "GroundSurface"]
+        footprint = polygons[building.id]
+        assert shapely.union_all(ground).symmetric_difference(footprint).area < 1e-3 * footprint.length
+    off = tmp_path / "off.city.jsonl"
+    main(["tile", str(las), "--footprints", str(footprints), "-o", str(off), "--id-field", "identificatie", "--model-walls"])
+    as_reconstructed = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(walls_on_footprint=False))
+    lines = [json.loads(line) for line in off.read_text().splitlines()[1:]]
+    assert [f["CityObjects"][f["id"]]["geometry"] for f in lines] == \
+        [b.feature["CityObjects"][b.id]["geometry"] for b in as_reconstructed]
+    assert [b.feature["CityObjects"][b.id]["geometry"] for b in as_reconstructed[:3]] != \
+        [b.feature["CityObjects"][b.id]["geometry"] for b in buildings[:3]]
