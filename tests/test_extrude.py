@@ -119,3 +119,19 @@ def test_a_reconstructed_model_goes_on_its_footprint_unless_that_fills_too_much(
     assert far is result and extruded.closed and extruded.filled > 0.2 * wide.area
     unlimited, _ = result_on_footprint(result, wide, ExtrudeConfig(max_filled=None))
     assert unlimited is not result and unlimited.watertight and unlimited.volume > 1.2 * result.volume
+
+
+def test_a_slit_whose_points_lie_off_the_plane_carried_over_it_gets_their_height():
+    # A lower annex north of the gable that the model left out: its points at 3 m.
+    footprint = shapely.box(0, 0, 10, 9)
+    x, y = np.meshgrid(np.arange(0.25, 10, 0.5), np.arange(6.25, 9, 0.5))
+    annex = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 3.0)])
+    carried = extrude_on_footprint(_gable(), footprint, 0.0)
+    assert carried.closed and carried.volume == pytest.approx(360 + 10 * 3 * 4, rel=1e-6)
+    flat = extrude_on_footprint(_gable(), footprint, 0.0, points=annex)
+    assert flat.closed and flat.volume == pytest.approx(360 + 10 * 3 * 3, rel=1e-6)
+    assert sorted(np.round([p.outer[:, 2].mean() for p in flat.polygons if p.label == "roof"], 3))[0] == 3.0
+    # Points that follow the carried plane leave it so.
+    along = annex.copy()
+    along[:, 2] = 7 - (2 / 3) * (along[:, 1] - 3)
+    assert extrude_on_footprint(_gable(), footprint, 0.0, points=along).volume == pytest.approx(carried.volume)

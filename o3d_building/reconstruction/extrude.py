@@ -78,7 +78,8 @@ class Extruded:
     cut : float
         Plan area (m^2) of the model's roof beyond the footprint, left out.
     sources : (P,) int64
-        Per polygon, the index of the model's roof face it lies on (-1: a wall or the ground).
+        Per polygon, the index of the model's roof face it lies on (-1: a wall, the ground, or a
+        slit's flat roof from its points).
     """
 
     polygons: list = field(default_factory=list)
@@ -115,6 +116,14 @@ _SAME_HEIGHT = 0.008
 # meet at a ridge or valley there (their planes' intersection), which a slit beside them carries on.
 _RIDGE_TOLERANCE = 0.05
 
+# A slit share whose points (at least _FILL_POINTS) lie further than _FILL_OFF metres (median)
+# off the roof plane carried over it is a part the model left out, at the points' height: on
+# the shared Amsterdam tiles (`benchmarks/party_walls.py`), a flat roof at 17.4 m carried over
+# 7 m^2 of a model that missed a lower part. A metre: well over a plane's fit to its points
+# (0.1-0.2 m), under a storey.
+_FILL_POINTS = 10
+_FILL_OFF = 1.0
+
 # Metres: roof shadows' vertices this close to the footprint's (or its edges) move onto them.
 # Under AHN's point spacing (0.3 m and more), so never a corner the points show.
 _SNAP = 0.02
@@ -132,7 +141,8 @@ _MIN_WIDTH = 0.05
 _MERGE_ANGLE = 1.0
 
 
-def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeConfig = ExtrudeConfig()) -> Extruded:
+def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeConfig = ExtrudeConfig(),
+                         points=None) -> Extruded:
     """Rebuild a model below its roof planes on its footprint (the module docstring's steps).
 
     Parameters
@@ -144,6 +154,9 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
     ground_z : float
         The ground height (metres, the model's frame): the bottom of every wall.
     config : ExtrudeConfig
+    points : (N, 3) float, optional
+        The building's points (the model's frame): a slit whose points lie off the plane
+        carried over it gets a flat roof at their height instead (`_joined`).
 
     Returns
     -------
@@ -164,7 +177,8 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
     parts, cut = _roof_parts([p.translated(-shift) for p in roofs], plan, config.grid)
     if not parts:
         return Extruded(cut=cut)
-    parts, filled = _fill_slits(parts, plan, planes, config.grid)
+    shares, filled = _fill_slits(parts, plan, planes, config.grid)
+    parts, planes = _joined(parts, shares, planes, None if points is None else np.asarray(points, float) - shift, config.grid)
     cells = _cells(parts, plan, config.grid)
     if not cells:
         return Extruded(cut=cut, filled=filled)
@@ -185,7 +199,7 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
         # A face under a grid step across would be dropped when written: the shell would open.
         return Extruded(merged, vertices + shift, triangles, "CollapsesAtGrid", 0.0, filled, cut)
     first = np.unique(regions, return_index=True)[1]
-    sources = np.array([chosen[on_roof[f]] if on_roof[f] >= 0 else -1 for f in face[first]], dtype=np.int64)
+    sources = np.array([chosen[on_roof[f]] if 0 <= on_roof[f] < len(chosen) else -1 for f in face[first]], dtype=np.int64)
     return Extruded(merged, vertices + shift, triangles, status, volume, filled, cut, sources)
 
 
@@ -201,11 +215,11 @@ def _two_faces_an_edge(triangles: np.ndarray) -> bool:
     return bool(np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2))
 
 
-def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig()):
+def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig(), points=None):
     """A closed `ReconstructionResult` with its roof on its footprint (`extrude_on_footprint`,
     from the model's lowest point), and the `Extruded`; the result unchanged where that is not
-    closed, or fills more than ``config.max_filled`` of the footprint. The fit, flags and
-    reports stay the model's: they judge the roof planes."""
+    closed, or fills more than ``config.max_filled`` of the footprint; ``points`` as there. The
+    fit, flags and reports stay the model's: they judge the roof planes."""
     from dataclasses import replace
 
     from ..geometry.polygons import to_open3d_mesh
@@ -213,7 +227,7 @@ def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig
     import shapely
 
     ground = min(float(p.outer[:, 2].min()) for p in result.polygons)
-    extruded = extrude_on_footprint(result.polygons, footprint, ground, config)
+    extruded = extrude_on_footprint(result.polygons, footprint, ground, config, points)
     too_far = config.max_filled is not None and extruded.filled > config.max_filled * shapely.area(footprint)
     if not extruded.closed or too_far:
         return result, extruded
@@ -261,18 +275,16 @@ def _areal(geometry):
 
 
 def _fill_slits(parts: dict, plan, planes: np.ndarray, grid: float, spacing: float = _SLIT_SPACING) -> tuple[dict, float]:
-    """``parts`` with the pieces of ``plan`` they leave uncovered shared out among them, each
+    """Part -> its share of the pieces of ``plan`` the parts leave uncovered, each
     place to the part nearest it (Voronoi cells of points ``spacing`` metres apart along the
     parts' boundaries), then split where two neighbours meet at a ridge or valley along its
     line (`_split_at_ridges`); and the area shared out (m^2)."""
     import shapely
 
-    if not parts:
-        return parts, 0.0
     keys = list(parts)
     left = _areal(shapely.set_precision(plan.difference(shapely.union_all(list(parts.values()))), grid))
     if left.area <= grid * grid:
-        return parts, 0.0
+        return {}, 0.0
     samples, owner = [], []
     for k in keys:
         boundary = shapely.boundary(parts[k])
@@ -283,18 +295,50 @@ def _fill_slits(parts: dict, plan, planes: np.ndarray, grid: float, spacing: flo
     samples, owner = np.concatenate(samples), np.concatenate(owner)
     samples, first = np.unique(np.round(samples, 6), axis=0, return_index=True)
     owner = owner[first]
-    cells = shapely.get_parts(shapely.voronoi_polygons(shapely.multipoints(samples), extend_to=plan.buffer(10 * spacing)))
-    # voronoi_polygons keeps no order: each cell is matched to the sample inside it.
-    tree = shapely.STRtree(cells)
-    site, cell = tree.query(shapely.points(samples), predicate="within")
-    shares = {k: _areal(shapely.set_precision(left.intersection(shapely.union_all(cells[cell[owner[site] == k]])), grid))
-              for k in keys if np.any(owner[site] == k)}
-    shares = _split_at_ridges(shares, parts, planes, grid)
-    out = dict(parts)
+    # Only the boundary beside a slit decides who gets it (all of it for a slit touching none).
+    beside = shapely.dwithin(left, shapely.points(samples), 10 * grid)
+    if beside.sum() >= 3:
+        samples, owner = samples[beside], owner[beside]
+    cells = shapely.get_parts(shapely.voronoi_polygons(shapely.multipoints(samples), extend_to=plan.buffer(10 * spacing),
+                                                       ordered=True))
+    shares = {k: _areal(shapely.set_precision(left.intersection(_union_of_cells(cells[owner == k])), grid))
+              for k in keys if np.any(owner == k)}
+    return _split_at_ridges(shares, parts, planes, grid), float(left.area)
+
+
+def _joined(parts: dict, shares: dict, planes: np.ndarray, points: np.ndarray | None, grid: float):
+    """The parts with their shares of the slits joined, and the planes; where the building's
+    ``points`` ((N, 3), the local frame) over a share lie off its part's plane by more than
+    `_FILL_OFF` (median, `_FILL_POINTS` of them at least), the share is a flat part of its own
+    at their 70th-percentile height (3DBAG's roof height), a new plane appended."""
+    import shapely
+
+    out, planes = dict(parts), [*planes]
     for k, extra in shares.items():
-        if extra.area > grid * grid:
-            out[k] = _areal(shapely.set_precision(out[k].union(extra), grid))
-    return out, float(left.area)
+        if extra.area <= grid * grid:
+            continue
+        if points is not None:
+            x0, y0, x1, y1 = extra.bounds
+            box = points[(points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)]
+            over = box[shapely.contains_xy(extra, box[:, 0], box[:, 1])]
+            if len(over) >= _FILL_POINTS and np.median(np.abs(over[:, 2] - _height(planes[k], over[:, :2]))) > _FILL_OFF:
+                out[len(planes)] = extra
+                planes.append(np.array([0.0, 0.0, 1.0, -float(np.percentile(over[:, 2], 70))]))
+                continue
+        out[k] = _areal(shapely.set_precision(out[k].union(extra), grid))
+    return out, np.array(planes)
+
+
+def _union_of_cells(cells: np.ndarray):
+    """The union of Voronoi cells (a coverage: GEOS's coverage union, many times quicker than an
+    overlay union; the overlay where GEOS refuses the coverage)."""
+    import shapely
+
+    cells = cells[shapely.get_type_id(cells) == 3]
+    try:
+        return shapely.coverage_union_all(cells)
+    except shapely.errors.GEOSException:
+        return shapely.union_all(cells)
 
 
 def _split_at_ridges(shares: dict, parts: dict, planes: np.ndarray, grid: float) -> dict:
