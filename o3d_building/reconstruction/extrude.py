@@ -11,16 +11,19 @@ beyond it. Row houses then overlap or leave slits between them (`benchmarks/part
 (roofer's ``ArrangementExtruder``):
 
 1. each roof face's plan is clipped to the footprint, the higher faces first, so the parts cover
-   it without overlap (a face under another is hidden by it);
+   it without overlap (a face under another is hidden by it: the upper envelope);
 2. a part of the footprint that no roof face covers (a slit between the model's wall and the
-   footprint's edge) goes to the roof part it shares the longest boundary with, whose plane is
-   carried over it;
-3. the parts are noded into one planar arrangement (`shapely.polygonize`), each cell lifted to
-   its roof plane;
+   footprint's edge) is shared out among the parts beside it, each place to the nearest, and
+   along the line where two neighbours' planes meet (a ridge carried on to the gable wall); each
+   share carries its part's plane, or, where the building's points over it lie well off that
+   plane, a flat roof at their height;
+3. the parts are noded into one planar arrangement, snap-rounded to the grid
+   (`shapely.polygonize`), each cell lifted to its roof plane;
 4. a wall stands on every arrangement edge whose two sides differ in height (the outside is at
    the ground), through every height its end vertices carry, so no wall meets another at a
    T-junction; two roofs that cross over an edge split it at the crossing;
-5. the footprint at the ground height closes the solid, which manifold3d then checks.
+5. the footprint at the ground height closes the solid; the faces are merged into a polygon a
+   plane, and the mesh is checked (manifold3d, two faces an edge, no face collapsing at the grid).
 
 No Python loop over points: a loop runs over the model's faces and the arrangement's walls.
 """
@@ -49,9 +52,9 @@ class ExtrudeConfig:
         `result_on_footprint` leaves a model as it is where more than this share of the
         footprint lies beyond its roof: its planes carried that far are a guess (a model of
         4.7 times the volume). The slits between a model and its footprint are a few square
-        metres: on the 20 closed models of the shared Amsterdam tiles (the only real
-        footprints here, so chosen on them), 13 under 5% of the footprint, the next two 12%
-        and 17%; the other five 41-81%, models of a part of the building. None: always.
+        metres: of the 20 closed models of the shared Amsterdam tiles (the only real
+        footprints here, so chosen on them), 9 leave under 2.5% of their footprint, 6 leave
+        6-17%, and the other five 40-81%, models of a part of the building. None: always.
     """
 
     grid: float = 1e-3
