@@ -135,3 +135,19 @@ def test_a_slit_whose_points_lie_off_the_plane_carried_over_it_gets_their_height
     along = annex.copy()
     along[:, 2] = 7 - (2 / 3) * (along[:, 1] - 3)
     assert extrude_on_footprint(_gable(), footprint, 0.0, points=along).volume == pytest.approx(carried.volume)
+
+
+def test_where_two_roofs_overlap_in_plan_the_points_seen_from_above_choose():
+    # A model that is not 2.5D: a flat part at 8 m hangs over the east half of a flat roof at
+    # 5 m, under which the points lie.
+    flat = lambda x0, x1, z: Polygon(np.array([[x0, 0, z], [x1, 0, z], [x1, 6, z], [x0, 6, z]], float), [],  # noqa: E731
+                                     np.array([0, 0, 1.0]), "roof")
+    roofs = [flat(0, 10, 5.0), flat(5, 10, 8.0)]
+    footprint = shapely.box(0, 0, 10, 6)
+    assert extrude_on_footprint(roofs, footprint, 0.0).volume == pytest.approx(30 * 5 + 30 * 8)
+    x, y = np.meshgrid(np.arange(0.25, 10, 0.5), np.arange(0.25, 6, 0.5))
+    low = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 5.0)])
+    assert extrude_on_footprint(roofs, footprint, 0.0, points=low).volume == pytest.approx(60 * 5)
+    high = low.copy()
+    high[high[:, 0] > 5, 2] = 8.0
+    assert extrude_on_footprint(roofs, footprint, 0.0, points=high).volume == pytest.approx(30 * 5 + 30 * 8)

@@ -177,11 +177,12 @@ def extrude_on_footprint(polygons, footprint, ground_z: float, config: ExtrudeCo
         return Extruded()
     shift = np.r_[origin, 0.0]
     planes = np.array([[*p.normal, p.offset + float(p.normal @ shift)] for p in roofs])
-    parts, cut = _roof_parts([p.translated(-shift) for p in roofs], plan, config.grid)
+    local = None if points is None else np.asarray(points, dtype=float) - shift
+    parts, cut = _roof_parts([p.translated(-shift) for p in roofs], plan, config.grid, planes, local)
     if not parts:
         return Extruded(cut=cut)
     shares, filled = _fill_slits(parts, plan, planes, config.grid)
-    parts, planes = _joined(parts, shares, planes, None if points is None else np.asarray(points, float) - shift, config.grid)
+    parts, planes = _joined(parts, shares, planes, local, config.grid)
     cells = _cells(parts, plan, config.grid)
     if not cells:
         return Extruded(cut=cut, filled=filled)
@@ -248,9 +249,11 @@ def _on_sources(values: np.ndarray, sources: np.ndarray, n_polygons: int) -> np.
     return np.where(sources >= 0, values[np.maximum(sources, 0)], 0.0)
 
 
-def _roof_parts(roofs: list, plan, grid: float) -> tuple[dict, float]:
+def _roof_parts(roofs: list, plan, grid: float, planes: np.ndarray | None = None, points: np.ndarray | None = None):
     """Roof face index -> its plan clipped to ``plan``, the higher faces first so that the
-    parts do not overlap; and the roofs' plan area beyond ``plan`` (m^2)."""
+    parts do not overlap, unless the building's ``points`` ((N, 3), local frame) over the
+    overlap lie nearer the lower face's plane (`_supported`); and the roofs' plan area beyond
+    ``plan`` (m^2)."""
     import shapely
 
     shadows = [shapely.make_valid(shapely.Polygon(p.outer[:, :2], [h[:, :2] for h in p.holes])) for p in roofs]
@@ -258,15 +261,34 @@ def _roof_parts(roofs: list, plan, grid: float) -> tuple[dict, float]:
     # it leaves a wall a few millimetres wide beside it.
     shadows = [_areal(shapely.make_valid(shapely.snap(s, plan, _SNAP))) for s in shadows]
     order = np.argsort([-p.outer[:, 2].mean() for p in roofs], kind="stable")
-    parts, taken = {}, shapely.Polygon()
+    parts = {}
     for k in order:
-        part = shapely.set_precision(shadows[k].intersection(plan).difference(taken), grid)
-        part = _areal(part)
+        part = _areal(shapely.set_precision(shadows[k].intersection(plan), grid))
+        for j in list(parts) if points is not None else []:
+            # A model that is not 2.5D (a part over its own lower roof): the points seen from
+            # above say which roof is there.
+            overlap = parts[j].intersection(part)
+            if overlap.area > _FILL_POINTS * grid and _supported(overlap, planes[k], planes[j], points):
+                parts[j] = _areal(shapely.set_precision(parts[j].difference(overlap), grid))
+        taken = shapely.union_all(list(parts.values())) if parts else shapely.Polygon()
+        part = _areal(shapely.set_precision(part.difference(taken), grid))
         if part.area > grid * grid and 2 * part.area / part.length >= _MIN_WIDTH:
             parts[int(k)] = part
-            taken = taken.union(part)
+    parts = {k: p for k, p in parts.items() if p.area > grid * grid}
     cut = shapely.union_all(shadows).difference(plan).area
     return parts, float(cut)
+
+
+def _supported(region, lower: np.ndarray, upper: np.ndarray, points: np.ndarray) -> bool:
+    """Whether more of the ``points`` over ``region`` lie within `_FILL_OFF` of the ``lower``
+    plane than of the ``upper`` one (at least `_FILL_POINTS` of them)."""
+    import shapely
+
+    x0, y0, x1, y1 = region.bounds
+    box = points[(points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)]
+    over = box[shapely.contains_xy(region, box[:, 0], box[:, 1])]
+    near = [int(np.sum(np.abs(over[:, 2] - _height(plane, over[:, :2])) < _FILL_OFF)) for plane in (lower, upper)]
+    return near[0] >= _FILL_POINTS and near[0] > near[1]
 
 
 def _areal(geometry):
