@@ -6,8 +6,7 @@
 Each size is a synthetic classified tile (`synthetic.make_tile`: a row of airborne-scanned
 buildings of five roof kinds, ``--points`` points each, on ground points every 2 m), written as
 LAZ with its footprints as GeoJSON, then run through `reconstruct_tile` to a CityJSONSeq in a
-fresh process, ``--workers`` workers, a 60 s limit a building, as ``o3d-building tile`` runs it
-(``keep_features=False``: the written features are not kept in the returned list). Per size: the seconds for the
+fresh process, ``--workers`` workers, a 60 s limit a building. Per size: the seconds for the
 whole tile and per building, the buildings closed, the tile's points, and the peak resident
 memory of the main process and of its largest worker (its own high-water mark, polled). Writes ``benchmarks/results/tile_scale.md``.
 """
@@ -60,7 +59,7 @@ def poll():
         time.sleep(0.5)
 threading.Thread(target=poll, daemon=True).start()
 start = time.perf_counter()
-buildings = reconstruct_tile(las, footprints, out, config=TileConfig(workers=workers, time_limit=60.0), keep_features=False)
+buildings = reconstruct_tile(las, footprints, out, config=TileConfig(workers=workers, time_limit=60.0))
 seconds = time.perf_counter() - start
 print(json.dumps({"seconds": seconds, "buildings": len(buildings), "ok": sum(b.status in ("ok", "doubtful") for b in buildings),
                   "main_mb": int(open("/proc/self/status").read().split("VmHWM:")[1].split()[0]) / 1024,
@@ -96,7 +95,7 @@ def main(argv=None) -> None:
     lines = [f"# A tile at growing numbers of buildings ({time.strftime('%Y-%m-%d')}, {commit})", "",
              f"Command: `{' '.join(['python benchmarks/tile_scale.py', *(argv if argv is not None else sys.argv[1:])])}`; "
              f"{args.points} points a building, {args.workers} workers. Seconds are wall-clock for the whole tile "
-             "(reading, every building, writing the CityJSONSeq); `keep_features=False`, as the `tile` command runs.", "",
+             "(reading, every building, writing the CityJSONSeq).", "",
              "| buildings | tile points | seconds | seconds a building | closed | main process peak MB | largest worker peak MB |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:

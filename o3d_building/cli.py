@@ -106,7 +106,7 @@ def _cmd_tile(args) -> int:
                         lods=tuple(args.lod), attributes=attributes, all_footprints=args.all_footprints,
                         engine=args.engine, scheduler=args.scheduler, walls_on_footprint=not args.model_walls)
     buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg,
-                                 resume=args.resume, layer=args.layer, keep_features=False)
+                                 resume=args.resume, layer=args.layer)
     counts = {status: sum(b.status == status for b in buildings)
               for status in ("ok", "doubtful", "not closed", "failed", "timeout", "crashed", "no points")}
     for building in buildings:

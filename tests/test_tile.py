@@ -372,16 +372,3 @@ def test_models_stand_on_their_footprints_unless_asked_not_to(tile_files, tmp_pa
         [b.feature["CityObjects"][b.id]["geometry"] for b in as_reconstructed]
     assert [b.feature["CityObjects"][b.id]["geometry"] for b in as_reconstructed[:3]] != \
         [b.feature["CityObjects"][b.id]["geometry"] for b in buildings[:3]]
-
-
-def test_a_tile_written_to_a_file_need_not_keep_its_features(tile_files, tmp_path):
-    _, las, footprints, _ = tile_files
-    out = tmp_path / "lean.city.jsonl"
-    kept = reconstruct_tile(las, footprints, id_field="identificatie")
-    lean = reconstruct_tile(las, footprints, out, id_field="identificatie", keep_features=False)
-    assert [b.feature for b in lean] == [{}] * len(lean)
-    assert [(b.id, b.status) for b in lean] == [(b.id, b.status) for b in kept]
-    written = [json.loads(line) for line in out.read_text().splitlines()[1:]]
-    assert [f["CityObjects"][f["id"]]["geometry"] for f in written] == [b.feature["CityObjects"][b.id]["geometry"] for b in kept]
-    # Without a file to hold them, the features are returned whatever keep_features says.
-    assert reconstruct_tile(las, footprints, id_field="identificatie", keep_features=False)[0].feature

@@ -317,11 +317,10 @@ def _resumed(feature: dict) -> TileBuilding:
 class _InOrder:
     """Every footprint's `TileBuilding` (``done``) as they arrive in any order and, with a
     ``path``, each written to that CityJSONSeq in footprint order, each line flushed: a tile
-    stopped part-way leaves every building before the first unfinished one. Unless ``keep``,
-    a written building's feature is dropped from ``done``."""
+    stopped part-way leaves every building before the first unfinished one."""
 
-    def __init__(self, path: Path | None, header: dict, count: int, keep: bool = True):
-        self.path, self.done, self.next, self.handle, self.keep = path, [None] * count, 0, None, keep
+    def __init__(self, path: Path | None, header: dict, count: int):
+        self.path, self.done, self.next, self.handle = path, [None] * count, 0, None
         if path is None:
             return
         try:
@@ -341,8 +340,6 @@ class _InOrder:
         try:
             while self.next < len(self.done) and self.done[self.next] is not None:
                 self._line(self.done[self.next].feature)
-                if not self.keep:
-                    self.done[self.next] = replace(self.done[self.next], feature={})
                 self.next += 1
         except OSError as exc:
             raise MeshWriteError(f"{self.path}: {exc}") from exc
@@ -364,8 +361,7 @@ def _unique_ids(named: list) -> list:
 
 
 def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None, config: TileConfig = TileConfig(),
-                     reconstruction=None, epsg: int | None = None, resume: bool = False, layer=None,
-                     keep_features: bool = True) -> list[TileBuilding]:
+                     reconstruction=None, epsg: int | None = None, resume: bool = False, layer=None) -> list[TileBuilding]:
     """Reconstruct every footprint that a set of tiles covers; optionally write the CityJSONSeq.
 
     Parameters
@@ -388,10 +384,6 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
     epsg, layer : optional
         The tiles' CRS (default: the LAS headers', which must agree), to which footprints in
         another CRS are reprojected (`io.footprints.read_footprint_layer`); the footprints' layer.
-    keep_features : bool
-        False with an ``output``: each returned `TileBuilding`'s ``feature`` is left empty once
-        it is written, so that the memory a run holds does not grow with its buildings' models
-        (about 29 KB a building, `benchmarks/tile_scale.py`).
 
     Returns
     -------
@@ -416,7 +408,7 @@ def reconstruct_tile(tile, footprints, output=None, id_field: str | None = None,
         earlier = _earlier_features(output, translate, config.scale) if resume and output is not None else {}
         # A resumed run reads the files it was given before it writes a new one beside them.
         path = None if output is None else _partial_paths(output)[1 if earlier else 0]
-        finished = _InOrder(path, cityjsonseq_header(translate, config.scale, epsg), len(named), keep_features or path is None)
+        finished = _InOrder(path, cityjsonseq_header(translate, config.scale, epsg), len(named))
 
         def job(k: int) -> _Job:
             f = named[k]
