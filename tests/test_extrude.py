@@ -151,3 +151,18 @@ def test_where_two_roofs_overlap_in_plan_the_points_seen_from_above_choose():
     high = low.copy()
     high[high[:, 0] > 5, 2] = 8.0
     assert extrude_on_footprint(roofs, footprint, 0.0, points=high).volume == pytest.approx(30 * 5 + 30 * 8)
+
+
+def test_a_model_geos_cannot_put_on_its_footprint_stays_as_it_is(monkeypatch):
+    from o3d_building.reconstruction import extrude
+
+    class Model:
+        polygons = _gable()
+
+    def refuse(*args, **kwargs):
+        raise shapely.errors.GEOSException("TopologyException: side location conflict")
+
+    monkeypatch.setattr(extrude, "_cells", refuse)
+    model = Model()
+    kept, out = result_on_footprint(model, shapely.box(0, 0, 10, 6))
+    assert kept is model and not out.closed and out.status.startswith("GEOSException")

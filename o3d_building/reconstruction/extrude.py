@@ -222,7 +222,8 @@ def _two_faces_an_edge(triangles: np.ndarray) -> bool:
 def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig(), points=None):
     """A closed `ReconstructionResult` with its roof on its footprint (`extrude_on_footprint`,
     from the model's lowest point), and the `Extruded`; the result unchanged where that is not
-    closed, or fills more than ``config.max_filled`` of the footprint; ``points`` as there. The
+    closed (or GEOS refuses an overlay), or fills more than ``config.max_filled`` of the
+    footprint; ``points`` as there. The
     fit, flags and reports stay the model's: they judge the roof planes."""
     from dataclasses import replace
 
@@ -231,7 +232,10 @@ def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig
     import shapely
 
     ground = min(float(p.outer[:, 2].min()) for p in result.polygons)
-    extruded = extrude_on_footprint(result.polygons, footprint, ground, config, points)
+    try:
+        extruded = extrude_on_footprint(result.polygons, footprint, ground, config, points)
+    except shapely.errors.GEOSException as exc:  # GEOS refusing a degenerate overlay: keep the model
+        return result, Extruded(status=f"GEOSException: {exc}")
     too_far = config.max_filled is not None and extruded.filled > config.max_filled * shapely.area(footprint)
     if not extruded.closed or too_far:
         return result, extruded
