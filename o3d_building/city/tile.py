@@ -80,7 +80,9 @@ class TileConfig:
     walls_on_footprint : bool
         The closed LoD 2.2 model's roof is put on its footprint (`reconstruction.extrude`): its
         walls stand on the footprint's edges, so that neighbours share their party walls. A
-        model that this would leave open stays as it was. False: the model as reconstructed.
+        model that this would leave open, or whose roof covers under 80% of its footprint
+        (`reconstruction.extrude.ExtrudeConfig.max_filled`), stays as it was. False: the model
+        as reconstructed.
     """
 
     classes: tuple | None = (6,)

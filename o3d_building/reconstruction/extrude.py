@@ -223,13 +223,13 @@ def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig
     """A closed `ReconstructionResult` with its roof on its footprint (`extrude_on_footprint`,
     from the model's lowest point), and the `Extruded`; the result unchanged where that is not
     closed (or GEOS refuses an overlay), or fills more than ``config.max_filled`` of the
-    footprint; ``points`` as there. The
-    fit, flags and reports stay the model's: they judge the roof planes."""
+    footprint; ``points`` as there. The fit, flags and reports stay the model's: they judge the
+    roof planes."""
     from dataclasses import replace
 
-    from ..geometry.polygons import to_open3d_mesh
-
     import shapely
+
+    from ..geometry.polygons import to_open3d_mesh
 
     ground = min(float(p.outer[:, 2].min()) for p in result.polygons)
     try:
@@ -286,13 +286,18 @@ def _roof_parts(roofs: list, plan, grid: float, planes: np.ndarray | None = None
 def _supported(region, lower: np.ndarray, upper: np.ndarray, points: np.ndarray) -> bool:
     """Whether more of the ``points`` over ``region`` lie within `_FILL_OFF` of the ``lower``
     plane than of the ``upper`` one (at least `_FILL_POINTS` of them)."""
+    over = _points_over(region, points)
+    near = [int(np.sum(np.abs(over[:, 2] - _height(plane, over[:, :2])) < _FILL_OFF)) for plane in (lower, upper)]
+    return near[0] >= _FILL_POINTS and near[0] > near[1]
+
+
+def _points_over(region, points: np.ndarray) -> np.ndarray:
+    """The ``points`` ((N, 3)) whose plan position lies in ``region`` (a shapely polygon)."""
     import shapely
 
     x0, y0, x1, y1 = region.bounds
     box = points[(points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)]
-    over = box[shapely.contains_xy(region, box[:, 0], box[:, 1])]
-    near = [int(np.sum(np.abs(over[:, 2] - _height(plane, over[:, :2])) < _FILL_OFF)) for plane in (lower, upper)]
-    return near[0] >= _FILL_POINTS and near[0] > near[1]
+    return box[shapely.contains_xy(region, box[:, 0], box[:, 1])]
 
 
 def _areal(geometry):
@@ -347,9 +352,7 @@ def _joined(parts: dict, shares: dict, planes: np.ndarray, points: np.ndarray | 
         if extra.area <= grid * grid:
             continue
         if points is not None:
-            x0, y0, x1, y1 = extra.bounds
-            box = points[(points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)]
-            over = box[shapely.contains_xy(extra, box[:, 0], box[:, 1])]
+            over = _points_over(extra, points)
             if len(over) >= _FILL_POINTS and np.median(np.abs(over[:, 2] - _height(planes[k], over[:, :2]))) > _FILL_OFF:
                 out[len(planes)] = extra
                 planes.append(np.array([0.0, 0.0, 1.0, -float(np.percentile(over[:, 2], 70))]))
@@ -563,8 +566,9 @@ class _Table:
         self.after = np.repeat(first, sizes) + (position + 1) % np.repeat(sizes, sizes)
         self.exact = _height(planes[self.roof], self.xy)
         keys = _keys(self.xy, grid)
-        index = {(a, b, c, d): i for i, (a, b, c, d) in enumerate(np.column_stack([keys, keys[self.after]]).tolist())}
-        self.twin = np.array([index.get((c, d, a, b), -1) for a, b, c, d in np.column_stack([keys, keys[self.after]]).tolist()])
+        edges = [tuple(e) for e in np.column_stack([keys, keys[self.after]]).tolist()]
+        index = {edge: i for i, edge in enumerate(edges)}
+        self.twin = np.array([index.get((c, d, a, b), -1) for a, b, c, d in edges])
         self.z, self.levels = _merged_heights(keys, self.exact, ground, max(grid, _SAME_HEIGHT))
         self.cells, cursor = [], 0
         for k, outer, holes in cells:
