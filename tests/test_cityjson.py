@@ -95,6 +95,7 @@ def test_cityjson_says_how_much_of_its_points_outline_the_model_builds_on(gable_
     assert attributes["o3d_building_outline_area_m2"] == round(gable_result.walls.outline_area, 2) > 0
     # A complete gable's model covers its points' outline (grown by the edge margin: 0.9-1.0).
     assert 0.9 <= attributes["o3d_building_outline_fill"] == round(gable_result.outline_fill, 3) <= 1.05
+    assert 0.0 <= attributes["o3d_building_unobserved_share"] == round(gable_result.unobserved, 3) < 0.05
 
 
 def test_cityjson_says_how_far_the_airborne_completion_reaches_beyond_the_footprint(gable_result):

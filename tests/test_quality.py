@@ -105,3 +105,50 @@ def test_the_footprint_is_the_ground_faces_or_else_the_downward_ones():
 def test_the_fit_of_no_points_is_not_a_number():
     fit = model_fit(np.zeros((0, 3)), np.eye(3), np.array([[0, 1, 2]]), 0.2)
     assert isinstance(fit, FitReport) and np.isnan(fit.rms) and np.isnan(fit.within) and fit.tolerance == 0.2
+
+
+def test_the_unobserved_share_is_the_plan_over_no_point():
+    import shapely
+
+    from o3d_building.reconstruction.quality import unobserved_share
+
+    plan = shapely.box(0.0, 0.0, 20.0, 10.0)
+    grid = np.stack(np.meshgrid(np.arange(0.25, 20.0, 0.5), np.arange(0.25, 10.0, 0.5)), axis=-1).reshape(-1, 2)
+    points = np.column_stack([grid, np.full(len(grid), 5.0)])
+    assert unobserved_share(plan, points, 1.0) == 0.0
+    # The points over the plan's west quarter gone: that quarter, less the tolerance's strip.
+    east = points[points[:, 0] > 5.0]
+    assert 0.2 <= unobserved_share(plan, east, 1.0) <= 0.25
+    # A courtyard is not part of the plan: a ring of points around it leaves nothing unobserved.
+    yard = shapely.box(0.0, 0.0, 20.0, 10.0).difference(shapely.box(6.0, 3.0, 14.0, 7.0))
+    ring = points[shapely.contains_xy(yard.buffer(0.3), points[:, 0], points[:, 1])]
+    assert unobserved_share(yard, ring, 1.0) == 0.0
+    assert unobserved_share(plan, ring, 1.0) > 0.05  # (8 - 2) x (4 - 2) m of 200 m^2
+    assert np.isnan(unobserved_share(shapely.Polygon(), points, 1.0))
+
+
+def test_a_model_whose_plan_is_partly_over_no_point_is_flagged_unless_switched_off():
+    from o3d_building.reconstruction.quality import QualityGate
+
+    building = synthetic.make_building("gable", seed=3)
+    points = synthetic.sample_surface(building, 3000, seed=0).points
+    fit = model_fit(points, building.vertices, building.triangles, 0.2)
+    assert "plan_unobserved" in QualityGate().flags(fit, points, building.vertices, unobserved=0.2)
+    assert "plan_unobserved" not in QualityGate().flags(fit, points, building.vertices, unobserved=0.05)
+    assert "plan_unobserved" not in QualityGate(max_unobserved=1.0).flags(fit, points, building.vertices, unobserved=0.2)
+
+
+def test_a_roof_cropped_from_above_is_flagged_unobserved_and_the_whole_one_is_not():
+    """An airborne gable roof with a hole a fifth of its width across (a tree, dark roofing): the
+    model bridges it with the seen planes, and says that a part of its plan stands over no point."""
+    import o3d_building as ob
+
+    building = synthetic.make_building("gable", seed=3)
+    scan = synthetic.sample_surface(building, 6000, seed=0)
+    roof = scan.points[scan.points[:, 2] > building.vertices[:, 2].min() + 0.5]
+    whole = ob.reconstruct(roof, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert whole.watertight and whole.unobserved < 0.02 and "plan_unobserved" not in whole.flags
+    centre = roof[:, :2].mean(axis=0)
+    inner = roof[np.linalg.norm(roof[:, :2] - centre, axis=1) > 0.2 * np.ptp(roof[:, 0])]
+    holed = ob.reconstruct(inner, ob.ReconstructionConfig(complete=False), return_result=True)
+    assert holed.watertight and holed.unobserved > 0.15 and "plan_unobserved" in holed.flags

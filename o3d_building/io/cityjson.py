@@ -277,6 +277,11 @@ def _building_attributes(model, attributes: dict | None, timed: bool) -> dict:
         fill = float(getattr(model, "outline_fill", float("nan")))
         if np.isfinite(fill):
             extra.setdefault("o3d_building_outline_fill", round(fill, 3))
+    unobserved = float(getattr(model, "unobserved", float("nan")))
+    if np.isfinite(unobserved):
+        # The share of the plan over no scanned point: there the model is a guess
+        # (`quality.QualityGate.max_unobserved`).
+        extra.setdefault("o3d_building_unobserved_share", round(unobserved, 3))
     return extra
 
 

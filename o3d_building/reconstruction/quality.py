@@ -13,7 +13,8 @@ import numpy as np
 
 from .predicted import WALLED_SHARE
 
-__all__ = ["FitReport", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill", "footprint_faces"]
+__all__ = ["FitReport", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill", "footprint_faces",
+           "unobserved_share"]
 
 
 @dataclass
@@ -142,6 +143,19 @@ class QualityGate:
         0.9: 10 of 102, and none of 41 and 16. The outline is the scanned points' alone: one
         with a completion's points in it held the network's scatter (on the incomplete
         benchmark's test scans that flagged 25 right completed models).
+    max_unobserved : float
+        ``"plan_unobserved"`` when more than this share of the model's plan stands over no
+        observed point (none within the fit tolerance in plan, `unobserved_share`): the model
+        bridged a hole there (a crop, an occlusion, a roof the scan missed), and its shape over
+        it is a guess, right or not; a predicted point is no observation. 1 switches it off.
+        The failure it names: an airborne roof cropped so that the model stays whole in plan
+        but guesses the roof over the hole, which no outline flag sees. Chosen on real airborne
+        roofs cropped by 25% from PF-Net's five viewpoints, the first halves of City3D and
+        Building3D (``complete="auto"``): at 0.08, 12 of the 31 closed crops more than 5% off the
+        uncropped scan's model that carried no flag are flagged, and 1 of the 40 whole models
+        that carried none (0.05: 15 and 2; 0.1: 10 and 1). Held-out halves at 0.08: 10 of 32,
+        and none of 34. It marks right guesses too: 25 of the 38 crops within 5% (held out: 34
+        of 41), whose hole the model bridged well.
     """
 
     min_within: float = 0.8
@@ -156,10 +170,11 @@ class QualityGate:
     max_oblique_share: float = 0.15
     oblique_deg: float = 10.0
     min_outline_fill: float = 0.9
+    max_unobserved: float = 0.08
 
     def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
               ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False,
-              footprint=None, wall_share: float = 0.0) -> list[str]:
+              footprint=None, wall_share: float = 0.0, unobserved: float = float("nan")) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
         one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
         ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
@@ -168,7 +183,8 @@ class QualityGate:
         the outline, whose shape is then no evidence; ``footprint`` the ground faces' union
         when the caller has it (`plan_footprint`; default: made from ``ground_rings``);
         ``wall_share`` the share of the scan's points on its near-vertical planes
-        (`predicted.wall_share`)."""
+        (`predicted.wall_share`); ``unobserved`` the share of its plan over no observed point
+        (`unobserved_share`; NaN: not measured)."""
         from scipy.spatial import ConvexHull, QhullError
 
         from .outline import oblique_share
@@ -203,6 +219,8 @@ class QualityGate:
                 out.append("outline_oblique")
             if outline_fill(footprint, outline_area) < self.min_outline_fill:
                 out.append("outline_unfilled")
+        if unobserved > self.max_unobserved:
+            out.append("plan_unobserved")
         return out
 
 
@@ -223,6 +241,28 @@ def outline_fill(footprint, outline_area: float) -> float:
     if not outline_area > 0:
         return float("nan")
     return filled_area(footprint) / outline_area
+
+
+def unobserved_share(footprint, points: np.ndarray, tolerance: float, max_samples: int = 20000) -> float:
+    """The share of a model's plan ``footprint`` (shapely, metres) farther than ``tolerance``
+    metres, in plan, from every one of the (N, 2+) observed ``points`` (same frame): the part
+    of the model that stands over no scanned point, there a guess (a crop, an occlusion, a
+    hole the model bridged). A regular grid of plan samples (step ``tolerance / 2``, widened to
+    keep at most ``max_samples`` of them), so the figure needs no seed; NaN for an empty plan."""
+    import shapely
+    from scipy.spatial import cKDTree
+
+    if footprint is None or footprint.is_empty or len(points) == 0 or not tolerance > 0:
+        return float("nan")
+    x0, y0, x1, y1 = footprint.bounds
+    step = max(tolerance / 2.0, float(np.sqrt((x1 - x0) * (y1 - y0) / max_samples)))
+    gx, gy = np.meshgrid(np.arange(x0 + step / 2, x1, step), np.arange(y0 + step / 2, y1, step))
+    inside = shapely.contains_xy(footprint, gx.ravel(), gy.ravel())
+    samples = np.column_stack([gx.ravel()[inside], gy.ravel()[inside]])
+    if len(samples) == 0:
+        return float("nan")
+    distance, _ = cKDTree(np.asarray(points)[:, :2]).query(samples, k=1, distance_upper_bound=tolerance)
+    return float(np.mean(~np.isfinite(distance)))
 
 
 def _union(rings: list, holes: list | None = None):

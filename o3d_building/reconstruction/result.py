@@ -88,6 +88,11 @@ class ReconstructionResult:
         (`walls.WallReport.outline_area`; `quality.outline_fill`): under
         `quality.QualityGate.min_outline_fill` the model is flagged ``"outline_unfilled"``.
         NaN for an open model or where there is no outline.
+    unobserved : float
+        The share of the model's plan that stands over no observed point (none within
+        ``fit.tolerance`` in plan; `quality.unobserved_share`): there the model is a guess.
+        Above `quality.QualityGate.max_unobserved` the model is flagged ``"plan_unobserved"``.
+        NaN for an open model.
     oblique_edges : (E, 2, 2) float64
         The model's footprint edges more than `quality.QualityGate.oblique_deg` off its two main
         axes (`outline.oblique_edges`), each edge's two plan (x, y) ends in the input's frame
@@ -127,6 +132,7 @@ class ReconstructionResult:
     completion: str = ""
     up: str = "z"
     outline_fill: float = float("nan")
+    unobserved: float = float("nan")
     oblique_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     completion_outside: float = float("nan")
 

@@ -25,7 +25,7 @@ from .predicted import (
     height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share,
     wall_share,
 )
-from .quality import FitReport, footprint_faces, model_fit, outline_fill, plan_footprint, plan_rings
+from .quality import FitReport, footprint_faces, model_fit, outline_fill, plan_footprint, plan_rings, unobserved_share
 from .result import ReconstructionResult
 from .roof import RoofReport, infer_roof
 from .search import Selection, search_arrangements
@@ -94,6 +94,7 @@ class Measures:
     plan: object  # the footprint's shapely geometry (local frame), None for an open model
     predicted_share: np.ndarray
     inferred_share: np.ndarray
+    unobserved: float = float("nan")  # the plan's share over no observed point (`quality.unobserved_share`)
 
 
 def prepare(world: np.ndarray, config) -> Prepared:
@@ -221,14 +222,18 @@ def measure(selection: Selection, inferred: Inferred, joined: Joined, prepared: 
                        if n_scanned > n_observed else np.zeros(len(model.polygons)))
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
     guessed_faces = int(np.sum(predicted_share > 0.5)) if joined.scatter > config.predicted.trusted_scatter else 0
-    ground_rings = [p.outer[:, :2] for p in footprint_faces(model.polygons)]
+    ground = footprint_faces(model.polygons)
+    ground_rings = [p.outer[:, :2] for p in ground]
     plan = plan_footprint(ground_rings) if model.watertight and ground_rings else None
+    # The plan with its courtyards open: no point falls in one, and none should.
+    unobserved = (unobserved_share(plan_footprint(ground_rings, [[h[:, :2] for h in p.holes] for p in ground]),
+                                   points[:n_observed], fit.tolerance) if plan is not None else float("nan"))
     flags = (config.quality.flags(fit, points[:n_observed], model.vertices, inferred.roof, guessed_faces, ground_rings,
                                   outline_area=inferred.walls.outline_area, footprint_given=footprint_given, footprint=plan,
-                                  wall_share=scanned_walls)
+                                  wall_share=scanned_walls, unobserved=unobserved)
              if model.watertight else [])
     inferred_share = support_share(support, np.arange(len(points)) >= n_observed, unsupported=1.0)
-    return Measures(fit, flags, plan, predicted_share, inferred_share)
+    return Measures(fit, flags, plan, predicted_share, inferred_share, unobserved)
 
 
 def reconstruct_prepared(prepared: Prepared, config, footprint=None, given: np.ndarray | None = None,
@@ -284,6 +289,7 @@ def _result(prepared: Prepared, joined: Joined, inferred: Inferred, selection: S
         fit=measures.fit,
         flags=measures.flags,
         outline_fill=outline_fill(plan, inferred.walls.outline_area) if plan is not None else float("nan"),
+        unobserved=measures.unobserved,
         oblique_edges=(oblique_edges(plan_rings(plan), config.quality.oblique_deg) + frame.offset[:2]
                        if plan is not None else np.zeros((0, 2, 2))),
         n_predicted=inferred.n_scanned - joined.n_observed,
