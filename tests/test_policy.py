@@ -246,7 +246,8 @@ def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_le
     35% small, and no check flagged it; the airborne network puts most of its points over that
     courtyard: ``completion_extends``, the same model. The whole scan is not flagged. With
     ``complete_extending`` the crop is completed with those points and comes back within 10%
-    of the whole scan's volume (measured: 95%), flagged ``shape_from_completion``."""
+    of the whole scan's volume (measured: 95%), flagged ``shape_from_completion``, and
+    ``plan_unobserved``: the roof over the courtyard stands on predictions alone."""
     from o3d_building.completion.network import AIRBORNE_MODEL
 
     from .conftest import shared_folder
@@ -269,7 +270,8 @@ def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_le
         ob.reconstruct(kept.points)
     completed = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=CompletionPolicy(complete_extending=True)),
                                return_result=True)
-    assert completed.watertight and completed.flags == ["shape_from_completion"] and completed.predictions_kept > 0
+    assert completed.watertight and completed.flags == ["shape_from_completion", "plan_unobserved"]
+    assert completed.predictions_kept > 0 and completed.unobserved > 0.08 > unchecked.unobserved
     assert completed.volume == pytest.approx(whole.volume, rel=0.1)
     assert completed.completion_outside == pytest.approx(checked.completion_outside)
 
