@@ -166,3 +166,27 @@ def test_a_model_geos_cannot_put_on_its_footprint_stays_as_it_is(monkeypatch):
     model = Model()
     kept, out = result_on_footprint(model, shapely.box(0, 0, 10, 6))
     assert kept is model and not out.closed and out.status.startswith("GEOSException")
+
+
+def test_a_model_on_its_footprint_has_its_plan_measured_again():
+    """The plan flags judge the footprint the model now stands on: a model said to leave part
+    of its outline out covers it there; a footprint wider than the scan stands partly over no
+    point."""
+    from dataclasses import replace
+
+    import o3d_building as ob
+    from o3d_building import synthetic
+
+    building = synthetic.make_building("gable", seed=0)
+    scan = synthetic.sample_surface(building, 15000, seed=1, noise=0.02)
+    result = ob.reconstruct(scan.points, return_result=True)
+    assert result.watertight and result.flags == []
+    plan = shapely.union_all([shapely.Polygon(p.outer[:, :2]) for p in result.polygons if p.label == "ground"])
+    unfilled = replace(result, flags=["outline_unfilled", "roof_guessed"], outline_fill=0.5)
+    near, _ = result_on_footprint(unfilled, plan.buffer(0.2, join_style="mitre"), points=scan.points)
+    assert near.flags == ["roof_guessed"] and 0.9 < near.outline_fill < 1.1 and near.unobserved < 0.05
+    wide, _ = result_on_footprint(result, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None),
+                                  points=scan.points)
+    assert wide.flags == ["plan_unobserved"] and wide.unobserved > 0.2
+    unmeasured, _ = result_on_footprint(result, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None))
+    assert unmeasured.flags == [] and np.isnan(unmeasured.unobserved)

@@ -165,7 +165,7 @@ def _building(job: _Job) -> TileBuilding:
         try:
             result = reconstruct(job.points, reconstruction, return_result=True, footprint=job.footprint)
             if job.config.walls_on_footprint and result.watertight:
-                result = result_on_footprint(result, job.footprint, points=job.points)[0]
+                result = result_on_footprint(result, job.footprint, points=job.points, gate=reconstruction.quality)[0]
             if job.cut and result.watertight:
                 # The tiles hold part of the building: its model is of that part.
                 result.flags.append("cut_by_tile_edge")

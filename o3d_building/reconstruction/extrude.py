@@ -36,7 +36,7 @@ import numpy as np
 
 from ..geometry.polygons import Polygon, manifold_check, planar_regions, polygons_to_mesh, region_polygons
 
-__all__ = ["ExtrudeConfig", "Extruded", "extrude_on_footprint", "result_on_footprint"]
+__all__ = ["ExtrudeConfig", "Extruded", "extrude_on_footprint", "result_on_footprint", "replanned"]
 
 
 @dataclass(frozen=True)
@@ -219,12 +219,13 @@ def _two_faces_an_edge(triangles: np.ndarray) -> bool:
     return bool(np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2))
 
 
-def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig(), points=None):
+def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig(), points=None, gate=None):
     """A closed `ReconstructionResult` with its roof on its footprint (`extrude_on_footprint`,
     from the model's lowest point), and the `Extruded`; the result unchanged where that is not
     closed (or GEOS refuses an overlay), or fills more than ``config.max_filled`` of the
-    footprint; ``points`` as there. The fit, flags and reports stay the model's: they judge the
-    roof planes."""
+    footprint; ``points`` ((N, 3), the result's frame: the scanned points) as there. The fit
+    and reports stay the model's, they judge the roof planes; the measures of the plan, which
+    is now the footprint, are taken again (`replanned`) with ``gate`` (default `QualityGate()`)."""
     from dataclasses import replace
 
     import shapely
@@ -242,7 +243,26 @@ def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig
     per_face = {name: _on_sources(np.asarray(getattr(result, name), dtype=float), extruded.sources, len(result.polygons))
                 for name in ("predicted_share", "inferred_share")}
     return replace(result, polygons=extruded.polygons, mesh=to_open3d_mesh(extruded.vertices, extruded.triangles),
-                   volume=float(extruded.volume), **per_face), extruded
+                   volume=float(extruded.volume), **per_face, **replanned(result, extruded.polygons, points, gate)), extruded
+
+
+def replanned(result, polygons: list, points=None, gate=None) -> dict:
+    """A result's plan measures for new ``polygons`` (same frame): ``outline_fill``,
+    ``unobserved`` (NaN without ``points``, (N, 3)) and ``flags`` with ``"outline_unfilled"``
+    and ``"plan_unobserved"`` judged again by ``gate`` (`quality.QualityGate`), the others kept.
+    A model put on its footprint covers the outline its points drew, or the part of it over
+    the footprint: the flag that said it left some out no longer holds."""
+    from .quality import QualityGate, footprint_faces, outline_fill, plan_footprint, unobserved_share
+
+    gate = QualityGate() if gate is None else gate
+    ground = footprint_faces(polygons)
+    rings = [p.outer[:, :2] for p in ground]
+    fill = outline_fill(plan_footprint(rings), result.walls.outline_area)
+    unobserved = (unobserved_share(plan_footprint(rings, [[h[:, :2] for h in p.holes] for p in ground]), points,
+                                   result.fit.tolerance) if points is not None and len(points) else float("nan"))
+    flags = [f for f in result.flags if f not in ("outline_unfilled", "plan_unobserved")]
+    flags += ["outline_unfilled"] * bool(fill < gate.min_outline_fill) + ["plan_unobserved"] * bool(unobserved > gate.max_unobserved)
+    return {"outline_fill": fill, "unobserved": unobserved, "flags": flags}
 
 
 def _on_sources(values: np.ndarray, sources: np.ndarray, n_polygons: int) -> np.ndarray:
