@@ -22,7 +22,8 @@ Rows (`incomplete._run`), and, for each candidate network of `CANDIDATES` that i
 (``complete=True``), ``oracle256`` (256 of the true missing points through ``predicted=``), and
 ``plain_footprint`` / ``auto_footprint``: plain and auto given the truth's plan as the footprint
 (the union of its triangles' shadows; with a footprint, completion may add roof, never take away
-what the footprint shows), and ``auto_shrinking_footprint``: auto with a footprint and
+what the footprint shows), ``auto_shrinking`` (auto with `CompletionPolicy.max_shrink` off: a
+completion may shrink the model) and ``auto_shrinking_footprint``: auto with a footprint and
 `CompletionPolicy.max_footprint_shrink` off. Real crops from PF-Net's viewpoints past the first
 `TUNING_VIEWS` (``--first-view``) are the pattern ``crop25_other_views``: no rule was chosen on
 them.
@@ -33,7 +34,7 @@ default path would use, `CompletionPolicy.model_for`'s choice, one draw): their 
 the true surface over the building's radius, and the missing region's mean distance to the nearest
 point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``. The table there was built by these
 runs, each adding its rows to the CSV: the defaults (houses, and real crops from the first two
-viewpoints); ``--no-houses --views 5 --first-view 2 --rows plain auto true plain_footprint
+viewpoints); ``--no-houses --views 5 --first-view 2 --rows plain auto auto_shrinking true plain_footprint
 auto_footprint auto_shrinking_footprint --append`` (the other viewpoints); ``--rows auto_general
 door_general net_general --append`` and the same with ``--no-houses --views 5 --first-view 2``
 (and again for ``general_seed1``); then ``--table-only``.
@@ -61,6 +62,7 @@ import incomplete  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
+from o3d_building.completion.symmetry import mirror_missing  # noqa: E402
 from o3d_building.completion.network import CompletionModel, farthest_point_sample, predict_missing  # noqa: E402
 from o3d_building.geometry.evaluate import sample_mesh  # noqa: E402
 
@@ -68,11 +70,13 @@ RESULTS = ROOT / "benchmarks" / "results"
 OFFSET = (5e5, 6.5e6, 30.0)
 SEED0 = 7_000_000
 PATTERNS = ("crop25", "roof", "wall")
-ROWS = ("plain", "auto", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint")
+ROWS = ("plain", "auto", "auto_shrinking", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint")
 # Candidate networks (`training/config.py` cpu_general, two training seeds), each for every
 # scan, airborne or not, run where exported: auto_<name>, door_<name> and net_<name>.
 CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablations/cpu_general_seed1.onnx"}
 GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "door", "net"))
+# Points from the scan's own mirror symmetry (`completion.symmetry`) through ``predicted=``, always.
+MIRROR_ROWS = ("door_mirror",)
 # PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_footprint_shrink`).
 TUNING_VIEWS = 2
 
@@ -115,9 +119,12 @@ def truth_footprint(truth_mesh):
     return shapely.union_all(shadows[shapely.area(shadows) > 1e-9]).buffer(0)
 
 
-def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dict | None = None) -> dict:
+def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dict | None = None, kept=None) -> dict:
     if name.endswith("_footprint"):
-        return {**_row_args(name[:-len("_footprint")], removed, seed, truth_mesh, models), "footprint": truth_footprint(truth_mesh)}
+        return {**_row_args(name[:-len("_footprint")], removed, seed, truth_mesh, models, kept),
+                "footprint": truth_footprint(truth_mesh)}
+    if name == "door_mirror":
+        return {"predicted": mirror_missing(kept, seed=seed)}
     kind, _, candidate = name.partition("_")
     if candidate in CANDIDATES:
         return {{"auto": "auto", "door": "model"}[kind]: models[candidate]}
@@ -126,7 +133,7 @@ def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dic
     if name == "auto":
         return {"auto": "default"}
     if name == "auto_shrinking":
-        return {"auto": "default", "policy": ob.CompletionPolicy(max_footprint_shrink=None)}
+        return {"auto": "default", "policy": ob.CompletionPolicy(max_footprint_shrink=None, max_shrink=None)}
     if name == "true":
         return {"always": True}
     if name == "oracle256":
@@ -155,7 +162,7 @@ def run_case(case, models: dict, rows=ROWS) -> list[dict]:
     family, half, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
     out = []
     for name in (r for r in rows if not r.startswith("net")):
-        result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed, truth_mesh, models))
+        result = incomplete._run(kept, truth_mesh, volume, faces, **_row_args(name, removed, seed, truth_mesh, models, kept))
         out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
     nets = {"net": network_points(kept, family != "houses", models)}
     nets.update({f"net_{name}": predict_missing(kept, models[name], seed=0) for name in CANDIDATES if name in models})
@@ -236,7 +243,8 @@ def main(argv=None) -> None:
     parser.add_argument("--first-view", type=int, default=0, help="the first of PF-Net's viewpoints to crop real buildings from")
     parser.add_argument("--patterns", nargs="+", default=list(PATTERNS), help="the houses' patterns")
     parser.add_argument("--houses", action=argparse.BooleanOptionalAction, default=True, help="run the houses")
-    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS + GENERAL_ROWS), help="the rows to run")
+    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS + GENERAL_ROWS + MIRROR_ROWS),
+                        help="the rows to run")
     parser.add_argument("--table-only", action="store_true", help="run nothing: rewrite the table from generalisation.csv")
     parser.add_argument("--append", action="store_true",
                         help="keep the other cases of an existing generalisation.csv (a re-run replaces its own)")

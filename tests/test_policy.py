@@ -338,8 +338,16 @@ def test_with_a_footprint_a_completion_may_add_roof_but_not_shrink_the_model():
     policy = CompletionPolicy()
     plain = _Result(within=0.8, volume=100.0)  # misses points: a completion is wanted
     smaller, larger = _Result(within=0.95, volume=80.0), _Result(within=0.95, volume=130.0)
-    assert policy.choose(plain, smaller) is smaller  # no footprint: nothing says where the plan ends
     assert policy.choose(plain, smaller, footprint_given=True) is plain
     assert policy.choose(plain, larger, footprint_given=True) is larger
     assert policy.choose(plain, _Result(within=0.95, volume=97.0), footprint_given=True).volume == 97.0
     assert CompletionPolicy(max_footprint_shrink=None).choose(plain, smaller, footprint_given=True) is smaller
+
+
+def test_without_a_footprint_a_completion_may_add_to_the_model_but_not_shrink_it():
+    plain = _Result(within=0.8, volume=100.0)  # misses points: a completion is wanted
+    smaller, larger = _Result(within=0.95, volume=80.0), _Result(within=0.95, volume=130.0)
+    assert CompletionPolicy().choose(plain, smaller) is plain
+    assert CompletionPolicy().choose(plain, larger) is larger
+    assert CompletionPolicy().choose(plain, _Result(within=0.95, volume=97.0)).volume == 97.0
+    assert CompletionPolicy(max_shrink=None).choose(plain, smaller) is smaller

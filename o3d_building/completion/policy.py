@@ -182,6 +182,16 @@ class CompletionPolicy:
         15-24 points further off than plain. On the crops from PF-Net's three other
         viewpoints (72, not looked at when choosing): within 5% 50 with the rule, 49 without
         (plain 48), worse than plain 2 against 5.
+    max_shrink : float or None
+        Without a footprint, a completed model whose volume is more than this share below the
+        first model's is not kept: a part missing from a scan is points missing, and the
+        predictions for it add to the model; a completion that shrinks it took the network's
+        points for the building (a roof pulled down, a part left out). None: off. The
+        constant of ``max_footprint_shrink``, not chosen again. Measured on the 120 real 25%
+        crops of `benchmarks/results/generalisation.md` (``auto`` against ``auto_shrinking``):
+        worse than plain 8 -> 4 (tuning half 2 -> 1, held out 6 -> 3); within 5% 23 -> 22 (held
+        out: Building3D 10035 from viewpoint 1, whose first model was 56% over and which the
+        completion shrank to 2% under); the houses unchanged.
     max_airborne_walls : float
         ``complete=True`` without a caller's model completes a scan whose near-vertical planes
         (within 10 degrees) hold under this share of its thinned points with `airborne_model`
@@ -210,6 +220,7 @@ class CompletionPolicy:
     complete_extending: bool = False
     complete_unseen_roof: bool = False
     max_footprint_shrink: float | None = 0.05
+    max_shrink: float | None = 0.05
 
     def reason(self, result) -> str | None:
         """Why a model without completion shows a hole (None: it shows none)."""
@@ -247,6 +258,9 @@ class CompletionPolicy:
         if (footprint_given and self.max_footprint_shrink is not None
                 and completed.volume < (1.0 - self.max_footprint_shrink) * plain.volume):
             # The footprint shows the plan: completion may add roof over it, not take it away.
+            return plain
+        if not footprint_given and self.max_shrink is not None and completed.volume < (1.0 - self.max_shrink) * plain.volume:
+            # A scan with a part missing lacks points: predictions for that part add to the model.
             return plain
         if self.outline_cut(plain) or "completion_extends" in plain.flags:
             # An airborne roof with a part cut off explains its points as a smaller building:
