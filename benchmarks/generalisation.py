@@ -37,7 +37,9 @@ runs, each adding its rows to the CSV: the defaults (houses, and real crops from
 viewpoints); ``--no-houses --views 5 --first-view 2 --rows plain auto auto_shrinking true plain_footprint
 auto_footprint auto_shrinking_footprint --append`` (the other viewpoints); ``--rows auto_general
 door_general net_general --append`` and the same with ``--no-houses --views 5 --first-view 2``
-(and again for ``general_seed1``); then ``--table-only``.
+(and again for ``general_seed1``); the same two with ``--rows door_mirror door_mirror_across
+--append`` (``door_mirror``: `completion.symmetry.mirror_missing`'s points through ``predicted=``,
+always; ``_across``: with its plane across the length too); then ``--table-only``.
 """
 
 from __future__ import annotations
@@ -62,7 +64,7 @@ import incomplete  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
-from o3d_building.completion.symmetry import mirror_missing  # noqa: E402
+from o3d_building.completion.symmetry import SymmetryConfig, mirror_missing  # noqa: E402
 from o3d_building.completion.network import CompletionModel, farthest_point_sample, predict_missing  # noqa: E402
 from o3d_building.geometry.evaluate import sample_mesh  # noqa: E402
 
@@ -76,7 +78,7 @@ ROWS = ("plain", "auto", "auto_shrinking", "true", "oracle256", "plain_footprint
 CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablations/cpu_general_seed1.onnx"}
 GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "door", "net"))
 # Points from the scan's own mirror symmetry (`completion.symmetry`) through ``predicted=``, always.
-MIRROR_ROWS = ("door_mirror",)
+MIRROR_ROWS = ("door_mirror", "door_mirror_across")
 # PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_footprint_shrink`).
 TUNING_VIEWS = 2
 
@@ -123,8 +125,8 @@ def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dic
     if name.endswith("_footprint"):
         return {**_row_args(name[:-len("_footprint")], removed, seed, truth_mesh, models, kept),
                 "footprint": truth_footprint(truth_mesh)}
-    if name == "door_mirror":
-        return {"predicted": mirror_missing(kept, seed=seed)}
+    if name in MIRROR_ROWS:
+        return {"predicted": mirror_missing(kept, SymmetryConfig(across_length=name.endswith("_across")), seed=seed)}
     kind, _, candidate = name.partition("_")
     if candidate in CANDIDATES:
         return {{"auto": "auto", "door": "model"}[kind]: models[candidate]}

@@ -63,6 +63,8 @@ RULES = {
                      {"completion_policy": {"complete_cut_outlines": False}}),
     "check_extent": ("an airborne crop's missing part left unflagged (`CompletionPolicy.check_extent`)",
                      {"completion_policy": {"check_extent": False}}),
+    "max_shrink": ("a completion that shrinks the model it completes, kept (`CompletionPolicy.max_shrink`)",
+                   {"completion_policy": {"max_shrink": None}}),
     # Off means on here: the rule is that a roof nothing showed is not completed for that alone.
     "keep_unseen_cap": ("a flat roof the scan never saw given a network's sloped roof (`CompletionPolicy.complete_unseen_roof`)",
                         {"completion_policy": {"complete_unseen_roof": True}}),

@@ -6,12 +6,17 @@ about its ridge, a block about its middle). Where a crop or an occlusion took a 
 side, the mirror image of the other side is a guess at the missing part made of the building's
 own surface, at the scan's own density.
 
-`mirror_missing` finds, for each of the scan's two main plan axes (the minimum-area rectangle
-of its plan), the vertical plane across that axis whose mirror image of the scan best lands on
-the scan itself, keeps it when enough of the image does (``SymmetryConfig.min_score``), and
-returns the mirrored points that land where the scan has none. The second axis mirrors the scan
-with the first axis's points, so a corner cut off is filled from the opposite corner. The
-points go to `pipeline.reconstruct` through ``predicted=`` as any prediction does.
+`mirror_missing` finds, for the scan's main plan axes (the minimum-area rectangle of its plan),
+the vertical plane across an axis whose mirror image of the scan best lands on the scan itself,
+keeps it when enough of the image does (``SymmetryConfig.min_score``), and returns the mirrored
+points that land where the scan has none. The points go to `pipeline.reconstruct` through
+``predicted=`` as any prediction does.
+
+Measured against the completion network, and not in the default path: through ``predicted=`` on
+the 120 real 25% crops of `benchmarks/results/generalisation.md`, 18 come back within 5% of the
+whole scan's model (tuning halves 8 of 60, held out 10 of 60; ``door_mirror``), against 45 with
+the ``cpu_general`` network's points (26 and 19; ``door_general``) and 10 plain; worse than
+plain 20 and 28 times. On the houses of another generator, 26 of 36 against 29 (plain 32).
 """
 
 from __future__ import annotations
@@ -33,28 +38,29 @@ class SymmetryConfig:
     ----------
     min_score : float
         A mirror plane is used when at least this share of the scan's mirror image lies within
-        the tolerance of a scanned point. A building symmetric about the plane, cropped by a
-        quarter, scores about 0.7; a shed roof mirrored across its slope, or an L across its
-        long side, scores far less.
+        the tolerance of a scanned point. `tests/test_symmetry.py`'s 20 x 10 m gable mirrored
+        across its ridge scores 1.0, 0.87 with a seventh of it gone; a shed roof of the same
+        plan across the same plane 0.28 and 0.32.
     tolerance : float or None
-        Metres: how near a mirrored point must lie to a scanned one to count as on the scan,
-        and (twice it) how far to count as new. None: twice the scan's median point spacing,
-        at least 0.1 m.
+        Metres: how near a mirrored point must lie to a scanned one to count as on the scan;
+        one farther is new. None: twice the scan's median point spacing, at least 0.1 m.
     sample : int
         Points drawn (seeded) to score each candidate plane.
     offset_step : float
         The candidate planes' spacing along an axis, as a share of the tolerance.
     across_length : bool
         Mirror across the plane that cuts the building across its length too, not only the one
-        along it. A roof whose section is the same all along (a gable along its ridge) lands on
-        itself across any such plane: the plane's place there is a guess.
+        along it. Off: a roof whose section is the same all along (a gable along its ridge)
+        lands on itself across any such plane, so the plane's place there is a guess, and its
+        image lands beyond the building's end. On, on the same real crops: 17 of 120 within
+        5% against 18, worse than plain 32 times against 20 (``door_mirror_across``).
     """
 
     min_score: float = 0.5
     tolerance: float | None = None
     sample: int = 2000
     offset_step: float = 0.5
-    across_length: bool = True
+    across_length: bool = False
 
 
 @dataclass
@@ -101,7 +107,7 @@ def mirror_missing(cloud, config: SymmetryConfig = SymmetryConfig(), seed: int =
             continue
         image = mirror.reflect(known)
         distance, _ = cKDTree(known).query(image, k=1)
-        predicted = np.concatenate([predicted, image[distance > 2.0 * tolerance]])
+        predicted = np.concatenate([predicted, image[distance > tolerance]])
     return predicted + centre
 
 
