@@ -191,7 +191,12 @@ class CompletionPolicy:
         crops of `benchmarks/results/generalisation.md` (``auto`` against ``auto_shrinking``):
         worse than plain 8 -> 4 (tuning half 2 -> 1, held out 6 -> 3); within 5% 23 -> 22 (held
         out: Building3D 10035 from viewpoint 1, whose first model was 56% over and which the
-        completion shrank to 2% under); the houses unchanged.
+        completion shrank to 2% under); the houses unchanged. It never makes a model worse than
+        plain (it keeps plain), but it loses completions that shrank a model rightly: in
+        `benchmarks/results/rules.md` (``max_shrink``) switching it off helps 3 of the 140
+        synthetic incomplete test scans (within 5% 113 -> 114) and 1 of the 93 whole real
+        buildings, and harms 1 of the 93 real top crops. Kept for "``auto`` never worse than
+        plain"; on all four sets, 5 models better with it, 5 worse.
     max_airborne_walls : float
         ``complete=True`` without a caller's model completes a scan whose near-vertical planes
         (within 10 degrees) hold under this share of its thinned points with `airborne_model`
