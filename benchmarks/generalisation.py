@@ -24,7 +24,9 @@ Rows (`incomplete._run`), and, for each candidate network of `CANDIDATES` that i
 (the union of its triangles' shadows; with a footprint, completion may add roof, never take away
 what the footprint shows), ``auto_shrinking`` (auto with `CompletionPolicy.max_shrink` off: a
 completion may shrink the model) and ``auto_shrinking_footprint``: auto with a footprint and
-`CompletionPolicy.max_footprint_shrink` off. Real crops from PF-Net's viewpoints past the first
+`CompletionPolicy.max_footprint_shrink` off; ``plain_own_walls_footprint`` /
+``auto_own_walls_footprint``: with the footprint, the model left on its own outline
+(``ReconstructionConfig(on_footprint=None)``) instead of put on the footprint. Real crops from PF-Net's viewpoints past the first
 `TUNING_VIEWS` (``--first-view``) are the pattern ``crop25_other_views``: no rule was chosen on
 them.
 Columns per (family, half, pattern): cases; within 5% of the true volume; silently wrong (closed,
@@ -35,7 +37,7 @@ the true surface over the building's radius, and the missing region's mean dista
 point after completion over before. Writes ``benchmarks/results/generalisation.md`` and ``.csv``. The table there was built by these
 runs, each adding its rows to the CSV: the defaults (houses, and real crops from the first two
 viewpoints); ``--no-houses --views 5 --first-view 2 --rows plain auto auto_shrinking true plain_footprint
-auto_footprint auto_shrinking_footprint --append`` (the other viewpoints); ``--rows auto_general
+auto_footprint auto_shrinking_footprint plain_own_walls_footprint auto_own_walls_footprint --append`` (the other viewpoints); ``--rows auto_general
 door_general net_general --append`` and the same with ``--no-houses --views 5 --first-view 2``
 (and again for ``general_seed1``); the same two with ``--rows door_mirror door_mirror_across
 --append`` (``door_mirror``: `completion.symmetry.mirror_missing`'s points through ``predicted=``,
@@ -72,7 +74,8 @@ RESULTS = ROOT / "benchmarks" / "results"
 OFFSET = (5e5, 6.5e6, 30.0)
 SEED0 = 7_000_000
 PATTERNS = ("crop25", "roof", "wall")
-ROWS = ("plain", "auto", "auto_shrinking", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint")
+ROWS = ("plain", "auto", "auto_shrinking", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint",
+        "plain_own_walls_footprint", "auto_own_walls_footprint")
 # Candidate networks (`training/config.py` cpu_general, two training seeds), each for every
 # scan, airborne or not, run where exported: auto_<name>, door_<name> and net_<name>.
 CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablations/cpu_general_seed1.onnx"}
@@ -132,6 +135,8 @@ def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dic
         return {{"auto": "auto", "door": "model"}[kind]: models[candidate]}
     if name == "plain":
         return {}
+    if name.endswith("_own_walls"):  # the model on its own outline, not put on the footprint
+        return {**_row_args(name[:-len("_own_walls")], removed, seed, truth_mesh, models, kept), "changes": {"on_footprint": None}}
     if name == "auto":
         return {"auto": "default"}
     if name == "auto_shrinking":

@@ -110,10 +110,11 @@ def _models() -> dict:
 
 
 def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=None, auto=None, always=False,
-         policy=None, door=None, draw=0, seed=0, draws=1, footprint=None) -> dict:
+         policy=None, door=None, draw=0, seed=0, draws=1, footprint=None, changes: dict | None = None) -> dict:
     """One scan through one row. ``draw`` seeds the sampling of the network's input
     (`complete.predict_missing`); ``seed`` is the whole pipeline's (`ReconstructionConfig.seed`,
-    which seeds the completion's input too); ``footprint`` is handed to `reconstruct`."""
+    which seeds the completion's input too); ``footprint`` is handed to `reconstruct`;
+    ``changes``: other `ReconstructionConfig` fields."""
     start = time.perf_counter()
     try:
         # Every row but ours_auto without the library's default completion: plain is the scan
@@ -134,6 +135,8 @@ def _run(cloud, truth_mesh, truth_volume, truth_faces, predicted=None, model=Non
             config = replace(config, seed=seed)
         if draws != 1:
             config = replace(config, completion_draws=draws)
+        if changes:
+            config = replace(config, **changes)
         result = ob.reconstruct(cloud, config, return_result=True, predicted=predicted, footprint=footprint)
     except ob.BuildingError as error:
         return {"closed": False, "error": type(error).__name__, "seconds": time.perf_counter() - start}

@@ -18,6 +18,7 @@ from .errors import BuildingError, DoubtfulModelWarning, EmptyInputError, Recons
 from .geometry.frame import UP_AXES, Recentred, as_points, detect_up
 from .reconstruction.candidates import CandidateConfig
 from .reconstruction.energy import EnergyConfig
+from .reconstruction.extrude import ExtrudeConfig, result_on_footprint
 from .reconstruction.optimize import OptimizeConfig, thin_cloud
 from .reconstruction.planes import PlaneConfig
 from .reconstruction.predicted import PredictedConfig, check_predicted
@@ -90,6 +91,10 @@ class ReconstructionConfig:
         Without a footprint, a cloud that clearly holds several buildings apart in plan is
         refused with `SeveralBuildingsError` (`split.check_one_building`): reconstruct each of
         `split_buildings` instead. One model of several buildings would be closed and wrong.
+    on_footprint : ExtrudeConfig or None
+        With a footprint, a closed model's roof is put on it (`extrude.result_on_footprint`, as
+        3DBAG's extruder does): its walls stand on the footprint's edges, so that neighbours
+        share their party walls. None: the model stands on its own regularised outline.
     footprint_buffer : float
         With a footprint, only the points over it grown by this (metres) are reconstructed: a
         cloud cut from a tile holds its neighbours' roofs, whose planes would enter the
@@ -117,6 +122,7 @@ class ReconstructionConfig:
     predicted: PredictedConfig = field(default_factory=PredictedConfig)
     footprint_buffer: float = 0.5
     split: SplitConfig = field(default_factory=SplitConfig)
+    on_footprint: ExtrudeConfig | None = field(default_factory=ExtrudeConfig)
 
     def __post_init__(self):
         weights = self.roof_only_weights
@@ -188,6 +194,7 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
             result = reconstruct_auto(world, config, footprint)
         else:
             result = _reconstruct_once(world, config, footprint, predicted, require_closed=not return_result)
+        result = _on_footprint(result, world, footprint, config)
         result.timings = {"thin": thin_seconds, **result.timings}
         if up != "z":
             result = _turned_back(result, UP_AXES[up], up)
@@ -236,6 +243,20 @@ def _reconstruct_once(world: np.ndarray, config: ReconstructionConfig, footprint
         given = np.concatenate([given, complete_scan(world, prepared, config)])
         timings["complete"] = time.perf_counter() - start
     return reconstruct_prepared(prepared, config, footprint, given, require_closed=require_closed, timings=timings)
+
+
+def _on_footprint(result: ReconstructionResult, world: np.ndarray, footprint, config: ReconstructionConfig):
+    """A closed model with a footprint given, its roof put on that footprint
+    (``config.on_footprint``); any other result as it is."""
+    if footprint is None or config.on_footprint is None or not result.watertight:
+        return result
+    from .io.footprints import footprint_polygon
+
+    start = time.perf_counter()
+    on, _ = result_on_footprint(result, footprint_polygon(footprint, np.zeros(3)), config.on_footprint, points=world,
+                                gate=config.quality)
+    on.timings = {**result.timings, "on_footprint": time.perf_counter() - start}
+    return on
 
 
 def _deliver(result: ReconstructionResult):

@@ -81,6 +81,28 @@ def test_city3d_large_block_with_its_footprint_is_closed_and_fits():
     assert alone.flags or not alone.watertight
 
 
+def test_with_a_footprint_the_model_stands_on_it_unless_switched_off():
+    """The roof put on the footprint given (`extrude.result_on_footprint`): the model's plan is
+    the footprint, in projected coordinates; ``on_footprint=None`` keeps the reconstructed walls."""
+    import shapely
+
+    offset = (538000.0, 6584000.0, 30.0)
+    truth = synthetic.make_building("gable", seed=1, offset=offset)
+    points = synthetic.sample_surface(truth, 8000, seed=1, noise=0.02).points
+    bottom = truth.vertices[truth.vertices[:, 2] < truth.vertices[:, 2].min() + 1e-6]
+    footprint = shapely.MultiPoint(bottom[:, :2]).convex_hull.buffer(0.3, join_style="mitre")
+    on = ob.reconstruct(points, return_result=True, footprint=footprint)
+    off = ob.reconstruct(points, ob.ReconstructionConfig(on_footprint=None), return_result=True, footprint=footprint)
+
+    def plan(result):
+        return shapely.union_all([shapely.Polygon(p.outer[:, :2]) for p in result.polygons if p.label == "ground"])
+
+    assert on.watertight and off.watertight and "on_footprint" in on.timings
+    assert plan(on).symmetric_difference(footprint).area < 1e-3 * footprint.area
+    assert plan(off).symmetric_difference(footprint).area > 0.05 * footprint.area
+    assert on.volume > off.volume
+
+
 def test_a_footprint_in_another_frame_is_a_typed_error():
     truth = synthetic.make_building("gable", seed=1, offset=(538000.0, 6584000.0, 30.0))
     points = synthetic.sample_surface(truth, 5000, seed=1, noise=0.02).points

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BuildingError, MeshWriteError
-from ..reconstruction.extrude import result_on_footprint
 from .blocks import StepConfig, height_tiers
 from .gather import FootprintPoints, open_tiles, points_by_footprint, tile_paths
 from .workers import ENGINES, run_jobs
@@ -78,11 +77,11 @@ class TileConfig:
         Footprints that no tile covers are left out (they belong to another run); True writes
         them too, as their LoD 0 footprint with ``status`` ``"no points"``.
     walls_on_footprint : bool
-        The closed LoD 2.2 model's roof is put on its footprint (`reconstruction.extrude`): its
-        walls stand on the footprint's edges, so that neighbours share their party walls. A
-        model that this would leave open, or whose roof covers under 80% of its footprint
-        (`reconstruction.extrude.ExtrudeConfig.max_filled`), stays as it was. False: the model
-        as reconstructed.
+        The closed LoD 2.2 model's roof is put on its footprint (`reconstruction.extrude`, the
+        reconstruction config's ``on_footprint``): its walls stand on the footprint's edges, so
+        that neighbours share their party walls. A model that this would leave open, or whose
+        roof covers under 80% of its footprint (`reconstruction.extrude.ExtrudeConfig.max_filled`),
+        stays as it was. False: the model as reconstructed (``on_footprint=None``).
     """
 
     classes: tuple | None = (6,)
@@ -162,10 +161,10 @@ def _building(job: _Job) -> TileBuilding:
         reconstruction = job.reconstruction
         if job.ground_z is not None:
             reconstruction = replace(reconstruction, walls=replace(reconstruction.walls, ground_z=float(job.ground_z)))
+        if not job.config.walls_on_footprint:
+            reconstruction = replace(reconstruction, on_footprint=None)
         try:
             result = reconstruct(job.points, reconstruction, return_result=True, footprint=job.footprint)
-            if job.config.walls_on_footprint and result.watertight:
-                result = result_on_footprint(result, job.footprint, points=job.points, gate=reconstruction.quality)[0]
             if job.cut and result.watertight:
                 # The tiles hold part of the building: its model is of that part.
                 result.flags.append("cut_by_tile_edge")
