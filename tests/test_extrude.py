@@ -185,8 +185,14 @@ def test_a_model_on_its_footprint_has_its_plan_measured_again():
     unfilled = replace(result, flags=["outline_unfilled", "roof_guessed"], outline_fill=0.5)
     near, _ = result_on_footprint(unfilled, plan.buffer(0.2, join_style="mitre"), points=scan.points)
     assert near.flags == ["roof_guessed"] and 0.9 < near.outline_fill < 1.1 and near.unobserved < 0.05
-    wide, _ = result_on_footprint(result, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None),
+    # Taken for an airborne scan's model (no walls seen), the strip 2 m wide has no point over it.
+    airborne = replace(result, wall_share=0.0)
+    wide, _ = result_on_footprint(airborne, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None),
                                   points=scan.points)
     assert wide.flags == ["plan_unobserved"] and wide.unobserved > 0.2
+    assert result.wall_share > 0.25
+    walled, _ = result_on_footprint(result, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None),
+                                    points=scan.points)
+    assert walled.flags == [] and walled.unobserved > 0.2
     unmeasured, _ = result_on_footprint(result, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None))
     assert unmeasured.flags == [] and np.isnan(unmeasured.unobserved)

@@ -1,6 +1,7 @@
 """reconstruction.quality: a model's fit to its points, and the checks that flag it doubtful."""
 
 import numpy as np
+import pytest
 
 from o3d_building import synthetic
 from o3d_building.reconstruction.quality import FitReport, footprint_faces, model_fit
@@ -136,19 +137,21 @@ def test_a_model_whose_plan_is_partly_over_no_point_is_flagged_unless_switched_o
     assert "plan_unobserved" in QualityGate().flags(fit, points, building.vertices, unobserved=0.2)
     assert "plan_unobserved" not in QualityGate().flags(fit, points, building.vertices, unobserved=0.05)
     assert "plan_unobserved" not in QualityGate(max_unobserved=1.0).flags(fit, points, building.vertices, unobserved=0.2)
+    # A scan that saw its walls: they bound the plan.
+    assert "plan_unobserved" not in QualityGate().flags(fit, points, building.vertices, unobserved=0.2, wall_share=0.5)
 
 
-def test_a_roof_cropped_from_above_is_flagged_unobserved_and_the_whole_one_is_not():
-    """An airborne gable roof with a hole a fifth of its width across (a tree, dark roofing): the
-    model bridges it with the seen planes, and says that a part of its plan stands over no point."""
+def test_a_roof_with_a_hole_the_model_bridges_is_flagged_unobserved_and_the_whole_one_is_not():
+    """An airborne flat roof, 20 x 10 m, with no point over a disc 7 m across (a tree, dark
+    roofing): the model bridges it, and says that a part of its plan stands over no point."""
     import o3d_building as ob
 
-    building = synthetic.make_building("gable", seed=3)
-    scan = synthetic.sample_surface(building, 6000, seed=0)
-    roof = scan.points[scan.points[:, 2] > building.vertices[:, 2].min() + 0.5]
+    rng = np.random.default_rng(0)
+    x, y = np.meshgrid(np.arange(-10.0, 10.0, 0.3) + 0.15, np.arange(-5.0, 5.0, 0.3) + 0.15)
+    roof = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 8.0)]) + rng.normal(0.0, 0.02, (x.size, 3))
     whole = ob.reconstruct(roof, ob.ReconstructionConfig(complete=False), return_result=True)
-    assert whole.watertight and whole.unobserved < 0.02 and "plan_unobserved" not in whole.flags
-    centre = roof[:, :2].mean(axis=0)
-    inner = roof[np.linalg.norm(roof[:, :2] - centre, axis=1) > 0.2 * np.ptp(roof[:, 0])]
-    holed = ob.reconstruct(inner, ob.ReconstructionConfig(complete=False), return_result=True)
-    assert holed.watertight and holed.unobserved > 0.15 and "plan_unobserved" in holed.flags
+    assert whole.watertight and whole.unobserved < 0.01 and "plan_unobserved" not in whole.flags
+    holed = ob.reconstruct(roof[np.hypot(roof[:, 0], roof[:, 1]) > 3.5], ob.ReconstructionConfig(complete=False),
+                           return_result=True)
+    assert holed.watertight and holed.volume == pytest.approx(whole.volume, rel=0.03)
+    assert holed.unobserved > 0.1 and "plan_unobserved" in holed.flags

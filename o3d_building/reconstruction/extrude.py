@@ -249,7 +249,8 @@ def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig
 def replanned(result, polygons: list, points=None, gate=None) -> dict:
     """A result's plan measures for new ``polygons`` (same frame): ``outline_fill``,
     ``unobserved`` (NaN without ``points``, (N, 3)) and ``flags`` with ``"outline_unfilled"``
-    and ``"plan_unobserved"`` judged again by ``gate`` (`quality.QualityGate`), the others kept.
+    and ``"plan_unobserved"`` judged again by ``gate`` (`quality.QualityGate.flags`' rules), the
+    others kept.
     A model put on its footprint covers the outline its points drew, or the part of it over
     the footprint: the flag that said it left some out no longer holds."""
     from .quality import QualityGate, footprint_faces, outline_fill, plan_footprint, unobserved_share
@@ -261,7 +262,8 @@ def replanned(result, polygons: list, points=None, gate=None) -> dict:
     unobserved = (unobserved_share(plan_footprint(rings, [[h[:, :2] for h in p.holes] for p in ground]), points,
                                    result.fit.tolerance) if points is not None and len(points) else float("nan"))
     flags = [f for f in result.flags if f not in ("outline_unfilled", "plan_unobserved")]
-    flags += ["outline_unfilled"] * bool(fill < gate.min_outline_fill) + ["plan_unobserved"] * bool(unobserved > gate.max_unobserved)
+    unseen = unobserved > gate.max_unobserved and result.wall_share < gate.walled_share
+    flags += ["outline_unfilled"] * bool(fill < gate.min_outline_fill) + ["plan_unobserved"] * bool(unseen)
     return {"outline_fill": fill, "unobserved": unobserved, "flags": flags}
 
 

@@ -155,7 +155,12 @@ class QualityGate:
         uncropped scan's model that carried no flag are flagged, and 1 of the 40 whole models
         that carried none (0.05: 15 and 2; 0.1: 10 and 1). Held-out halves at 0.08: 10 of 32,
         and none of 34. It marks right guesses too: 25 of the 38 crops within 5% (held out: 34
-        of 41), whose hole the model bridged well.
+        of 41), whose hole the model bridged well. Only for a scan that did not see its walls
+        (under ``walled_share`` of its points on near-vertical planes): seen walls bound the
+        plan, and the roof between them is the seen planes carried on. On the incomplete
+        benchmark's synthetic test scans (walled), the flag for every scan had marked 85 of
+        the 139 models that carried no other, 62 of them within 5% (`benchmarks/results/
+        rules.md` at 015328e).
     """
 
     min_within: float = 0.8
@@ -219,7 +224,7 @@ class QualityGate:
                 out.append("outline_oblique")
             if outline_fill(footprint, outline_area) < self.min_outline_fill:
                 out.append("outline_unfilled")
-        if unobserved > self.max_unobserved:
+        if unobserved > self.max_unobserved and wall_share < self.walled_share:
             out.append("plan_unobserved")
         return out
 

@@ -88,6 +88,9 @@ class ReconstructionResult:
         (`walls.WallReport.outline_area`; `quality.outline_fill`): under
         `quality.QualityGate.min_outline_fill` the model is flagged ``"outline_unfilled"``.
         NaN for an open model or where there is no outline.
+    wall_share : float
+        The share of the scanned points on near-vertical planes (`predicted.wall_share`): an
+        airborne scan holds under about a tenth.
     unobserved : float
         The share of the model's plan that stands over no observed point (none within
         ``fit.tolerance`` in plan; `quality.unobserved_share`): there the model is a guess.
@@ -133,6 +136,7 @@ class ReconstructionResult:
     up: str = "z"
     outline_fill: float = float("nan")
     unobserved: float = float("nan")
+    wall_share: float = 0.0
     oblique_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     completion_outside: float = float("nan")
 

@@ -257,7 +257,7 @@ def reconstruct_prepared(prepared: Prepared, config, footprint=None, given: np.n
     if require_closed and not selection.closed:
         _refuse_open(selection.model)
     measures = measure(selection, inferred, joined, prepared, footprint is not None, scanned_walls, config)
-    return _result(prepared, joined, inferred, selection, measures, config, timings)
+    return _result(prepared, joined, inferred, selection, measures, config, timings, scanned_walls)
 
 
 def _refuse_open(model) -> None:
@@ -270,7 +270,7 @@ def _refuse_open(model) -> None:
 
 
 def _result(prepared: Prepared, joined: Joined, inferred: Inferred, selection: Selection, measures: Measures, config,
-            timings: dict) -> ReconstructionResult:
+            timings: dict, scanned_walls: float = 0.0) -> ReconstructionResult:
     frame, model, plan = prepared.frame, selection.model, measures.plan
     return ReconstructionResult(
         mesh=to_open3d_mesh(frame.to_world(model.vertices), model.triangles),
@@ -290,6 +290,7 @@ def _result(prepared: Prepared, joined: Joined, inferred: Inferred, selection: S
         flags=measures.flags,
         outline_fill=outline_fill(plan, inferred.walls.outline_area) if plan is not None else float("nan"),
         unobserved=measures.unobserved,
+        wall_share=scanned_walls,
         oblique_edges=(oblique_edges(plan_rings(plan), config.quality.oblique_deg) + frame.offset[:2]
                        if plan is not None else np.zeros((0, 2, 2))),
         n_predicted=inferred.n_scanned - joined.n_observed,
