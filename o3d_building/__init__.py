@@ -21,6 +21,7 @@ from .reconstruction.energy import EnergyConfig
 from .reconstruction.select import SelectConfig
 from .reconstruction.search import SearchConfig
 from .reconstruction.quality import QualityGate
+from .reconstruction.extrude import ExtrudeConfig
 from .reconstruction.split import SplitConfig, split_buildings
 from .completion.network import CompletionModel, complete
 from .completion.policy import CompletionPolicy
@@ -77,4 +78,5 @@ __all__ = [
     "PredictedConfig",
     "CompletionPolicy",
     "QualityGate",
+    "ExtrudeConfig",
 ]
