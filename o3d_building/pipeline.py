@@ -94,7 +94,10 @@ class ReconstructionConfig:
     on_footprint : ExtrudeConfig or None
         With a footprint, a closed model's roof is put on it (`extrude.result_on_footprint`, as
         3DBAG's extruder does): its walls stand on the footprint's edges, so that neighbours
-        share their party walls. None: the model stands on its own regularised outline.
+        share their party walls. None: the model stands on its own regularised outline. With
+        the truth's plan as the footprint, on the 120 real 25% crops of
+        `benchmarks/results/generalisation.md`, ``"auto"`` brings 89 within 5% of the whole
+        scan's model, 80 on its own outline (plain 81 and 76; the ``_own_walls`` rows).
     footprint_buffer : float
         With a footprint, only the points over it grown by this (metres) are reconstructed: a
         cloud cut from a tile holds its neighbours' roofs, whose planes would enter the

@@ -151,16 +151,17 @@ class QualityGate:
         The failure it names: an airborne roof cropped so that the model stays whole in plan
         but guesses the roof over the hole, which no outline flag sees. Chosen on real airborne
         roofs cropped by 25% from PF-Net's five viewpoints, the first halves of City3D and
-        Building3D (``complete="auto"``): at 0.08, 12 of the 31 closed crops more than 5% off the
-        uncropped scan's model that carried no flag are flagged, and 1 of the 40 whole models
-        that carried none (0.05: 15 and 2; 0.1: 10 and 1). Held-out halves at 0.08: 10 of 32,
-        and none of 34. It marks right guesses too: 25 of the 38 crops within 5% (held out: 34
-        of 41), whose hole the model bridged well. Only for a scan that did not see its walls
-        (under ``walled_share`` of its points on near-vertical planes): seen walls bound the
-        plan, and the roof between them is the seen planes carried on. On the incomplete
+        Building3D, with the defaults (`benchmarks/results/unobserved.md`): at 0.08, 12 of the
+        32 closed crops more than 5% off the uncropped scan's model that carried no other flag
+        are flagged, and 1 of the 40 whole models that carried none (0.05: 16 and 4; 0.1: 11
+        and 1). Held-out halves at 0.08: 10 of 32, and none of 32. It marks right guesses too:
+        28 of the 37 crops within 5% (held out: 34 of 41), whose hole the model bridged well.
+        Only for a scan that did not see its walls (under ``walled_share`` of its points on
+        near-vertical planes): seen walls bound the plan, and the roof between them is the seen
+        planes carried on. On the incomplete
         benchmark's synthetic test scans (walled), the flag for every scan had marked 85 of
         the 139 models that carried no other, 62 of them within 5% (`benchmarks/results/
-        rules.md` at 015328e).
+        rules.md` as 6ffec10 holds it).
     """
 
     min_within: float = 0.8
@@ -248,7 +249,7 @@ def outline_fill(footprint, outline_area: float) -> float:
     return filled_area(footprint) / outline_area
 
 
-def unobserved_share(footprint, points: np.ndarray, tolerance: float, max_samples: int = 20000) -> float:
+def unobserved_share(footprint, points: np.ndarray, tolerance: float, max_samples: int = 4000) -> float:
     """The share of a model's plan ``footprint`` (shapely, metres) farther than ``tolerance``
     metres, in plan, from every one of the (N, 2+) observed ``points`` (same frame): the part
     of the model that stands over no scanned point, there a guess (a crop, an occlusion, a
