@@ -218,6 +218,10 @@ def _input(cloud, config: ReconstructionConfig, footprint, predicted):
     hold one building; the predictions turned with it; and the cloud's up axis."""
     world = as_points(cloud, name="cloud")
     if footprint is not None:
+        from .io.footprints import footprint_polygon
+
+        # Read once (a path is a file to parse), a shapely Polygon in the input's frame after.
+        footprint = footprint_polygon(footprint, np.zeros(3))
         world = _over_footprint(world, footprint, config)
     world = _thinned(world, config)
     up = detect_up(world, seed=config.seed) if config.up == "auto" else config.up
@@ -249,15 +253,12 @@ def _reconstruct_once(world: np.ndarray, config: ReconstructionConfig, footprint
 
 
 def _on_footprint(result: ReconstructionResult, world: np.ndarray, footprint, config: ReconstructionConfig):
-    """A closed model with a footprint given, its roof put on that footprint
-    (``config.on_footprint``); any other result as it is."""
+    """A closed model with a footprint given (a shapely Polygon, `_input`'s), its roof put on
+    that footprint (``config.on_footprint``); any other result as it is."""
     if footprint is None or config.on_footprint is None or not result.watertight:
         return result
-    from .io.footprints import footprint_polygon
-
     start = time.perf_counter()
-    on, _ = result_on_footprint(result, footprint_polygon(footprint, np.zeros(3)), config.on_footprint, points=world,
-                                gate=config.quality)
+    on, _ = result_on_footprint(result, footprint, config.on_footprint, points=world, gate=config.quality)
     on.timings = {**result.timings, "on_footprint": time.perf_counter() - start}
     return on
 

@@ -51,7 +51,7 @@ from ..errors import ModelFileError, NotEnoughPlanesError, ReconstructionFailed
 from ..geometry.frame import as_points
 from ..reconstruction.candidates import ArrangementTooLarge
 from ..reconstruction.predicted import check_predicted, height_over_roof
-from ..reconstruction.quality import footprint_faces, plan_footprint, surface_support
+from ..reconstruction.quality import open_plan, surface_support
 from ..reconstruction.steps import prepare, reconstruct_prepared
 from .network import predict_missing
 
@@ -260,12 +260,10 @@ class CompletionPolicy:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
             return plain
-        if (footprint_given and self.max_footprint_shrink is not None
-                and completed.volume < (1.0 - self.max_footprint_shrink) * plain.volume):
-            # The footprint shows the plan: completion may add roof over it, not take it away.
-            return plain
-        if not footprint_given and self.max_shrink is not None and completed.volume < (1.0 - self.max_shrink) * plain.volume:
-            # A scan with a part missing lacks points: predictions for that part add to the model.
+        # The footprint shows the plan, and a scan with a part missing lacks points: a
+        # completion may add to the model, not take it away.
+        shrink = self.max_footprint_shrink if footprint_given else self.max_shrink
+        if shrink is not None and completed.volume < (1.0 - shrink) * plain.volume:
             return plain
         if self.outline_cut(plain) or "completion_extends" in plain.flags:
             # An airborne roof with a part cut off explains its points as a smaller building:
@@ -561,8 +559,6 @@ def extent_share(observed: np.ndarray, polygons: list, model, config) -> tuple[n
     (`predictions_outside`). ``model``: a path or a loaded `network.CompletionModel`."""
     # The spacing, and so the distance to the scanned surface, are those of the same sample.
     predicted = predict_missing(observed, model, seed=config.seed)
-    faces = footprint_faces(polygons)
-    footprint = plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
-    share = predictions_outside(predicted, observed, footprint, config.predicted.keep_out,
+    share = predictions_outside(predicted, observed, open_plan(polygons), config.predicted.keep_out,
                                 config.completion_policy.outside_margin, seed=config.seed)
     return predicted, share

@@ -253,17 +253,14 @@ def replanned(result, polygons: list, points=None, gate=None) -> dict:
     others kept.
     A model put on its footprint covers the outline its points drew, or the part of it over
     the footprint: the flag that said it left some out no longer holds."""
-    from .quality import QualityGate, footprint_faces, outline_fill, plan_footprint, unobserved_share
+    from .quality import QualityGate, footprint_faces, open_plan, outline_fill, plan_footprint, unobserved_share
 
     gate = QualityGate() if gate is None else gate
-    ground = footprint_faces(polygons)
-    rings = [p.outer[:, :2] for p in ground]
-    fill = outline_fill(plan_footprint(rings), result.walls.outline_area)
-    unobserved = (unobserved_share(plan_footprint(rings, [[h[:, :2] for h in p.holes] for p in ground]), points,
-                                   result.fit.tolerance) if points is not None and len(points) else float("nan"))
+    fill = outline_fill(plan_footprint([p.outer[:, :2] for p in footprint_faces(polygons)]), result.walls.outline_area)
+    unobserved = (unobserved_share(open_plan(polygons), points, result.fit.tolerance)
+                  if points is not None and len(points) else float("nan"))
     flags = [f for f in result.flags if f not in ("outline_unfilled", "plan_unobserved")]
-    unseen = unobserved > gate.max_unobserved and result.wall_share < gate.walled_share
-    flags += ["outline_unfilled"] * bool(fill < gate.min_outline_fill) + ["plan_unobserved"] * bool(unseen)
+    flags += gate.plan_flags(fill, unobserved, result.wall_share)
     return {"outline_fill": fill, "unobserved": unobserved, "flags": flags}
 
 

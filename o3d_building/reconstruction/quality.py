@@ -14,7 +14,7 @@ import numpy as np
 from .predicted import WALLED_SHARE
 
 __all__ = ["FitReport", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill", "footprint_faces",
-           "unobserved_share"]
+           "unobserved_share", "open_plan"]
 
 
 @dataclass
@@ -217,14 +217,21 @@ class QualityGate:
             span = float(np.ptp(points[:, 2]))
             if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
                 out.append("too_low")
+        fill = float("nan")
         if ground_rings or footprint is not None:
             # One footprint from the ground faces (a footprint split into faces, without the
             # edges they share), for both checks of its shape.
             footprint = plan_footprint(ground_rings) if footprint is None else footprint
             if not footprint_given and oblique_share(plan_rings(footprint), self.oblique_deg) > self.max_oblique_share:
                 out.append("outline_oblique")
-            if outline_fill(footprint, outline_area) < self.min_outline_fill:
-                out.append("outline_unfilled")
+            fill = outline_fill(footprint, outline_area)
+        return out + self.plan_flags(fill, unobserved, wall_share)
+
+    def plan_flags(self, fill: float, unobserved: float, wall_share: float) -> list[str]:
+        """``"outline_unfilled"`` and ``"plan_unobserved"`` for a plan's `outline_fill` and
+        `unobserved_share` (NaN: not measured) and its scan's ``wall_share``: the checks a model's
+        plan is judged by again once it stands on another (`extrude.replanned`)."""
+        out = ["outline_unfilled"] if fill < self.min_outline_fill else []
         if unobserved > self.max_unobserved and wall_share < self.walled_share:
             out.append("plan_unobserved")
         return out
@@ -235,6 +242,13 @@ def plan_footprint(ground_rings: list, holes: list | None = None):
     ``holes`` (per ring, the list of its faces' hole rings, (M, 2) each), without them (a
     courtyard). Default: holes filled."""
     return _union(ground_rings or [], holes)
+
+
+def open_plan(polygons: list):
+    """A model's plan footprint (`plan_footprint` of its `footprint_faces`) with its courtyards
+    open: where no point falls, and none should."""
+    faces = footprint_faces(polygons)
+    return plan_footprint([p.outer[:, :2] for p in faces], [[h[:, :2] for h in p.holes] for p in faces])
 
 
 def outline_fill(footprint, outline_area: float) -> float:

@@ -25,7 +25,9 @@ from .predicted import (
     height_over_roof, join_predicted, polygon_support, prediction_scatter, predicted_support, support_share,
     wall_share,
 )
-from .quality import FitReport, footprint_faces, model_fit, outline_fill, plan_footprint, plan_rings, unobserved_share
+from .quality import (
+    FitReport, footprint_faces, model_fit, open_plan, outline_fill, plan_footprint, plan_rings, unobserved_share,
+)
 from .result import ReconstructionResult
 from .roof import RoofReport, infer_roof
 from .search import Selection, search_arrangements
@@ -95,6 +97,7 @@ class Measures:
     predicted_share: np.ndarray
     inferred_share: np.ndarray
     unobserved: float = float("nan")  # the plan's share over no observed point (`quality.unobserved_share`)
+    wall_share: float = 0.0  # the scan's share of points on near-vertical planes (`predicted.wall_share`)
 
 
 def prepare(world: np.ndarray, config) -> Prepared:
@@ -222,18 +225,16 @@ def measure(selection: Selection, inferred: Inferred, joined: Joined, prepared: 
                        if n_scanned > n_observed else np.zeros(len(model.polygons)))
     # Faces on a network's predictions (not on points as precise as a scan's) are its guess.
     guessed_faces = int(np.sum(predicted_share > 0.5)) if joined.scatter > config.predicted.trusted_scatter else 0
-    ground = footprint_faces(model.polygons)
-    ground_rings = [p.outer[:, :2] for p in ground]
+    ground_rings = [p.outer[:, :2] for p in footprint_faces(model.polygons)]
     plan = plan_footprint(ground_rings) if model.watertight and ground_rings else None
-    # The plan with its courtyards open: no point falls in one, and none should.
-    unobserved = (unobserved_share(plan_footprint(ground_rings, [[h[:, :2] for h in p.holes] for p in ground]),
-                                   points[:n_observed], fit.tolerance) if plan is not None else float("nan"))
+    unobserved = (unobserved_share(open_plan(model.polygons), points[:n_observed], fit.tolerance)
+                  if plan is not None else float("nan"))
     flags = (config.quality.flags(fit, points[:n_observed], model.vertices, inferred.roof, guessed_faces, ground_rings,
                                   outline_area=inferred.walls.outline_area, footprint_given=footprint_given, footprint=plan,
                                   wall_share=scanned_walls, unobserved=unobserved)
              if model.watertight else [])
     inferred_share = support_share(support, np.arange(len(points)) >= n_observed, unsupported=1.0)
-    return Measures(fit, flags, plan, predicted_share, inferred_share, unobserved)
+    return Measures(fit, flags, plan, predicted_share, inferred_share, unobserved, scanned_walls)
 
 
 def reconstruct_prepared(prepared: Prepared, config, footprint=None, given: np.ndarray | None = None,
@@ -257,7 +258,7 @@ def reconstruct_prepared(prepared: Prepared, config, footprint=None, given: np.n
     if require_closed and not selection.closed:
         _refuse_open(selection.model)
     measures = measure(selection, inferred, joined, prepared, footprint is not None, scanned_walls, config)
-    return _result(prepared, joined, inferred, selection, measures, config, timings, scanned_walls)
+    return _result(prepared, joined, inferred, selection, measures, config, timings)
 
 
 def _refuse_open(model) -> None:
@@ -270,7 +271,7 @@ def _refuse_open(model) -> None:
 
 
 def _result(prepared: Prepared, joined: Joined, inferred: Inferred, selection: Selection, measures: Measures, config,
-            timings: dict, scanned_walls: float = 0.0) -> ReconstructionResult:
+            timings: dict) -> ReconstructionResult:
     frame, model, plan = prepared.frame, selection.model, measures.plan
     return ReconstructionResult(
         mesh=to_open3d_mesh(frame.to_world(model.vertices), model.triangles),
@@ -290,7 +291,7 @@ def _result(prepared: Prepared, joined: Joined, inferred: Inferred, selection: S
         flags=measures.flags,
         outline_fill=outline_fill(plan, inferred.walls.outline_area) if plan is not None else float("nan"),
         unobserved=measures.unobserved,
-        wall_share=scanned_walls,
+        wall_share=measures.wall_share,
         oblique_edges=(oblique_edges(plan_rings(plan), config.quality.oblique_deg) + frame.offset[:2]
                        if plan is not None else np.zeros((0, 2, 2))),
         n_predicted=inferred.n_scanned - joined.n_observed,
