@@ -193,6 +193,9 @@ def test_a_model_on_its_footprint_has_its_plan_measured_again():
     assert result.wall_share > 0.25
     walled, _ = result_on_footprint(result, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None),
                                     points=scan.points)
-    assert walled.flags == [] and walled.unobserved > 0.2
+    # Seen walls bound the plan (no plan flag), but the model's walls now stand 2 m off them:
+    # the fit is taken again on the model returned, and it misses the wall points.
+    assert walled.flags == ["misses_points"] and walled.unobserved > 0.2
+    assert walled.fit.within < 0.9 <= result.fit.within
     unmeasured, _ = result_on_footprint(result, plan.buffer(2.0, join_style="mitre"), ExtrudeConfig(max_filled=None))
-    assert unmeasured.flags == [] and np.isnan(unmeasured.unobserved)
+    assert unmeasured.flags == [] and np.isnan(unmeasured.unobserved) and unmeasured.fit is result.fit

@@ -223,9 +223,10 @@ def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig
     """A closed `ReconstructionResult` with its roof on its footprint (`extrude_on_footprint`,
     from the model's lowest point), and the `Extruded`; the result unchanged where that is not
     closed (or GEOS refuses an overlay), or fills more than ``config.max_filled`` of the
-    footprint; ``points`` ((N, 3), the result's frame: the scanned points) as there. The fit
-    and reports stay the model's, they judge the roof planes; the measures of the plan, which
-    is now the footprint, are taken again (`replanned`) with ``gate`` (default `QualityGate()`)."""
+    footprint; ``points`` ((N, 3), the result's frame: the scanned points) as there. The
+    reports stay the model's, they judge the roof planes; the fit and the measures of the plan,
+    which is now the footprint, are taken again (`replanned`) with ``gate`` (default
+    `QualityGate()`): the flags and attributes describe the model returned."""
     from dataclasses import replace
 
     import shapely
@@ -243,25 +244,36 @@ def result_on_footprint(result, footprint, config: ExtrudeConfig = ExtrudeConfig
     per_face = {name: _on_sources(np.asarray(getattr(result, name), dtype=float), extruded.sources, len(result.polygons))
                 for name in ("predicted_share", "inferred_share")}
     return replace(result, polygons=extruded.polygons, mesh=to_open3d_mesh(extruded.vertices, extruded.triangles),
-                   volume=float(extruded.volume), **per_face, **replanned(result, extruded.polygons, points, gate)), extruded
+                   volume=float(extruded.volume), **per_face, **replanned(result, extruded.polygons, points, gate,
+                                                                            (extruded.vertices, extruded.triangles))), extruded
 
 
-def replanned(result, polygons: list, points=None, gate=None) -> dict:
-    """A result's plan measures for new ``polygons`` (same frame): ``outline_fill``,
-    ``unobserved`` (NaN without ``points``, (N, 3)) and ``flags`` with ``"outline_unfilled"``
-    and ``"plan_unobserved"`` judged again by ``gate`` (`quality.QualityGate.flags`' rules), the
-    others kept.
+def replanned(result, polygons: list, points=None, gate=None, mesh=None) -> dict:
+    """A result's measures for new ``polygons`` (same frame): ``outline_fill``, ``unobserved``
+    (NaN without ``points``, (N, 3)) and ``flags`` with ``"outline_unfilled"`` and
+    ``"plan_unobserved"`` judged again by ``gate`` (`quality.QualityGate.plan_flags`); with
+    ``points`` and ``mesh`` ((V, 3) vertices, (T, 3) triangles of the polygons), the ``fit`` too,
+    and its flags (`quality.QualityGate.fit_flags`). The others are kept.
     A model put on its footprint covers the outline its points drew, or the part of it over
-    the footprint: the flag that said it left some out no longer holds."""
-    from .quality import QualityGate, footprint_faces, open_plan, outline_fill, plan_footprint, unobserved_share
+    the footprint: the flag that said it left some out no longer holds. Its walls are the
+    footprint's, not the model's: the points along them (an overhang, a facade) are explained
+    or missed anew. On the shared Amsterdam tiles (BAG footprints), the model on its own
+    outline missed 17-24% of the points of three whole buildings whose model on the footprint
+    misses 10-19% (`benchmarks/results/party_walls.md`)."""
+    from .quality import QualityGate, footprint_faces, model_fit, open_plan, outline_fill, plan_footprint, unobserved_share
 
     gate = QualityGate() if gate is None else gate
     fill = outline_fill(plan_footprint([p.outer[:, :2] for p in footprint_faces(polygons)]), result.walls.outline_area)
-    unobserved = (unobserved_share(open_plan(polygons), points, result.fit.tolerance)
-                  if points is not None and len(points) else float("nan"))
-    flags = [f for f in result.flags if f not in ("outline_unfilled", "plan_unobserved")]
+    measured = points is not None and len(points) > 0
+    unobserved = unobserved_share(open_plan(polygons), points, result.fit.tolerance) if measured else float("nan")
+    fit = model_fit(points, *mesh, result.fit.tolerance) if measured and mesh is not None else result.fit
+    again = ("outline_unfilled", "plan_unobserved") + (("misses_points", "explains_little", "rms_over_1m")
+                                                        if fit is not result.fit else ())
+    flags = [f for f in result.flags if f not in again]
     flags += gate.plan_flags(fill, unobserved, result.wall_share)
-    return {"outline_fill": fill, "unobserved": unobserved, "flags": flags}
+    if fit is not result.fit:
+        flags += gate.fit_flags(fit, result.wall_share)
+    return {"outline_fill": fill, "unobserved": unobserved, "flags": flags, "fit": fit}
 
 
 def _on_sources(values: np.ndarray, sources: np.ndarray, n_polygons: int) -> np.ndarray:

@@ -200,13 +200,7 @@ class QualityGate:
             out.append("roof_guessed")
         if self.flag_predicted_faces and guessed_faces > 0:
             out.append("rests_on_predictions")
-        min_within = self.min_within_walled if wall_share >= self.walled_share else self.min_within
-        if np.isfinite(fit.within) and fit.within < min_within:
-            out.append("misses_points")
-        if np.isfinite(fit.within) and fit.within < self.min_explained:
-            out.append("explains_little")
-        if np.isfinite(fit.rms) and fit.rms > self.max_rms:
-            out.append("rms_over_1m")
+        out += self.fit_flags(fit, wall_share)
         if len(vertices) >= 3 and len(points) >= 3:
             try:
                 ratio = ConvexHull(vertices[:, :2]).volume / ConvexHull(points[:, :2]).volume
@@ -226,6 +220,20 @@ class QualityGate:
                 out.append("outline_oblique")
             fill = outline_fill(footprint, outline_area)
         return out + self.plan_flags(fill, unobserved, wall_share)
+
+    def fit_flags(self, fit: FitReport, wall_share: float) -> list[str]:
+        """``"misses_points"``, ``"explains_little"`` and ``"rms_over_1m"`` for a model's
+        `FitReport` and its scan's ``wall_share``: the checks a model is judged by again once it
+        stands on a footprint (`extrude.replanned`), whose walls are not the model's."""
+        out = []
+        min_within = self.min_within_walled if wall_share >= self.walled_share else self.min_within
+        if np.isfinite(fit.within) and fit.within < min_within:
+            out.append("misses_points")
+        if np.isfinite(fit.within) and fit.within < self.min_explained:
+            out.append("explains_little")
+        if np.isfinite(fit.rms) and fit.rms > self.max_rms:
+            out.append("rms_over_1m")
+        return out
 
     def plan_flags(self, fill: float, unobserved: float, wall_share: float) -> list[str]:
         """``"outline_unfilled"`` and ``"plan_unobserved"`` for a plan's `outline_fill` and
