@@ -13,7 +13,9 @@ Scans (a case each; ``first`` is the half the rules were tuned on, ``second`` is
 - ``synthetic_incomplete``: every kind x `incomplete.PATTERNS`, the kind's first test seed
   (first) and its second (second), as `incomplete.py` draws them; truth: the building;
 - ``real_crops``: every City3D and Building3D building cropped by 25% from the top viewpoint;
-  truth: the whole scan's model (as `incomplete.py`).
+  truth: the whole scan's model (as `incomplete.py`);
+- ``real_whole_footprint``: the ``real_whole`` scans given a footprint, the plan of the whole
+  scan's default model (as a cadastre's outline would be given); no truth, measured by the RMS.
 
 Against the default model of the same case (with ``complete=True`` for the rules of the
 ``predicted=`` door, which act on a completion's points: the row ``always_complete``), a rule's
@@ -75,6 +77,8 @@ RULES = {
                        {"complete": True, "predicted": {"roofless_margin": None}}),
     "snap": ("predictions off the observed planes they continue (`PredictedConfig.snap_distance`)",
              {"complete": True, "predicted": {"snap_distance": 0.0}}),
+    "footprint_hole_only": ("a whole building given its footprint completed for the roof details its model leaves out "
+                            "(`CompletionPolicy.footprint_hole_only`)", {"completion_policy": {"footprint_hole_only": False}}),
     "completion": ("holes left open (`complete=\"auto\"`; off: `complete=False`)", {"complete": False}),
 }
 
@@ -100,8 +104,22 @@ def _halves(files: list) -> list:
     return [("first" if k < half else "second", path) for k, path in enumerate(files)]
 
 
+def whole_plan(points: np.ndarray):
+    """The plan (shapely) of a whole scan's default model: its ground faces' union; None where
+    it has no closed model."""
+    import shapely
+
+    try:
+        result = ob.reconstruct(points, return_result=True)
+    except ob.BuildingError:
+        return None
+    if not result.watertight:
+        return None
+    return shapely.union_all([shapely.Polygon(p.outer[:, :2]) for p in result.polygons if p.label == "ground"]).buffer(0)
+
+
 def cases() -> list:
-    """Every case: (set, half, name, points, truth volume or None)."""
+    """Every case: (set, half, name, points, truth volume or None, footprint or None)."""
     out = []
     for kind in synthetic.KINDS:
         for seed in range(4):
@@ -109,25 +127,29 @@ def cases() -> list:
             half = "first" if seed < 2 else "second"
             for scan, cloud in (("complete", synthetic.sample_surface(building, 20000, seed=seed, noise=0.02)),
                                 ("airborne", synthetic.scan_airborne(building, 8000, seed=seed, noise=0.03, wall_density=0.02))):
-                out.append(("synthetic_whole", half, f"{scan}-{kind}-{seed}", cloud.points, building.volume))
+                out.append(("synthetic_whole", half, f"{scan}-{kind}-{seed}", cloud.points, building.volume, None))
     for label, folder, pattern in (("city3d", "city3d", "*.ply"), ("building3d", "building3d/xyz", "*.xyz")):
         for half, path in _halves(sorted((DATA / folder).glob(pattern))):
-            out.append(("real_whole", half, f"{label}-{path.stem}", np.asarray(ob.read_point_cloud(str(path)).points), None))
+            points = np.asarray(ob.read_point_cloud(str(path)).points)
+            out.append(("real_whole", half, f"{label}-{path.stem}", points, None, None))
+            plan = whole_plan(points)
+            if plan is not None:
+                out.append(("real_whole_footprint", half, f"{label}-{path.stem}", points, None, plan))
     for case in incomplete.synthetic_cases(synthetic.KINDS, incomplete.PATTERNS, 2):
         _, pattern, kind, seed, kept, _, _, volume, _ = case
         half = "first" if (seed - incomplete.SEED0) % 100 == 0 else "second"
-        out.append(("synthetic_incomplete", half, f"{pattern}-{kind}-{seed}", kept, volume))
+        out.append(("synthetic_incomplete", half, f"{pattern}-{kind}-{seed}", kept, volume, None))
     if DATA.exists():
         for case in incomplete.real_cases(10**6, views=1):
             label, _, stem, _, kept, _, _, volume, _ = case
             set_, half = label.rsplit("_", 1)
-            out.append(("real_crops", half, f"{set_}-{stem}", kept, volume))
+            out.append(("real_crops", half, f"{set_}-{stem}", kept, volume, None))
     return out
 
 
 def run_case(job) -> dict:
     """One case under one rule switched off (``rule`` None: the defaults)."""
-    set_, half, name, points, truth_volume, rule = job
+    set_, half, name, points, truth_volume, footprint, rule = job
     config = ob.ReconstructionConfig()
     if rule == ALWAYS:
         config = replace(config, complete=True)
@@ -135,7 +157,7 @@ def run_case(job) -> dict:
         config = switched(config, RULES[rule][1])
     row = {"set": set_, "half": half, "case": name, "rule": rule or "default"}
     try:
-        result = ob.reconstruct(points, config, return_result=True)
+        result = ob.reconstruct(points, config, return_result=True, footprint=footprint)
     except ob.BuildingError as error:
         return {**row, "usable": False, "error": type(error).__name__}
     row.update(usable=result.usable, faces=len(result.polygons), volume=result.volume if result.watertight else float("nan"),
@@ -189,13 +211,13 @@ def rule_table(rows: list, rules: list) -> list[str]:
     for rule in rules:
         mine = [r for r in rows if r["rule"] == rule]
         base = bases[reference(rule)]
-        for set_ in ("synthetic_whole", "real_whole", "synthetic_incomplete", "real_crops"):
+        for set_ in ("synthetic_whole", "real_whole", "synthetic_incomplete", "real_crops", "real_whole_footprint"):
             for half in ("first", "second"):
                 part = [r for r in mine if r["set"] == set_ and r["half"] == half]
                 if not part:
                     continue
                 verdicts = [verdict(base[(r["set"], r["case"])], r) for r in part]
-                within = ("-" if set_ == "real_whole" else
+                within = ("-" if set_.startswith("real_whole") else
                           f"{sum(_error(base[(r['set'], r['case'])]) <= 0.05 for r in part)} -> {sum(_error(r) <= 0.05 for r in part)}")
                 lines.append(f"| {rule} | {RULES[rule][0]} | {set_} | {half} | {len(part)} | "
                              f"{sum(v != 'same' for v in verdicts)} | {verdicts.count('better')} | {verdicts.count('worse')} | {within} |")

@@ -15,8 +15,10 @@ OFFSET = (5e5, 6.5e6, 30.0)
 
 
 class _Result:
-    def __init__(self, watertight=True, hole_edges=0, lacks_roof=False, from_walls="", within=1.0, volume=100.0):
+    def __init__(self, watertight=True, hole_edges=0, lacks_roof=False, from_walls="", within=1.0, volume=100.0,
+                 unobserved=0.0):
         self.watertight = watertight
+        self.unobserved = unobserved
         self.volume = volume
         self.flags = []
         self.walls = WallReport(hole_edges=hole_edges)
@@ -38,6 +40,9 @@ def test_policy_reasons_and_choice():
     # The walls showed it, unless the scan was cut off from above: only the completion can tell.
     assert "sloped tops" in policy.reason(_Result(lacks_roof=True, from_walls="sloped"))
     assert "misses 20%" in policy.reason(_Result(within=0.8))
+    # With a footprint, a model that misses points shows a hole only where its plan has one.
+    assert policy.reason(_Result(within=0.8, unobserved=0.02), max_unobserved=0.08) is None
+    assert "misses 20%" in policy.reason(_Result(within=0.8, unobserved=0.2), max_unobserved=0.08)
     plain, completed = _Result(within=0.95, hole_edges=2), _Result(within=0.94)
     assert policy.choose(plain, completed) is completed  # the first model misses points at the hole
     assert policy.choose(plain, _Result(within=0.9)) is plain  # completed explains the scan worse

@@ -197,6 +197,19 @@ class CompletionPolicy:
         synthetic incomplete test scans (within 5% 113 -> 114) and 1 of the 93 whole real
         buildings, and harms 1 of the 93 real top crops. Kept for "``auto`` never worse than
         plain"; on all four sets, 5 models better with it, 5 worse.
+    footprint_hole_only : bool
+        With a footprint given, a model that misses its points (``min_within``) is completed
+        only where part of its plan, the footprint, stands over no observed point (its
+        ``unobserved`` share over `quality.QualityGate.max_unobserved`, that flag's threshold,
+        not chosen again): the footprint gives the plan, and a roof whose details (dormers,
+        chimneys, a mansard's steps) the model leaves out misses points that a network's
+        cannot give. On the shared Amsterdam tiles (BAG footprints), 3 of the 9 buildings the
+        tiles hold whole were completed so and flagged ``"rests_on_predictions"``; with the rule
+        none is (`benchmarks/party_walls.py`). The City3D and Building3D scans given their whole
+        model's plan (`benchmarks/rules.py`, ``real_whole_footprint``): 4 of 91 completed, 1
+        with it. The real 25% crops given the truth's plan (`benchmarks/results/
+        generalisation.md`, the ``_footprint`` rows, 240 crops): not one model changed, their
+        crops leave more than 8% of the footprint unobserved.
     max_airborne_walls : float
         ``complete=True`` without a caller's model completes a scan whose near-vertical planes
         (within 10 degrees) hold under this share of its thinned points with `airborne_model`
@@ -226,9 +239,13 @@ class CompletionPolicy:
     complete_unseen_roof: bool = False
     max_footprint_shrink: float | None = 0.05
     max_shrink: float | None = 0.05
+    footprint_hole_only: bool = True
 
-    def reason(self, result) -> str | None:
-        """Why a model without completion shows a hole (None: it shows none)."""
+    def reason(self, result, max_unobserved: float | None = None) -> str | None:
+        """Why a model without completion shows a hole (None: it shows none); ``max_unobserved``
+        (with a footprint given and `footprint_hole_only`, the gate's
+        `quality.QualityGate.max_unobserved`): a model that misses points shows a hole only
+        where more than this share of its plan stands over no point."""
         if result is None or not result.watertight:
             return "no closed model"
         unseen = _roof_unseen(result)
@@ -236,7 +253,8 @@ class CompletionPolicy:
             return "the roof was not seen"
         if result.walls.hole_edges:
             return f"{result.walls.hole_edges} outline edge(s) of a hole"
-        if result.fit.within < self.min_within:
+        hole = max_unobserved is None or result.unobserved > max_unobserved
+        if result.fit.within < self.min_within and hole:
             return f"the model misses {1 - result.fit.within:.0%} of its points"
         cut = self.outline_cut(result)
         if cut:
@@ -456,14 +474,15 @@ def _completion_reason(world: np.ndarray, plain, footprint, config):
     """Why the scan is to be completed (None: it is not), and the predictions to use where they
     are known already (None: the second pass asks the network)."""
     policy = config.completion_policy
-    reason = policy.reason(plain)
+    hole_only = footprint is not None and policy.footprint_hole_only
+    reason = policy.reason(plain, config.quality.max_unobserved if hole_only else None)
     predicted = None
     if reason is None and footprint is None and policy.checks_extent(plain):
         # A footprint the caller gave is where the building ends, whatever a network sees.
         extending = _flag_if_the_completion_extends(world, plain, config)
         if extending is not None and policy.complete_extending:
             reason, predicted = plain.completion, extending
-    if reason is not None and policy.roof_shown(plain):
+    if reason == _ROOF_FROM_SLOPED_TOPS:
         # The walls showed the roof: only a cut (the network's points well above it) overturns
         # it, and the predictions alone tell, before any second reconstruction.
         predicted = _predictions_if_cut(world, plain, config)
