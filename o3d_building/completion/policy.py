@@ -206,8 +206,9 @@ class CompletionPolicy:
         cannot give. On the shared Amsterdam tiles (BAG footprints), 3 of the 9 buildings the
         tiles hold whole were completed so and flagged ``"rests_on_predictions"``; with the rule
         none is (`benchmarks/party_walls.py`). The City3D and Building3D scans given their whole
-        model's plan (`benchmarks/rules.py`, ``real_whole_footprint``): 4 of 91 completed, 1
-        with it. The real 25% crops given the truth's plan (`benchmarks/results/
+        model's plan (`benchmarks/results/rules.md`, ``real_whole_footprint``, 93): off, 3
+        models change, none for the better (two gain a face on predictions, flagged so; one
+        fits its points 3% worse in RMS). The real 25% crops given the truth's plan (`benchmarks/results/
         generalisation.md`, the ``_footprint`` rows, 240 crops): not one model changed, their
         crops leave more than 8% of the footprint unobserved.
     max_airborne_walls : float
