@@ -257,9 +257,10 @@ def replanned(result, polygons: list, points=None, gate=None, mesh=None) -> dict
     A model put on its footprint covers the outline its points drew, or the part of it over
     the footprint: the flag that said it left some out no longer holds. Its walls are the
     footprint's, not the model's: the points along them (an overhang, a facade) are explained
-    or missed anew. On the shared Amsterdam tiles (BAG footprints), the model on its own
-    outline missed 17-24% of the points of three whole buildings whose model on the footprint
-    misses 10-19% (`benchmarks/results/party_walls.md`)."""
+    or missed anew, and the flags and attributes describe the model returned. On the shared
+    Amsterdam tiles (BAG footprints), two whole buildings flagged ``"misses_points"`` by their
+    model on its own outline are not by their model on the footprint (`benchmarks/
+    party_walls.py`: 15 -> 14 of the 19 solids flagged, with this change alone)."""
     from .quality import QualityGate, footprint_faces, model_fit, open_plan, outline_fill, plan_footprint, unobserved_share
 
     gate = QualityGate() if gate is None else gate
