@@ -301,7 +301,7 @@ def test_each_building_gets_its_lod_1_2_and_1_3_blocks_and_the_footprint_s_field
 def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature():
     """Two real AHN tiles and 31 BAG footprints: the 22 footprints the tiles cover each get a
     schema-valid feature (9 lie on neither tile and are left out); those the tiles' edges cut
-    are flagged so; the BAG fields ride on each Building."""
+    are flagged so, the others not; the BAG fields ride on each Building."""
     from .conftest import shared_folder
 
     folder = shared_folder("amsterdam_tiles")
@@ -317,6 +317,10 @@ def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature
     cut = [b for b in buildings if b.feature["CityObjects"][b.id]["attributes"].get("o3d_building_cut_by_tile_edge")]
     assert len(cut) == 13
     assert sum(b.status in ("ok", "doubtful") for b in buildings) >= 20
+    # The 9 the tiles hold whole stand on their footprints unflagged: their fit is judged on the
+    # model returned, and the roof details a model leaves out send none to completion.
+    whole = [b for b in buildings if b not in cut]
+    assert len(whole) == 9 and all(b.status == "ok" for b in whole), [(b.id, b.status) for b in whole]
 
 
 def test_footprints_in_lon_lat_meet_a_tile_in_rd(tile_files, tmp_path):
