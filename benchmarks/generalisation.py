@@ -24,7 +24,7 @@ Rows (`incomplete._run`), and, for each candidate network of `CANDIDATES` that i
 (the union of its triangles' shadows; with a footprint, completion may add roof, never take away
 what the footprint shows), ``auto_shrinking`` (auto with `CompletionPolicy.max_shrink` off: a
 completion may shrink the model) and ``auto_shrinking_footprint``: auto with a footprint and
-`CompletionPolicy.max_footprint_shrink` off; ``plain_own_walls_footprint`` /
+`CompletionPolicy.max_shrink` off; ``plain_own_walls_footprint`` /
 ``auto_own_walls_footprint``: with the footprint, the model left on its own outline
 (``ReconstructionConfig(on_footprint=None)``) instead of put on the footprint. Real crops from PF-Net's viewpoints past the first
 `TUNING_VIEWS` (``--first-view``) are the pattern ``crop25_other_views``: no rule was chosen on
@@ -82,7 +82,7 @@ CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablatio
 GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "door", "net"))
 # Points from the scan's own mirror symmetry (`completion.symmetry`) through ``predicted=``, always.
 MIRROR_ROWS = ("door_mirror", "door_mirror_across")
-# PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_footprint_shrink`).
+# PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_shrink`).
 TUNING_VIEWS = 2
 
 
@@ -140,7 +140,7 @@ def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dic
     if name == "auto":
         return {"auto": "default"}
     if name == "auto_shrinking":
-        return {"auto": "default", "policy": ob.CompletionPolicy(max_footprint_shrink=None, max_shrink=None)}
+        return {"auto": "default", "policy": ob.CompletionPolicy(max_shrink=None)}
     if name == "true":
         return {"always": True}
     if name == "oracle256":

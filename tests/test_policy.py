@@ -339,17 +339,8 @@ def test_complete_true_takes_the_airborne_model_for_a_scan_whose_planes_hold_har
     np.testing.assert_allclose(chosen.predictions, default.predictions)
 
 
-def test_with_a_footprint_a_completion_may_add_roof_but_not_shrink_the_model():
-    policy = CompletionPolicy()
-    plain = _Result(within=0.8, volume=100.0)  # misses points: a completion is wanted
-    smaller, larger = _Result(within=0.95, volume=80.0), _Result(within=0.95, volume=130.0)
-    assert policy.choose(plain, smaller, footprint_given=True) is plain
-    assert policy.choose(plain, larger, footprint_given=True) is larger
-    assert policy.choose(plain, _Result(within=0.95, volume=97.0), footprint_given=True).volume == 97.0
-    assert CompletionPolicy(max_footprint_shrink=None).choose(plain, smaller, footprint_given=True) is smaller
-
-
-def test_without_a_footprint_a_completion_may_add_to_the_model_but_not_shrink_it():
+def test_a_completion_may_add_to_the_model_but_not_shrink_it():
+    """With a footprint or without: a scan with a part missing lacks points."""
     plain = _Result(within=0.8, volume=100.0)  # misses points: a completion is wanted
     smaller, larger = _Result(within=0.95, volume=80.0), _Result(within=0.95, volume=130.0)
     assert CompletionPolicy().choose(plain, smaller) is plain

@@ -171,32 +171,29 @@ class CompletionPolicy:
         1-2% off -> 3-31%, one multi 20% -> 32%; hips 11-14% -> 3-9%, pyramids 24% and 10% ->
         11% and 1%; within 5% 19 of 30 on, 18 off. Off, a flat roof stays flat and a guessed
         roof is flagged (`benchmarks/rules.py`, ``keep_unseen_cap``).
-    max_footprint_shrink : float or None
-        With a footprint given, a completed model whose volume is more than this share below
-        the first model's is not kept: the footprint shows the plan, and the walls stand on
-        it, so a completion may add roof but a smaller model is one whose roof the network's
-        points pulled down. None: off. Chosen on the real 25% crops of
-        `benchmarks/results/generalisation.md` (first two of PF-Net's viewpoints, 48 crops,
-        ``auto_footprint``): every completion kept there that helped grew the volume (or
-        shrank it by at most 3%); the 3 kept that shrank it by 22-32% each left the model
-        15-24 points further off than plain. On the crops from PF-Net's three other
-        viewpoints (72, not looked at when choosing): within 5% 50 with the rule, 49 without
-        (plain 48), worse than plain 2 against 5.
     max_shrink : float or None
-        Without a footprint, a completed model whose volume is more than this share below the
-        first model's is not kept: a part missing from a scan is points missing, and the
-        predictions for it add to the model; a completion that shrinks it took the network's
-        points for the building (a roof pulled down, a part left out). None: off. The
-        constant of ``max_footprint_shrink``, not chosen again. Measured on the 120 real 25%
-        crops of `benchmarks/results/generalisation.md` (``auto`` against ``auto_shrinking``):
-        worse than plain 8 -> 4 (tuning half 2 -> 1, held out 6 -> 3); within 5% 23 -> 22 (held
-        out: Building3D 10035 from viewpoint 1, whose first model was 56% over and which the
-        completion shrank to 2% under); the houses unchanged. It never makes a model worse than
-        plain (it keeps plain), but it loses completions that shrank a model rightly: in
-        `benchmarks/results/rules.md` (``max_shrink``) switching it off helps 3 of the 140
-        synthetic incomplete test scans (within 5% 113 -> 114) and 1 of the 93 whole real
-        buildings, and harms 1 of the 93 real top crops. Kept for "``auto`` never worse than
-        plain"; on all four sets, 5 models better with it, 5 worse.
+        A completed model whose volume is more than this share below the first model's is not
+        kept: a part missing from a scan is points missing, and the predictions for it add to
+        the model; a completion that shrinks it took the network's points for the building (a
+        roof pulled down, a part left out). With a footprint the walls stand on it, so a
+        completion may add roof, never take away what the footprint shows. None: off (the
+        ``auto_shrinking`` rows of `benchmarks/results/generalisation.md`).
+        Chosen with a footprint, on the real 25% crops of `benchmarks/results/
+        generalisation.md` (first two of PF-Net's viewpoints, 48 crops, ``auto_footprint``):
+        every completion kept there that helped grew the volume (or shrank it by at most 3%);
+        the 3 kept that shrank it by 22-32% each left the model 15-24 points further off than
+        plain. On the crops from PF-Net's three other viewpoints (72, not looked at when
+        choosing): within 5% 50 with the rule, 49 without (plain 48), worse than plain 2
+        against 5.
+        Without a footprint, not chosen again, measured on the 120 real 25% crops (``auto``
+        against ``auto_shrinking``): worse than plain 8 -> 4 (tuning half 2 -> 1, held out 6 ->
+        3); within 5% 23 -> 22 (held out: Building3D 10035 from viewpoint 1, whose first model
+        was 56% over and which the completion shrank to 2% under); the houses unchanged. It
+        never makes a model worse than plain (it keeps plain), but it loses completions that
+        shrank a model rightly: in `benchmarks/results/rules.md` (``max_shrink``) switching it
+        off helps 3 of the 140 synthetic incomplete test scans (within 5% 113 -> 114) and 1 of
+        the 93 whole real buildings, and harms 1 of the 93 real top crops. Kept for "``auto``
+        never worse than plain"; on all four sets, 5 models better with it, 5 worse.
     footprint_hole_only : bool
         With a footprint given, a model that misses its points (``min_within``) is completed
         only where part of its plan, the footprint, stands over no observed point (its
@@ -238,7 +235,6 @@ class CompletionPolicy:
     max_airborne_walls: float = 0.1
     complete_extending: bool = False
     complete_unseen_roof: bool = False
-    max_footprint_shrink: float | None = 0.05
     max_shrink: float | None = 0.05
     footprint_hole_only: bool = True
 
@@ -264,25 +260,24 @@ class CompletionPolicy:
             return _ROOF_FROM_SLOPED_TOPS
         return None
 
-    def choose(self, plain, completed, observed: np.ndarray | None = None, footprint_given: bool = False):
+    def choose(self, plain, completed, observed: np.ndarray | None = None):
         """The model to keep (see the module's docstring): the completed one when closed and
         about as true to the observed points, and then, where the first model's hole shows in
         its outline, when the first model misses some of its points; where the roof was not
         seen, when its surface is at least as well supported by points (observed, and its kept
         predictions, ``completed.predictions``) as the first model's: a completion that gives
         the roof puts points where the first model has only a guessed cap, one that goes wrong
-        builds surface that no point asked for. With a footprint given (``footprint_given``), a
-        completed model smaller than the first by over ``max_footprint_shrink`` is not kept."""
+        builds surface that no point asked for. A completed model smaller than the first by
+        over ``max_shrink`` is not kept."""
         if completed is None or not completed.watertight:
             return plain if plain is not None else completed
         if plain is None or not plain.watertight:
             return completed
         if completed.fit.within < plain.fit.within - self.max_fit_loss:
             return plain
-        # The footprint shows the plan, and a scan with a part missing lacks points: a
+        # A scan with a part missing lacks points (and a footprint shows the plan): a
         # completion may add to the model, not take it away.
-        shrink = self.max_footprint_shrink if footprint_given else self.max_shrink
-        if shrink is not None and completed.volume < (1.0 - shrink) * plain.volume:
+        if self.max_shrink is not None and completed.volume < (1.0 - self.max_shrink) * plain.volume:
             return plain
         if self.outline_cut(plain) or "completion_extends" in plain.flags:
             # An airborne roof with a part cut off explains its points as a smaller building:
@@ -448,7 +443,7 @@ def reconstruct_auto(world: np.ndarray, config, footprint=None):
     completed = _second_pass(world, plain, prepared, reason, predicted, footprint, config)
     if plain is None and completed is None:
         raise plain_error from None
-    result = policy.choose(plain, completed, observed_sample(world, config.seed), footprint_given=footprint is not None)
+    result = policy.choose(plain, completed, observed_sample(world, config.seed))
     if plain is None and not result.watertight:
         raise plain_error  # the completion did not rescue a scan that failed on its own
     if result is plain and plain is not None:

@@ -30,9 +30,15 @@ import numpy as np
 
 from ..errors import EmptyInputError, PredictedPointsError
 
-# A scan whose near-vertical planes hold at least this share of its points saw its walls
-# (terrestrial, mobile, photogrammetric); the real airborne scans hold at most 0.22
-# (`PredictedConfig.roofless_min_walls`, `quality.QualityGate.walled_share`).
+# A scan whose near-vertical planes hold at least this share of its points (`wall_share`) saw
+# its walls (terrestrial, mobile, photogrammetric). The real airborne scans hold up to 0.217
+# (City3D 52; their five-view crops up to 0.215, five buildings' over 0.1), the synthetic test
+# scans 0.21 and more (one of 210 under 0.28). It says which rules apply: `roofless_walls`
+# (on a crop of an airborne roof a network's points beyond the scan lie more than 0.5 m below
+# the roof near them as often as not, and height there says nothing of a wall: on 22 crops of
+# those five, at 0.1 the rule made 6 worse by more than 10 points of volume, 12.ply view 2 with
+# ``cpu_mix`` -14% to -100%, and 3 better), and `quality.QualityGate`'s stricter
+# ``min_within_walled`` and its ``"plan_unobserved"`` only without walls.
 WALLED_SHARE = 0.25
 
 __all__ = ["PredictedConfig", "PredictedSupport", "check_predicted", "height_over_roof", "prediction_scatter", "predicted_support",
@@ -122,21 +128,12 @@ class PredictedConfig:
         beyond it: a network's scatter of one wall straddles the roof's edge by a metre or
         more, and predictions deeper in may fill an inner wall that the outline does not give
         (around a courtyard smaller than its holes, `outline.OutlineConfig.min_hole_area`).
-    roofless_min_walls : float
-        The rule is for scans that see their walls (terrestrial, mobile, photogrammetric): it
-        applies where near-vertical planes hold at least this share of the observed points
-        (`wall_share`). On a crop of an airborne roof the networks' points beyond the scan lie
-        more than 0.5 m below the roof near them as often as not: height there says nothing
-        of a wall. The real airborne scans hold up to 0.217 in walls (City3D 52; their
-        five-view crops up to 0.215, five buildings' over 0.1); on 22 crops of those five,
-        with 0.1 here, the rule made 6 worse by more than 10 points of volume (12.ply view 2
-        with ``cpu_mix``: -14% to -100%) and 3 better. The synthetic test scans hold 0.21
-        and more (one of 210 under 0.28).
     roofless_max_walls : float
-        ... and at most this share: where walls hold more, the scan did not see its roof (the
-        synthetic test scans without their roof 0.97-0.99, all the others at most 0.97: one
-        crop 40%; the next 0.94), and its walls' points ring the roof's plan with holes that
-        the roof's predictions fill.
+        The rule is for scans that see their walls (`WALLED_SHARE` of their points and more
+        on near-vertical planes, `wall_share`), and at most this share: where walls hold
+        more, the scan did not see its roof (the synthetic test scans without their roof
+        0.97-0.99, all the others at most 0.97: one crop 40%; the next 0.94), and its walls'
+        points ring the roof's plan with holes that the roof's predictions fill.
     """
 
     keep_out: float = 3.0
@@ -159,7 +156,6 @@ class PredictedConfig:
     roof_neighbours: int = 20
     roof_probe: float = 2.0
     wall_reach: float = 2.0
-    roofless_min_walls: float = WALLED_SHARE
     roofless_max_walls: float = 0.95
 
     def marks_a_cut(self, rise: np.ndarray) -> bool:
@@ -329,7 +325,7 @@ def predicted_support(
     kept = predicted[near > config.keep_out * spacing]
     # The rule is for a network's scatter: points as precise as a scan are where they are.
     walls = wall_share(planes, len(observed))
-    if (config.roofless_min_walls <= walls <= config.roofless_max_walls
+    if (WALLED_SHARE <= walls <= config.roofless_max_walls
             and prediction_scatter(predicted) > config.trusted_scatter):
         as_walls = roofless_walls(kept, observed, config, seed=seed)
         kept = kept[~as_walls]

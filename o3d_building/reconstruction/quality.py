@@ -70,9 +70,9 @@ class QualityGate:
     ----------
     min_within : float
         ``"misses_points"`` below this share of observed points within two spacings.
-    min_within_walled, walled_share : float
+    min_within_walled : float
         ... and below ``min_within_walled`` for a scan that saw its walls (near-vertical planes
-        hold at least ``walled_share`` of its points, `predicted.wall_share`): it saw the
+        hold at least `predicted.WALLED_SHARE` of its points, `predicted.wall_share`): it saw the
         building's whole surface but a part, so a model that leaves a tenth of the points
         away missed a part the points show (a courtyard filled, a wing cut off). 0.9, the
         share below which ``complete="auto"`` takes a model to miss points
@@ -84,7 +84,7 @@ class QualityGate:
         scans, whose roofs carry chimneys, dormers and trees (15 of the 74 unflagged models
         with the default energy explain under 0.95 of their points, 1 under 0.9:
         `benchmarks/results/reconstruction.csv`), hold at most 0.22 in walls and keep
-        ``min_within``. 0.25: `predicted.WALLED_SHARE`, as for `predicted.roofless_walls`.
+        ``min_within``.
     min_explained : float
         ``"explains_little"`` below this share of observed points within two spacings: the
         closed model is no model of the scanned building (a near-empty box, a sliver left by a
@@ -156,7 +156,7 @@ class QualityGate:
         are flagged, and 1 of the 40 whole models that carried none (0.05: 16 and 4; 0.1: 11
         and 1). Held-out halves at 0.08: 10 of 32, and none of 32. It marks right guesses too:
         28 of the 37 crops within 5% (held out: 34 of 41), whose hole the model bridged well.
-        Only for a scan that did not see its walls (under ``walled_share`` of its points on
+        Only for a scan that did not see its walls (under `predicted.WALLED_SHARE` of its points on
         near-vertical planes): seen walls bound the plan, and the roof between them is the seen
         planes carried on. On the incomplete
         benchmark's synthetic test scans (walled), the flag for every scan had marked 85 of
@@ -167,7 +167,6 @@ class QualityGate:
     min_within: float = 0.8
     min_within_walled: float = 0.9
     min_explained: float = 0.15
-    walled_share: float = WALLED_SHARE
     max_rms: float = 1.0
     min_footprint: float = 0.6
     min_height: float = 0.6
@@ -226,7 +225,7 @@ class QualityGate:
         `FitReport` and its scan's ``wall_share``: the checks a model is judged by again once it
         stands on a footprint (`extrude.replanned`), whose walls are not the model's."""
         out = []
-        min_within = self.min_within_walled if wall_share >= self.walled_share else self.min_within
+        min_within = self.min_within_walled if wall_share >= WALLED_SHARE else self.min_within
         if np.isfinite(fit.within) and fit.within < min_within:
             out.append("misses_points")
         if np.isfinite(fit.within) and fit.within < self.min_explained:
@@ -240,7 +239,7 @@ class QualityGate:
         `unobserved_share` (NaN: not measured) and its scan's ``wall_share``: the checks a model's
         plan is judged by again once it stands on another (`extrude.replanned`)."""
         out = ["outline_unfilled"] if fill < self.min_outline_fill else []
-        if unobserved > self.max_unobserved and wall_share < self.walled_share:
+        if unobserved > self.max_unobserved and wall_share < WALLED_SHARE:
             out.append("plan_unobserved")
         return out
 
