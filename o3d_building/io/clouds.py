@@ -119,7 +119,7 @@ def _read_text(path: Path) -> np.ndarray:
 
 
 #: Points a LAS/LAZ file is read in at a time by `las_chunks`.
-LAS_CHUNK_POINTS = 500_000
+LAS_CHUNK_POINTS = 2_000_000
 
 
 def las_chunks(path: Path, chunk_points: int = LAS_CHUNK_POINTS):
