@@ -267,13 +267,11 @@ def replanned(result, polygons: list, points=None, gate=None, mesh=None) -> dict
     fill = outline_fill(plan_footprint([p.outer[:, :2] for p in footprint_faces(polygons)]), result.walls.outline_area)
     measured = points is not None and len(points) > 0
     unobserved = unobserved_share(open_plan(polygons), points, result.fit.tolerance) if measured else float("nan")
-    fit = model_fit(points, *mesh, result.fit.tolerance) if measured and mesh is not None else result.fit
-    again = ("outline_unfilled", "plan_unobserved") + (("misses_points", "explains_little", "rms_over_1m")
-                                                        if fit is not result.fit else ())
-    flags = [f for f in result.flags if f not in again]
-    flags += gate.plan_flags(fill, unobserved, result.wall_share)
-    if fit is not result.fit:
-        flags += gate.fit_flags(fit, result.wall_share)
+    refit = measured and mesh is not None
+    fit = model_fit(points, *mesh, result.fit.tolerance) if refit else result.fit
+    again = gate.PLAN_FLAGS + (gate.FIT_FLAGS if refit else ())
+    flags = [f for f in result.flags if f not in again] + gate.plan_flags(fill, unobserved, result.wall_share)
+    flags += gate.fit_flags(fit, result.wall_share) if refit else []
     return {"outline_fill": fill, "unobserved": unobserved, "flags": flags, "fit": fit}
 
 

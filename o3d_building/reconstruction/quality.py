@@ -220,6 +220,10 @@ class QualityGate:
             fill = outline_fill(footprint, outline_area)
         return out + self.plan_flags(fill, unobserved, wall_share)
 
+    #: The flags `fit_flags` and `plan_flags` judge: those a model on a footprint is judged by again.
+    FIT_FLAGS = ("misses_points", "explains_little", "rms_over_1m")
+    PLAN_FLAGS = ("outline_unfilled", "plan_unobserved")
+
     def fit_flags(self, fit: FitReport, wall_share: float) -> list[str]:
         """``"misses_points"``, ``"explains_little"`` and ``"rms_over_1m"`` for a model's
         `FitReport` and its scan's ``wall_share``: the checks a model is judged by again once it
