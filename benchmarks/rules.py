@@ -105,9 +105,9 @@ def _halves(files: list) -> list:
 
 
 def whole_plan(points: np.ndarray):
-    """The plan (shapely) of a whole scan's default model: its ground faces' union; None where
-    it has no closed model."""
-    import shapely
+    """The plan (shapely) of a whole scan's default model (`quality.plan_footprint` of its
+    `quality.footprint_faces`); None where it has no closed model."""
+    from o3d_building.reconstruction.quality import footprint_faces, plan_footprint
 
     try:
         result = ob.reconstruct(points, return_result=True)
@@ -115,7 +115,7 @@ def whole_plan(points: np.ndarray):
         return None
     if not result.watertight:
         return None
-    return shapely.union_all([shapely.Polygon(p.outer[:, :2]) for p in result.polygons if p.label == "ground"]).buffer(0)
+    return plan_footprint([p.outer[:, :2] for p in footprint_faces(result.polygons)])
 
 
 def cases() -> list:
