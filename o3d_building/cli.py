@@ -104,7 +104,8 @@ def _cmd_tile(args) -> int:
     config = TileConfig(classes=tuple(args.classes) if args.classes else None, ground_classes=tuple(args.ground_classes),
                         buffer=args.buffer, workers=args.workers, time_limit=args.time_limit if args.time_limit > 0 else None,
                         lods=tuple(args.lod), attributes=attributes, all_footprints=args.all_footprints,
-                        engine=args.engine, scheduler=args.scheduler, walls_on_footprint=not args.model_walls)
+                        engine=args.engine, scheduler=args.scheduler, walls_on_footprint=not args.model_walls,
+                        fallback=not args.no_fallback)
     buildings = reconstruct_tile(args.tile, args.footprints, args.output, id_field=args.id_field, config=config, epsg=args.epsg,
                                  resume=args.resume, layer=args.layer)
     counts = {status: sum(b.status == status for b in buildings)
@@ -142,6 +143,9 @@ def _tile_parser(sub) -> None:
     tile.add_argument("--model-walls", action="store_true",
                       help="keep each LoD 2.2 model's walls as reconstructed (default: its roof on its footprint, "
                            "so neighbours share their party walls)")
+    tile.add_argument("--no-fallback", action="store_true",
+                      help="give a building that could not be modelled no LoD 2.2 (default: its LoD 1.2 block, "
+                           "o3d_building_extrusion_mode 'lod12_fallback')")
     tile.add_argument("-o", "--output", required=True, help="CityJSONSeq to write (.city.jsonl)")
     tile.add_argument("--id-field", default=None, help="footprint property holding the building id (default: numbered)")
     tile.add_argument("--classes", type=int, nargs="*", default=[6], help="LAS classes of building points (default: 6)")

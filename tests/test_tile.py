@@ -85,9 +85,23 @@ def test_a_model_that_explains_little_is_written_as_its_footprint(tile_files):
     buildings = reconstruct_tile(las, footprints, folder / "little.city.jsonl", id_field="identificatie",
                                  reconstruction=ReconstructionConfig(quality=QualityGate(min_explained=1.01)))
     assert [b.status for b in buildings[:3]] == ["explains little"] * 3
+    _, feature_schema = _validators()
     for building in buildings[:3]:
+        feature_schema.validate(building.feature)
         city_object = building.feature["CityObjects"][building.id]
         assert city_object["geometry"][0]["lod"] == "0" and "explains" in city_object["attributes"]["o3d_building_error"]
+        # Its LoD 2.2 is its LoD 1.2 block, said so (roofer's lod11_fallback).
+        assert [g["lod"] for g in city_object["geometry"]] == ["0", "2.2", "1.2", "1.3"]
+        vertices = np.array(building.feature["vertices"])
+        fallback, block = (vertices[np.ravel(city_object["geometry"][k]["boundaries"])] for k in (1, 2))
+        np.testing.assert_array_equal(fallback, block)
+        assert city_object["attributes"]["o3d_building_extrusion_mode"] == "lod12_fallback"
+    without = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(fallback=False),
+                               reconstruction=ReconstructionConfig(quality=QualityGate(min_explained=1.01)))
+    for building in without[:3]:
+        city_object = building.feature["CityObjects"][building.id]
+        assert [g["lod"] for g in city_object["geometry"]] == ["0", "1.2", "1.3"]
+        assert city_object["attributes"]["o3d_building_extrusion_mode"] == "skip"
 
 
 def test_tile_command_and_exit_code(tile_files, capsys):
@@ -276,6 +290,8 @@ def test_each_building_gets_its_lod_1_2_and_1_3_blocks_and_the_footprint_s_field
         city_object = building.feature["CityObjects"][building.id]
         lods = [g["lod"] for g in city_object["geometry"]]
         assert lods == (["2.2", "1.2", "1.3"] if building.status == "ok" else ["0"])
+        # The empty yard has no points to give a block its height.
+        assert city_object["attributes"]["o3d_building_extrusion_mode"] == ("standard" if building.status == "ok" else "skip")
         assert city_object["attributes"]["bouwjaar"] == 1930 if building.id.startswith("empty") else True
     block = default[0].feature["CityObjects"][default[0].id]
     solid = block["geometry"][1]
@@ -321,6 +337,13 @@ def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature
     # model returned, and the roof details a model leaves out send none to completion.
     whole = [b for b in buildings if b not in cut]
     assert len(whole) == 9 and all(b.status == "ok" for b in whole), [(b.id, b.status) for b in whole]
+    # Every footprint with points enough for a height has an LoD 2.2 solid: its model, or its
+    # block where no model could be made (one, 59 points and no plane among them).
+    modes = {b.id: b.feature["CityObjects"][b.id]["attributes"]["o3d_building_extrusion_mode"] for b in buildings}
+    for building in buildings:
+        lods = [g["lod"] for g in building.feature["CityObjects"][building.id]["geometry"]]
+        assert ("2.2" in lods) == (modes[building.id] != "skip")
+    assert sorted(modes.values()).count("skip") <= 1 and list(modes.values()).count("lod12_fallback") >= 1
 
 
 def test_footprints_in_lon_lat_meet_a_tile_in_rd(tile_files, tmp_path):

@@ -82,6 +82,13 @@ class TileConfig:
         that neighbours share their party walls. A model that this would leave open, or whose
         roof covers under 80% of its footprint (`reconstruction.extrude.ExtrudeConfig.max_filled`),
         stays as it was. False: the model as reconstructed (``on_footprint=None``).
+    fallback : bool
+        A footprint whose building could not be modelled (too few planes, explaining too little
+        of its points, a time limit) still gets an LoD 2.2 solid: its LoD 1.2 block, with
+        ``o3d_building_extrusion_mode`` ``"lod12_fallback"`` (as roofer's ``lod11_fallback``),
+        so that every footprint with points has a solid at each LoD. A model written has
+        ``"standard"``; a footprint with too few points for a height, ``"skip"``. False: such a
+        feature holds its LoD 0 footprint and blocks only.
     """
 
     classes: tuple | None = (6,)
@@ -99,6 +106,7 @@ class TileConfig:
     attributes: bool | tuple = True
     all_footprints: bool = False
     walls_on_footprint: bool = True
+    fallback: bool = True
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -181,6 +189,7 @@ def _building(job: _Job) -> TileBuilding:
         building, vertices = building_object(result, job.translate, job.config.scale, attributes)
     except ValueError as exc:  # a model that collapses at the vertex scale
         return _footprint_only(job, "failed", f"cannot be written at scale {job.config.scale} m: {exc}", seconds)
+    building.setdefault("attributes", {})["o3d_building_extrusion_mode"] = "standard"
     if "2.2" not in job.config.lods:
         building["geometry"], vertices = [], []
     attributes = building.get("attributes", {})
@@ -268,8 +277,25 @@ def _footprint_only(job: _Job, status: str, error: str, seconds: float) -> TileB
         error = f"{error}; the footprint cannot be written at scale {job.config.scale} m: {exc}"
         building, vertices = {"type": "Building", "attributes": {**ours, "o3d_building_error": error}}, []
     if vertices:
+        vertices = _add_fallback(building, vertices, job, z)
         vertices = _add_blocks(building, vertices, job, z, None)
     return TileBuilding(job.name, status, cityjson_feature(job.name, building, vertices), error, seconds)
+
+
+def _add_fallback(building: dict, vertices: list, job: _Job, ground_z: float) -> list:
+    """A building without a model gets, as its LoD 2.2, its LoD 1.2 block (`_add_block`) when
+    `TileConfig.fallback` asks and the block can be made: ``o3d_building_extrusion_mode``
+    ``"lod12_fallback"``, as 3DBAG's ``lod11_fallback``; else ``"skip"``. Returns the vertices."""
+    attributes = building.setdefault("attributes", {})
+    attributes["o3d_building_extrusion_mode"] = "skip"
+    if not (job.config.fallback and "2.2" in job.config.lods):
+        return vertices
+    geometries = len(building.get("geometry", []))
+    vertices = _add_block(building, vertices, job, ground_z, None)
+    if len(building.get("geometry", [])) > geometries:
+        building["geometry"][-1]["lod"] = "2.2"
+        attributes["o3d_building_extrusion_mode"] = "lod12_fallback"
+    return vertices
 
 
 # What a resumed tile runs again: the buildings whose worker was stopped or died.
