@@ -35,3 +35,19 @@ def test_no_limit_runs_every_job():
     with WorkerPool(1, None, square_or_stall, lost) as pool:
         pool.run(list(enumerate(range(5))), done.__setitem__)
     assert done == {k: k * k for k in range(5)}
+
+
+def test_on_dask_a_stuck_job_is_reported_and_its_worker_restarted():
+    import pytest
+
+    pytest.importorskip("distributed", reason="the dask extra is not installed")
+    from o3d_building.city.workers import run_on_dask
+
+    start = time.monotonic()
+    done = dict(run_on_dask(square_or_stall, enumerate([2, "hang", 3, 4]), workers=1, time_limit=3.0, lost=lost))
+    assert time.monotonic() - start < 120
+    assert [done[k] for k in (0, 2, 3)] == [4, 9, 16]  # run before the stuck one, or on the restarted worker
+    status, message, seconds = done[1]
+    assert status == "timeout" and "time limit of 3 s" in message and seconds >= 3.0
+    # Without a limit the same jobs (less the stuck one) all run.
+    assert dict(run_on_dask(square_or_stall, enumerate([2, 3]), workers=1)) == {0: 4, 1: 9}

@@ -308,7 +308,7 @@ def reconstruct_files(paths, output_dir, config=None, fmt: str = ".obj", workers
         Parallel processes (``engine="process"``).
     engine : str
         ``"process"`` (our pool) or ``"dask"`` (a ``dask.distributed`` cluster: see
-        ``scheduler``; no per-building time limit there).
+        ``scheduler``; a building past the time limit restarts its dask worker).
     epsg : int, optional
         Recorded in CityJSON output.
     time_limit : float or None

@@ -53,9 +53,10 @@ class TileConfig:
     workers : int
         Parallel processes (of our pool, or of a dask LocalCluster).
     engine : str
-        ``"process"`` (our pool, with the time limit) or ``"dask"`` (a ``dask.distributed``
-        cluster, the ``dask`` extra: ``scheduler``'s, the client running in this process, or a
-        LocalCluster of ``workers`` processes; no time limit), each giving the same features.
+        ``"process"`` (our pool) or ``"dask"`` (a ``dask.distributed`` cluster, the ``dask``
+        extra: ``scheduler``'s, the client running in this process, or a LocalCluster of
+        ``workers`` processes; a building past the time limit restarts its dask worker), each
+        giving the same features.
     scheduler : str or None
         With ``engine="dask"``: a running scheduler's address (``"tcp://host:8786"``).
     time_limit : float or None

@@ -112,8 +112,7 @@ class WorkerPool:
                 self._stop(slot)
                 self._slots[k] = self._start()
                 if over:
-                    item = self._lost(payload, "timeout", f"stopped at the time limit of {self._time_limit:g} s "
-                                      "(raise it with time_limit / --time-limit)", now - started)
+                    item = self._lost(payload, "timeout", _timeout_message(self._time_limit), now - started)
                 else:
                     item = self._lost(payload, "crashed", f"its worker process died (exit code {code})", now - started)
                 on_done(index, item)
@@ -142,14 +141,41 @@ class WorkerPool:
         self.close()
 
 
-def run_on_dask(function, jobs, workers: int, scheduler: str | None = None):
+def _timeout_message(time_limit: float) -> str:
+    return f"stopped at the time limit of {time_limit:g} s (raise it with time_limit / --time-limit)"
+
+
+def _within(function, lost, time_limit: float | None, payload):
+    """On a dask worker: ``(function(payload), None)``, run in a thread waited on for
+    ``time_limit`` seconds; past it, ``(lost(payload, "timeout", ...), the worker's address)``.
+    A thread cannot be stopped: the client restarts that worker (`run_on_dask`)."""
+    if time_limit is None:
+        return function(payload), None
+    import threading
+
+    from distributed import get_worker
+
+    out: dict = {}
+    start = time.monotonic()
+    thread = threading.Thread(target=lambda: out.setdefault("item", function(payload)), daemon=True)
+    thread.start()
+    thread.join(time_limit)
+    if "item" in out:
+        return out["item"], None
+    return lost(payload, "timeout", _timeout_message(time_limit), time.monotonic() - start), get_worker().address
+
+
+def run_on_dask(function, jobs, workers: int, scheduler: str | None = None, time_limit: float | None = None,
+                lost=None):
     """``(index, function(payload))`` for each of ``jobs`` ((index, payload) pairs, any iterable)
     on a dask.distributed cluster, as each ends: the cluster at ``scheduler``, the client already
     running in this process, or a LocalCluster of ``workers`` processes (the ``dask`` extra).
 
     At most twice as many jobs as the cluster has threads are handed out at once, each taken from
-    ``jobs`` only then: a tile's buildings are read back one by one, not all held at once. No
-    time limit applies; ``function`` must not raise.
+    ``jobs`` only then: a tile's buildings are read back one by one, not all held at once.
+    ``function`` must not raise. A job still running ``time_limit`` seconds after its worker took
+    it up gives ``lost(payload, "timeout", message, seconds)`` (as `WorkerPool`'s), and its worker
+    is restarted: the jobs it held are handed to the others.
     """
     from ..errors import require
 
@@ -171,14 +197,16 @@ def run_on_dask(function, jobs, workers: int, scheduler: str | None = None):
         def submit() -> None:
             job = next(pending, None)
             if job is not None:
-                future = client.submit(function, job[1], pure=False)
+                future = client.submit(_within, function, lost, time_limit, job[1], pure=False)
                 index_of[future.key] = job[0]
                 finished.add(future)
 
         for _ in range(2 * max(sum(client.nthreads().values()), 1)):
             submit()
         for future in finished:
-            item = future.result()
+            item, stuck = future.result()
+            if stuck is not None:
+                client.restart_workers([stuck])
             yield index_of.pop(future.key), item
             future.release()
             submit()
@@ -199,7 +227,7 @@ def run_jobs(function, lost, jobs, count: int, engine: str, workers: int, time_l
     if not count:
         return
     if engine == "dask":
-        for index, item in run_on_dask(function, jobs, workers, scheduler):
+        for index, item in run_on_dask(function, jobs, workers, scheduler, time_limit, lost):
             on_done(index, item)
     elif workers <= 1 and time_limit is None:
         for index, payload in jobs:
