@@ -3,6 +3,13 @@ defaults, on four kinds of scan and on both halves of each.
 
     python benchmarks/rules.py                         # every rule (about 25 minutes on 2 cores)
     python benchmarks/rules.py --rules sliver dropped_roof --workers 2
+    python benchmarks/rules.py --try cost:select.sliver_cost=1e9 door:complete=True,predicted.trusted_scatter=0.0
+
+``--try NAME:ASSIGNMENTS`` measures a guard that has no row of its own (before removing it, say):
+its row switches the config as asked (``stage.field=value`` or ``field=value``, comma-separated,
+values as Python literals), against the defaults (against ``complete=True`` where it sets that),
+on the same cases. Those rows go to ``benchmarks/results/rules_tried.md`` (rewritten), not to the
+ledger's files.
 
 Scans (a case each; ``first`` is the half the rules were tuned on, ``second`` is held out):
 - ``synthetic_whole``: every synthetic kind, complete scans (20 000 points, 2 cm noise) and
@@ -242,15 +249,58 @@ def flag_table(rows: list) -> list[str]:
     return lines
 
 
+def parse_try(item: str) -> tuple[str, dict]:
+    """``NAME:stage.field=value,...`` -> (NAME, the changes `switched` applies)."""
+    import ast
+
+    name, _, assignments = item.partition(":")
+    if not name or not assignments:
+        raise argparse.ArgumentTypeError(f"--try wants NAME:stage.field=value[,...], not {item!r}")
+    changes: dict = {}
+    for assignment in assignments.split(","):
+        key, _, text = assignment.partition("=")
+        value = ast.literal_eval(text)
+        stage, _, field = key.rpartition(".")
+        if stage:
+            changes.setdefault(stage, {})[field] = value
+        else:
+            changes[field] = value
+    return name, changes
+
+
+def _tried(args, all_cases, start: float) -> None:
+    """The ``--try`` rows: measured like the rules', written to ``rules_tried.md`` alone."""
+    tried = dict(args.tried)
+    for name, changes in tried.items():
+        RULES[name] = ("ad hoc: " + ", ".join(f"{k}={v}" for k, v in changes.items()), changes)
+    references = [None] + ([ALWAYS] if any(reference(name) == ALWAYS for name in tried) else [])
+    jobs = [(*case, rule) for rule in [*references, *tried] for case in all_cases]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run_case, jobs, chunksize=4))
+    argv = " ".join(args.raw_tried)
+    lines = [f"# Guards tried off (benchmarks/rules.py --try, {time.strftime('%Y-%m-%d')}, {tables.commit()})", "",
+             f"`python benchmarks/rules.py --try {argv}`: {len(all_cases)} cases, {time.perf_counter() - start:.0f} s. "
+             "Each row: the config so switched against the defaults (against `complete=True` where it sets that), "
+             "case by case (the module docstring says what moved, better and worse mean).", "",
+             *rule_table(rows, list(tried))]
+    (RESULTS / "rules_tried.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rules", nargs="+", choices=sorted(RULES), default=list(RULES))
+    parser.add_argument("--try", dest="raw_tried", nargs="+", default=[], metavar="NAME:ASSIGNMENTS",
+                        help="measure ad-hoc config switches instead of the ledger's rules (rules_tried.md)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--append", action="store_true",
                         help="keep the other rules' rows of an existing rules.csv and rewrite the tables with all of them")
     args = parser.parse_args(argv)
+    args.tried = [parse_try(item) for item in args.raw_tried]
     start = time.perf_counter()
     all_cases = cases()
+    if args.tried:
+        return _tried(args, all_cases, start)
     references = [None] + ([ALWAYS] if any(reference(rule) == ALWAYS for rule in args.rules) else [])
     jobs = [(*case, rule) for rule in [*references, *args.rules] for case in all_cases]
     with ProcessPoolExecutor(args.workers) as pool:

@@ -96,7 +96,8 @@ def compare(base, files, reps: int) -> dict:
         for name in ("base", "tree"):
             got = results[name]
             faces, rms, closed = (0, float("nan"), False) if isinstance(got, Exception) else _model(got, points)
-            row.update({f"{name}_faces": faces, f"{name}_rms": rms, f"{name}_closed": closed})
+            row.update({f"{name}_faces": faces, f"{name}_rms": rms, f"{name}_closed": closed,
+                        f"{name}_attempts": _attempts(got)})
         models.append(row)
     ratios = np.array(times["tree"]) / np.array(times["base"])
     same = [m for m in models if m["base_faces"] == m["tree_faces"] and m["base_closed"] == m["tree_closed"]
@@ -106,9 +107,18 @@ def compare(base, files, reps: int) -> dict:
               and (not m["base_closed"] or m["tree_rms"] < m["base_rms"]
                    or (m["base_closed"] and m["tree_faces"] < m["base_faces"] and m["tree_rms"] <= 1.01 * m["base_rms"] + 1e-9))]
     worse = [m for m in models if m not in same and m not in better]
-    return {"n": len(files), "base_median_s": statistics.median(times["base"]), "tree_median_s": statistics.median(times["tree"]),
+    attempts = {name: np.array([m[f"{name}_attempts"] for m in models if m[f"{name}_attempts"]]) for name in times}
+    return {"attempts": {name: (len(a), int(np.sum(a == 1)), int(np.sum(a == 2)), int(np.sum(a >= 3)), float(a.mean()) if len(a) else 0.0)
+                         for name, a in attempts.items()},
+            "n": len(files), "base_median_s": statistics.median(times["base"]), "tree_median_s": statistics.median(times["tree"]),
             "ratio_median": float(np.median(ratios)), "ratio_q25": float(np.quantile(ratios, 0.25)),
             "ratio_q75": float(np.quantile(ratios, 0.75)), "same": len(same), "better": better, "worse": worse}
+
+
+def _attempts(result) -> int:
+    """Arrangements the search tried for the model returned (`SolverReport.attempts`); 0 where
+    the version reports none or failed."""
+    return int(getattr(getattr(result, "solver", None), "attempts", 0) or 0)
 
 
 def cold_start(folder: Path, path: Path, reps: int) -> dict:
@@ -166,6 +176,13 @@ def main(argv=None) -> None:
     for name, r in rows.items():
         lines.append(f"| {name} | {r['n']} | {r['base_median_s']:.3f} | {r['tree_median_s']:.3f} | {r['ratio_median']:.3f} "
                      f"| {r['ratio_q25']:.3f} to {r['ratio_q75']:.3f} | {r['same']} | {len(r['better'])} | {len(r['worse'])} |")
+    lines += ["", "Arrangements the widen-and-retry search tried for each model returned (`result.solver.attempts`; "
+              "a completion's second pass counts its own): buildings with 1 / 2 / 3 or more, and the mean.", "",
+              "| set | base | working tree |", "|---|---|---|"]
+    for name, r in rows.items():
+        cells = [f"{n1} / {n2} / {n3}, mean {mean:.2f}" if n else "-" for n, n1, n2, n3, mean in
+                 (r["attempts"]["base"], r["attempts"]["tree"])]
+        lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
     if cold is not None:
         lines += ["", f"Cold start: `o3d-building reconstruct {cold_file.name} -o model.obj` in a fresh process, the median of "
                   f"{args.cold} runs each, alternated: base {cold['base_s']:.2f} s, working tree {cold['tree_s']:.2f} s, "

@@ -64,17 +64,6 @@ def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():
     assert "misses_points" not in gate.flags(fit, cloud, building.vertices, wall_share=0.1)
 
 
-def test_surface_support_is_the_share_of_a_surface_near_points():
-    from o3d_building.reconstruction.quality import surface_support
-
-    building = synthetic.make_building("gable", seed=3)
-    mesh = building.to_open3d()
-    points = synthetic.sample_surface(building, 5000, seed=0).points
-    assert surface_support(mesh, points, 0.5) > 0.99
-    roof_only = points[points[:, 2] > np.percentile(points[:, 2], 60)]
-    assert surface_support(mesh, roof_only, 0.5) < 0.8
-
-
 def test_the_oblique_outline_check_takes_a_footprint_split_in_faces_and_a_self_touching_ring():
     from o3d_building.reconstruction.quality import QualityGate
 

@@ -237,17 +237,14 @@ def test_a_sliver_that_wins_by_a_hair_is_left_out_and_one_that_explains_points_i
     without, report = select_faces(candidates, energy, _NO_COMPLEXITY)
     assert report.status == "optimal" and report.slivers_removed == 2  # the step's wall and tread
     assert not (without & step_pieces).any() and not sliver_faces(candidates, without).any()
-    assert first.objective < report.objective <= first.objective + SelectConfig().sliver_cost * abs(first.objective)
+    assert first.objective < report.objective  # the optimum without the slivers costs more
 
-    # A step that explains 30 points (over SelectConfig.sliver_support of the 5200) stays, even
-    # where the objective would allow leaving it out.
+    # A step that explains 30 points (over SelectConfig.sliver_support of the 5200) stays.
     explained = _box_face_energy(candidates, in_box, in_notched, 32.0)
-    kept, report = select_faces(candidates, explained, _NO_COMPLEXITY, SelectConfig(sliver_cost=1.0))
+    kept, report = select_faces(candidates, explained, _NO_COMPLEXITY)
     assert (kept & step_pieces).any() and report.slivers_removed == 0
-    # Nor does a sliver go where sliver_cost allows the objective no rise, or where leaving it
-    # out changes more of the model than sliver_change allows (here 1.22 of 52 m^2, 2.3%).
-    kept, report = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_cost=0.0))
-    assert (kept & step_pieces).any() and report.slivers_removed == 0
+    # Nor does a sliver go where leaving it out changes more of the model than sliver_change
+    # allows (here 1.22 of 52 m^2, 2.3%).
     kept, report = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_change=0.02))
     assert (kept & step_pieces).any() and report.slivers_removed == 0
     assert select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_change=0.03))[1].slivers_removed == 2

@@ -31,8 +31,8 @@ Only then is the scan completed and reconstructed again. Which model is kept dep
   add surface there that no point asked for. Otherwise the completed model is kept when closed
   and about as true to the observed points (``max_fit_loss``);
 - where the roof was not seen, the share says nothing (a flat cap explains every wall point, and
-  so does a hip roof): the completed model must also have its surface about as well supported by
-  points (observed and predicted) as the first (``max_support_loss``);
+  so does a hip roof): the completed model is kept when closed and about as true to the observed
+  points (``max_fit_loss``);
 - where the walls' sloped tops gave the roof, the first model is kept unless the completion
   took the tops for a cut (`roof.RoofReport.cut_top`);
 - where an airborne outline looks cut, the completed model is kept when closed and about as true
@@ -51,7 +51,7 @@ from ..errors import ModelFileError, NotEnoughPlanesError, ReconstructionFailed
 from ..geometry.frame import as_points
 from ..reconstruction.candidates import ArrangementTooLarge
 from ..reconstruction.predicted import check_predicted, height_over_roof
-from ..reconstruction.quality import open_plan, surface_support
+from ..reconstruction.quality import open_plan
 from ..reconstruction.steps import prepare, reconstruct_prepared
 from .network import predict_missing
 
@@ -74,14 +74,12 @@ class CompletionPolicy:
     max_fit_loss : float
         The completed model is kept only if its share of observed points within two spacings is
         at most this much lower than the first model's.
-    support_factor, max_support_loss : float
-        ... and if the share of its surface within ``support_factor`` x the fit tolerance of a
-        point (`surface_support`) is at most ``max_support_loss`` lower than the first model's.
-        Chosen on the incomplete benchmark's first two test seeds a kind (crop 25/40%, wall and
-        roof gone; the third seed is not used for it): mean |volume error| 0.126 at 0, 0.117 at
-        0.05, 0.103 at 0.1, the wall-gone row unchanged (0.009); without the check a wrong
-        completion of a wall-gone L was kept (83% volume error). Since ``keep_explaining``
-        came, the check applies only when the roof was not seen.
+        A check of the surface's support by points (observed and predicted) against the first
+        model's, where the roof was not seen, was here too: switched off (`python
+        benchmarks/rules.py --try support_check:completion_policy.max_support_loss=1.0` at
+        6a9dfac, `benchmarks/results/rules_removed.md`), none of the 499 default models moved
+        (since ``keep_explaining`` and ``complete_unseen_roof`` it had nothing left to decide),
+        and it went.
     keep_explaining : float
         A first model whose hole shows in the outline is kept when at least this share of its
         observed points lie within two spacings of it. Chosen on tuning seeds 50-55 of the
@@ -222,8 +220,6 @@ class CompletionPolicy:
 
     min_within: float = 0.9
     max_fit_loss: float = 0.02
-    support_factor: float = 2.0
-    max_support_loss: float = 0.1
     keep_explaining: float = 0.99
     flag_change: float = 0.05
     select_seconds: float = 2.0
@@ -260,15 +256,11 @@ class CompletionPolicy:
             return _ROOF_FROM_SLOPED_TOPS
         return None
 
-    def choose(self, plain, completed, observed: np.ndarray | None = None):
+    def choose(self, plain, completed):
         """The model to keep (see the module's docstring): the completed one when closed and
         about as true to the observed points, and then, where the first model's hole shows in
-        its outline, when the first model misses some of its points; where the roof was not
-        seen, when its surface is at least as well supported by points (observed, and its kept
-        predictions, ``completed.predictions``) as the first model's: a completion that gives
-        the roof puts points where the first model has only a guessed cap, one that goes wrong
-        builds surface that no point asked for. A completed model smaller than the first by
-        over ``max_shrink`` is not kept."""
+        its outline, when the first model misses some of its points. A completed model smaller
+        than the first by over ``max_shrink`` is not kept."""
         if completed is None or not completed.watertight:
             return plain if plain is not None else completed
         if plain is None or not plain.watertight:
@@ -289,11 +281,6 @@ class CompletionPolicy:
             return completed if completed.roof.cut_top else plain
         if not _roof_unseen(plain):
             return plain if plain.fit.within >= self.keep_explaining else completed
-        if observed is not None:
-            tolerance = self.support_factor * max(plain.fit.tolerance, completed.fit.tolerance)
-            with_predictions = np.concatenate([observed, completed.predictions]) if len(completed.predictions) else observed
-            if surface_support(completed.mesh, with_predictions, tolerance) < surface_support(plain.mesh, observed, tolerance) - self.max_support_loss:
-                return plain
         return completed
 
     def outline_cut(self, result) -> list[str]:
@@ -443,7 +430,7 @@ def reconstruct_auto(world: np.ndarray, config, footprint=None):
     completed = _second_pass(world, plain, prepared, reason, predicted, footprint, config)
     if plain is None and completed is None:
         raise plain_error from None
-    result = policy.choose(plain, completed, observed_sample(world, config.seed))
+    result = policy.choose(plain, completed)
     if plain is None and not result.watertight:
         raise plain_error  # the completion did not rescue a scan that failed on its own
     if result is plain and plain is not None:

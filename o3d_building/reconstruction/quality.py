@@ -13,7 +13,7 @@ import numpy as np
 
 from .predicted import WALLED_SHARE
 
-__all__ = ["FitReport", "QualityGate", "model_fit", "surface_support", "plan_footprint", "plan_rings", "outline_fill", "footprint_faces",
+__all__ = ["FitReport", "QualityGate", "model_fit", "plan_footprint", "plan_rings", "outline_fill", "footprint_faces",
            "unobserved_share", "open_plan"]
 
 
@@ -44,22 +44,6 @@ def model_fit(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, t
         return FitReport(tolerance=tolerance)
     distance = points_to_mesh(points, vertices, triangles)
     return FitReport(float(np.sqrt(np.mean(distance**2))), float(np.mean(distance <= tolerance)), tolerance)
-
-
-def surface_support(mesh, points: np.ndarray, tolerance: float, n_samples: int = 4000, seed: int = 0) -> float:
-    """Share of a mesh's surface (area-uniform samples) within ``tolerance`` metres of a point
-    of (N, 3) ``points`` (same frame; projected coordinates are fine)."""
-    from scipy.spatial import cKDTree
-
-    from ..geometry.evaluate import sample_mesh
-
-    vertices, triangles = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
-    if len(triangles) == 0 or len(points) == 0:
-        return 0.0
-    centre = points.mean(axis=0)
-    samples = sample_mesh(vertices - centre, triangles, n_samples, seed)
-    distance, _ = cKDTree(points - centre).query(samples, k=1)
-    return float(np.mean(distance <= tolerance))
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ Slivers: a face of the model (the connected part of one plane that it keeps) far
 smaller than a building's faces is a piece of the arrangement that the energy keeps by a hair,
 where the neighbouring planes could close the model about as well (`SelectConfig.sliver_width`).
 After an optimal selection that has one, the MILP is solved again without it, and that
-selection is kept when it costs at most a small share more (`SelectConfig.sliver_cost`).
+selection is kept when it leaves few points unsupported and changes little of the model
+(`SelectConfig.sliver_support`, ``sliver_change``).
 """
 
 from __future__ import annotations
@@ -62,20 +63,21 @@ class SelectConfig:
         complete L-2, a face of 0.2 m^2 in each U-5; the truth has none) and 18 of its 93 real
         airborne ones (2 to 43 cm wide, 0.06 to 2 m^2), pieces of roof or wall between planes
         that meet at a sharp angle.
-    sliver_cost, sliver_support : float
+    sliver_support : float
         After an optimal selection with slivers, the selection solved without them (within the
-        time left of ``time_limit``) is kept when it is optimal, its objective is at most
-        ``sliver_cost`` of the first one's magnitude higher, and it leaves at most
+        time left of ``time_limit``) is kept when it is optimal and leaves at most
         ``sliver_support`` of the points (`energy.FaceEnergy.n_points`) without the support the
         first one's faces gave them. Chosen on the first halves of the real sets (City3D,
-        Building3D: 46 buildings; `/tmp` script logging every selection with a sliver): where
-        the neighbours close the model as well, leaving the slivers out cost 1e-4 to 3.2e-3 of
-        the objective and at most 0.1% of the points (City3D 12, 30, Building3D 10007, 10022 a
-        face fewer, 10004 as many faces, volume within 0.1%, the same RMS);
-        where a sliver explains its points, 4.1e-3 to 0.45 of the objective or 0.46-0.78% of
-        the points. On the second halves the support rule alone refused Building3D 10060's
-        (4e-4 of the objective, 0.8% of the points; without the rule its RMS went 0.087 ->
-        0.100 m).
+        Building3D: 46 buildings): where the neighbours close the model as well, leaving the
+        slivers out left at most 0.1% of the points (City3D 12, 30, Building3D 10007, 10022 a
+        face fewer, 10004 as many faces, volume within 0.1%, the same RMS); where a sliver
+        explains its points, 0.46-0.78% of them. On the second halves it refused Building3D
+        10060's (0.8% of the points; without the rule its RMS went 0.087 -> 0.100 m). Switched
+        off (1.0): 22 of `benchmarks/rules.py`'s 499 default models move, 3 worse, none better
+        (`--try sliver_support:select.sliver_support=1.0`, `benchmarks/results/rules_tried.md`).
+        A bound on the objective's rise (0.5% of its magnitude) was here too: switched off
+        (`python benchmarks/rules.py --try sliver_cost:select.sliver_cost=1e9` at 6a9dfac,
+        `benchmarks/results/rules_removed.md`), none of those 499 models moved, and it went.
     sliver_change : float
         ... and when it differs from the first in at most this share of the first one's face
         area (candidate faces in one and not the other): leaving a sliver out is a local edit,
@@ -90,7 +92,6 @@ class SelectConfig:
     mip_gap: float = 1e-4
     sliver_width: float | None = 0.2
     sliver_area: float = 1.0
-    sliver_cost: float = 0.005
     sliver_support: float = 0.002
     sliver_change: float = 0.05
 
@@ -113,7 +114,7 @@ class SolverReport:
         Candidate sets tried (the arrangement is widened when no closed model is found).
     slivers_removed : int
         Sliver faces of the first optimal selection that the one kept leaves out
-        (`SelectConfig.sliver_cost`); ``objective`` is then the kept selection's.
+        (`SelectConfig.sliver_width`); ``objective`` is then the kept selection's.
     with_slivers : tuple or None
         Where ``slivers_removed``: the first optimal selection, (F,) bool, and its report, for a
         caller whose mesh of the kept selection is not closed (the MILP rules out open edges,
@@ -297,7 +298,7 @@ def select_faces(
     config: SelectConfig = SelectConfig(),
 ):
     """Solve the selection MILP, then again without the first selection's slivers when they
-    cost little to leave out (`SelectConfig.sliver_cost`).
+    cost few points their support (`SelectConfig.sliver_support`).
 
     Returns
     -------
@@ -364,10 +365,9 @@ def _solve(problem: tuple, config: SelectConfig, time_limit: float, upper: np.nd
 def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnergy, selected: np.ndarray,
                      report: SolverReport, config: SelectConfig) -> tuple[np.ndarray, SolverReport]:
     """The optimal ``selected`` (its `report`), or the optimal selection without its slivers
-    (`sliver_faces`) where that costs at most ``config.sliver_cost`` of the objective more,
-    leaves at most ``config.sliver_support`` of the points unsupported, changes at most
-    ``config.sliver_change`` of the face area, and is found within the time left of
-    ``config.time_limit``. The report counts both solves' seconds."""
+    (`sliver_faces`) where that leaves at most ``config.sliver_support`` of the points
+    unsupported, changes at most ``config.sliver_change`` of the face area, and is found within
+    the time left of ``config.time_limit``. The report counts both solves' seconds."""
 
     sliver = sliver_faces(candidates, selected, config)
     left = config.time_limit - report.seconds
@@ -382,7 +382,7 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
         return selected, replace(report, seconds=report.seconds + left + config.grace)
     first = report
     report = replace(report, seconds=report.seconds + seconds)
-    if result.status != 0 or result.x is None or result.fun > report.objective + config.sliver_cost * abs(report.objective):
+    if result.status != 0 or result.x is None:
         return selected, report
     without = np.asarray(result.x[:n_faces]) > 0.5
     if ((energy.support[selected].sum() - energy.support[without].sum()) > config.sliver_support * energy.n_points
