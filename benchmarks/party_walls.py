@@ -13,7 +13,9 @@ shared edge (within ``--band`` metres of it):
   two roofs' 70th-percentile heights over the ground (m^3, an estimate of the overlap volume);
 - gap: the area of the two footprints near the shared edge that neither solid covers (m^2).
 
-Also the fit: each modelled building's median distance from its building points over its
+A LoD 2.2 solid is the model, or where none could be made the LoD 1.2 block written in its
+place (``o3d_building_extrusion_mode`` ``"lod12_fallback"``, counted apart): both are what a
+user of the tile gets. Also the fit: each modelled building's median distance from its building points over its
 footprint to its LoD 2.2 solid, and the median and 90th percentile of that over the buildings (m).
 
 Writes ``benchmarks/results/party_walls.md``.
@@ -157,7 +159,8 @@ def run(args, footprints: dict, points: np.ndarray, config: TileConfig) -> dict:
     rows = [measure(p, footprints, plans, heights, args.band) for p in found if p[0] in modelled and p[1] in modelled]
     return {"buildings": buildings, "modelled": modelled, "found": found, "rows": rows,
             "fit": fit(buildings, transform, footprints, points), "seconds": time.perf_counter() - start,
-            "flagged": sum(b.status == "doubtful" for b in buildings)}
+            "flagged": sum(b.status == "doubtful" for b in buildings),
+            "fallback": sum(a.get("o3d_building_extrusion_mode") == "lod12_fallback" for a in attributes.values())}
 
 
 def main(argv=None) -> None:
@@ -187,7 +190,7 @@ def main(argv=None) -> None:
         volume = np.array([r["overlap_m3"] for r in rows] or [0.0])
         gap = np.array([r["gap_m2"] for r in rows] or [0.0])
         fits = np.array(list(v["fit"].values()) or [np.nan])
-        lines.append(f"| {name} | {len(v['modelled'])} | {v['flagged']} | {len(rows)} | {np.median(overlap):.3f} / {np.percentile(overlap, 90):.3f} / "
+        lines.append(f"| {name} | {len(v['modelled'])} ({v['fallback']} fallback) | {v['flagged']} | {len(rows)} | {np.median(overlap):.3f} / {np.percentile(overlap, 90):.3f} / "
                      f"{overlap.max():.3f} | {int(np.sum(overlap > 0.1))} | {np.median(volume):.2f} / {volume.max():.2f} | "
                      f"{np.median(gap):.3f} / {np.percentile(gap, 90):.3f} / {gap.max():.3f} | {int(np.sum(gap > 0.1))} | "
                      f"{np.median(fits):.3f} / {np.percentile(fits, 90):.3f} | {v['seconds']:.0f} |")

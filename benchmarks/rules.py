@@ -99,10 +99,11 @@ def reference(rule: str) -> str:
 
 
 def switched(config, changes: dict):
-    """``config`` with ``changes`` (a field -> value, or a stage -> {field: value}) applied."""
+    """``config`` with ``changes`` (a field -> value, or a stage -> {field: value}, nested)
+    applied."""
     values = {}
     for name, value in changes.items():
-        values[name] = replace(getattr(config, name), **value) if isinstance(value, dict) else value
+        values[name] = switched(getattr(config, name), value) if isinstance(value, dict) else value
     return replace(config, **values)
 
 
@@ -250,7 +251,8 @@ def flag_table(rows: list) -> list[str]:
 
 
 def parse_try(item: str) -> tuple[str, dict]:
-    """``NAME:stage.field=value,...`` -> (NAME, the changes `switched` applies)."""
+    """``NAME:stage.field=value,...`` (``stage.substage.field`` too) -> (NAME, the changes
+    `switched` applies)."""
     import ast
 
     name, _, assignments = item.partition(":")
@@ -259,12 +261,11 @@ def parse_try(item: str) -> tuple[str, dict]:
     changes: dict = {}
     for assignment in assignments.split(","):
         key, _, text = assignment.partition("=")
-        value = ast.literal_eval(text)
-        stage, _, field = key.rpartition(".")
-        if stage:
-            changes.setdefault(stage, {})[field] = value
-        else:
-            changes[field] = value
+        *stages, field = key.split(".")
+        level = changes
+        for stage in stages:  # walls.outline.closing: a stage's own stage
+            level = level.setdefault(stage, {})
+        level[field] = ast.literal_eval(text)
     return name, changes
 
 

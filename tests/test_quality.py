@@ -28,7 +28,7 @@ def test_a_model_doubtful_against_its_points_is_flagged():
     sliver = building.vertices.copy()
     sliver[:, 2] = sliver[:, 2].min() + 0.25 * (sliver[:, 2] - sliver[:, 2].min())
     fit = model_fit(points, sliver, building.triangles, 0.2)
-    assert {"misses_points", "too_low"} <= set(gate.flags(fit, points, sliver))
+    assert "misses_points" in gate.flags(fit, points, sliver)
     # It still explains a third of the points (the ground and the walls' feet): doubtful, not empty.
     assert "explains_little" not in gate.flags(fit, points, sliver)
 

@@ -87,8 +87,12 @@ class QualityGate:
     min_footprint : float
         ``"footprint_too_small"`` when the model's plan area is below this share of the points'
         plan hull area (a sliver, a part cut off).
-    min_height : float
-        ``"too_low"`` when the model's height is below this share of the points' height span.
+        A ``"too_low"`` flag (the model's height under 0.6 of the points' height span) was here
+        too: a model that low misses the points above it, and ``misses_points`` says so; where
+        only a few points rise above it (a mast), it marked a model that explains its points. On `benchmarks/rules.py`'s 499 cases it
+        marked one model (City3D 78), which carries ``misses_points`` too (`python
+        benchmarks/rules.py --try too_low:quality.min_height=0.0` at 350965e: 2 models moved,
+        flags only, `benchmarks/results/rules_removed.md`), and it went.
     flag_roof_guess : bool
         ``"roof_guessed"`` when the scan showed no roof and walls with level tops were capped
         flat (`roof.RoofReport`, ``from_walls="flat"``): right for a flat roof, 10-40% short of a
@@ -153,7 +157,6 @@ class QualityGate:
     min_explained: float = 0.15
     max_rms: float = 1.0
     min_footprint: float = 0.6
-    min_height: float = 0.6
     flag_roof_guess: bool = True
     flag_predicted_faces: bool = True
     max_oblique_share: float = 0.15
@@ -191,9 +194,6 @@ class QualityGate:
                 ratio = 0.0
             if ratio < self.min_footprint:
                 out.append("footprint_too_small")
-            span = float(np.ptp(points[:, 2]))
-            if span > 0 and float(np.ptp(vertices[:, 2])) < self.min_height * span:
-                out.append("too_low")
         fill = float("nan")
         if ground_rings or footprint is not None:
             # One footprint from the ground faces (a footprint split into faces, without the
