@@ -232,6 +232,21 @@ def rule_table(rows: list, rules: list) -> list[str]:
     return lines
 
 
+def flag_summary(rows: list) -> list[str]:
+    """Issue 43's two measures of the flags, over the default models: of the flagged models with
+    a truth, how many are off (more than 5% in volume, or not usable); and how many of the
+    shared real scans' models carry a flag, without and with their footprint."""
+    judged = [r for r in rows if r["rule"] == "default" and r.get("usable") and "volume_error" in r and r["flags"]]
+    off = sum(_error(r) > 0.05 for r in judged)
+    lines = [f"Flagged default models with a truth (synthetic whole and incomplete, real crops): {off} of "
+             f"{len(judged)} off ({off / max(len(judged), 1):.0%})."]
+    for set_ in ("real_whole", "real_whole_footprint"):
+        part = [r for r in rows if r["rule"] == "default" and r["set"] == set_]
+        flagged = sum(bool(r.get("flags")) or not r.get("usable") for r in part)
+        lines.append(f"{set_}: {flagged} of {len(part)} models flagged or unusable ({flagged / max(len(part), 1):.0%}).")
+    return [" ".join(lines)]
+
+
 def flag_table(rows: list) -> list[str]:
     """Each flag of the default models that have a truth: models it marks, of them off by more
     than 5% in volume; and the unmarked models off."""
@@ -322,7 +337,8 @@ def main(argv=None) -> None:
              "case by case (the module docstring says what moved, better and worse mean).", "",
              *rule_table(rows, every), "",
              "Flags of the default models, where a truth exists: the models a flag marks, how many of them are more "
-             "than 5% off in volume, and how many of the unflagged models are.", "", *flag_table(rows)]
+             "than 5% off in volume, and how many of the unflagged models are.", "", *flag_table(rows), "",
+             *flag_summary(rows)]
     (RESULTS / "rules.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
