@@ -48,6 +48,13 @@ def test_policy_reasons_and_choice():
     assert policy.choose(plain, _Result(within=0.9)) is plain  # completed explains the scan worse
     assert policy.choose(plain, _Result(watertight=False)) is plain
     assert policy.choose(None, completed) is completed
+    # A completion that shrinks the model: kept within max_shrink, but never with a footprint
+    # (which shows the plan: the completion may add roof, not take it away).
+    smaller = _Result(within=0.94, volume=98.0)
+    assert policy.choose(plain, smaller) is smaller
+    assert policy.choose(plain, smaller, footprint_given=True) is plain
+    assert policy.choose(plain, _Result(within=0.94, volume=103.0), footprint_given=True).volume == 103.0
+    assert CompletionPolicy(max_shrink=None).choose(plain, smaller, footprint_given=True) is smaller
     # A first model that explains its points is closed where the building is: it stays.
     explaining = _Result(within=0.995, hole_edges=2)
     assert policy.choose(explaining, _Result(within=1.0)) is explaining

@@ -174,8 +174,17 @@ class CompletionPolicy:
         kept: a part missing from a scan is points missing, and the predictions for it add to
         the model; a completion that shrinks it took the network's points for the building (a
         roof pulled down, a part left out). With a footprint the walls stand on it, so a
-        completion may add roof, never take away what the footprint shows. None: off (the
-        ``auto_shrinking`` rows of `benchmarks/results/generalisation.md`).
+        completion may add roof, never take away what the footprint shows: there a completed
+        model smaller at all is not kept (the limit is 0, no number chosen). None: off, with a
+        footprint too (the ``auto_shrinking`` rows of `benchmarks/results/generalisation.md`).
+        The 0 with a footprint, against this share, on the 156 ``auto_footprint`` cases of
+        `benchmarks/results/generalisation.md` (36 houses, 120 real crops; `python
+        benchmarks/generalisation.py --rows auto_footprint --append` and the same with
+        ``--no-houses --views 5 --first-view 2``): 3 completions kept had shrunk the model by
+        2.6-4.3%. Now plain is kept: Building3D 10 (tuning, viewpoint 0) 4.0 -> 0.0% off and
+        10038 (held out, viewpoint 2) 8.7 -> 6.2% off, better; Building3D 10 (viewpoint 1)
+        0.4 -> 4.0% off, plain's own figure. Within 5% 121 -> 121; worse than plain 3 -> 1
+        (City3D 62, a completion that grew the model).
         Chosen with a footprint, on the real 25% crops of `benchmarks/results/
         generalisation.md` (first two of PF-Net's viewpoints, 48 crops, ``auto_footprint``):
         every completion kept there that helped grew the volume (or shrank it by at most 3%);
@@ -256,11 +265,12 @@ class CompletionPolicy:
             return _ROOF_FROM_SLOPED_TOPS
         return None
 
-    def choose(self, plain, completed):
+    def choose(self, plain, completed, footprint_given: bool = False):
         """The model to keep (see the module's docstring): the completed one when closed and
         about as true to the observed points, and then, where the first model's hole shows in
         its outline, when the first model misses some of its points. A completed model smaller
-        than the first by over ``max_shrink`` is not kept."""
+        than the first by over ``max_shrink`` is not kept, nor, with a footprint given, one
+        smaller at all."""
         if completed is None or not completed.watertight:
             return plain if plain is not None else completed
         if plain is None or not plain.watertight:
@@ -269,7 +279,7 @@ class CompletionPolicy:
             return plain
         # A scan with a part missing lacks points (and a footprint shows the plan): a
         # completion may add to the model, not take it away.
-        if self.max_shrink is not None and completed.volume < (1.0 - self.max_shrink) * plain.volume:
+        if self.max_shrink is not None and completed.volume < (1.0 - (0.0 if footprint_given else self.max_shrink)) * plain.volume:
             return plain
         if self.outline_cut(plain) or "completion_extends" in plain.flags:
             # An airborne roof with a part cut off explains its points as a smaller building:
@@ -430,7 +440,7 @@ def reconstruct_auto(world: np.ndarray, config, footprint=None):
     completed = _second_pass(world, plain, prepared, reason, predicted, footprint, config)
     if plain is None and completed is None:
         raise plain_error from None
-    result = policy.choose(plain, completed)
+    result = policy.choose(plain, completed, footprint_given=footprint is not None)
     if plain is None and not result.watertight:
         raise plain_error  # the completion did not rescue a scan that failed on its own
     if result is plain and plain is not None:
