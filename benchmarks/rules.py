@@ -284,15 +284,21 @@ def parse_try(item: str) -> tuple[str, dict]:
     return name, changes
 
 
+def _run(rules: list, all_cases: list, workers: int) -> list:
+    """Every case under the defaults, ``complete=True`` where a rule is measured against it, and
+    each of ``rules`` switched off: a row each (`run_case`)."""
+    references = [None] + ([ALWAYS] if any(reference(rule) == ALWAYS for rule in rules) else [])
+    jobs = [(*case, rule) for rule in [*references, *rules] for case in all_cases]
+    with ProcessPoolExecutor(workers) as pool:
+        return list(pool.map(run_case, jobs, chunksize=4))
+
+
 def _tried(args, all_cases, start: float) -> None:
     """The ``--try`` rows: measured like the rules', written to ``rules_tried.md`` alone."""
     tried = dict(args.tried)
     for name, changes in tried.items():
         RULES[name] = ("ad hoc: " + ", ".join(f"{k}={v}" for k, v in changes.items()), changes)
-    references = [None] + ([ALWAYS] if any(reference(name) == ALWAYS for name in tried) else [])
-    jobs = [(*case, rule) for rule in [*references, *tried] for case in all_cases]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run_case, jobs, chunksize=4))
+    rows = _run(list(tried), all_cases, args.workers)
     argv = " ".join(args.raw_tried)
     lines = [f"# Guards tried off (benchmarks/rules.py --try, {time.strftime('%Y-%m-%d')}, {tables.commit()})", "",
              f"`python benchmarks/rules.py --try {argv}`: {len(all_cases)} cases, {time.perf_counter() - start:.0f} s. "
@@ -317,10 +323,7 @@ def main(argv=None) -> None:
     all_cases = cases()
     if args.tried:
         return _tried(args, all_cases, start)
-    references = [None] + ([ALWAYS] if any(reference(rule) == ALWAYS for rule in args.rules) else [])
-    jobs = [(*case, rule) for rule in [*references, *args.rules] for case in all_cases]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run_case, jobs, chunksize=4))
+    rows = _run(args.rules, all_cases, args.workers)
     ran = {row["rule"] for row in rows}
     if args.append and (RESULTS / "rules.csv").exists():
         rows = [_typed(r) for r in csv.DictReader(open(RESULTS / "rules.csv")) if r["rule"] not in ran] + rows

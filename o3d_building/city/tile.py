@@ -226,9 +226,10 @@ def _add_blocks(building: dict, vertices: list, job: _Job, ground_z, top_z) -> l
     return vertices
 
 
-def _add_block(building: dict, vertices: list, job: _Job, ground_z, top_z) -> list:
+def _add_block(building: dict, vertices: list, job: _Job, ground_z, top_z, lod: str = "1.2") -> list:
     """The Building with its LoD 1.2 block (top: ``top_z``, else the 70th percentile of its
-    points' heights) appended; returns the vertices of all its geometries."""
+    points' heights) appended, as a geometry of ``lod``; returns the vertices of all its
+    geometries."""
     from ..io.cityjson import block_geometry
 
     if ground_z is None:
@@ -239,7 +240,7 @@ def _add_block(building: dict, vertices: list, job: _Job, ground_z, top_z) -> li
         return vertices
     try:
         geometry, block = block_geometry(job.footprint, float(ground_z), float(top_z), job.translate, job.config.scale,
-                                         first_vertex=len(vertices))
+                                         first_vertex=len(vertices), lod=lod)
     except ValueError:
         return vertices  # a roof at the ground, or a footprint that collapses at the scale
     building["geometry"] = [*building.get("geometry", []), geometry]
@@ -291,12 +292,10 @@ def _add_fallback(building: dict, vertices: list, job: _Job, ground_z: float) ->
     attributes["o3d_building_extrusion_mode"] = "skip"
     if not (job.config.fallback and "2.2" in job.config.lods):
         return vertices
-    geometries = len(building.get("geometry", []))
-    vertices = _add_block(building, vertices, job, ground_z, None)
-    if len(building.get("geometry", [])) > geometries:
-        building["geometry"][-1]["lod"] = "2.2"
+    with_block = _add_block(building, vertices, job, ground_z, None, lod="2.2")
+    if len(with_block) > len(vertices):
         attributes["o3d_building_extrusion_mode"] = "lod12_fallback"
-    return vertices
+    return with_block
 
 
 # What a resumed tile runs again: the buildings whose worker was stopped or died.

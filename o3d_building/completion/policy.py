@@ -185,8 +185,9 @@ class CompletionPolicy:
         10038 (held out, viewpoint 2) 8.7 -> 6.2% off, better; Building3D 10 (viewpoint 1)
         0.4 -> 4.0% off, plain's own figure. Within 5% 121 -> 121; worse than plain 3 -> 1
         (City3D 62, a completion that grew the model).
-        Chosen with a footprint, on the real 25% crops of `benchmarks/results/
-        generalisation.md` (first two of PF-Net's viewpoints, 48 crops, ``auto_footprint``):
+        The share itself was chosen with a footprint, before the 0 there, on the real 25% crops
+        of `benchmarks/results/generalisation.md` (first two of PF-Net's viewpoints, 48 crops,
+        ``auto_footprint``):
         every completion kept there that helped grew the volume (or shrank it by at most 3%);
         the 3 kept that shrank it by 22-32% each left the model 15-24 points further off than
         plain. On the crops from PF-Net's three other viewpoints (72, not looked at when
