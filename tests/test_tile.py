@@ -104,6 +104,29 @@ def test_a_model_that_explains_little_is_written_as_its_footprint(tile_files):
         assert city_object["attributes"]["o3d_building_extrusion_mode"] == "skip"
 
 
+def test_a_footprint_with_too_few_points_for_a_model_still_gets_its_blocks(tile_files):
+    """Too few points to reconstruct (here every footprint, by a huge `min_points`) is not too
+    few for a height: the blocks and the LoD 2.2 fallback come from the points' heights, as
+    roofer's do; the empty yard, with none, is skipped."""
+    tile, las, footprints, _ = tile_files
+    buildings = reconstruct_tile(las, footprints, id_field="identificatie", config=TileConfig(min_points=10**6))
+    _, feature_schema = _validators()
+    for building in buildings:
+        feature_schema.validate(building.feature)
+        city_object = building.feature["CityObjects"][building.id]
+        assert building.status == "failed" and "needed" in city_object["attributes"]["o3d_building_error"]
+        lods = [g["lod"] for g in city_object["geometry"]]
+        empty = building.id.startswith("empty")
+        assert lods == (["0"] if empty else ["0", "2.2", "1.2", "1.3"])
+        assert city_object["attributes"]["o3d_building_extrusion_mode"] == ("skip" if empty else "lod12_fallback")
+    for building, truth in zip(buildings, tile.buildings):
+        vertices = np.array(building.feature["vertices"]) * 0.001
+        block = building.feature["CityObjects"][building.id]["geometry"][2]
+        heights = vertices[np.ravel(block["boundaries"]), 2]
+        # The tile's ground is at z = 0: the block rises to a roof height of the building's.
+        assert 0.5 * truth.vertices[:, 2].max() < heights.max() - heights.min() <= truth.vertices[:, 2].max() + 0.1
+
+
 def test_tile_command_and_exit_code(tile_files, capsys):
     _, las, footprints, folder = tile_files
     out = folder / "cli.city.jsonl"
@@ -337,13 +360,13 @@ def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature
     # model returned, and the roof details a model leaves out send none to completion.
     whole = [b for b in buildings if b not in cut]
     assert len(whole) == 9 and all(b.status == "ok" for b in whole), [(b.id, b.status) for b in whole]
-    # Every footprint with points enough for a height has an LoD 2.2 solid: its model, or its
-    # block where no model could be made (one, 59 points and no plane among them).
+    # Every footprint with building points has an LoD 2.2 solid: its model, or its block where
+    # no model could be made (one with 59 points and no plane among them, one with 23).
     modes = {b.id: b.feature["CityObjects"][b.id]["attributes"]["o3d_building_extrusion_mode"] for b in buildings}
     for building in buildings:
         lods = [g["lod"] for g in building.feature["CityObjects"][building.id]["geometry"]]
         assert ("2.2" in lods) == (modes[building.id] != "skip")
-    assert sorted(modes.values()).count("skip") <= 1 and list(modes.values()).count("lod12_fallback") >= 1
+    assert "skip" not in modes.values() and list(modes.values()).count("lod12_fallback") >= 2
 
 
 def test_footprints_in_lon_lat_meet_a_tile_in_rd(tile_files, tmp_path):

@@ -47,7 +47,10 @@ class TileConfig:
         Ground points within this many metres of the footprint give its ground height (their
         median).
     min_points : int
-        A footprint over fewer building points is not reconstructed (its feature says so).
+        A footprint over fewer building points is not reconstructed (its feature says so); it
+        still gets its LoD 1.2 and 1.3 blocks (and the LoD 2.2 fallback) from the heights of
+        whatever building points it has, as roofer's fallback does: a height percentile needs
+        no plane.
     scale : float
         Vertex quantum of the CityJSONSeq (metres).
     workers : int
@@ -88,7 +91,7 @@ class TileConfig:
         of its points, a time limit) still gets an LoD 2.2 solid: its LoD 1.2 block, with
         ``o3d_building_extrusion_mode`` ``"lod12_fallback"`` (as roofer's ``lod11_fallback``),
         so that every footprint with points has a solid at each LoD. A model written has
-        ``"standard"``; a footprint with too few points for a height, ``"skip"``. False: such a
+        ``"standard"``; a footprint with no building point, ``"skip"``. False: such a
         feature holds its LoD 0 footprint and blocks only.
     """
 
@@ -234,7 +237,7 @@ def _add_block(building: dict, vertices: list, job: _Job, ground_z, top_z, lod: 
 
     if ground_z is None:
         ground_z = float(job.points[:, 2].min()) if len(job.points) else None
-    if top_z is None and len(job.points) >= job.config.min_points:
+    if top_z is None and len(job.points):
         top_z = float(np.percentile(job.points[:, 2], _BLOCK_PERCENTILE))
     if ground_z is None or top_z is None:
         return vertices
@@ -253,7 +256,7 @@ def _add_stepped(building: dict, vertices: list, job: _Job, ground_z) -> list:
     returns the vertices of all its geometries."""
     from ..io.cityjson import stepped_geometry
 
-    if ground_z is None or len(job.points) < job.config.min_points:
+    if ground_z is None or not len(job.points):
         return vertices
     try:
         geometry, block = stepped_geometry(height_tiers(job.points, job.footprint, job.config.steps), float(ground_z),
