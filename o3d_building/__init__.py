@@ -7,7 +7,7 @@ from . import samples, synthetic
 from .errors import (
     BuildingError, DegenerateInputError, DoubtfulModelWarning, EmptyInputError, FootprintError,
     MissingDependencyError, ModelFileError, NonFiniteInputError, NotEnoughPlanesError, PointCloudReadError,
-    PredictedPointsError, ReconstructionFailed, SeveralBuildingsError, UpAxisError,
+    PredictedPointsError, ReconstructionFailed, SeveralBuildingsError, UpAxisError, WorkerStartError,
 )
 from .io.clouds import read_mesh, read_point_cloud, write_mesh, write_point_cloud
 from .io.cityjson import to_cityjson, write_cityjson
@@ -73,6 +73,7 @@ __all__ = [
     "SeveralBuildingsError",
     "FootprintError",
     "DegenerateInputError",
+    "WorkerStartError",
     "DoubtfulModelWarning",
     "RoofConfig",
     "PredictedConfig",

@@ -21,6 +21,7 @@ __all__ = [
     "SeveralBuildingsError",
     "FootprintError",
     "DegenerateInputError",
+    "WorkerStartError",
     "DoubtfulModelWarning",
 ]
 
@@ -84,6 +85,13 @@ class FootprintError(BuildingError, ValueError):
 class DegenerateInputError(BuildingError, ValueError):
     """The points have no extent where a step needs one: their plan outline has no area (they
     lie on a line in plan, a wall seen edge-on)."""
+
+
+class WorkerStartError(BuildingError, RuntimeError):
+    """A worker process of a tile or folder run died before it could take a job: the libraries
+    did not import there (a system library missing, as libGL or libusb for Open3D), or the
+    script that started the run lacks an ``if __name__ == "__main__":`` guard (workers are
+    spawned, and import that script again). Each building would otherwise be reported crashed."""
 
 
 class DoubtfulModelWarning(UserWarning):

@@ -27,6 +27,7 @@ def _worker(function, tasks, results) -> None:
 
     from .. import pipeline  # noqa: F401
 
+    results.send(("ready", None, None))
     while True:
         job = tasks.get()
         if job is None:
@@ -65,7 +66,7 @@ class WorkerPool:
         process = self._context.Process(target=_worker, args=(self._function, tasks, sender), daemon=True)
         process.start()
         sender.close()  # the child holds its end: the parent's read then ends when the child dies
-        return {"process": process, "tasks": tasks, "results": results, "job": None, "since": None}
+        return {"process": process, "tasks": tasks, "results": results, "job": None, "since": None, "ready": False}
 
     def run(self, jobs, on_done) -> None:
         """Run ``jobs`` ((index, payload) pairs, any iterable: each is taken only when a process
@@ -88,6 +89,8 @@ class WorkerPool:
                     kind, index, item = slot["results"].recv()
                 except (EOFError, OSError):
                     continue  # the process died: noticed below
+                if kind == "ready":
+                    slot["ready"] = True
                 if slot["job"] is None or slot["job"][0] != index:
                     continue
                 if kind == "start":
@@ -96,6 +99,7 @@ class WorkerPool:
                     slot["job"] = None
                     on_done(index, item)
             now = time.monotonic()
+            self._check_started()
             for k, slot in enumerate(self._slots):
                 if slot["job"] is None:
                     if not slot["process"].is_alive():  # died idle: its pipe would wake every wait
@@ -117,8 +121,26 @@ class WorkerPool:
                     item = self._lost(payload, "crashed", f"its worker process died (exit code {code})", now - started)
                 on_done(index, item)
 
+    def _check_started(self) -> None:
+        """Raise `errors.WorkerStartError` for a process that died before it was ready: the next
+        one would die the same way, and every job be reported crashed."""
+        from ..errors import WorkerStartError
+
+        for slot in self._slots:
+            if slot["ready"] or slot["process"].is_alive():
+                continue
+            try:  # a process's first message is its "ready": one sent before it died counts
+                slot["ready"] = slot["results"].recv()[0] == "ready"
+            except (EOFError, OSError):
+                raise WorkerStartError(f"a worker process died (exit code {slot['process'].exitcode}) before it could take a "
+                                       "job: see its error above (a missing system library, or a script without an "
+                                       "'if __name__ == \"__main__\":' guard)") from None
+
     @staticmethod
     def _stop(slot: dict) -> None:
+        # A job put for a process that never read it must not hold this process at its exit.
+        slot["tasks"].cancel_join_thread()
+        slot["tasks"].close()
         slot["process"].terminate()
         slot["process"].join(5)
         if slot["process"].is_alive():
