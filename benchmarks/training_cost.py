@@ -63,7 +63,10 @@ def render(rows, threads: int) -> str:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--configs", nargs="+", default=["cpu", "paper"], choices=["tiny", "cpu", "paper"])
+    from training.config import CONFIGS
+
+    parser.add_argument("--configs", nargs="+", default=["cpu", "cpu_general", "cpu_general_1024", "paper"],
+                        choices=list(CONFIGS))
     parser.add_argument("--steps", type=int, default=6, help="training steps timed a config")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
