@@ -84,8 +84,6 @@ RULES = {
                        {"complete": True, "predicted": {"roofless_margin": None}}),
     "snap": ("predictions off the observed planes they continue (`PredictedConfig.snap_distance`)",
              {"complete": True, "predicted": {"snap_distance": 0.0}}),
-    "oblique_by_roof": ("a whole building with a wing at an angle flagged as cut (`QualityGate.oblique_by_roof`)",
-                        {"quality": {"oblique_by_roof": False}}),
     "footprint_hole_only": ("a whole building given its footprint completed for the roof details its model leaves out "
                             "(`CompletionPolicy.footprint_hole_only`)", {"completion_policy": {"footprint_hole_only": False}}),
     "completion": ("holes left open (`complete=\"auto\"`; off: `complete=False`)", {"complete": False}),

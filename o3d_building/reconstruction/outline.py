@@ -139,22 +139,15 @@ def _dominant_angle(edges: np.ndarray) -> float:
     return float(mean / 4.0)
 
 
-def oblique_share(rings: list, angle_deg: float, roofs: list | None = None, tolerance: float = 0.0) -> float:
+def oblique_share(rings: list, angle_deg: float) -> float:
     """Share of a plan outline's perimeter in edges more than ``angle_deg`` off its two main
-    axes (the length-weighted dominant direction, modulo 90 degrees) and, with ``roofs``, off
-    the roof face above them too.
+    axes (the length-weighted dominant direction, modulo 90 degrees).
 
     Parameters
     ----------
     rings : list of (K, 2) float64
         The outline's rings (exterior and holes, any orientation, not repeating the first
         vertex), metres in any plan frame.
-    roofs : list of Polygon, optional
-        The model's roof faces (the same frame, Z up). An edge whose midpoint lies within
-        ``tolerance`` metres (in plan) of a roof face's boundary sloped more than ``angle_deg``,
-        and that runs within ``angle_deg`` of that face's strike or dip, is the building's own:
-        an eave or a gable end of a wing at an angle. A cut runs across a sloped roof at any
-        angle.
 
     Returns
     -------
@@ -165,29 +158,7 @@ def oblique_share(rings: list, angle_deg: float, roofs: list | None = None, tole
     length = np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1)
     if not length.sum() > 0:
         return 0.0
-    if roofs and oblique.any():
-        oblique[oblique] = ~_along_a_sloped_roof(edges[oblique], roofs, angle_deg, tolerance)
     return float(length[oblique].sum() / length.sum())
-
-
-def _along_a_sloped_roof(edges: np.ndarray, roofs: list, angle_deg: float, tolerance: float) -> np.ndarray:
-    """(E,) whether each (E, 2, 2) plan edge lies under the boundary of one of ``roofs`` sloped
-    more than ``angle_deg`` and runs along its strike or dip (within ``angle_deg``)."""
-    import shapely
-
-    normals = np.array([r.normal for r in roofs]).reshape(-1, 3)
-    slope = np.degrees(np.arctan2(np.hypot(normals[:, 0], normals[:, 1]), normals[:, 2]))
-    sloped = np.flatnonzero((normals[:, 2] > 0) & (slope > angle_deg))
-    if not len(sloped):
-        return np.zeros(len(edges), dtype=bool)
-    boundaries = np.array([shapely.LinearRing(roofs[k].outer[:, :2]) for k in sloped], dtype=object)
-    dip = np.degrees(np.arctan2(normals[sloped, 1], normals[sloped, 0]))
-    middle = shapely.points(edges.mean(axis=1))
-    near = shapely.distance(middle[:, None], boundaries[None, :]) <= tolerance
-    d = edges[:, 1] - edges[:, 0]
-    theta = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
-    aligned = np.abs((theta[:, None] - dip[None, :] + 45.0) % 90.0 - 45.0) <= angle_deg
-    return np.any(near & aligned, axis=1)
 
 
 def oblique_edges(rings: list, angle_deg: float) -> np.ndarray:

@@ -117,13 +117,14 @@ class QualityGate:
         incomplete_real_views.md`, the plain rows): of the 165 closed, unflagged crops more than
         5% off the uncropped scan's model, 78 flagged, and 3 of the whole models that carried
         no flag (`reconstruction.md`: a building with walls at odd angles is flagged too).
-        Held-out halves (47 buildings): 82 of 184, and 4.
-    oblique_by_roof : bool
-        An outline edge under a roof face sloped more than ``oblique_deg``, running along that
-        face's strike or dip (an eave, a gable end), is not counted oblique (`outline.
-        oblique_share`'s ``roofs``, within the fit tolerance in plan): a wing at an angle
-        carries its own roof, while a cut runs across a sloped roof at any angle. The failure
-        it fixes: a whole building with a wing at an angle flagged as cut (City3D 12).
+        Held-out halves (47 buildings): 82 of 184, and 4. Tried and not kept (commit d7d38a9,
+        ``QualityGate.oblique_by_roof``): an edge under a roof face sloped more than
+        ``oblique_deg`` and running along that face's strike or dip taken as the building's
+        own (a wing at an angle). On `benchmarks/rules.py`'s cases it unflagged one whole
+        building (City3D 12) and improved one crop (City3D 72, 5.8% -> 1.3% off), but left
+        City3D 4's crop closed, 32% off and unflagged (with the flag it was completed, 16% off,
+        and flagged): a cut across a gable roof's ridge runs along the dip, as a gable end
+        does. Flagged models with a truth off: 62% -> 61%.
     min_outline_fill : float
         ``"outline_unfilled"`` when the model's footprint (its ground faces) covers less than
         this share of the plan outline its points gave (`walls.WallReport.outline_area`): the
@@ -167,14 +168,12 @@ class QualityGate:
     flag_predicted_faces: bool = True
     max_oblique_share: float = 0.15
     oblique_deg: float = 10.0
-    oblique_by_roof: bool = True
     min_outline_fill: float = 0.9
     max_unobserved: float = 0.08
 
     def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
               ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False,
-              footprint=None, wall_share: float = 0.0, unobserved: float = float("nan"),
-              roofs: list | None = None) -> list[str]:
+              footprint=None, wall_share: float = 0.0, unobserved: float = float("nan")) -> list[str]:
         """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
         one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
         ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
@@ -184,8 +183,7 @@ class QualityGate:
         when the caller has it (`plan_footprint`; default: made from ``ground_rings``);
         ``wall_share`` the share of the scan's points on its near-vertical planes
         (`predicted.wall_share`); ``unobserved`` the share of its plan over no observed point
-        (`unobserved_share`; NaN: not measured); ``roofs`` its roof faces (`Polygon`), for
-        ``oblique_by_roof``."""
+        (`unobserved_share`; NaN: not measured)."""
         from scipy.spatial import ConvexHull, QhullError
 
         from .outline import oblique_share
@@ -208,9 +206,7 @@ class QualityGate:
             # One footprint from the ground faces (a footprint split into faces, without the
             # edges they share), for both checks of its shape.
             footprint = plan_footprint(ground_rings) if footprint is None else footprint
-            roofs = roofs if self.oblique_by_roof else None
-            if not footprint_given and oblique_share(plan_rings(footprint), self.oblique_deg, roofs,
-                                                     fit.tolerance) > self.max_oblique_share:
+            if not footprint_given and oblique_share(plan_rings(footprint), self.oblique_deg) > self.max_oblique_share:
                 out.append("outline_oblique")
             fill = outline_fill(footprint, outline_area)
         return out + self.plan_flags(fill, unobserved, wall_share)

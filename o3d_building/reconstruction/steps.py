@@ -231,8 +231,7 @@ def measure(selection: Selection, inferred: Inferred, joined: Joined, prepared: 
                   if plan is not None else float("nan"))
     flags = (config.quality.flags(fit, points[:n_observed], model.vertices, inferred.roof, guessed_faces, ground_rings,
                                   outline_area=inferred.walls.outline_area, footprint_given=footprint_given, footprint=plan,
-                                  wall_share=scanned_walls, unobserved=unobserved,
-                                  roofs=[p for p in model.polygons if p.label == "roof"])
+                                  wall_share=scanned_walls, unobserved=unobserved)
              if model.watertight else [])
     inferred_share = support_share(support, np.arange(len(points)) >= n_observed, unsupported=1.0)
     return Measures(fit, flags, plan, predicted_share, inferred_share, unobserved, scanned_walls)
