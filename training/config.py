@@ -163,17 +163,13 @@ CONFIGS = {
                                patterns=(("viewpoint", 0.35), ("wall", 0.15), ("two_walls", 0.1), ("roof", 0.15),
                                          ("band", 0.1), ("airborne_part", 0.15)),
                                frame="partial", real_roofs=0.4),
-    # cpu_general_1024 (issue 41, "measure 512, 1024 and 2048"): cpu_general with twice its input
-    # points (a 25% crop of the 2048 sampled leaves about 1500, enough for 1024 without repeats).
-    "cpu_general_1024": TrainConfig("cpu_general_1024", n_points=2048, n_high=1024, n_low=512, n_coarse=32, n_fine=256,
-                                    widths=(16, 32, 64, 128, 256), fusion_width=256, detail_width=256, attention_width=16,
-                                    n_train=6000, n_val=200, n_test=200, batch=32, epochs=40, minutes=180.0,
-                                    patterns=(("viewpoint", 0.35), ("wall", 0.15), ("two_walls", 0.1), ("roof", 0.15),
-                                              ("band", 0.1), ("airborne_part", 0.15)),
-                                    frame="partial", real_roofs=0.4),
     "paper": TrainConfig("paper", n_points=4096, n_high=2048, n_low=1024, n_coarse=128, n_fine=512,
                          n_train=8000, n_val=500, n_test=500, batch=32, epochs=200, minutes=600.0),
 }
+
+# cpu_general_1024 (issue 41, "measure 512, 1024 and 2048"): cpu_general with twice its input
+# points (a 25% crop of the 2048 sampled leaves about 1500, enough for 1024 without repeats).
+CONFIGS["cpu_general_1024"] = replace(CONFIGS["cpu_general"], name="cpu_general_1024", n_high=1024, n_low=512, minutes=180.0)
 
 #: Ablation rows of the evaluation table: config overrides.
 VARIANTS = {
