@@ -48,7 +48,9 @@ VARIANTS = {"as_reconstructed": False, "walls_on_footprint": True}
 
 def solid_plan(building, transform: dict):
     """The plan (shapely) of a tile building's LoD 2.2 solid under the CityJSONSeq header's
-    ``transform``: the union of its GroundSurfaces; None where it has none."""
+    ``transform``: the union of its GroundSurfaces, or where it has none (a model whose bottom
+    stands above the ground it was given, labelled otherwise) of its downward faces, as
+    `quality.footprint_faces` takes them; None where it has no LoD 2.2 solid."""
     import shapely
 
     city_object = building.feature["CityObjects"][building.id]
@@ -58,9 +60,19 @@ def solid_plan(building, transform: dict):
     vertices = np.asarray(building.feature["vertices"], dtype=float) * transform["scale"] + transform["translate"]
     solid = solids[0]
     kinds = [s["type"] for s in solid["semantics"]["surfaces"]]
-    rings = [vertices[np.asarray(face[0])][:, :2] for face, value in zip(solid["boundaries"][0], solid["semantics"]["values"][0])
-             if kinds[value] == "GroundSurface"]
-    return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings]) if rings else None
+    faces = [vertices[np.asarray(face[0])] for face in solid["boundaries"][0]]
+    rings = [f[:, :2] for f, value in zip(faces, solid["semantics"]["values"][0]) if kinds[value] == "GroundSurface"]
+    if not rings:
+        # Newell's normal: a downward face's ring runs clockwise seen from above.
+        rings = [f[:, :2] for f in faces if _newell_z(f) < -0.5]
+    return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings])
+
+
+def _newell_z(ring: np.ndarray) -> float:
+    """The z component of a (K, 3) ring's unit Newell normal (-1: facing straight down)."""
+    centred = ring - ring.mean(axis=0)
+    normal = np.cross(centred, np.roll(centred, -1, axis=0)).sum(axis=0)
+    return float(normal[2] / max(np.linalg.norm(normal), 1e-12))
 
 
 def solid_mesh(building, transform: dict):
