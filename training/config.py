@@ -6,7 +6,7 @@ layer and the point counts so that a useful model trains on two cores.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Optional
 
 
