@@ -49,8 +49,9 @@ VARIANTS = {"as_reconstructed": False, "walls_on_footprint": True}
 def solid_plan(building, transform: dict):
     """The plan (shapely) of a tile building's LoD 2.2 solid under the CityJSONSeq header's
     ``transform``: the union of its GroundSurfaces, or where it has none (a model whose bottom
-    stands above the ground it was given, labelled otherwise) of its downward faces, as
-    `quality.footprint_faces` takes them; None where it has no LoD 2.2 solid."""
+    stands above the ground it was given, labelled otherwise) of its faces facing more down than
+    sideways, as `quality.footprint_faces` falls back to downward faces; None where it has no
+    LoD 2.2 solid."""
     import shapely
 
     city_object = building.feature["CityObjects"][building.id]
@@ -63,16 +64,15 @@ def solid_plan(building, transform: dict):
     faces = [vertices[np.asarray(face[0])] for face in solid["boundaries"][0]]
     rings = [f[:, :2] for f, value in zip(faces, solid["semantics"]["values"][0]) if kinds[value] == "GroundSurface"]
     if not rings:
-        # Newell's normal: a downward face's ring runs clockwise seen from above.
-        rings = [f[:, :2] for f in faces if _newell_z(f) < -0.5]
+        rings = [f[:, :2] for f in faces if _unit_normal(f)[2] < -0.5]
     return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings])
 
 
-def _newell_z(ring: np.ndarray) -> float:
-    """The z component of a (K, 3) ring's unit Newell normal (-1: facing straight down)."""
+def _unit_normal(ring: np.ndarray) -> np.ndarray:
+    """(3,) the unit Newell normal of a (K, 3) ring (outward for a solid's face ring)."""
     centred = ring - ring.mean(axis=0)
     normal = np.cross(centred, np.roll(centred, -1, axis=0)).sum(axis=0)
-    return float(normal[2] / max(np.linalg.norm(normal), 1e-12))
+    return normal / np.linalg.norm(normal)
 
 
 def solid_mesh(building, transform: dict):
@@ -88,9 +88,7 @@ def solid_mesh(building, transform: dict):
     for face in solids[0]["boundaries"][0]:
         rings = [vertices[np.asarray(r)] for r in face]
         outer = rings[0]
-        normal = np.cross(outer - outer.mean(axis=0), np.roll(outer, -1, axis=0) - outer.mean(axis=0)).sum(axis=0)
-        normal /= np.linalg.norm(normal)
-        v, t = triangulate_polygon(outer, rings[1:], normal)
+        v, t = triangulate_polygon(outer, rings[1:], _unit_normal(outer))
         out_v.append(v)
         out_t.append(t + base)
         base += len(v)
