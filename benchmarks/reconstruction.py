@@ -155,7 +155,7 @@ def _median(values):
 def flag_table(rows) -> str:
     """How many models each quality flag (`policy.QualityGate`) catches, by set, and how many
     unflagged closed models still have a roof RMS over 1 m (returned as success)."""
-    names = ("misses_points", "rms_over_1m", "footprint_too_small", "roof_guessed", "shape_from_completion",
+    names = ("misses_points", "rms_over_1m", "roof_guessed", "shape_from_completion",
              "rests_on_predictions", "outline_oblique", "outline_unfilled", "completion_extends", "plan_unobserved")
     lines = ["Quality flags (`ReconstructionResult.flags`, thresholds in `policy.QualityGate`): models flagged doubtful, "
              "and closed unflagged models whose roof RMS is over 1 m.", "",

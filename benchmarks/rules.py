@@ -265,6 +265,16 @@ def flag_table(rows: list) -> list[str]:
     return lines
 
 
+def alone_table(rows: list) -> list[str]:
+    """Each flag over every default model (all five sets): the models it marks, and those it
+    marks alone. A flag never alone changes no model's standing (flagged or not): the others
+    already mark what it marks."""
+    marked = [r["flags"].split(";") for r in rows if r["rule"] == "default" and r.get("usable") and r["flags"]]
+    flags = sorted({f for fl in marked for f in fl})
+    return ["| flag | marked | alone |", "|---|---|---|",
+            *(f"| {flag} | {sum(flag in fl for fl in marked)} | {sum(fl == [flag] for fl in marked)} |" for flag in flags)]
+
+
 def parse_try(item: str) -> tuple[str, dict]:
     """``NAME:stage.field=value,...`` (``stage.substage.field`` too) -> (NAME, the changes
     `switched` applies)."""
@@ -341,7 +351,9 @@ def main(argv=None) -> None:
              *rule_table(rows, every), "",
              "Flags of the default models, where a truth exists: the models a flag marks, how many of them are more "
              "than 5% off in volume, and how many of the unflagged models are.", "", *flag_table(rows), "",
-             *flag_summary(rows)]
+             *flag_summary(rows), "",
+             "Each flag over every default model of the five sets: the models it marks, and those it marks alone "
+             "(no other flag).", "", *alone_table(rows)]
     (RESULTS / "rules.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -23,14 +23,14 @@ def test_a_model_doubtful_against_its_points_is_flagged():
     points = synthetic.sample_surface(building, 3000, seed=0).points
     gate = QualityGate()
     good = model_fit(points, building.vertices, building.triangles, 0.2)
-    assert gate.flags(good, points, building.vertices) == []
+    assert gate.flags(good) == []
     # A sliver a quarter of the building's height: most points far from it.
     sliver = building.vertices.copy()
     sliver[:, 2] = sliver[:, 2].min() + 0.25 * (sliver[:, 2] - sliver[:, 2].min())
     fit = model_fit(points, sliver, building.triangles, 0.2)
-    assert "misses_points" in gate.flags(fit, points, sliver)
+    assert "misses_points" in gate.flags(fit)
     # It still explains a third of the points (the ground and the walls' feet): doubtful, not empty.
-    assert "explains_little" not in gate.flags(fit, points, sliver)
+    assert "explains_little" not in gate.flags(fit)
 
 
 def test_a_near_empty_closed_model_explains_little():
@@ -45,7 +45,7 @@ def test_a_near_empty_closed_model_explains_little():
     box = corner + 0.1 * (building.vertices - corner)
     fit = model_fit(points, box, building.triangles, 0.2)
     assert fit.within < 0.15
-    assert "explains_little" in QualityGate().flags(fit, points, box)
+    assert "explains_little" in QualityGate().flags(fit)
 
 
 def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():
@@ -60,8 +60,8 @@ def test_a_walled_scan_whose_model_leaves_a_tenth_of_its_points_is_flagged():
     fit = model_fit(cloud, building.vertices, building.triangles, 0.2)
     assert 0.85 < fit.within < 0.9
     gate = QualityGate()
-    assert "misses_points" in gate.flags(fit, cloud, building.vertices, wall_share=0.5)
-    assert "misses_points" not in gate.flags(fit, cloud, building.vertices, wall_share=0.1)
+    assert "misses_points" in gate.flags(fit, wall_share=0.5)
+    assert "misses_points" not in gate.flags(fit, wall_share=0.1)
 
 
 def test_the_oblique_outline_check_takes_a_footprint_split_in_faces_and_a_self_touching_ring():
@@ -69,15 +69,13 @@ def test_the_oblique_outline_check_takes_a_footprint_split_in_faces_and_a_self_t
 
     gate = QualityGate()
     fit = FitReport(rms=0.05, within=1.0, tolerance=0.2)
-    points = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0], [0, 0, 3], [2, 1, 3]], dtype=float)
-    vertices = points.copy()
     halves = [np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), np.array([[1, 0], [2, 0], [2, 1], [1, 1]], float)]
-    assert "outline_oblique" not in gate.flags(fit, points, vertices, ground_rings=halves)
+    assert "outline_oblique" not in gate.flags(fit, ground_rings=halves)
     chamfered = [np.array([[0, 0], [2, 0], [2, 0.2], [1.2, 1], [0, 1]], float)]  # 20% of the perimeter at 45 degrees
-    assert "outline_oblique" in gate.flags(fit, points, vertices, ground_rings=chamfered)
+    assert "outline_oblique" in gate.flags(fit, ground_rings=chamfered)
     bow_tie = [np.array([[0, 0], [2, 1], [2, 0], [0, 1]], float)]
-    gate.flags(fit, points, vertices, ground_rings=bow_tie)  # no exception from shapely
-    assert "outline_oblique" not in gate.flags(fit, points, vertices, ground_rings=None)
+    gate.flags(fit, ground_rings=bow_tie)  # no exception from shapely
+    assert "outline_oblique" not in gate.flags(fit, ground_rings=None)
 
 
 def test_the_footprint_is_the_ground_faces_or_else_the_downward_ones():
@@ -123,11 +121,11 @@ def test_a_model_whose_plan_is_partly_over_no_point_is_flagged_unless_switched_o
     building = synthetic.make_building("gable", seed=3)
     points = synthetic.sample_surface(building, 3000, seed=0).points
     fit = model_fit(points, building.vertices, building.triangles, 0.2)
-    assert "plan_unobserved" in QualityGate().flags(fit, points, building.vertices, unobserved=0.2)
-    assert "plan_unobserved" not in QualityGate().flags(fit, points, building.vertices, unobserved=0.05)
-    assert "plan_unobserved" not in QualityGate(max_unobserved=1.0).flags(fit, points, building.vertices, unobserved=0.2)
+    assert "plan_unobserved" in QualityGate().flags(fit, unobserved=0.2)
+    assert "plan_unobserved" not in QualityGate().flags(fit, unobserved=0.05)
+    assert "plan_unobserved" not in QualityGate(max_unobserved=1.0).flags(fit, unobserved=0.2)
     # A scan that saw its walls: they bound the plan.
-    assert "plan_unobserved" not in QualityGate().flags(fit, points, building.vertices, unobserved=0.2, wall_share=0.5)
+    assert "plan_unobserved" not in QualityGate().flags(fit, unobserved=0.2, wall_share=0.5)
 
 
 def test_a_roof_with_a_hole_the_model_bridges_is_flagged_unobserved_and_the_whole_one_is_not():

@@ -84,9 +84,12 @@ class QualityGate:
         93% off) and none under 0.15.
     max_rms : float
         ``"rms_over_1m"`` above this RMS (metres) of the observed points to the model.
-    min_footprint : float
-        ``"footprint_too_small"`` when the model's plan area is below this share of the points'
-        plan hull area (a sliver, a part cut off).
+        A ``"footprint_too_small"`` flag (the model's plan hull under 0.6 of its points' plan
+        hull) was here: across every table of `benchmarks/results/` (337 marks in the CSVs)
+        and 400 fuzz cases (`benchmarks/fuzz.py`'s cases 0-399, 25 marks) it never marked a
+        model that no other flag marked (``misses_points``, ``outline_unfilled``,
+        ``outline_oblique`` name the part left out): it changed no model's standing, and it
+        went with its threshold.
         A ``"too_low"`` flag (the model's height under 0.6 of the points' height span) was here
         too: a model that low misses the points above it, and ``misses_points`` says so; where
         only a few points rise above it (a mast), it marked a model that explains its points. On `benchmarks/rules.py`'s 499 cases it
@@ -163,7 +166,6 @@ class QualityGate:
     min_within_walled: float = 0.9
     min_explained: float = 0.15
     max_rms: float = 1.0
-    min_footprint: float = 0.6
     flag_roof_guess: bool = True
     flag_predicted_faces: bool = True
     max_oblique_share: float = 0.15
@@ -171,11 +173,11 @@ class QualityGate:
     min_outline_fill: float = 0.9
     max_unobserved: float = 0.08
 
-    def flags(self, fit: FitReport, points: np.ndarray, vertices: np.ndarray, roof=None, guessed_faces: int = 0,
-              ground_rings: list | None = None, outline_area: float = 0.0, footprint_given: bool = False,
-              footprint=None, wall_share: float = 0.0, unobserved: float = float("nan")) -> list[str]:
-        """The checks a model fails; ``points`` (N, 3) observed, ``vertices`` (V, 3) the model's,
-        one frame (metres); ``roof`` the model's `roof.RoofReport`, when there is one;
+    def flags(self, fit: FitReport, roof=None, guessed_faces: int = 0, ground_rings: list | None = None,
+              outline_area: float = 0.0, footprint_given: bool = False, footprint=None, wall_share: float = 0.0,
+              unobserved: float = float("nan")) -> list[str]:
+        """The checks a model fails, its `FitReport` ``fit`` to the observed points given; ``roof``
+        the model's `roof.RoofReport`, when there is one;
         ``guessed_faces`` its faces resting mainly on a network's predictions; ``ground_rings``
         the (K, 2) plan rings of its ground faces; ``outline_area`` the area inside the scan's
         outline (`walls.WallReport.outline_area`; 0: none); ``footprint_given``: the caller gave
@@ -184,8 +186,6 @@ class QualityGate:
         ``wall_share`` the share of the scan's points on its near-vertical planes
         (`predicted.wall_share`); ``unobserved`` the share of its plan over no observed point
         (`unobserved_share`; NaN: not measured)."""
-        from scipy.spatial import ConvexHull, QhullError
-
         from .outline import oblique_share
 
         out = []
@@ -194,13 +194,6 @@ class QualityGate:
         if self.flag_predicted_faces and guessed_faces > 0:
             out.append("rests_on_predictions")
         out += self.fit_flags(fit, wall_share)
-        if len(vertices) >= 3 and len(points) >= 3:
-            try:
-                ratio = ConvexHull(vertices[:, :2]).volume / ConvexHull(points[:, :2]).volume
-            except QhullError:
-                ratio = 0.0
-            if ratio < self.min_footprint:
-                out.append("footprint_too_small")
         fill = float("nan")
         if ground_rings or footprint is not None:
             # One footprint from the ground faces (a footprint split into faces, without the

@@ -229,7 +229,7 @@ def measure(selection: Selection, inferred: Inferred, joined: Joined, prepared: 
     plan = plan_footprint(ground_rings) if model.watertight and ground_rings else None
     unobserved = (unobserved_share(open_plan(model.polygons), points[:n_observed], fit.tolerance)
                   if plan is not None else float("nan"))
-    flags = (config.quality.flags(fit, points[:n_observed], model.vertices, inferred.roof, guessed_faces, ground_rings,
+    flags = (config.quality.flags(fit, inferred.roof, guessed_faces, ground_rings,
                                   outline_area=inferred.walls.outline_area, footprint_given=footprint_given, footprint=plan,
                                   wall_share=scanned_walls, unobserved=unobserved)
              if model.watertight else [])
