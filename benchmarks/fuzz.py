@@ -145,6 +145,7 @@ def main(argv=None) -> None:
     start = time.perf_counter()
     counts = collections.Counter()
     bugs, seconds, flags, slowest = [], [], collections.Counter(), []
+    alone = collections.Counter()  # a flag a model carries with no other: its standing rests on that one
     jobs = [(case, args.cap) for case in range(args.first, args.first + args.cases)]
     with multiprocessing.get_context("spawn").Pool(args.workers, maxtasksperchild=500) as pool:
         for k, (case, outcome, detail, took) in enumerate(pool.imap_unordered(run_case, jobs, chunksize=4), 1):
@@ -153,6 +154,7 @@ def main(argv=None) -> None:
             slowest = sorted(slowest + [(took, case, outcome)], reverse=True)[:10]
             if outcome == "closed, flagged":
                 flags.update(detail.split(";"))
+                alone.update([detail] if ";" not in detail else [])
             if outcome in ("HANG", "UNTYPED ERROR"):
                 bugs.append((case, outcome, detail))
             if k % 500 == 0:
@@ -171,6 +173,7 @@ def main(argv=None) -> None:
         lines.append(f"| {outcome} | {count} | {count / args.cases:.1%} |")
     if flags:
         lines += ["", "Flags of the closed, flagged models: " + ", ".join(f"{f} {n}" for f, n in flags.most_common()) + "."]
+        lines += ["", "Of them, the only flag a model carries: " + (", ".join(f"{f} {n}" for f, n in alone.most_common()) or "none") + "."]
     lines += ["", f"**{counts['UNTYPED ERROR']} untyped errors, {counts['HANG']} hangs.**"]
     if bugs:
         lines += ["", "| case | outcome | detail |", "|---|---|---|"]

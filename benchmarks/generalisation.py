@@ -76,9 +76,11 @@ SEED0 = 7_000_000
 PATTERNS = ("crop25", "roof", "wall")
 ROWS = ("plain", "auto", "auto_shrinking", "true", "oracle256", "plain_footprint", "auto_footprint", "auto_shrinking_footprint",
         "plain_own_walls_footprint", "auto_own_walls_footprint")
-# Candidate networks (`training/config.py` cpu_general, two training seeds), each for every
+# Candidate networks (`training/config.py` cpu_general, two training seeds, and
+# cpu_general_1024, its 1024-point input), each for every
 # scan, airborne or not, run where exported: auto_<name>, door_<name> and net_<name>.
-CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablations/cpu_general_seed1.onnx"}
+CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablations/cpu_general_seed1.onnx",
+              "general_1024": "ablations/cpu_general_1024.onnx"}
 GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "door", "net"))
 # Points from the scan's own mirror symmetry (`completion.symmetry`) through ``predicted=``, always.
 MIRROR_ROWS = ("door_mirror", "door_mirror_across")

@@ -85,11 +85,10 @@ class QualityGate:
     max_rms : float
         ``"rms_over_1m"`` above this RMS (metres) of the observed points to the model.
         A ``"footprint_too_small"`` flag (the model's plan hull under 0.6 of its points' plan
-        hull) was here: across every table of `benchmarks/results/` (337 marks in the CSVs)
-        and 400 fuzz cases (`benchmarks/fuzz.py`'s cases 0-399, 25 marks) it never marked a
-        model that no other flag marked (``misses_points``, ``outline_unfilled``,
-        ``outline_oblique`` name the part left out): it changed no model's standing, and it
-        went with its threshold.
+        hull) was here: it never marked a model that no other flag marked (``misses_points``,
+        ``outline_unfilled``, ``outline_oblique`` name the part left out), on `benchmarks/
+        rules.py`'s 499 cases (5 marks) nor on `benchmarks/fuzz.py`'s cases 0-399 (24 marks;
+        `benchmarks/results/rules_removed.md`): it changed no model's standing, and it went.
         A ``"too_low"`` flag (the model's height under 0.6 of the points' height span) was here
         too: a model that low misses the points above it, and ``misses_points`` says so; where
         only a few points rise above it (a mast), it marked a model that explains its points. On `benchmarks/rules.py`'s 499 cases it
