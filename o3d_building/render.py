@@ -23,8 +23,8 @@ __all__ = ["render", "ROOF_COLOUR", "WALL_COLOUR", "GROUND_COLOUR"]
 ROOF_COLOUR = (0.80, 0.33, 0.25)
 WALL_COLOUR = (0.86, 0.86, 0.82)
 GROUND_COLOUR = (0.45, 0.45, 0.45)
-_COLOURS = {"roof": ROOF_COLOUR, "wall": WALL_COLOUR, "ground": GROUND_COLOUR}
-_SEMANTIC_LABELS = {"RoofSurface": "roof", "WallSurface": "wall", "GroundSurface": "ground"}
+_COLOURS = {"roof": ROOF_COLOUR, "wall": WALL_COLOUR, "ground": GROUND_COLOUR, "ceiling": GROUND_COLOUR}
+_SEMANTIC_LABELS = {"RoofSurface": "roof", "WallSurface": "wall", "GroundSurface": "ground", "OuterCeilingSurface": "ceiling"}
 _OPEN3D_RUNS: bool | None = None
 
 

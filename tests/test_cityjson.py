@@ -203,3 +203,25 @@ def test_two_processes_write_byte_identical_files(tmp_path):
         outputs.append({name: (folder / name).read_bytes() for name in ("model.obj", "model.city.json")})
     assert outputs[0] == outputs[1]
     assert b'"seconds"' not in outputs[0]["model.city.json"]
+
+
+def test_a_face_pointing_down_above_the_bottom_is_written_as_an_outer_ceiling(gable_result):
+    """`polygons.label_for_normal`'s ``"ceiling"`` is CityJSON's OuterCeilingSurface, listed only
+    where a model has one; the document still validates."""
+    import copy
+
+    from o3d_building.geometry.polygons import Polygon
+
+    plain = to_cityjson(gable_result, epsg=7415)
+    (building,) = plain["CityObjects"].values()
+    assert [s["type"] for s in building["geometry"][0]["semantics"]["surfaces"]] == ["RoofSurface", "WallSurface", "GroundSurface"]
+    raised = copy.copy(gable_result)
+    raised.polygons = [Polygon(p.outer, p.holes, p.normal, "ceiling" if p.label == "ground" else p.label) for p in gable_result.polygons]
+    document = to_cityjson(raised, epsg=7415)
+    (building,) = document["CityObjects"].values()
+    geometry = building["geometry"][0]
+    types = [geometry["semantics"]["surfaces"][v]["type"] for v in geometry["semantics"]["values"][0]]
+    assert "OuterCeilingSurface" in types and "GroundSurface" not in types
+    jsonschema = pytest.importorskip("jsonschema", reason="the test extra (jsonschema) is not installed")
+    if SCHEMA.exists():
+        jsonschema.Draft7Validator(json.loads(SCHEMA.read_text())).validate(document)

@@ -32,3 +32,14 @@ def test_a_triangulation_without_slivers_is_left_as_it_is():
     uv = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0]])
     triangles = np.array([[0, 1, 2], [0, 2, 3]])
     assert np.array_equal(_split_slivers(uv, triangles), triangles)
+
+
+def test_faces_pointing_down_are_ground_at_the_bottom_and_a_ceiling_above_it():
+    """A face pointing down is never roof: at the model's bottom it is ground, above it (an
+    overhang's underside, a wedge's raised bottom) an outer ceiling."""
+    from o3d_building.geometry.polygons import label_for_normal
+
+    normals = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 0, -1.0], [0, 0, -1.0], [0.3, 0, -0.954]])
+    labels = label_for_normal(normals, np.array([False, False, True, False, False]))
+    assert labels.tolist() == ["roof", "wall", "ground", "ceiling", "ceiling"]
+    assert label_for_normal(normals).tolist() == ["roof", "wall", "ground", "ground", "ground"]

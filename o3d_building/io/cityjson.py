@@ -23,7 +23,7 @@ __all__ = ["to_cityjson", "write_cityjson", "model_status", "model_attributes", 
            "cityjsonseq_header", "cityjson_feature", "write_cityjsonseq", "merge_features", "write_document",
            "model_translate"]
 
-_SEMANTICS = {"roof": "RoofSurface", "wall": "WallSurface", "ground": "GroundSurface"}
+_SEMANTICS = {"roof": "RoofSurface", "wall": "WallSurface", "ground": "GroundSurface", "ceiling": "OuterCeilingSurface"}
 
 
 def to_cityjson(model, object_id: str = "building", epsg: int | None = None, scale: float = 0.001,
@@ -228,7 +228,9 @@ def _semantics(model, polygons: list, values: list) -> dict:
     """The Solid's semantics: a surface a label, or with a completion one a face, each saying how
     much of its support was predicted rather than observed (CityJSON semantic objects take
     extra attributes)."""
-    semantics = {"surfaces": [{"type": t} for t in _SEMANTICS.values()], "values": [values]}
+    # An OuterCeilingSurface (a face pointing down above the bottom) is listed where there is one.
+    used = {p.label for p in polygons}
+    semantics = {"surfaces": [{"type": t} for k, t in _SEMANTICS.items() if k != "ceiling" or k in used], "values": [values]}
     shares = np.asarray(getattr(model, "predicted_share", np.zeros(0)), dtype=float)
     if getattr(model, "n_predicted", 0) and len(shares) == len(polygons):
         semantics = {"surfaces": [{"type": _SEMANTICS[p.label], "o3d_building_predicted_share": round(float(x), 3)}

@@ -309,7 +309,9 @@ def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
     triangles = remap.reshape(-1, 3)
     verts = vertices[used_vertices]
     bottom = verts[:, 2].min() if len(verts) else 0.0
-    is_bottom = np.array([abs(p.outer[:, 2].max() - bottom) < 1e-3 for p in polygons])
+    # A face pointing down that reaches the model's lowest point is its ground, tilted or not
+    # (a wedge's sloped bottom); one wholly above it is a ceiling (`label_for_normal`).
+    is_bottom = np.array([abs(p.outer[:, 2].min() - bottom) < 1e-3 for p in polygons])
     labels = label_for_normal(np.array([p.normal for p in polygons]), is_bottom) if polygons else []
     for polygon, label in zip(polygons, labels):
         polygon.label = str(label)

@@ -308,6 +308,7 @@ _DOWN_FACING = float(np.sin(np.radians(1.0)))
 
 def footprint_faces(polygons: list) -> list:
     """The faces of a model whose plans make its footprint: its ground faces; for a model with
-    none (a part reaching below the ground leaves its bottom labelled roof: Building3D 10011
-    completed), its downward faces, whose union is a closed solid's plan all the same."""
+    none (a part reaching below the ground leaves its bottom labelled ceiling,
+    `polygons.label_for_normal`: Building3D 10011 completed), its downward faces, whose union is
+    a closed solid's plan all the same."""
     return [p for p in polygons if p.label == "ground"] or [p for p in polygons if p.normal[2] < -_DOWN_FACING]

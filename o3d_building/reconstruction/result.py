@@ -25,8 +25,8 @@ class ReconstructionResult:
     mesh : o3d.geometry.TriangleMesh
         In the input's coordinates.
     polygons : list[Polygon]
-        Planar faces after merging coplanar neighbours, labelled roof / wall / ground, in the
-        input's coordinates.
+        Planar faces after merging coplanar neighbours, labelled roof / wall / ground / ceiling
+        (`polygons.label_for_normal`), in the input's coordinates.
     planes : list[Plane]
         Supporting planes in the local frame (``offset_frame`` maps it back).
     n_candidates : int
