@@ -367,6 +367,20 @@ def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature
         lods = [g["lod"] for g in building.feature["CityObjects"][building.id]["geometry"]]
         assert ("2.2" in lods) == (modes[building.id] != "skip")
     assert "skip" not in modes.values() and list(modes.values()).count("lod12_fallback") >= 2
+    # Each solid stands on a GroundSurface and no RoofSurface faces down (footprint 16's wedge,
+    # its bottom rising 0.6 -> 2.6 m, once had a RoofSurface for a bottom: `label_for_normal`).
+    for building in buildings:
+        vertices = np.asarray(building.feature["vertices"], dtype=float)
+        for geometry in building.feature["CityObjects"][building.id]["geometry"]:
+            if geometry["lod"] != "2.2":
+                continue
+            surfaces = geometry["semantics"]["surfaces"]
+            types = [surfaces[v]["type"] for v in geometry["semantics"]["values"][0]]
+            assert "GroundSurface" in types, building.id
+            for face, kind in zip(geometry["boundaries"][0], types):
+                ring = vertices[face[0]]
+                normal_z = np.cross(ring, np.roll(ring, -1, axis=0)).sum(axis=0)[2]
+                assert kind != "RoofSurface" or normal_z > 0, building.id
 
 
 def test_footprints_in_lon_lat_meet_a_tile_in_rd(tile_files, tmp_path):
