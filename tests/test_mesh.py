@@ -85,3 +85,33 @@ def test_two_interpenetrating_closed_boxes_are_not_watertight():
     assert len(crossings) > 0 and np.all(crossings[:, 0] < 12) and np.all(crossings[:, 1] >= 12)
     model = ModelMesh(v, t, [], np.zeros(len(t), dtype=np.int64), status, volume, len(crossings))
     assert not model.watertight
+
+
+def test_the_underside_is_what_no_part_of_the_model_stands_under():
+    """`mesh._over_nothing` on a C-shaped section (two arms joined at one end, each triangle its
+    own face): the lower arm's bottom is underside, the upper arm's bottom (over the lower arm)
+    is not, nor is any face pointing up or sideways; a wedge's tilted bottom is underside."""
+    import manifold3d
+
+    from o3d_building.reconstruction.mesh import _over_nothing
+
+    c_shape = (manifold3d.Manifold.cube([10, 4, 2]) + manifold3d.Manifold.cube([2, 4, 6])
+               + manifold3d.Manifold.cube([10, 4, 2]).translate([0, 0, 4]))
+    mesh = c_shape.to_mesh()
+    v, t = np.asarray(mesh.vert_properties)[:, :3].astype(float), np.asarray(mesh.tri_verts).astype(np.int64)
+    n = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    under = _over_nothing(v, t, np.arange(len(t)), n)
+    z = v[t].mean(axis=1)[:, 2]
+    down = n[:, 2] < -0.5
+    assert under[down & (z < 1e-9)].all() and len(under[down & (z < 1e-9)]) >= 2
+    assert not under[down & (np.abs(z - 4) < 1e-9)].any() and (down & (np.abs(z - 4) < 1e-9)).any()
+    assert not under[~down].any()
+    # A wedge: a flat top at 3 m over a bottom rising from 0 to 2 m.
+    v = np.array([[0, 0, 0], [4, 0, 2], [4, 4, 2], [0, 4, 0], [0, 0, 3], [4, 0, 3], [4, 4, 3], [0, 4, 3]], float)
+    t = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5],
+                  [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    n = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    assert n[0, 2] < 0 and n[2, 2] > 0
+    assert _over_nothing(v, t, np.arange(len(t)), n).tolist() == [True, True] + [False] * 10

@@ -35,8 +35,8 @@ def test_a_triangulation_without_slivers_is_left_as_it_is():
 
 
 def test_faces_pointing_down_are_ground_at_the_bottom_and_a_ceiling_above_it():
-    """A face pointing down is never roof: at the model's bottom it is ground, above it (an
-    overhang's underside, a wedge's raised bottom) an outer ceiling."""
+    """A face pointing down is never roof: the model's underside (``is_bottom``) is ground, a
+    face over another part of the model an outer ceiling."""
     from o3d_building.geometry.polygons import label_for_normal
 
     normals = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 0, -1.0], [0, 0, -1.0], [0.3, 0, -0.954]])

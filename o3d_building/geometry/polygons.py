@@ -46,8 +46,8 @@ class Polygon:
     normal : (3,) float64
         Unit outward normal.
     label : str
-        ``"roof"``, ``"wall"``, ``"ground"`` or ``"ceiling"`` (a face pointing down above the
-        model's bottom, `label_for_normal`).
+        ``"roof"``, ``"wall"``, ``"ground"`` or ``"ceiling"`` (a face pointing down over another
+        part of the model, `label_for_normal`).
     """
 
     outer: np.ndarray
@@ -137,12 +137,13 @@ def label_for_normal(normals: np.ndarray, is_bottom: np.ndarray | None = None) -
     """Label faces from their unit outward normals ((F, 3)).
 
     Walls have a normal within 1 degree of horizontal; faces pointing down are ground when
-    ``is_bottom`` (F,) bool says they reach the bottom of the model, else ``"ceiling"`` (an
-    overhang's underside, or the bottom of a part that stands above the model's lowest point:
-    CityJSON's OuterCeilingSurface); the others, pointing up, are roof. A face pointing down
-    was labelled roof here before: a CityJSON RoofSurface facing the ground, and a roof height
-    (`io.cityjson`'s LoD 1.2 / 1.3 blocks and attributes) taken from a building's underside, as
-    on a wedge-shaped model of the Amsterdam tiles whose bottom rose from 0.6 to 2.6 m.
+    ``is_bottom`` (F,) bool says they are the model's underside (`mesh.assemble_mesh`: no part
+    of the model below them, tilted or not, at any height), else ``"ceiling"`` (a face over
+    another part of the model: CityJSON's OuterCeilingSurface); the others, pointing up, are
+    roof. Before, a face pointing down was ground only where it lay wholly at the model's lowest
+    point, and roof elsewhere: a RoofSurface facing the ground, a roof height (`io.cityjson`'s
+    LoD 1.2 / 1.3 blocks and attributes) taken from an underside, and no GroundSurface under a
+    wedge-shaped model of the Amsterdam tiles whose bottom rose from 0.6 to 2.6 m.
     """
     normals = np.atleast_2d(normals)
     sin_tol = np.sin(np.radians(_WALL_TOLERANCE_DEG))

@@ -228,7 +228,7 @@ def _semantics(model, polygons: list, values: list) -> dict:
     """The Solid's semantics: a surface a label, or with a completion one a face, each saying how
     much of its support was predicted rather than observed (CityJSON semantic objects take
     extra attributes)."""
-    # An OuterCeilingSurface (a face pointing down above the bottom) is listed where there is one.
+    # An OuterCeilingSurface (a face pointing down over another part) is listed where there is one.
     used = {p.label for p in polygons}
     semantics = {"surfaces": [{"type": t} for k, t in _SEMANTICS.items() if k != "ceiling" or k in used], "values": [values]}
     shares = np.asarray(getattr(model, "predicted_share", np.zeros(0)), dtype=float)

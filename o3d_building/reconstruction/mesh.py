@@ -308,13 +308,40 @@ def assemble_mesh(candidates: CandidateSet, selected: np.ndarray) -> ModelMesh:
     used_vertices, remap = np.unique(triangles, return_inverse=True)
     triangles = remap.reshape(-1, 3)
     verts = vertices[used_vertices]
-    bottom = verts[:, 2].min() if len(verts) else 0.0
-    # A face pointing down that reaches the model's lowest point is its ground, tilted or not
-    # (a wedge's sloped bottom); one wholly above it is a ceiling (`label_for_normal`).
-    is_bottom = np.array([abs(p.outer[:, 2].min() - bottom) < 1e-3 for p in polygons])
-    labels = label_for_normal(np.array([p.normal for p in polygons]), is_bottom) if polygons else []
+    tri_poly = np.concatenate(tri_poly) if tri_poly else np.zeros(0, dtype=np.int64)
+    normals = np.array([p.normal for p in polygons]).reshape(-1, 3)
+    labels = label_for_normal(normals, _over_nothing(verts, triangles, tri_poly, normals)) if polygons else []
     for polygon, label in zip(polygons, labels):
         polygon.label = str(label)
     status, volume = manifold_check(verts, triangles)
-    return ModelMesh(verts, triangles, polygons, np.concatenate(tri_poly) if tri_poly else np.zeros(0, dtype=np.int64), status, volume,
-                     len(self_intersections(verts, triangles)))
+    return ModelMesh(verts, triangles, polygons, tri_poly, status, volume, len(self_intersections(verts, triangles)))
+
+
+def _over_nothing(vertices: np.ndarray, triangles: np.ndarray, owner: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(P,) bool: per polygon (``normals`` (P, 3); ``owner`` (T,) each triangle's polygon), whether
+    it points down with no part of the model below it: the model's underside, its ground
+    (`polygons.label_for_normal`), tilted or not, at whatever height each part's bottom lies.
+    A probe a hair below the centroid of the polygon's largest triangle is tested against every
+    triangle that is not vertical, in plan."""
+    out = np.zeros(len(normals), dtype=bool)
+    if not len(triangles):
+        return out
+    corners = vertices[triangles]  # (T, 3, 3)
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    double_area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    size = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    flat_enough = np.abs(double_area) > 1e-12
+    for k in np.flatnonzero(normals[:, 2] < 0):
+        own = np.flatnonzero(owner == k)
+        if not len(own):
+            continue
+        probe = corners[own[np.argmax(size[own])]].mean(axis=0) - [0.0, 0.0, 1e-6]
+        safe = np.where(flat_enough, double_area, 1.0)
+        # Barycentric weights of the probe's plan position in each triangle's plan.
+        u = ((b[:, 0] - probe[0]) * (c[:, 1] - probe[1]) - (c[:, 0] - probe[0]) * (b[:, 1] - probe[1])) / safe
+        v = ((c[:, 0] - probe[0]) * (a[:, 1] - probe[1]) - (a[:, 0] - probe[0]) * (c[:, 1] - probe[1])) / safe
+        w = 1.0 - u - v
+        inside = flat_enough & (u >= -1e-9) & (v >= -1e-9) & (w >= -1e-9) & (owner != k)
+        below = inside & (u * a[:, 2] + v * b[:, 2] + w * c[:, 2] < probe[2])
+        out[k] = not below.any()
+    return out

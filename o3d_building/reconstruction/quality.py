@@ -307,8 +307,17 @@ _DOWN_FACING = float(np.sin(np.radians(1.0)))
 
 
 def footprint_faces(polygons: list) -> list:
-    """The faces of a model whose plans make its footprint: its ground faces; for a model with
-    none (a part reaching below the ground leaves its bottom labelled ceiling,
-    `polygons.label_for_normal`: Building3D 10011 completed), its downward faces, whose union is
-    a closed solid's plan all the same."""
-    return [p for p in polygons if p.label == "ground"] or [p for p in polygons if p.normal[2] < -_DOWN_FACING]
+    """The faces of a model whose plans make its footprint: those pointing down that lie wholly
+    at its lowest point; for a model with none (a tilted bottom), every face pointing down,
+    whose union is a closed solid's plan all the same.
+
+    Not its ground faces (`polygons.label_for_normal`: its whole underside), which take in a
+    raised part's bottom too: with them the plan of Building3D 10005's model took in an
+    overhang 3.9 m above its ground, and the flags and the completion policy then judged
+    another plan (`benchmarks/reconstruction.py`: 10005 completed and flagged, RMS 0.48 ->
+    0.25 m). Which plan judges better is to be measured on its own."""
+    down = [p for p in polygons if p.normal[2] < -_DOWN_FACING]
+    if not down:
+        return []
+    bottom = min(float(p.outer[:, 2].min()) for p in polygons)
+    return [p for p in down if float(p.outer[:, 2].max()) - bottom < 1e-3] or down
