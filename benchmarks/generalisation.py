@@ -16,7 +16,7 @@ Two families, apart from `benchmarks/incomplete.py`'s own generator's test seeds
   `cpu_roof` were fitted on it), the second is held out.
 
 Rows (`incomplete._run`), and, for each candidate network of `CANDIDATES` that is exported
-(`training/config.py`'s ``cpu_general``, two seeds, for every scan), ``auto_<name>``
+(`training/config.py`'s ``cpu_general``, two seeds, and ``cpu_general_1024``, for every scan), ``auto_<name>``
 (auto with it), ``door_<name>`` (its points through ``predicted=``, always) and ``net_<name>``
 (its points' distances), run when named in ``--rows``: ``plain`` (``complete=False``), ``auto`` (the default), ``true``
 (``complete=True``), ``oracle256`` (256 of the true missing points through ``predicted=``), and
@@ -39,7 +39,7 @@ runs, each adding its rows to the CSV: the defaults (houses, and real crops from
 viewpoints); ``--no-houses --views 5 --first-view 2 --rows plain auto auto_shrinking true plain_footprint
 auto_footprint auto_shrinking_footprint plain_own_walls_footprint auto_own_walls_footprint --append`` (the other viewpoints); ``--rows auto_general
 door_general net_general --append`` and the same with ``--no-houses --views 5 --first-view 2``
-(and again for ``general_seed1``); the same two with ``--rows door_mirror door_mirror_across
+(and again for ``general_seed1`` and ``general_1024``); the same two with ``--rows door_mirror door_mirror_across
 --append`` (``door_mirror``: `completion.symmetry.mirror_missing`'s points through ``predicted=``,
 always; ``_across``: with its plane across the length too); then ``--table-only``.
 """
