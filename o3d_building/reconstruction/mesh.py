@@ -331,12 +331,12 @@ def _over_nothing(vertices: np.ndarray, triangles: np.ndarray, owner: np.ndarray
     double_area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
     size = np.linalg.norm(np.cross(b - a, c - a), axis=1)
     flat_enough = np.abs(double_area) > 1e-12
+    safe = np.where(flat_enough, double_area, 1.0)
     for k in np.flatnonzero(normals[:, 2] < 0):
         own = np.flatnonzero(owner == k)
         if not len(own):
             continue
         probe = corners[own[np.argmax(size[own])]].mean(axis=0) - [0.0, 0.0, 1e-6]
-        safe = np.where(flat_enough, double_area, 1.0)
         # Barycentric weights of the probe's plan position in each triangle's plan.
         u = ((b[:, 0] - probe[0]) * (c[:, 1] - probe[1]) - (c[:, 0] - probe[0]) * (b[:, 1] - probe[1])) / safe
         v = ((c[:, 0] - probe[0]) * (a[:, 1] - probe[1]) - (a[:, 0] - probe[0]) * (c[:, 1] - probe[1])) / safe
