@@ -48,10 +48,8 @@ VARIANTS = {"as_reconstructed": False, "walls_on_footprint": True}
 
 def solid_plan(building, transform: dict):
     """The plan (shapely) of a tile building's LoD 2.2 solid under the CityJSONSeq header's
-    ``transform``: the union of its GroundSurfaces, or where it has none (a model whose bottom
-    stands above the ground it was given, labelled otherwise) of its faces facing more down than
-    sideways, as `quality.footprint_faces` falls back to downward faces; None where it has no
-    LoD 2.2 solid."""
+    ``transform``: the union of its GroundSurfaces (a closed model's whole underside,
+    `polygons.label_for_normal`: every solid has one); None where it has no LoD 2.2 solid."""
     import shapely
 
     city_object = building.feature["CityObjects"][building.id]
@@ -61,10 +59,8 @@ def solid_plan(building, transform: dict):
     vertices = np.asarray(building.feature["vertices"], dtype=float) * transform["scale"] + transform["translate"]
     solid = solids[0]
     kinds = [s["type"] for s in solid["semantics"]["surfaces"]]
-    faces = [vertices[np.asarray(face[0])] for face in solid["boundaries"][0]]
-    rings = [f[:, :2] for f, value in zip(faces, solid["semantics"]["values"][0]) if kinds[value] == "GroundSurface"]
-    if not rings:
-        rings = [f[:, :2] for f in faces if _unit_normal(f)[2] < -0.5]
+    rings = [vertices[np.asarray(face[0])][:, :2] for face, value in zip(solid["boundaries"][0], solid["semantics"]["values"][0])
+             if kinds[value] == "GroundSurface"]
     return shapely.union_all([shapely.Polygon(r).buffer(0) for r in rings])
 
 

@@ -205,7 +205,7 @@ def test_two_processes_write_byte_identical_files(tmp_path):
     assert b'"seconds"' not in outputs[0]["model.city.json"]
 
 
-def test_a_face_pointing_down_above_the_bottom_is_written_as_an_outer_ceiling(gable_result):
+def test_a_face_pointing_down_over_another_part_is_written_as_an_outer_ceiling(gable_result):
     """`polygons.label_for_normal`'s ``"ceiling"`` is CityJSON's OuterCeilingSurface, listed only
     where a model has one; the document still validates."""
     import copy
