@@ -33,7 +33,7 @@ from o3d_building.completion.network import CompletionModel  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 SHARED = ROOT.parent / "shared" / "data"
-MODELS = ("cpu_mix.onnx", "cpu_roof.onnx", "cpu.onnx", "cpu_general.onnx", "ablations/cpu_general_1024.onnx")
+MODELS = ("cpu_mix.onnx", "cpu_roof.onnx", "cpu.onnx", "ablations/cpu_general.onnx", "ablations/cpu_general_1024.onnx")
 
 
 def scans(count: int) -> list[np.ndarray]:

@@ -48,7 +48,7 @@ DATA = ROOT.parent / "shared" / "data"
 MODELS = ("cpu_roof.onnx", "ablations/cpu_roof_seed1.onnx", "ablations/cpu_roof_no_attention.onnx",
           "ablations/cpu_roof_no_geometric_loss.onnx", "ablations/cpu_roof_whole.onnx",
           # The candidate network of training/config.py's cpu_general (512 inputs, 40% real roofs).
-          "cpu_general.onnx")
+          "ablations/cpu_general.onnx")
 THRESHOLDS = (0.02, 0.05, 0.1, 0.15)
 
 

@@ -17,11 +17,10 @@ Rows: ``plain`` (no completion), each completion model found in ``models/`` thro
 airborne scans, ``ours_roof_seed1`` its second training seed, ``ours_roof_no_attention`` and
 ``ours_roof_no_geometric_loss``, ``ours_roof_pfnet_like`` its ablation rows), ``<row>_auto`` (``complete="auto"`` with that row's model: completed only when
 the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
-model: `network.AIRBORNE_MODEL` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others;
-``cpu_roof.onnx`` before the ``cut_general`` rows of ``generalisation.md``),
+model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others),
 ``ours_auto_extending`` (the default path with ``CompletionPolicy(complete_extending=True)``: a model
 flagged ``completion_extends`` is completed with the airborne model's points),
-``ours_true`` (``complete=True``, the library's own choice of model: `network.AIRBORNE_MODEL` for a scan
+``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
 whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
 ``<row>_x3``, ``<row>_x3_draw3``, ``<row>_x3_draw6`` (a door row with three samplings of the
 network's input together, `complete.predict_missing`'s ``draws``: seeds 0-2, 3-5 and 6-8) and

@@ -192,9 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="completion network: auto (default: only when the scan's own model shows a hole), "
                           "on (always; --complete alone), off")
     rec.add_argument("--completion-model", default=None,
-                     help="the completion network: a bundled one's name (cpu_mix, the default; cpu_general, trained on "
-                          "real roofs too, which auto takes for an airborne scan whose outline looks cut; cpu_roof) "
-                          "or an .onnx path")
+                     help="the completion network: a bundled one's name (cpu_mix, the default; cpu_roof, trained on "
+                          "real airborne roofs, which auto takes for an airborne scan whose outline looks cut) or an .onnx path")
     rec.add_argument("--predicted", default=None,
                      help="points another completion predicted for the missing region (a point cloud file in the input's frame)")
     rec.set_defaults(func=_cmd_reconstruct)

@@ -75,13 +75,13 @@ def test_reconstruct_takes_a_file_of_predicted_points(tmp_path, capsys):
 
 def test_reconstruct_takes_a_bundled_completion_model_by_name(capsys, tmp_path):
     from o3d_building import samples
-    from o3d_building.completion.network import bundled_model, default_model_path
+    from o3d_building.completion.network import AIRBORNE_MODEL, bundled_model, default_model_path
 
-    if not default_model_path("cpu_roof.onnx").exists():
+    if not default_model_path(AIRBORNE_MODEL).exists():
         import pytest
 
         pytest.skip("no bundled airborne model")
-    assert bundled_model("cpu_roof") == bundled_model("cpu_roof.onnx") == str(default_model_path("cpu_roof.onnx"))
+    assert bundled_model("cpu_roof") == bundled_model("cpu_roof.onnx") == str(default_model_path(AIRBORNE_MODEL))
     out_path = tmp_path / "gable.obj"
     args = ["reconstruct", str(samples.path("airborne_gable")), "-o", str(out_path), "--complete", "--completion-model", "cpu_roof"]
     assert main(args) == 0 and out_path.stat().st_size > 0

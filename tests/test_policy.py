@@ -280,10 +280,6 @@ def test_an_airborne_model_its_completion_network_sees_more_of_is_flagged_and_le
     assert checked.completion_outside > 0.5 and whole.completion_outside < 0.05 and np.isnan(unchecked.completion_outside)
     with pytest.warns(ob.DoubtfulModelWarning, match="completion_extends"):
         ob.reconstruct(kept.points)
-    # The check asks its own network, whichever one completes airborne scans.
-    for policy, flagged in ((CompletionPolicy(airborne_model=""), True), (CompletionPolicy(extent_model=""), False)):
-        other = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=policy), return_result=True)
-        assert ("completion_extends" in other.flags) is flagged
     completed = ob.reconstruct(kept.points, ob.ReconstructionConfig(completion_policy=CompletionPolicy(complete_extending=True)),
                                return_result=True)
     assert completed.watertight and completed.flags == ["shape_from_completion", "plan_unobserved"]

@@ -21,24 +21,19 @@ from ..errors import ModelFileError
 from ..geometry.frame import Recentred, as_points
 from ..geometry.neighbours import local_covariances
 
-__all__ = ["curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "check_draws", "lowest_resolution", "default_model_path", "bundled_model", "DEFAULT_MODEL", "AIRBORNE_MODEL", "EXTENT_MODEL"]
+__all__ = ["curvature", "farthest_point_sample", "normalise", "network_inputs", "CompletionModel", "complete", "predict_missing", "check_draws", "lowest_resolution", "default_model_path", "bundled_model", "DEFAULT_MODEL", "AIRBORNE_MODEL"]
 
 
 #: The bundled generator's file name: the cpu network trained on incomplete-scan patterns and
 #: normalised as the runtime does (models/cpu_mix.json). models/cpu.onnx, the first cpu model,
 #: stays beside it for the recorded completion tables.
 DEFAULT_MODEL = "cpu_mix.onnx"
-#: The bundled generator for airborne scans (roofs, hardly any walls): the cpu network with 512
-#: input points, trained on cpu_mix's patterns, two samples in five on the real roofs' tuning
-#: halves of City3D, Building3D and RoofN3D (models/cpu_general.json). ``complete="auto"`` takes
-#: it for an airborne scan whose outline looks cut (`completion.policy.CompletionPolicy.model_for`),
-#: ``complete=True`` for a scan whose planes hold hardly any wall
-#: (`completion.policy.CompletionPolicy.model_for_planes`).
-AIRBORNE_MODEL = "cpu_general.onnx"
-#: The bundled generator the extent check asks (`completion.policy.CompletionPolicy.extent_model`):
-#: the 256-point cpu network trained on those real roofs, cropped, and on synthetic airborne
-#: scans (models/cpu_roof.json), on whose points the check's thresholds were chosen.
-EXTENT_MODEL = "cpu_roof.onnx"
+#: The bundled generator for airborne scans (roofs, hardly any walls): the same cpu network
+#: trained on the real roofs' tuning halves of City3D, Building3D and RoofN3D, cropped, and on
+#: synthetic airborne scans (models/cpu_roof.json). ``complete="auto"`` takes it for an airborne
+#: scan whose outline looks cut (`completion.policy.CompletionPolicy.model_for`), ``complete=True`` for a
+#: scan whose planes hold hardly any wall (`completion.policy.CompletionPolicy.model_for_planes`).
+AIRBORNE_MODEL = "cpu_roof.onnx"
 
 
 def default_model_path(name: str = DEFAULT_MODEL) -> Path:

@@ -18,9 +18,9 @@ add planes the building does not have). The scan's model without completion says
   ``"outline_oblique"`` or ``"outline_unfilled"``): a roof with a part missing explains its
   points as a smaller building, and only the outline shows the cut.
 
-An airborne scan is completed by a network trained on real roofs too (`CompletionPolicy.model_for`,
+An airborne scan is completed by the network trained on real roofs (`CompletionPolicy.model_for`,
 `network.AIRBORNE_MODEL`), any other by the default one. An airborne scan that shows none of these
-is still asked of a network (`CompletionPolicy.extent_model`): where it puts its points well beyond the model's footprint, the
+is still asked of that network: where it puts its points well beyond the model's footprint, the
 model is flagged ``"completion_extends"`` and left as it is (`CompletionPolicy.checks_extent`): a
 part cut off and an L's notch look alike in the points, the network fills both.
 
@@ -53,7 +53,7 @@ from ..reconstruction.candidates import ArrangementTooLarge
 from ..reconstruction.predicted import check_predicted, height_over_roof
 from ..reconstruction.quality import open_plan
 from ..reconstruction.steps import prepare, reconstruct_prepared
-from .network import AIRBORNE_MODEL, EXTENT_MODEL, predict_missing
+from .network import predict_missing
 
 __all__ = ["CompletionPolicy", "predictions_outside", "reconstruct_auto", "complete_scan", "observed_sample", "extent_share"]
 
@@ -124,29 +124,12 @@ class CompletionPolicy:
         changed, all flagged before and after; `reconstruction.md`).
     airborne_model : str
         The bundled model (`network.default_model_path`) that completes an airborne scan whose
-        outline looks cut (`model_for`); "" for the default model. `network.AIRBORNE_MODEL`,
-        ``cpu_general`` (512 input points, real roofs in two samples of five): against
-        ``cpu_roof`` (256 points, trained for airborne crops), which was here before, on
-        `benchmarks/rules.py`'s real top crops within 5% of the whole scan's volume 12 -> 14 of
-        46 (tuning half) and 4 -> 6 of 47 (held out), 10 models better and 3 worse, the
-        synthetic scans unchanged; four whole real buildings completed for an oblique outline
-        change, 1 closer to their points, 3 further (Building3D 10041's RMS 0.026 -> 0.096 m,
-        its volume 1.2% up); and on `benchmarks/generalisation.py`'s 120 real crops from five
-        viewpoints, 22 -> 28 within 5% (held out 10 -> 13 of 60), as many silently wrong (12)
-        and worse than plain (4). Its other training seed: 12 -> 13, 4 -> 7, and 25 of 120
-        (`rules_tried.md`, ``cut_general``; `generalisation.md`, ``cut_general``). ``cpu_roof``
-        against the synthetic-trained model, through ``predicted=`` always, within 5%:
-        Building3D first (tuning) half 18% -> 29%, second (held-out) 25% -> 36%, City3D 17% ->
-        31%, 14% -> 31% (the true missing points: 73, 78, 52, 56%).
-    extent_model : str
-        The bundled model the extent check asks (`check_extent`, `network.EXTENT_MODEL`); ""
-        switches the check off. Not `airborne_model`: the check's thresholds (``max_outside``,
-        ``outside_margin``) were chosen on ``cpu_roof``'s points; asked of ``cpu_general``
-        with them, it flagged 24 of the 93 whole real models of `benchmarks/rules.py` instead of
-        19, and 70 of the 118 flagged models with a truth were off (the defaults: 75 of 121;
-        `rules_tried.md`, ``airborne_general``).
+        outline looks cut (`model_for`); "" for the default model. On those crops, through ``predicted=`` always,
+        within 5% of the uncropped scan's volume: Building3D first (tuning) half 18% with the
+        synthetic-trained model -> 29% with this one, second (held-out) 25% -> 36%, City3D
+        17% -> 31%, 14% -> 31% (the true missing points: 73, 78, 52, 56%).
     check_extent : bool
-        Ask `extent_model` of an airborne scan's closed model that nothing else sent to
+        Ask `airborne_model` of an airborne scan's closed model that nothing else sent to
         completion (`checks_extent`), and flag it ``"completion_extends"`` where more than
         ``max_outside`` of the network's points lie off the scanned surface and outside the
         model's footprint grown by ``outside_margin`` (metres; `predictions_outside`). One
@@ -251,8 +234,7 @@ class CompletionPolicy:
     flag_change: float = 0.05
     select_seconds: float = 2.0
     complete_cut_outlines: bool = True
-    airborne_model: str = AIRBORNE_MODEL
-    extent_model: str = EXTENT_MODEL
+    airborne_model: str = "cpu_roof.onnx"
     check_extent: bool = True
     max_outside: float = 0.05
     outside_margin: float = 1.0
@@ -357,8 +339,8 @@ class CompletionPolicy:
 
     def checks_extent(self, result) -> bool:
         """Whether `check_extent` applies: a closed model of an airborne scan (walls not seen,
-        roof seen) that nothing sent to completion (`reason` None) and an `extent_model` to ask."""
-        return (self.check_extent and bool(self.extent_model) and result is not None and result.watertight
+        roof seen) that nothing sent to completion (`reason` None) and an `airborne_model` to ask."""
+        return (self.check_extent and bool(self.airborne_model) and result is not None and result.watertight
                 and result.walls.lacks_walls and not result.roof.lacks_roof and self.reason(result) is None)
 
     def extends(self, share_outside: float) -> bool:
@@ -563,15 +545,14 @@ def observed_sample(cloud, seed: int, size: int = 20000) -> np.ndarray:
 
 
 def _flag_if_the_completion_extends(cloud, plain, config):
-    """Flag ``plain`` ``"completion_extends"`` where the extent check's model
-    (`CompletionPolicy.extent_model`) puts its points well beyond the model's footprint
-    (`CompletionPolicy.checks_extent`); the
+    """Flag ``plain`` ``"completion_extends"`` where the airborne completion model puts its
+    points well beyond the model's footprint (`completion.policy.CompletionPolicy.checks_extent`); the
     model stays as it is. Returns those points ((M, 3), the cloud's frame) when flagged, else
     None; nothing happens without that model installed."""
     from .network import default_model_path
 
     policy = config.completion_policy
-    path = default_model_path(policy.extent_model)
+    path = default_model_path(policy.airborne_model)
     if not path.exists():
         return None
     predicted, share = extent_share(observed_sample(cloud, config.seed), plain.polygons, str(path), config)
