@@ -17,7 +17,11 @@ Two families, apart from `benchmarks/incomplete.py`'s own generator's test seeds
 
 Rows (`incomplete._run`), and, for each candidate network of `CANDIDATES` that is exported
 (`training/config.py`'s ``cpu_general``, two seeds, and ``cpu_general_1024``, for every scan), ``auto_<name>``
-(auto with it), ``door_<name>`` (its points through ``predicted=``, always) and ``net_<name>``
+(auto with it), ``cut_<name>`` (auto with it as `CompletionPolicy.airborne_model`: the network that
+completes an airborne scan whose outline looks cut, and that the extent check asks; the table's
+rows were run with the check left on ``cpu_roof``, through a field since removed, so only their
+flags, not their volumes, would differ run again), ``door_<name>``
+(its points through ``predicted=``, always) and ``net_<name>``
 (its points' distances), run when named in ``--rows``: ``plain`` (``complete=False``), ``auto`` (the default), ``true``
 (``complete=True``), ``oracle256`` (256 of the true missing points through ``predicted=``), and
 ``plain_footprint`` / ``auto_footprint``: plain and auto given the truth's plan as the footprint
@@ -41,7 +45,8 @@ auto_footprint auto_shrinking_footprint plain_own_walls_footprint auto_own_walls
 door_general net_general --append`` and the same with ``--no-houses --views 5 --first-view 2``
 (and again for ``general_seed1`` and ``general_1024``); the same two with ``--rows door_mirror door_mirror_across
 --append`` (``door_mirror``: `completion.symmetry.mirror_missing`'s points through ``predicted=``,
-always; ``_across``: with its plane across the length too); then ``--table-only``.
+always; ``_across``: with its plane across the length too); ``--rows cut_general cut_general_seed1
+--append`` and the same with ``--no-houses --views 5 --first-view 2``; then ``--table-only``.
 """
 
 from __future__ import annotations
@@ -67,7 +72,8 @@ import incomplete  # noqa: E402
 import o3d_building as ob  # noqa: E402
 from o3d_building import synthetic  # noqa: E402
 from o3d_building.completion.symmetry import SymmetryConfig, mirror_missing  # noqa: E402
-from o3d_building.completion.network import CompletionModel, farthest_point_sample, predict_missing  # noqa: E402
+from o3d_building.completion.network import (AIRBORNE_MODEL, DEFAULT_MODEL, CompletionModel,  # noqa: E402
+                                             farthest_point_sample, predict_missing)
 from o3d_building.geometry.evaluate import sample_mesh  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -81,7 +87,7 @@ ROWS = ("plain", "auto", "auto_shrinking", "true", "oracle256", "plain_footprint
 # scan, airborne or not, run where exported: auto_<name>, door_<name> and net_<name>.
 CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablations/cpu_general_seed1.onnx",
               "general_1024": "ablations/cpu_general_1024.onnx"}
-GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "door", "net"))
+GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "cut", "door", "net"))
 # Points from the scan's own mirror symmetry (`completion.symmetry`) through ``predicted=``, always.
 MIRROR_ROWS = ("door_mirror", "door_mirror_across")
 # PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_shrink`).
@@ -133,6 +139,8 @@ def _row_args(name: str, removed: np.ndarray, seed: int, truth_mesh, models: dic
     if name in MIRROR_ROWS:
         return {"predicted": mirror_missing(kept, SymmetryConfig(across_length=name.endswith("_across")), seed=seed)}
     kind, _, candidate = name.partition("_")
+    if candidate in CANDIDATES and kind == "cut":  # the default path, the candidate completing cut outlines
+        return {"auto": "default", "policy": ob.CompletionPolicy(airborne_model=CANDIDATES[candidate])}
     if candidate in CANDIDATES:
         return {{"auto": "auto", "door": "model"}[kind]: models[candidate]}
     if name == "plain":
@@ -262,7 +270,7 @@ def main(argv=None) -> None:
         write([_typed(r) for r in csv.DictReader(open(RESULTS / "generalisation.csv"))], argv)
         return
     root = ROOT / "models"
-    models = {"mix": CompletionModel.load(root / "cpu_mix.onnx"), "roof": CompletionModel.load(root / "cpu_roof.onnx")}
+    models = {"mix": CompletionModel.load(root / DEFAULT_MODEL), "roof": CompletionModel.load(root / AIRBORNE_MODEL)}
     models.update({name: CompletionModel.load(root / path) for name, path in CANDIDATES.items() if (root / path).exists()})
     cases = list(house_cases(args.seeds, args.patterns)) if args.houses else []
     if args.real and incomplete.SHARED.exists():

@@ -22,6 +22,10 @@ model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix
 flagged ``completion_extends`` is completed with the airborne model's points),
 ``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
 whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
+``ours_auto_cpu_general`` and ``ours_true_cpu_general`` (the same two with
+``ablations/cpu_general.onnx``, 512 input points and real roofs in two samples of five, as
+`CompletionPolicy.airborne_model`: tried as the default, not made it; run with the extent check
+left on ``cpu_roof`` through a field since removed, so run again only their flags would differ),
 ``<row>_x3``, ``<row>_x3_draw3``, ``<row>_x3_draw6`` (a door row with three samplings of the
 network's input together, `complete.predict_missing`'s ``draws``: seeds 0-2, 3-5 and 6-8) and
 ``ours_auto_x3`` (the default path with ``ReconstructionConfig(completion_draws=3)``),
@@ -263,7 +267,7 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
-ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_seed1_auto", "ours_no_attention_auto",
+ROW_ORDER = ("plain", "ours_auto", "ours_auto_extending", "ours_true", "ours_auto_cpu_general", "ours_true_cpu_general", "ours_seed1_auto", "ours_no_attention_auto",
              "ours_no_attention_seed1_auto", "ours_no_geometric_loss_auto", "ours_no_geometric_loss_seed1_auto",
              "ours_pfnet_like_auto", "ours_pfnet_like_seed1_auto", "cpu_2025_auto",
              "ours_auto_pipeline_seed1", "ours_auto_pipeline_seed2", "plain_pipeline_seed1",
@@ -398,6 +402,9 @@ def main(argv=None) -> None:
                 "ours_auto": {"auto": "default"},
                 "ours_auto_extending": {"auto": "default", "policy": ob.CompletionPolicy(complete_extending=True)},
                 "ours_true": {"always": True},
+                # The same two with a general network for airborne scans (tried as the default).
+                **{f"ours_{row}_cpu_general": {**extra, "policy": ob.CompletionPolicy(airborne_model="ablations/cpu_general.onnx")}
+                   for row, extra in (("auto", {"auto": "default"}), ("true", {"always": True}))},
                 # The run-time geometric refinement of the door, part by part off (ours' points):
                 # no snapping onto observed planes, no drop of the scatter of a wall under a
                 # roof the scan saw whole; and none of those nor the drops of points on seen

@@ -275,6 +275,26 @@ def alone_table(rows: list) -> list[str]:
             *(f"| {flag} | {sum(flag in fl for fl in marked)} | {sum(fl == [flag] for fl in marked)} |" for flag in flags)]
 
 
+def tried_flags(rows: list, names: list) -> list[str]:
+    """The flags' two measures (`flag_summary`) and the silently wrong models (closed, more than 5%
+    off, no flag) of the defaults and of each config in ``names``, taken as the defaults."""
+    lines = ["The flags under each config: flagged models with a truth that are off (synthetic whole and incomplete, "
+             "real crops), models silently wrong (closed, more than 5% off, no flag), real whole models flagged.", "",
+             "| config | flagged with a truth: off | silently wrong: synthetic incomplete | real crops | real whole flagged |",
+             "|---|---|---|---|---|"]
+    for name in ["default", *names]:
+        mine = [dict(r, rule="default") for r in rows if r["rule"] == name]
+        judged = [r for r in mine if r.get("usable") and "volume_error" in r]
+        flagged = [r for r in judged if r["flags"]]
+        silent = {s: sum(_error(r) > 0.05 for r in judged if r["set"] == s and not r["flags"])
+                  for s in ("synthetic_incomplete", "real_crops")}
+        whole = [r for r in mine if r["set"] == "real_whole"]
+        off = sum(_error(r) > 0.05 for r in flagged)
+        lines.append(f"| {name} | {off} of {len(flagged)} ({off / max(len(flagged), 1):.0%}) | {silent['synthetic_incomplete']} | "
+                     f"{silent['real_crops']} | {sum(bool(r.get('flags')) or not r.get('usable') for r in whole)} of {len(whole)} |")
+    return lines
+
+
 def parse_try(item: str) -> tuple[str, dict]:
     """``NAME:stage.field=value,...`` (``stage.substage.field`` too) -> (NAME, the changes
     `switched` applies)."""
@@ -314,7 +334,7 @@ def _tried(args, all_cases, start: float) -> None:
              f"`python benchmarks/rules.py --try {argv}`: {len(all_cases)} cases, {time.perf_counter() - start:.0f} s. "
              "Each row: the config so switched against the defaults (against `complete=True` where it sets that), "
              "case by case (the module docstring says what moved, better and worse mean).", "",
-             *rule_table(rows, list(tried))]
+             *rule_table(rows, list(tried)), "", *tried_flags(rows, list(tried))]
     (RESULTS / "rules_tried.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -163,3 +163,33 @@ def test_solver_log_sees_every_selection_of_a_reconstruction(monkeypatch):
     assert result.watertight
     assert len(log.solves) == result.solver.attempts >= 1
     assert all(s["status"] == 0 and s["limit"] > 0 and s["variables"] > 0 for s in log.solves)
+
+
+def _rules_benchmark():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "rules.py"
+    spec = importlib.util.spec_from_file_location("rules_benchmark", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_tried_flags_counts_off_flagged_silent_and_flagged_whole_models_per_config():
+    rules = _rules_benchmark()
+
+    def row(rule, set_, error, flags, usable=True):
+        out = {"rule": rule, "set": set_, "usable": usable, "flags": flags}
+        return out if error is None else {**out, "volume_error": error}
+
+    rows = [row("default", "real_crops", 0.20, "completion_extends"),   # flagged, off
+            row("default", "real_crops", 0.01, "outline_oblique"),      # flagged, right
+            row("default", "real_crops", 0.30, ""),                     # silent
+            row("default", "real_whole", None, "outline_oblique"),
+            row("default", "real_whole", None, ""),
+            row("other", "real_crops", 0.20, ""),                       # now silent
+            row("other", "synthetic_incomplete", 0.10, ""),             # silent
+            row("other", "real_whole", None, "", usable=False)]         # unusable counts as flagged
+    lines = rules.tried_flags(rows, ["other"])
+    default = next(line for line in lines if line.startswith("| default |"))
+    other = next(line for line in lines if line.startswith("| other |"))
+    assert default == "| default | 1 of 2 (50%) | 0 | 1 | 1 of 2 |"
+    assert other == "| other | 0 of 0 (0%) | 1 | 1 | 1 of 1 |"
