@@ -127,7 +127,11 @@ class CompletionPolicy:
         outline looks cut (`model_for`); "" for the default model. On those crops, through ``predicted=`` always,
         within 5% of the uncropped scan's volume: Building3D first (tuning) half 18% with the
         synthetic-trained model -> 29% with this one, second (held-out) 25% -> 36%, City3D
-        17% -> 31%, 14% -> 31% (the true missing points: 73, 78, 52, 56%).
+        17% -> 31%, 14% -> 31% (the true missing points: 73, 78, 52, 56%). Tried in its place,
+        ``ablations/cpu_general`` (512 inputs, real roofs in two samples of five): on all 465
+        of those crops, held-out halves 38 within 5% with ``"auto"`` against this one's 40, 64
+        with ``complete=True`` against 81, the gain on the tuning halves only
+        (`benchmarks/results/incomplete_real_views.md`, the ``_cpu_general`` rows).
     check_extent : bool
         Ask `airborne_model` of an airborne scan's closed model that nothing else sent to
         completion (`checks_extent`), and flag it ``"completion_extends"`` where more than
