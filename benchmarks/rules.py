@@ -232,18 +232,27 @@ def rule_table(rows: list, rules: list) -> list[str]:
     return lines
 
 
+def _flag_counts(rows: list, set_: str = "real_whole") -> tuple[int, int, int, int]:
+    """Over one config's rows: (flagged usable models with a truth that are more than 5% off in
+    volume, flagged usable models with a truth, ``set_``'s models flagged or unusable, ``set_``'s
+    models)."""
+    flagged = [r for r in rows if r.get("usable") and "volume_error" in r and r["flags"]]
+    part = [r for r in rows if r["set"] == set_]
+    return (sum(_error(r) > 0.05 for r in flagged), len(flagged),
+            sum(bool(r.get("flags")) or not r.get("usable") for r in part), len(part))
+
+
 def flag_summary(rows: list) -> list[str]:
     """Issue 43's two measures of the flags, over the default models: of the flagged models with
     a truth, how many are off (more than 5% in volume, or not usable); and how many of the
     shared real scans' models carry a flag, without and with their footprint."""
-    judged = [r for r in rows if r["rule"] == "default" and r.get("usable") and "volume_error" in r and r["flags"]]
-    off = sum(_error(r) > 0.05 for r in judged)
+    default = [r for r in rows if r["rule"] == "default"]
+    off, judged = _flag_counts(default)[:2]
     lines = [f"Flagged default models with a truth (synthetic whole and incomplete, real crops): {off} of "
-             f"{len(judged)} off ({off / max(len(judged), 1):.0%})."]
+             f"{judged} off ({off / max(judged, 1):.0%})."]
     for set_ in ("real_whole", "real_whole_footprint"):
-        part = [r for r in rows if r["rule"] == "default" and r["set"] == set_]
-        flagged = sum(bool(r.get("flags")) or not r.get("usable") for r in part)
-        lines.append(f"{set_}: {flagged} of {len(part)} models flagged or unusable ({flagged / max(len(part), 1):.0%}).")
+        flagged, n = _flag_counts(default, set_)[2:]
+        lines.append(f"{set_}: {flagged} of {n} models flagged or unusable ({flagged / max(n, 1):.0%}).")
     return [" ".join(lines)]
 
 
@@ -283,15 +292,12 @@ def tried_flags(rows: list, names: list) -> list[str]:
              "| config | flagged with a truth: off | silently wrong: synthetic incomplete | real crops | real whole flagged |",
              "|---|---|---|---|---|"]
     for name in ["default", *names]:
-        mine = [dict(r, rule="default") for r in rows if r["rule"] == name]
-        judged = [r for r in mine if r.get("usable") and "volume_error" in r]
-        flagged = [r for r in judged if r["flags"]]
-        silent = {s: sum(_error(r) > 0.05 for r in judged if r["set"] == s and not r["flags"])
-                  for s in ("synthetic_incomplete", "real_crops")}
-        whole = [r for r in mine if r["set"] == "real_whole"]
-        off = sum(_error(r) > 0.05 for r in flagged)
-        lines.append(f"| {name} | {off} of {len(flagged)} ({off / max(len(flagged), 1):.0%}) | {silent['synthetic_incomplete']} | "
-                     f"{silent['real_crops']} | {sum(bool(r.get('flags')) or not r.get('usable') for r in whole)} of {len(whole)} |")
+        mine = [r for r in rows if r["rule"] == name]
+        silent = {s: sum(_error(r) > 0.05 for r in mine if r["set"] == s and r.get("usable") and "volume_error" in r
+                         and not r["flags"]) for s in ("synthetic_incomplete", "real_crops")}
+        off, flagged, whole_flagged, whole = _flag_counts(mine)
+        lines.append(f"| {name} | {off} of {flagged} ({off / max(flagged, 1):.0%}) | {silent['synthetic_incomplete']} | "
+                     f"{silent['real_crops']} | {whole_flagged} of {whole} |")
     return lines
 
 
