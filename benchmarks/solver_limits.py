@@ -1,7 +1,7 @@
 """Solver limits: how many face selections stop at their wall-clock limit, and what that does.
 
 Runs the reconstruction benchmark's buildings (`reconstruction.py`: synthetic complete and
-airborne, City3D, Building3D, both energies) with `scipy.optimize.milp` wrapped, so that every
+airborne, City3D, Building3D, both energies) with `select.solve_milp` wrapped, so that every
 solve is logged: its time limit, status, branch-and-bound nodes, gap and seconds. Writes
 benchmarks/results/solver_limits.md: the solves that stopped at a limit, and the models whose
 polygon count, flags or fit differ from the committed `reconstruction.csv`. Run it beside
@@ -21,38 +21,38 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.optimize
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import reconstruction as bench  # noqa: E402
+from o3d_building.reconstruction import select  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 COMPARED = ("polygons", "watertight", "flags", "fit_within")
 
 
 class SolveLog:
-    """`scipy.optimize.milp` with every call recorded (`select.select_faces` imports it per call)."""
+    """`select.solve_milp` with every call recorded (`select._solve` looks it up per call)."""
 
     def __init__(self):
         self.solves: list[dict] = []
-        self._milp = scipy.optimize.milp
+        self._milp = select.solve_milp
 
     def __enter__(self):
-        def logged(c, **kwargs):
-            start = time.perf_counter()
-            result = self._milp(c, **kwargs)
-            self.solves.append({"limit": kwargs.get("options", {}).get("time_limit"), "status": int(result.status),
-                                "nodes": result.get("mip_node_count"), "gap": result.get("mip_gap"),
-                                "seconds": time.perf_counter() - start, "variables": len(c)})
+        def logged(problem, time_limit, mip_gap, upper=None, start=None):
+            began = time.perf_counter()
+            result = self._milp(problem, time_limit, mip_gap, upper, start)
+            self.solves.append({"limit": time_limit, "status": result.status, "nodes": result.nodes, "gap": result.gap,
+                                "seconds": time.perf_counter() - began, "variables": len(problem[0]),
+                                "started": start is not None, "resolve": upper is not None})
             return result
 
-        scipy.optimize.milp = logged
+        select.solve_milp = logged
         return self
 
     def __exit__(self, *exc):
-        scipy.optimize.milp = self._milp
+        select.solve_milp = self._milp
 
 
 def _number(value) -> str:
@@ -90,10 +90,10 @@ def main(argv=None) -> None:
     minutes = (time.perf_counter() - start) / 60
     load_after = os.getloadavg()
     if not log.solves:
-        # The wrapping reaches only a `milp` looked up on scipy.optimize at call time: a table of
-        # no solves would say "none stopped" about solves it never saw.
-        raise SystemExit("no MILP solve was logged: select.select_faces no longer looks up scipy.optimize.milp per call")
-    stopped = [s for s in log.solves if s["status"] != 0]
+        # The wrapping reaches only a `solve_milp` looked up on the module at call time: a table
+        # of no solves would say "none stopped" about solves it never saw.
+        raise SystemExit("no MILP solve was logged: select._solve no longer looks up select.solve_milp per call")
+    stopped = [s for s in log.solves if s["status"] != "optimal"]
     differences = _differences(rows)
     lines = [f"# Solver limits ({time.strftime('%Y-%m-%d %H:%M')})", "",
              f"Command: `python benchmarks/solver_limits.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
@@ -103,13 +103,18 @@ def main(argv=None) -> None:
              f"(branch-and-bound nodes at the stop: {sorted({s['nodes'] for s in stopped if s['nodes'] is not None})}).", "",
              "| time limit (s) | solves | stopped | median s of those that finished | max s of those that finished |",
              "|---|---|---|---|---|"]
-    for limit_s in sorted({s["limit"] for s in log.solves}, key=lambda v: -1 if v is None else v):
-        group = [s for s in log.solves if s["limit"] == limit_s]
-        done = [s["seconds"] for s in group if s["status"] == 0]
-        lines.append(f"| {limit_s} | {len(group)} | {sum(1 for s in group if s['status'] != 0)} | "
+    # A sliver re-solve gets the time its first solve left: one row for all of them.
+    limit_of = lambda s: "the first solve's time left (sliver re-solves)" if s["resolve"] else s["limit"]  # noqa: E731
+    for limit_s in sorted({limit_of(s) for s in log.solves}, key=lambda v: (isinstance(v, str), v)):
+        group = [s for s in log.solves if limit_of(s) == limit_s]
+        done = [s["seconds"] for s in group if s["status"] == "optimal"]
+        lines.append(f"| {limit_s} | {len(group)} | {sum(1 for s in group if s['status'] != 'optimal')} | "
                      f"{np.median(done) if done else float('nan'):.3f} | {max(done) if done else float('nan'):.3f} |")
-    lines += ["", "Solves that stopped:", "", "| time limit (s) | variables | nodes | gap | seconds |", "|---|---|---|---|---|"]
-    lines += [f"| {s['limit']} | {s['variables']} | {s['nodes']} | {_number(s['gap'])} | {s['seconds']:.2f} |" for s in stopped]
+    lines += ["", "Solves that stopped (started: from the narrower arrangement's selection, `SearchConfig.warm_start`):", "",
+              "| time limit (s) | variables | started | nodes | gap | seconds |", "|---|---|---|---|---|---|"]
+    lines += [f"| {_number(s['limit'])}{' (re-solve)' if s['resolve'] else ''} | {s['variables']} | {s['started']} | {s['nodes']} | "
+              f"{_number(s['gap'])} | {s['seconds']:.2f} |"
+              for s in stopped]
     lines += ["", f"Models that differ from the committed `reconstruction.csv` ({len(differences)} of {len(rows)}; "
               f"compared: {', '.join(COMPARED)}):", "", "| model | change |", "|---|---|"] + differences
     RESULTS.mkdir(parents=True, exist_ok=True)

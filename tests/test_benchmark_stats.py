@@ -162,7 +162,7 @@ def test_solver_log_sees_every_selection_of_a_reconstruction(monkeypatch):
         result = ob.reconstruct(scan.points, ob.ReconstructionConfig(complete=False), return_result=True)
     assert result.watertight
     assert len(log.solves) == result.solver.attempts >= 1
-    assert all(s["status"] == 0 and s["limit"] > 0 and s["variables"] > 0 for s in log.solves)
+    assert all(s["status"] == "optimal" and s["limit"] > 0 and s["variables"] > 0 for s in log.solves)
 
 
 def _rules_benchmark():

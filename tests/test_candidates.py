@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from .test_select import _cube_candidates, _random_candidates
 
@@ -97,3 +98,35 @@ def test_a_sliver_closed_by_welding_leaves_no_fold_and_no_third_face_of_a_plane(
     for face in candidates.faces:
         ring = face.ring.tolist()
         assert len(ring) >= 3 and all(ring[k - 1] != ring[(k + 1) % len(ring)] for k in range(len(ring)))
+
+
+def test_a_closed_selection_carried_onto_a_wider_arrangement_stays_closed_with_the_same_area():
+    """The search's warm start: every cell of the wider arrangement lies in one cell of the
+    narrower one, so the carried selection keeps every segment at 0 or 2 faces."""
+    import o3d_building as ob
+    from o3d_building import synthetic
+    from o3d_building.reconstruction.candidates import CandidateConfig, generate_candidates, refined_selection
+    from o3d_building.reconstruction.mesh import assemble_mesh
+    from o3d_building.reconstruction.search import search_arrangements
+    from o3d_building.reconstruction.steps import infer_roof_and_walls, join_predictions, prepare
+
+    config = ob.ReconstructionConfig(complete=False)
+    points = synthetic.sample_surface(synthetic.make_building("L", seed=0), 20000, seed=0, noise=0.02).points
+    prepared = prepare(points, config)
+    inferred, _ = infer_roof_and_walls(join_predictions(prepared, np.zeros((0, 3)), config.roof, config), prepared, None,
+                                       config.roof, config)
+    coarse = search_arrangements(inferred.planes, inferred.points, inferred.n_scanned, prepared.spacing, config.energy,
+                                 config, {})
+    assert coarse.closed
+    planes = inferred.planes
+    box = np.stack([inferred.points.min(axis=0), inferred.points.max(axis=0)])
+    fine = generate_candidates(np.array([p.normal for p in planes]), np.array([p.offset for p in planes]),
+                               [inferred.points[p.inliers] for p in planes], box, CandidateConfig(margin=1e6))
+    assert len(fine.faces) > len(coarse.candidates.faces)
+    carried = refined_selection(coarse.candidates, coarse.selected, fine)
+    per_segment = np.bincount(fine.segment_of_entry[carried[fine.segment_face_ids]], minlength=len(fine.segments))
+    assert set(np.unique(per_segment)) <= {0, 2}
+    area = lambda c, s: sum(f.area for f, keep in zip(c.faces, s) if keep)  # noqa: E731
+    assert area(fine, carried) == pytest.approx(area(coarse.candidates, coarse.selected), rel=1e-9)
+    assert assemble_mesh(fine, carried).watertight
+    assert not refined_selection(coarse.candidates, np.zeros_like(coarse.selected), fine).any()

@@ -214,9 +214,9 @@ def select_limits(monkeypatch):
     limits = []
     real_select = search.select_faces
 
-    def recording(candidates, energy, weights, config):
+    def recording(candidates, energy, weights, config, start=None):
         limits.append(config.time_limit)
-        return real_select(candidates, energy, weights, config)
+        return real_select(candidates, energy, weights, config, start)
 
     monkeypatch.setattr(search, "select_faces", recording)
     return limits

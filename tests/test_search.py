@@ -53,7 +53,7 @@ def test_each_selection_s_time_limit_follows_the_attempt(monkeypatch):
 
     limits = []
     real = search.select_faces
-    monkeypatch.setattr(search, "select_faces", lambda c, e, w, s: limits.append(s.time_limit) or real(c, e, w, s))
+    monkeypatch.setattr(search, "select_faces", lambda c, e, w, s, x0=None: limits.append(s.time_limit) or real(c, e, w, s, x0))
     truth = synthetic.make_building("L", seed=3)
     config = ob.ReconstructionConfig(complete=False, search=SearchConfig(min_explained=0.99, early_seconds=1.5, improve_seconds=0.7))
     prepared, inferred = _inferred(synthetic.sample_surface(truth, 8000, seed=3, noise=0.02).points, config)

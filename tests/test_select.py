@@ -1,7 +1,9 @@
 import time
 
 import numpy as np
+import pytest
 
+from o3d_building.errors import ReconstructionFailed
 from o3d_building.reconstruction.candidates import CandidateConfig, generate_candidates
 from o3d_building.reconstruction.energy import EnergyConfig, FaceEnergy
 from o3d_building.reconstruction.select import SelectConfig, build_problem, model_faces, select_faces, sliver_faces
@@ -248,3 +250,40 @@ def test_a_sliver_that_wins_by_a_hair_is_left_out_and_one_that_explains_points_i
     kept, report = select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_change=0.02))
     assert (kept & step_pieces).any() and report.slivers_removed == 0
     assert select_faces(candidates, energy, _NO_COMPLEXITY, SelectConfig(sliver_change=0.03))[1].slivers_removed == 2
+
+
+def test_full_solution_prices_a_selection_as_the_milp_does():
+    """`full_solution` sets the segment and sharp variables of a face selection: at the
+    optimal selection it is a feasible point of the MILP with the optimum's objective."""
+    from o3d_building.reconstruction.select import full_solution
+
+    candidates = _random_candidates()
+    n = len(candidates.faces)
+    rng = np.random.default_rng(2)
+    energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
+    selected, report = select_faces(candidates, energy, config=SelectConfig(sliver_width=None))
+    assert report.status == "optimal" and selected.any()
+    problem = build_problem(candidates, energy, EnergyConfig())
+    c, _, lower, upper, matrix, row_lo, row_hi, _ = problem
+    x = full_solution(problem, selected)
+    assert np.all(x >= lower - 1e-12) and np.all(x <= upper + 1e-12)
+    rows = matrix @ x
+    assert np.all(rows >= row_lo - 1e-9) and np.all(rows <= row_hi + 1e-9)
+    assert c @ x == pytest.approx(report.objective, abs=1e-9)
+
+
+def test_a_start_is_kept_as_the_incumbent_of_a_solve_cut_short():
+    """HiGHS stopped before its first own incumbent still returns the started selection, or a
+    better one; without the start, the same solve finds none (a typed failure)."""
+    candidates = _random_candidates()
+    n = len(candidates.faces)
+    rng = np.random.default_rng(3)
+    energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
+    best, optimal = select_faces(candidates, energy, config=SelectConfig(sliver_width=None))
+    short = SelectConfig(sliver_width=None, time_limit=1e-6)
+    selected, report = select_faces(candidates, energy, config=short, start=best)
+    assert report.objective <= optimal.objective + 1e-9
+    assert report.status == "time_limit" and selected.any()
+    with pytest.raises(ReconstructionFailed, match="no feasible selection"):
+        select_faces(candidates, energy, config=short)
+

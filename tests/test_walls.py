@@ -185,9 +185,9 @@ def test_roof_only_weights_apply_only_where_walls_are_inferred(monkeypatch):
     seen = []
     real_select = search.select_faces
 
-    def spy(candidates, energy, weights, config):
+    def spy(candidates, energy, weights, config, start=None):
         seen.append((weights.fitting, weights.coverage, weights.complexity))
-        return real_select(candidates, energy, weights, config)
+        return real_select(candidates, energy, weights, config, start)
 
     monkeypatch.setattr(search, "select_faces", spy)
     truth = synthetic.make_building("gable", seed=0)

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import ReconstructionFailed
 from ..geometry.polygons import _plane_basis, neighbour_components
 
-__all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates"]
+__all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates", "refined_selection"]
 
 
 @dataclass(frozen=True)
@@ -409,6 +409,61 @@ def _pair_lines(normals: np.ndarray, offsets: np.ndarray, bases: list, centres: 
     return {(i, j): (p, d, (lo, hi)) for i, j, p, d, lo, hi in zip(
         first[meets].tolist(), second[meets].tolist(), point[meets].tolist(), u[meets].tolist(),
         lo_t[meets].tolist(), hi_t[meets].tolist())}
+
+
+def refined_selection(coarse: CandidateSet, selected: np.ndarray, fine: CandidateSet, chunk: int = 200_000) -> np.ndarray:
+    """A selection of ``coarse`` carried onto ``fine``, an arrangement of the same planes with
+    more cuts (a wider support margin): each face of ``fine`` whose interior point lies in a
+    selected face of ``coarse`` on its plane.
+
+    Each cell of a wider arrangement lies within one cell of a narrower one (both split the
+    same convex cells by the same planes, the wider one wherever the narrower one does), so a
+    closed selection stays closed: the search's warm start.
+
+    Parameters
+    ----------
+    coarse, fine : CandidateSet
+    selected : (F_coarse,) bool
+    chunk : int
+        Face pairs tested at once (memory: about 100 bytes a pair).
+
+    Returns
+    -------
+    (F_fine,) bool
+    """
+    out = np.zeros(len(fine.faces), dtype=bool)
+    kept = np.flatnonzero(selected)
+    if not len(kept) or not len(fine.faces):
+        return out
+    fine_plane = np.array([f.plane for f in fine.faces], dtype=np.int64)
+    ids, size = _corner_ids(fine.faces)
+    inside = np.add.reduceat(fine.vertices[ids], np.cumsum(size) - size, axis=0) / size[:, None]
+    ids, size = _corner_ids([coarse.faces[k] for k in kept])
+    # Corners padded by repeating the last: a padded edge has no length and tests as inside.
+    end = np.cumsum(size)
+    corners = coarse.vertices[ids[np.minimum((end - size)[:, None] + np.arange(size.max()), end[:, None] - 1)]]  # (S, C, 3)
+    edges = np.roll(corners, -1, axis=1) - corners
+    kept_plane = np.array([coarse.faces[k].plane for k in kept], dtype=np.int64)
+    # Every (kept coarse face, fine face of its plane) pair, the fine faces grouped by plane.
+    order = np.argsort(fine_plane, kind="stable")
+    n_planes = int(max(fine_plane.max(), kept_plane.max())) + 1
+    count = np.bincount(fine_plane, minlength=n_planes)
+    first = np.cumsum(count) - count
+    per = count[kept_plane]
+    pair_kept = np.repeat(np.arange(len(kept)), per)
+    pair_fine = order[np.repeat(first[kept_plane] - np.cumsum(per) + per, per) + np.arange(per.sum())]
+    normals = coarse.normals[kept_plane]
+    for lo in range(0, len(pair_kept), chunk):
+        s, f = pair_kept[lo:lo + chunk], pair_fine[lo:lo + chunk]
+        side = np.einsum("pcx,px->pc", np.cross(edges[s], inside[f][:, None, :] - corners[s]), normals[s])
+        out[f[(side >= -1e-9).all(axis=1)]] = True
+    return out
+
+
+def _corner_ids(faces: list) -> tuple[np.ndarray, np.ndarray]:
+    """The faces' corner vertex ids one face after another, and each face's count."""
+    size = np.array([len(f.corners) for f in faces], dtype=np.int64)
+    return np.concatenate([f.corners for f in faces]).astype(np.int64), size
 
 
 def _cells_of_plane(i: int, clipped, lines: dict, verts, all_normals, all_offsets, n_planes: int, n_before: int, config) -> list:

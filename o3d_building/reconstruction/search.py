@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import ReconstructionFailed
-from .candidates import ArrangementTooLarge, generate_candidates
+from .candidates import ArrangementTooLarge, generate_candidates, refined_selection
 from .energy import compute_energy
 from .mesh import assemble_mesh
 from .select import select_faces
@@ -66,6 +66,17 @@ class SearchConfig:
         chimney-sized plane counts: 21 of 43 Building3D roofs went on to the full arrangement;
         at 0.02, 16; at 0.05, 12, with the same median RMS on the first half of City3D
         (0.155 m); at 0.1 that RMS rose to 0.167 m. None: the rule is off.
+    warm_start : bool
+        Start each wider arrangement's selection from the last selection made, carried onto
+        its finer faces (`candidates.refined_selection`): HiGHS holds a closed incumbent from
+        its first node, so a solve stopped at its time limit returns at least that. With it
+        (and HiGHS through highspy in place of scipy's), City3D's large block without its
+        footprint: its 5198-face full arrangement gave no closed model in 2 s (scipy's), now
+        one that explains 56% of the support (36% on the restricted one; 53% from highspy
+        unstarted); RMS 8.6 -> 5.0 m. Building3D #1: 9 -> 22 faces, RMS 2.96 -> 1.89 m. The
+        other 92 real buildings and `benchmarks/reconstruction.py`'s other 585 models: the
+        same (`python benchmarks/speed_ab.py --base 9bb5166 --set building3d city3d
+        city3d_large`, `python benchmarks/solver_limits.py`).
     """
 
     margin_spacings: float = 8.0
@@ -74,6 +85,7 @@ class SearchConfig:
     early_seconds: float = 3.0
     improve_seconds: float = 2.0
     dropped_roof: float | None = 0.05
+    warm_start: bool = True
 
     def __post_init__(self):
         if not self.widenings or any(not (w > 0) for w in self.widenings):
@@ -124,6 +136,7 @@ class _Search:
     best: Selection | None = None
     previous: object = None  # the last arrangement whose selection was solved to optimality
     samples: dict = field(default_factory=dict)  # each plane's energy samples, shared by the arrangements
+    last: tuple | None = None  # (candidates, selected) of the last selection made: the next one's start
 
     @contextmanager
     def timed(self, stage: str):
@@ -158,7 +171,10 @@ class _Search:
                                     self.config.planes.distance, self.weights, n_scanned=self.n_scanned, cache=self.samples)
         try:
             with self.timed("select"):
-                selected, report = select_faces(candidates, energy, self.weights, self.select_config(final))
+                start = None
+                if self.last is not None and self.config.search.warm_start:
+                    start = refined_selection(*self.last, candidates)
+                selected, report = select_faces(candidates, energy, self.weights, self.select_config(final), start)
         except ReconstructionFailed:
             if final and self.best is None:
                 raise
@@ -171,6 +187,7 @@ class _Search:
                 report = replace(first, seconds=report.seconds)
                 model = assemble_mesh(candidates, selected)
         self.previous = candidates if report.status == "optimal" else None
+        self.last = (candidates, selected)
         explained = float(energy.support[selected].sum() / energy.n_points)
         dropped = self.dropped_roof_support(candidates, selected) if self.config.search.dropped_roof is not None else 0.0
         return Selection(candidates, selected, report, model, explained, dropped)

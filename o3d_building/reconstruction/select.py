@@ -1,4 +1,4 @@
-"""Stage 5, face selection: a binary labelling of candidate faces by a MILP (HiGHS via scipy).
+"""Stage 5, face selection: a binary labelling of candidate faces by a MILP (HiGHS, through highspy).
 
 Variables: x_f (face kept, binary), y_e (segment used, binary: sum of its faces' x = 2 y_e, the
 "0 or 2 faces per edge" rule that makes the result closed and manifold) and s_e (segment is a
@@ -287,8 +287,31 @@ def sliver_faces(candidates: CandidateSet, selected: np.ndarray, config: SelectC
     return selected & thin[part]
 
 
-# scipy.optimize.milp's status codes.
-_STATUS = {0: "optimal", 1: "time_limit", 2: "infeasible"}
+@dataclass
+class MilpOutcome:
+    """What one HiGHS run returned.
+
+    Attributes
+    ----------
+    status : str
+        ``"optimal"``, ``"time_limit"``, ``"infeasible"`` or ``"error"`` (any other stop).
+    x : (n,) float64 or None
+        The best solution found; None where HiGHS holds no feasible one.
+    objective : float
+    gap : float or None
+        Relative MIP gap at stop.
+    nodes : int
+        Branch-and-bound nodes.
+    message : str
+        HiGHS's own word for its model status.
+    """
+
+    status: str
+    x: np.ndarray | None
+    objective: float
+    gap: float | None
+    nodes: int
+    message: str
 
 
 def select_faces(
@@ -296,9 +319,17 @@ def select_faces(
     energy: FaceEnergy,
     weights: EnergyConfig = EnergyConfig(),
     config: SelectConfig = SelectConfig(),
+    start: np.ndarray | None = None,
 ):
     """Solve the selection MILP, then again without the first selection's slivers when they
     cost few points their support (`SelectConfig.sliver_support`).
+
+    Parameters
+    ----------
+    start : (F,) bool, optional
+        A selection to start from (a closed one of a coarser arrangement, mapped onto this one:
+        `candidates.refined_selection`): HiGHS keeps it as its first incumbent when it is
+        feasible, so a solve stopped at its time limit returns at least as good a selection.
 
     Returns
     -------
@@ -313,48 +344,95 @@ def select_faces(
     """
     problem = build_problem(candidates, energy, weights)
     c, n_faces = problem[0], problem[-1]
-    result, seconds = _solve(problem, config, config.time_limit)
-    status = _STATUS.get(result.status, "error")
+    x0 = None if start is None else full_solution(problem, start)
+    result, seconds = _solve(problem, config, config.time_limit, start=x0)
     if result.x is None:
-        raise ReconstructionFailed(f"the MILP found no feasible selection ({status}: {result.message})")
-    gap = getattr(result, "mip_gap", None)
-    report = SolverReport(status, float(result.fun), None if gap is None else float(gap), seconds, len(c), problem[4].shape[0])
-    selected = np.asarray(result.x[:n_faces]) > 0.5
-    if status == "optimal":
+        raise ReconstructionFailed(f"the MILP found no feasible selection ({result.status}: {result.message})")
+    report = SolverReport(result.status, result.objective, result.gap, seconds, len(c), problem[4].shape[0])
+    selected = result.x[:n_faces] > 0.5
+    if result.status == "optimal":
         selected, report = _without_slivers(problem, candidates, energy, selected, report, config)
     return selected, report
 
 
-def _solve(problem: tuple, config: SelectConfig, time_limit: float, upper: np.ndarray | None = None):
-    """HiGHS on ``problem`` (`build_problem`'s tuple; ``upper`` replaces its upper bounds), in
-    a worker thread waited on for ``time_limit + config.grace`` seconds: (scipy's result,
-    seconds)."""
-    from scipy.optimize import Bounds, LinearConstraint, milp
+def full_solution(problem: tuple, selected: np.ndarray) -> np.ndarray:
+    """(n,) float64: every variable of `build_problem`'s MILP at the face selection
+    ``selected`` (F,) bool: y_e the half count of a segment's kept faces, s_e the least that
+    its rows allow. Infeasible (a segment with one or three kept faces) where ``selected`` is
+    not closed; HiGHS then ignores it as a start."""
+    c, _, _, upper, matrix, _, row_hi, n_faces = problem
+    x = np.zeros(len(c))
+    x[:n_faces] = selected & (upper[:n_faces] > 0.5)
+    n_multi = int(np.sum(row_hi == 0))  # the segment rows come first, equalities
+    x[n_faces:n_faces + n_multi] = (matrix[:n_multi, :n_faces] @ x[:n_faces]) / 2.0
+    # A sharp row reads s_e - x_f + mates >= 0: s_e is the largest x_f - mates of its rows.
+    sharp_rows = matrix[n_multi:]
+    slack = sharp_rows[:, :n_faces + n_multi] @ x[:n_faces + n_multi]
+    owner = sharp_rows[:, n_faces + n_multi:].tocoo()
+    s = np.zeros(len(c) - n_faces - n_multi)
+    np.maximum.at(s, owner.col, -slack[owner.row])
+    x[n_faces + n_multi:] = s
+    return x
+
+
+def solve_milp(problem: tuple, time_limit: float, mip_gap: float, upper: np.ndarray | None = None,
+               start: np.ndarray | None = None) -> MilpOutcome:
+    """HiGHS (through highspy, its own binding) on `build_problem`'s tuple, ``upper`` replacing
+    its upper bounds and ``start`` (all variables, `full_solution`) its first incumbent."""
+    import highspy
 
     c, integrality, lower, default_upper, matrix, row_lo, row_hi, _ = problem
     upper = default_upper if upper is None else upper
+    columns = matrix.tocsc()
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = len(c), matrix.shape[0]
+    lp.col_cost_, lp.col_lower_, lp.col_upper_ = c, lower, upper
+    lp.row_lower_, lp.row_upper_ = row_lo, row_hi
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = columns.indptr, columns.indices, columns.data
+    lp.integrality_ = [highspy.HighsVarType.kInteger if k else highspy.HighsVarType.kContinuous for k in integrality]
+    highs = highspy.Highs()
+    highs.setOptionValue("output_flag", False)
+    highs.setOptionValue("time_limit", float(time_limit))
+    highs.setOptionValue("mip_rel_gap", float(mip_gap))
+    highs.passModel(lp)
+    if start is not None:
+        solution = highspy.HighsSolution()
+        solution.col_value = start.tolist()
+        solution.value_valid = True
+        highs.setSolution(solution)
+    highs.run()
+    model_status = highs.getModelStatus()
+    info = highs.getInfo()
+    kinds = {highspy.HighsModelStatus.kOptimal: "optimal", highspy.HighsModelStatus.kTimeLimit: "time_limit",
+             highspy.HighsModelStatus.kInfeasible: "infeasible"}
+    feasible = info.primal_solution_status == 2  # HiGHS's kSolutionStatusFeasible
+    x = np.asarray(highs.getSolution().col_value, dtype=np.float64) if feasible else None
+    gap = float(info.mip_gap) if feasible and np.isfinite(info.mip_gap) else None
+    return MilpOutcome(kinds.get(model_status, "error"), x, float(info.objective_function_value) if feasible else float("nan"),
+                       gap, int(info.mip_node_count), highs.modelStatusToString(model_status))
+
+
+def _solve(problem: tuple, config: SelectConfig, time_limit: float, upper: np.ndarray | None = None,
+           start: np.ndarray | None = None):
+    """`solve_milp` in a worker thread waited on for ``time_limit + config.grace`` seconds:
+    (its outcome, seconds)."""
     outcome: dict = {}
 
     def solve():
         try:
-            outcome["result"] = milp(
-                c,
-                integrality=integrality,
-                bounds=Bounds(lower, upper),
-                constraints=[LinearConstraint(matrix, row_lo, row_hi)] if matrix.shape[0] else [],
-                options={"time_limit": float(time_limit), "mip_rel_gap": config.mip_gap, "disp": False},
-            )
+            outcome["result"] = solve_milp(problem, time_limit, config.mip_gap, upper, start)
         except Exception as exc:  # surfaced below as a typed error
             outcome["error"] = exc
 
-    start = time.perf_counter()
+    start_time = time.perf_counter()
     worker = threading.Thread(target=solve, daemon=True)
     worker.start()
     worker.join(time_limit + config.grace)
-    seconds = time.perf_counter() - start
+    seconds = time.perf_counter() - start_time
     if worker.is_alive():
         raise ReconstructionFailed(
-            f"the face-selection MILP ({len(c)} variables) did not return within "
+            f"the face-selection MILP ({len(problem[0])} variables) did not return within "
             f"{time_limit + config.grace:.1f} s; raise SelectConfig.time_limit or reduce candidates"
         )
     if "error" in outcome:
@@ -382,12 +460,12 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
         return selected, replace(report, seconds=report.seconds + left + config.grace)
     first = report
     report = replace(report, seconds=report.seconds + seconds)
-    if result.status != 0 or result.x is None:
+    if result.status != "optimal" or result.x is None:
         return selected, report
-    without = np.asarray(result.x[:n_faces]) > 0.5
+    without = result.x[:n_faces] > 0.5
     if ((energy.support[selected].sum() - energy.support[without].sum()) > config.sliver_support * energy.n_points
             or energy.area[without ^ selected].sum() > config.sliver_change * energy.area[selected].sum()):
         return selected, report
     part = model_faces(candidates, selected)[0]
-    return without, replace(report, objective=float(result.fun), slivers_removed=len(np.unique(part[sliver])),
+    return without, replace(report, objective=result.objective, slivers_removed=len(np.unique(part[sliver])),
                             with_slivers=(selected, first))
