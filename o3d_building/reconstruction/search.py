@@ -58,7 +58,12 @@ class SearchConfig:
         14.2 s on a 5198-face full arrangement that found nothing closed, and now takes 5.9 s
         with the same model; on the 93 real buildings no full arrangement after a sliver took
         over 0.15 s, and `benchmarks/reconstruction.py` (586 models) and `rules.py`'s 406
-        default cases give the same models either way.
+        default cases give the same models either way. One second, not two, since the warm
+        start (``warm_start``) holds the model in hand as HiGHS's incumbent: of `rules.py`'s
+        499 cases none moved (`--try improve_1s:search.improve_seconds=1.0`,
+        `benchmarks/results/rules_tried.md`); the large block without its footprint, whose two
+        passes each stop a full arrangement at this limit, 7.4-7.9 s -> 5.5 s on one machine,
+        the same model (at 0.5 s: 4.8 s, the same model, not measured further).
     dropped_roof : float or None
         A closed model that keeps no face of detected roof planes holding more than this share
         of the scanned points is not accepted at once: the arrangement is widened (such a part
@@ -76,14 +81,17 @@ class SearchConfig:
         unstarted); RMS 8.6 -> 5.0 m. Building3D #1: 9 -> 22 faces, RMS 2.96 -> 1.89 m. The
         other 92 real buildings and `benchmarks/reconstruction.py`'s other 585 models: the
         same (`python benchmarks/speed_ab.py --base 9bb5166 --set building3d city3d
-        city3d_large`, `python benchmarks/solver_limits.py`).
+        city3d_large`, `python benchmarks/solver_limits.py`). Off, of `rules.py`'s 499 cases
+        one real model and one real crop of the tuning halves move, none held out: Building3D
+        #1's completion pass stops its full arrangement at the limit, started at a lower
+        objective, unstarted at a lower RMS (`--try no_warm_start:search.warm_start=False`).
     """
 
     margin_spacings: float = 8.0
     widenings: tuple = (1.0, 2.0, 1e6)
     min_explained: float = 0.45
     early_seconds: float = 3.0
-    improve_seconds: float = 2.0
+    improve_seconds: float = 1.0
     dropped_roof: float | None = 0.05
     warm_start: bool = True
 
