@@ -110,7 +110,7 @@ def main(argv=None) -> None:
         done = [s["seconds"] for s in group if s["status"] == "optimal"]
         lines.append(f"| {limit_s} | {len(group)} | {sum(1 for s in group if s['status'] != 'optimal')} | "
                      f"{np.median(done) if done else float('nan'):.3f} | {max(done) if done else float('nan'):.3f} |")
-    lines += ["", "Solves that stopped (started: from the narrower arrangement's selection, `SearchConfig.warm_start`):", "",
+    lines += ["", "Solves that stopped (started: from the narrower arrangement's selection, `search`'s warm start):", "",
               "| time limit (s) | variables | started | nodes | gap | seconds |", "|---|---|---|---|---|---|"]
     lines += [f"| {_number(s['limit'])}{' (re-solve)' if s['resolve'] else ''} | {s['variables']} | {s['started']} | {s['nodes']} | "
               f"{_number(s['gap'])} | {s['seconds']:.2f} |"

@@ -6,6 +6,20 @@ one that explains too little of the support or leaves a detected roof part out, 
 margin is widened and the selection made again, at last on PolyFit's full arrangement (every
 plane cut by every other). Of the closed models found, the one that explains most support is
 kept. All in the recentred local frame (metres).
+
+Each wider arrangement's selection starts from the last selection made, carried onto its finer
+faces (`candidates.refined_selection`): HiGHS holds that closed model as its incumbent from its
+first node, so a solve stopped at its time limit returns at least as good a one. With it (and
+HiGHS through highspy in place of scipy's), City3D's large block without its footprint: its
+5198-face full arrangement gave no closed model in 2 s before; now one that explains 56% of the
+support (36% on the restricted one; 53% from highspy unstarted), RMS 8.6 -> 5.0 m. Building3D #1:
+9 -> 22 faces, RMS 2.96 -> 1.89 m. The other 92 real buildings and `benchmarks/reconstruction.py`'s
+other 585 models: the same (`python benchmarks/speed_ab.py --base 9bb5166 --set building3d city3d
+city3d_large`, `python benchmarks/solver_limits.py`). Without the start (measured at 08ba387,
+which had a switch: `python benchmarks/rules.py --try no_warm_start:search.warm_start=False`), of
+`rules.py`'s 499 cases one real model and one real crop of the tuning halves move, none held
+out: Building3D #1's completion pass stops its full arrangement at the limit, started at the lower
+objective, unstarted at the lower RMS.
 """
 
 from __future__ import annotations
@@ -59,7 +73,7 @@ class SearchConfig:
         with the same model; on the 93 real buildings no full arrangement after a sliver took
         over 0.15 s, and `benchmarks/reconstruction.py` (586 models) and `rules.py`'s 406
         default cases give the same models either way. One second, not two, since the warm
-        start (``warm_start``) holds the model in hand as HiGHS's incumbent: of `rules.py`'s
+        start (the module's docstring) holds the model in hand as HiGHS's incumbent: of `rules.py`'s
         499 cases none moved (`--try improve_1s:search.improve_seconds=1.0`,
         `benchmarks/results/rules_tried.md`); the large block without its footprint, whose two
         passes each stop a full arrangement at this limit, 7.4-7.9 s -> 5.5 s on one machine,
@@ -71,20 +85,6 @@ class SearchConfig:
         chimney-sized plane counts: 21 of 43 Building3D roofs went on to the full arrangement;
         at 0.02, 16; at 0.05, 12, with the same median RMS on the first half of City3D
         (0.155 m); at 0.1 that RMS rose to 0.167 m. None: the rule is off.
-    warm_start : bool
-        Start each wider arrangement's selection from the last selection made, carried onto
-        its finer faces (`candidates.refined_selection`): HiGHS holds a closed incumbent from
-        its first node, so a solve stopped at its time limit returns at least that. With it
-        (and HiGHS through highspy in place of scipy's), City3D's large block without its
-        footprint: its 5198-face full arrangement gave no closed model in 2 s (scipy's), now
-        one that explains 56% of the support (36% on the restricted one; 53% from highspy
-        unstarted); RMS 8.6 -> 5.0 m. Building3D #1: 9 -> 22 faces, RMS 2.96 -> 1.89 m. The
-        other 92 real buildings and `benchmarks/reconstruction.py`'s other 585 models: the
-        same (`python benchmarks/speed_ab.py --base 9bb5166 --set building3d city3d
-        city3d_large`, `python benchmarks/solver_limits.py`). Off, of `rules.py`'s 499 cases
-        one real model and one real crop of the tuning halves move, none held out: Building3D
-        #1's completion pass stops its full arrangement at the limit, started at a lower
-        objective, unstarted at a lower RMS (`--try no_warm_start:search.warm_start=False`).
     """
 
     margin_spacings: float = 8.0
@@ -93,7 +93,6 @@ class SearchConfig:
     early_seconds: float = 3.0
     improve_seconds: float = 1.0
     dropped_roof: float | None = 0.05
-    warm_start: bool = True
 
     def __post_init__(self):
         if not self.widenings or any(not (w > 0) for w in self.widenings):
@@ -180,7 +179,7 @@ class _Search:
         try:
             with self.timed("select"):
                 start = None
-                if self.last is not None and self.config.search.warm_start:
+                if self.last is not None:
                     start = refined_selection(*self.last, candidates)
                 selected, report = select_faces(candidates, energy, self.weights, self.select_config(final), start)
         except ReconstructionFailed:
