@@ -287,3 +287,14 @@ def test_a_start_is_kept_as_the_incumbent_of_a_solve_cut_short():
     with pytest.raises(ReconstructionFailed, match="no feasible selection"):
         select_faces(candidates, energy, config=short)
 
+
+
+def test_without_highspy_the_selection_fails_typed_and_names_the_package(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "highspy", None)  # an import of it then raises ImportError
+    candidates = _random_candidates()
+    n = len(candidates.faces)
+    energy = FaceEnergy(np.ones(n), np.ones(n), np.ones(n), np.zeros(n), n, 50.0)
+    with pytest.raises(ReconstructionFailed, match="pip install highspy"):
+        select_faces(candidates, energy)

@@ -379,7 +379,10 @@ def solve_milp(problem: tuple, time_limit: float, mip_gap: float, upper: np.ndar
                start: np.ndarray | None = None) -> MilpOutcome:
     """HiGHS (through highspy, its own binding) on `build_problem`'s tuple, ``upper`` replacing
     its upper bounds and ``start`` (all variables, `full_solution`) its first incumbent."""
-    import highspy
+    try:
+        import highspy
+    except ImportError as error:  # a runtime requirement (setup.cfg); a lean install may lack it
+        raise ImportError("the face selection needs highspy, HiGHS's own binding: pip install highspy") from error
 
     c, integrality, lower, default_upper, matrix, row_lo, row_hi, _ = problem
     upper = default_upper if upper is None else upper
