@@ -212,14 +212,17 @@ class CompletionPolicy:
         ``unobserved`` share over `quality.QualityGate.max_unobserved`, that flag's threshold,
         not chosen again): the footprint gives the plan, and a roof whose details (dormers,
         chimneys, a mansard's steps) the model leaves out misses points that a network's
-        cannot give. On the shared Amsterdam tiles (BAG footprints), 3 of the 9 buildings the
-        tiles hold whole were completed so and flagged ``"rests_on_predictions"``; with the rule
-        none is (`benchmarks/party_walls.py`). The City3D and Building3D scans given their whole
-        model's plan (`benchmarks/results/rules.md`, ``real_whole_footprint``, 93): off, 3
-        models change, none for the better (two gain a face on predictions, flagged so; one
-        fits its points 3% worse in RMS). The real 25% crops given the truth's plan (`benchmarks/results/
-        generalisation.md`, the ``_footprint`` rows, 240 crops): not one model changed, their
-        crops leave more than 8% of the footprint unobserved.
+        cannot give. When it came, on the shared Amsterdam tiles (BAG footprints), 3 of the 9
+        buildings the tiles hold whole were completed so and flagged ``"rests_on_predictions"``;
+        with the rule none was (`benchmarks/party_walls.py`); and the City3D and Building3D
+        scans given their whole model's plan (93) had 3 models change off, none for the better.
+        Since then the completed models are no longer kept: off, no model of those 93 moves
+        (`benchmarks/results/rules.md`, ``real_whole_footprint``), but 8 of the 91 closed ones
+        run a completion pass against 1 with the rule, 22.2 s against 20.7 s in all
+        (`benchmarks/results/footprint_passes.md`): the rule now saves time. The real 25% crops
+        given the truth's plan (`benchmarks/results/generalisation.md`, the ``_footprint`` rows,
+        240 crops): not one model changed, their crops leave more than 8% of the footprint
+        unobserved.
     max_airborne_walls : float
         ``complete=True`` without a caller's model completes a scan whose near-vertical planes
         (within 10 degrees) hold under this share of its thinned points with `airborne_model`
