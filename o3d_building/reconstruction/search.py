@@ -77,7 +77,9 @@ class SearchConfig:
         499 cases none moved (`--try improve_1s:search.improve_seconds=1.0`,
         `benchmarks/results/rules_tried.md`); the large block without its footprint, whose two
         passes each stop a full arrangement at this limit, 7.4-7.9 s -> 5.5 s on one machine,
-        the same model (at 0.5 s: 4.8 s, the same model, not measured further).
+        the same model. At 0.5 s (4.8 s there) none of those 499 moved either, but of
+        `benchmarks/reconstruction.py`'s 586 models one did (a 0.57 s solve cut short; `rules_tried.md`):
+        not kept, a slower machine would cut more.
     dropped_roof : float or None
         A closed model that keeps no face of detected roof planes holding more than this share
         of the scanned points is not accepted at once: the arrangement is widened (such a part
