@@ -96,6 +96,32 @@ def test_a_missing_or_degenerate_footprint_is_a_footprint_error(tmp_path):
         footprint_polygon(np.array([[0.0, 0.0], [1.0, 1.0]]), np.zeros(3))
 
 
+def test_a_shapely_multipolygon_footprint_gives_its_largest_part_and_a_line_is_refused():
+    # A two-part plan (a model's, or a cadastre's) once reached the outline stage whole and
+    # failed there as an internal error.
+    import shapely
+
+    parts = shapely.MultiPolygon([shapely.box(0, 0, 10, 8), shapely.box(20, 0, 23, 3)])
+    polygon = footprint_polygon(parts, np.zeros(3))
+    assert polygon.geom_type == "Polygon" and polygon.area == pytest.approx(80.0)
+    with pytest.raises(FootprintError, match="not a LineString"):
+        footprint_polygon(shapely.LineString([(0, 0), (5, 5)]), np.zeros(3))
+
+
+def test_a_two_part_footprint_reconstructs_on_its_largest_part():
+    import shapely
+
+    import o3d_building as ob
+    from o3d_building import synthetic
+
+    truth = synthetic.make_building("gable", seed=0)
+    cloud = synthetic.scan_airborne(truth, 8000, seed=0, noise=0.03, wall_density=0.02).points
+    lo, hi = cloud[:, :2].min(axis=0), cloud[:, :2].max(axis=0)
+    parts = shapely.MultiPolygon([shapely.box(*lo, *hi), shapely.box(hi[0] + 5, lo[1], hi[0] + 7, lo[1] + 2)])
+    result = ob.reconstruct(cloud, return_result=True, footprint=parts)
+    assert result.watertight
+
+
 def _lonlat_copy(path, out, crs_member=None):
     """The GeoJSON at ``path`` (EPSG:28992) with every coordinate turned to lon/lat."""
     pyproj = pytest.importorskip("pyproj", reason="the gis extra (pyproj) is not installed")

@@ -206,7 +206,9 @@ def footprint_polygon(footprint, offset: np.ndarray):
     footprint : (K, 2) or (K, 3) array, shapely Polygon, GeoJSON dict / path, OBJ, GPKG or SHP path
         Ring(s) in the input's frame (metres). An OBJ's faces (or its vertices in order) form the
         ring; a GeoJSON Polygon / Feature / FeatureCollection, a GeoPackage or a Shapefile
-        (the ``gis`` extra) takes its first polygon, holes kept (a MultiPolygon its largest part).
+        (the ``gis`` extra) takes its first polygon, holes kept. A MultiPolygon (shapely's or
+        GeoJSON's) gives its largest part; a tile gives each part its own model
+        (`read_footprint_layer`).
     offset : (3,) float64
         The local frame's origin (`frame.Recentred.offset`).
     """
@@ -234,13 +236,15 @@ def footprint_polygon(footprint, offset: np.ndarray):
         if geometry.get("type") == "Feature":
             geometry = geometry["geometry"]
         footprint = shapely.geometry.shape(geometry)
-        if footprint.geom_type == "MultiPolygon":
-            footprint = max(footprint.geoms, key=lambda g: g.area)
     if not hasattr(footprint, "geom_type"):
         ring = np.asarray(footprint, dtype=np.float64)
         if ring.ndim != 2 or ring.shape[0] < 3 or ring.shape[1] < 2:
             raise FootprintError(f"a footprint ring needs at least 3 points of x y, got shape {ring.shape}")
         footprint = shapely.Polygon(ring[:, :2])
+    if footprint.geom_type == "MultiPolygon" and not footprint.is_empty:
+        footprint = max(footprint.geoms, key=lambda g: g.area)
+    if footprint.geom_type != "Polygon":
+        raise FootprintError(f"a footprint is a polygon, not a {footprint.geom_type}")
     shifted = shapely.affinity.translate(footprint, xoff=-offset[0], yoff=-offset[1])
     if not shifted.is_valid or shifted.area <= 0:
         from shapely.validation import explain_validity
