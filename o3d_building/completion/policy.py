@@ -189,6 +189,12 @@ class CompletionPolicy:
         10038 (held out, viewpoint 2) 8.7 -> 6.2% off, better; Building3D 10 (viewpoint 1)
         0.4 -> 4.0% off, plain's own figure. Within 5% 121 -> 121; worse than plain 3 -> 1
         (City3D 62, a completion that grew the model).
+        Tried and not kept (on e63f48f): a shrinking completion kept where it explains at least
+        ``max_fit_loss`` more of the observed points. On `rules.py`'s cases 3 models better
+        (Building3D 10053 whole, RMS 0.46 -> 0.19 m; two roofless courtyards 39% -> 10% and
+        22% -> 6% off), none worse; but on the 465 five-view real crops (``ours_auto`` of
+        `benchmarks/results/incomplete_real_views.md`, in a worktree) 1 crop better and 4 worse,
+        City3D 6's view 2 from 22% over to 93% under, the count within 5% the same (79).
         The share itself was chosen with a footprint, before the 0 there, on the real 25% crops
         of `benchmarks/results/generalisation.md` (first two of PF-Net's viewpoints, 48 crops,
         ``auto_footprint``):
