@@ -8,8 +8,8 @@ defaults, on four kinds of scan and on both halves of each.
 ``--try NAME:ASSIGNMENTS`` measures a guard that has no row of its own (before removing it, say):
 its row switches the config as asked (``stage.field=value`` or ``field=value``, comma-separated,
 values as Python literals), against the defaults (against ``complete=True`` where it sets that),
-on the same cases. Those rows go to ``benchmarks/results/rules_tried.md`` (rewritten), not to the
-ledger's files.
+on the same cases. Those rows go to ``benchmarks/results/rules_tried.md`` and, case by case with
+the defaults' rows, ``rules_tried.csv`` (both rewritten), not to the ledger's files.
 
 Scans (a case each; ``first`` is the half the rules were tuned on, ``second`` is held out):
 - ``synthetic_whole``: every synthetic kind, complete scans (20 000 points, 2 cm noise) and
@@ -329,8 +329,14 @@ def _run(rules: list, all_cases: list, workers: int) -> list:
         return list(pool.map(run_case, jobs, chunksize=4))
 
 
+#: The columns of a case's row in ``rules.csv`` and ``rules_tried.csv``.
+KEYS = ["set", "half", "case", "rule", "usable", "faces", "volume", "volume_error", "rms", "flags", "error"]
+
+
 def _tried(args, all_cases, start: float) -> None:
-    """The ``--try`` rows: measured like the rules', written to ``rules_tried.md`` alone."""
+    """The ``--try`` rows: measured like the rules', written to ``rules_tried.md`` alone, and case
+    by case (the defaults' rows too) to ``rules_tried.csv``, so that the cases a config moved
+    can be named."""
     tried = dict(args.tried)
     for name, changes in tried.items():
         RULES[name] = ("ad hoc: " + ", ".join(f"{k}={v}" for k, v in changes.items()), changes)
@@ -341,6 +347,8 @@ def _tried(args, all_cases, start: float) -> None:
              "Each row: the config so switched against the defaults (against `complete=True` where it sets that), "
              "case by case (the module docstring says what moved, better and worse mean).", "",
              *rule_table(rows, list(tried)), "", *tried_flags(rows, list(tried))]
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    tables.write_csv(RESULTS / "rules_tried.csv", rows, KEYS)
     (RESULTS / "rules_tried.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -365,8 +373,7 @@ def main(argv=None) -> None:
         rows = [_typed(r) for r in csv.DictReader(open(RESULTS / "rules.csv")) if r["rule"] not in ran] + rows
     every = [rule for rule in RULES if any(r["rule"] == rule for r in rows)]
     RESULTS.mkdir(parents=True, exist_ok=True)
-    keys = ["set", "half", "case", "rule", "usable", "faces", "volume", "volume_error", "rms", "flags", "error"]
-    tables.write_csv(RESULTS / "rules.csv", rows, keys)
+    tables.write_csv(RESULTS / "rules.csv", rows, KEYS)
     commit = tables.commit()
     lines = [f"# Rules switched off (benchmarks/rules.py, {time.strftime('%Y-%m-%d')}, {commit})", "",
              f"`python benchmarks/rules.py{' --rules ' + ' '.join(args.rules) if args.rules != list(RULES) else ''}"

@@ -193,3 +193,22 @@ def test_tried_flags_counts_off_flagged_silent_and_flagged_whole_models_per_conf
     other = next(line for line in lines if line.startswith("| other |"))
     assert default == "| default | 1 of 2 (50%) | 0 | 1 | 1 of 2 |"
     assert other == "| other | 0 of 0 (0%) | 1 | 1 | 1 of 1 |"
+
+
+def test_a_try_writes_every_case_row_beside_its_table(monkeypatch, tmp_path):
+    # The --try table counts the models a config moved; its csv names them, case by case.
+    import argparse
+    import csv
+
+    rules = _rules_benchmark()
+    monkeypatch.setattr(rules, "RESULTS", tmp_path)
+    rows = [{"set": "real_whole", "half": "first", "case": "city3d-0", "rule": rule, "usable": True, "faces": faces,
+             "volume": 100.0, "rms": 0.1, "flags": ""} for rule, faces in (("default", 6), ("halved", 7))]
+    monkeypatch.setattr(rules, "_run", lambda names, cases, workers: rows)
+    monkeypatch.setitem(rules.RULES, "halved", ("", {}))
+    args = argparse.Namespace(tried=[("halved", {"select": {"mip_gap": 0.5}})], raw_tried=["halved:select.mip_gap=0.5"],
+                              workers=1)
+    rules._tried(args, [("real_whole", "first", "city3d-0", None, None, None)], 0.0)
+    written = list(csv.DictReader(open(tmp_path / "rules_tried.csv")))
+    assert [(r["rule"], r["faces"]) for r in written] == [("default", "6"), ("halved", "7")]
+    assert (tmp_path / "rules_tried.md").read_text().count("| halved |") >= 1
