@@ -26,6 +26,7 @@ import tables  # noqa: E402
 from rules import whole_plan  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
+from o3d_building.completion import policy  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 VARIANTS = {"default": True, "footprint_hole_only off": False}
@@ -34,7 +35,7 @@ VARIANTS = {"default": True, "footprint_hole_only off": False}
 def second_pass(result) -> bool:
     """Whether ``"auto"`` ran its completion pass for ``result``: kept (it then holds the
     network's points) or not (its ``completion`` says so)."""
-    return result.predictions_given > 0 or "completion tried" in (result.completion or "")
+    return result.predictions_given > 0 or policy.NOT_KEPT in (result.completion or "")
 
 
 def main() -> None:

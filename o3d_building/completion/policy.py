@@ -429,6 +429,10 @@ def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, 
     return float(np.mean(outside & (distance > keep_out * spacing)))
 
 
+#: How ``completion`` ends on a first model kept over the completed one (`reconstruct_auto`).
+NOT_KEPT = "completion tried, not kept"
+
+
 def reconstruct_auto(world: np.ndarray, config, footprint=None):
     """``complete="auto"``: the scan's own model, completed only when it shows a hole.
 
@@ -458,7 +462,7 @@ def reconstruct_auto(world: np.ndarray, config, footprint=None):
     if plain is None and not result.watertight:
         raise plain_error  # the completion did not rescue a scan that failed on its own
     if result is plain and plain is not None:
-        plain.completion = f"{reason}; completion tried, not kept"
+        plain.completion = f"{reason}; {NOT_KEPT}"
     else:
         result.flags = [*policy.carried_flags(plain, result), *result.flags]
         result.completion_outside = plain.completion_outside if plain is not None else float("nan")

@@ -438,10 +438,7 @@ def refined_selection(coarse: CandidateSet, selected: np.ndarray, fine: Candidat
     fine_plane = np.array([f.plane for f in fine.faces], dtype=np.int64)
     ids, size = _corner_ids(fine.faces)
     inside = np.add.reduceat(fine.vertices[ids], np.cumsum(size) - size, axis=0) / size[:, None]
-    ids, size = _corner_ids([coarse.faces[k] for k in kept])
-    # Corners padded by repeating the last: a padded edge has no length and tests as inside.
-    end = np.cumsum(size)
-    corners = coarse.vertices[ids[np.minimum((end - size)[:, None] + np.arange(size.max()), end[:, None] - 1)]]  # (S, C, 3)
+    corners = coarse.vertices[padded_corners([coarse.faces[k] for k in kept])]  # (S, C, 3)
     edges = np.roll(corners, -1, axis=1) - corners
     kept_plane = np.array([coarse.faces[k].plane for k in kept], dtype=np.int64)
     # Every (kept coarse face, fine face of its plane) pair, the fine faces grouped by plane.
@@ -464,6 +461,14 @@ def _corner_ids(faces: list) -> tuple[np.ndarray, np.ndarray]:
     """The faces' corner vertex ids one face after another, and each face's count."""
     size = np.array([len(f.corners) for f in faces], dtype=np.int64)
     return np.concatenate([f.corners for f in faces]).astype(np.int64), size
+
+
+def padded_corners(faces: list) -> np.ndarray:
+    """(F, K) int64: each face's corner vertex ids, padded to the most corners by repeating its
+    last. A padded edge has no length: an inside test over the edges excludes nothing by it."""
+    ids, size = _corner_ids(faces)
+    end = np.cumsum(size)
+    return ids[np.minimum((end - size)[:, None] + np.arange(size.max()), end[:, None] - 1)]
 
 
 def _cells_of_plane(i: int, clipped, lines: dict, verts, all_normals, all_offsets, n_planes: int, n_before: int, config) -> list:

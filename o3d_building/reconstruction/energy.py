@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .candidates import CandidateSet
+from .candidates import CandidateSet, padded_corners
 from ..geometry.polygons import _plane_basis
 
 __all__ = ["EnergyConfig", "FaceEnergy", "compute_energy"]
@@ -197,11 +197,7 @@ def compute_energy(
             if cache is not None:
                 cache[plane] = samples
         origin, basis, uv, weight, centres = samples
-        lengths = np.array([len(candidates.faces[f].corners) for f in face_ids])
-        flat = np.concatenate([candidates.faces[f].corners for f in face_ids])
-        width = int(lengths.max())
-        padded = flat[(np.cumsum(lengths) - lengths)[:, None] + np.minimum(np.arange(width)[None, :], lengths[:, None] - 1)]
-        corners = (candidates.vertices[padded] - origin) @ basis.T
+        corners = (candidates.vertices[padded_corners([candidates.faces[f] for f in face_ids])] - origin) @ basis.T
         face_ids = np.asarray(face_ids)
         support[face_ids] = _sum_inside(uv, weight, corners)
         covered[face_ids] = np.minimum(_sum_inside(centres, None, corners) * cell * cell, area[face_ids])
