@@ -223,8 +223,8 @@ class CompletionPolicy:
         with the rule none was (`benchmarks/party_walls.py`); and the City3D and Building3D
         scans given their whole model's plan (93) had 3 models change off, none for the better.
         Since then the completed models are no longer kept: off, no model of those 93 moves
-        (`benchmarks/results/rules.md`, ``real_whole_footprint``), but 8 of the 91 closed ones
-        run a completion pass against 1 with the rule, 22.2 s against 20.7 s in all
+        (`benchmarks/results/rules.md`, ``real_whole_footprint``), but 9 of the 92 closed ones
+        run a completion pass against 2 with the rule, 23.0 s against 21.5 s in all
         (`benchmarks/results/footprint_passes.md`): the rule now saves time. The real 25% crops
         given the truth's plan (`benchmarks/results/generalisation.md`, the ``_footprint`` rows,
         240 crops): not one model changed, their crops leave more than 8% of the footprint
