@@ -76,10 +76,12 @@ def compare(base, files, reps: int) -> dict:
     """Per building: the median of ``reps`` timed runs of each version, alternating the order,
     and whether both gave the same model (polygon count, RMS within 1%)."""
     times = {"base": [], "tree": []}
+    stages = {"base": [], "tree": []}  # per building, each stage's median seconds over the runs
     models = []
     for k, path in enumerate(files):
         points = np.asarray(ob.read_point_cloud(path).points)
         runs = {"base": [], "tree": []}
+        stage_runs = {"base": [], "tree": []}
         results = {}
         for rep in range(reps):
             order = (("base", base), ("tree", ob)) if (k + rep) % 2 == 0 else (("tree", ob), ("base", base))
@@ -90,8 +92,11 @@ def compare(base, files, reps: int) -> dict:
                 except Exception as error:  # a failure is a model too: it is compared, not timed away
                     results[name] = error
                 runs[name].append(time.perf_counter() - start)
+                stage_runs[name].append(dict(getattr(results[name], "timings", None) or {}))
         for name in times:
             times[name].append(statistics.median(runs[name]))
+            named = {stage for run in stage_runs[name] for stage in run}
+            stages[name].append({stage: statistics.median(run.get(stage, 0.0) for run in stage_runs[name]) for stage in named})
         row = {"building": path.name}
         for name in ("base", "tree"):
             got = results[name]
@@ -112,7 +117,23 @@ def compare(base, files, reps: int) -> dict:
                          for name, a in attempts.items()},
             "n": len(files), "base_median_s": statistics.median(times["base"]), "tree_median_s": statistics.median(times["tree"]),
             "ratio_median": float(np.median(ratios)), "ratio_q25": float(np.quantile(ratios, 0.25)),
-            "ratio_q75": float(np.quantile(ratios, 0.75)), "same": len(same), "better": better, "worse": worse}
+            "ratio_q75": float(np.quantile(ratios, 0.75)), "same": len(same), "better": better, "worse": worse,
+            "stages": stages}
+
+
+def stage_table(rows: dict) -> list[str]:
+    """Per set and stage (`ReconstructionResult.timings`): the median over buildings of each
+    version's seconds in it, and the median of the per-building ratios where both spent time."""
+    lines = ["| set | stage | base median ms | working tree median ms | ratio median |", "|---|---|---|---|---|"]
+    for name, r in rows.items():
+        base, tree = r["stages"]["base"], r["stages"]["tree"]
+        for stage in sorted({s for b in base + tree for s in b}):
+            b = np.array([x.get(stage, 0.0) for x in base])
+            t = np.array([x.get(stage, 0.0) for x in tree])
+            both = (b > 0) & (t > 0)
+            ratio = f"{np.median(t[both] / b[both]):.3f}" if both.any() else "-"
+            lines.append(f"| {name} | {stage} | {1000 * np.median(b):.1f} | {1000 * np.median(t):.1f} | {ratio} |")
+    return lines
 
 
 def _attempts(result) -> int:
@@ -183,6 +204,8 @@ def main(argv=None) -> None:
         cells = [f"{n1} / {n2} / {n3}, mean {mean:.2f}" if n else "-" for n, n1, n2, n3, mean in
                  (r["attempts"]["base"], r["attempts"]["tree"])]
         lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
+    lines += ["", "Time per stage (`result.timings`; the stages a version does not time are absent from its column):", "",
+              *stage_table(rows)]
     if cold is not None:
         lines += ["", f"Cold start: `o3d-building reconstruct {cold_file.name} -o model.obj` in a fresh process, the median of "
                   f"{args.cold} runs each, alternated: base {cold['base_s']:.2f} s, working tree {cold['tree_s']:.2f} s, "

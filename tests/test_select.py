@@ -38,7 +38,8 @@ def test_every_segment_constraint_is_zero_or_two():
     candidates = _cube_candidates()
     n = len(candidates.faces)
     energy = FaceEnergy(np.ones(n), np.zeros(n), np.ones(n), np.zeros(n), n, 10.0)
-    c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, EnergyConfig())
+    c, integrality, lower, upper, matrix, lo, hi, face_var = build_problem(candidates, energy, EnergyConfig(), merged=False)
+    n_faces = len(face_var)
     assert n_faces == n and integrality[:n].all()
     multi = [fs for fs in candidates.segment_faces if len(fs) >= 2]
     # One equality row per shared segment, with a -2 on its y variable.
@@ -86,7 +87,8 @@ def test_sharp_rows_follow_every_face_at_a_segment_of_several_planes():
     candidates = _random_candidates()
     n = len(candidates.faces)
     energy = FaceEnergy(np.ones(n), np.zeros(n), np.ones(n), np.zeros(n), n, 10.0)
-    c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, EnergyConfig())
+    c, integrality, lower, upper, matrix, lo, hi, face_var = build_problem(candidates, energy, EnergyConfig(), merged=False)
+    n_faces = len(face_var)
     plane = [f.plane for f in candidates.faces]
     multi = [fs for fs in candidates.segment_faces if len(fs) >= 2]
     expected, owners = [], []
@@ -151,8 +153,8 @@ def test_sharp_rows_keep_polyfits_optimum_with_a_bound_never_weaker():
     for _ in range(5):
         energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 20 * n, 50.0)
         weights = EnergyConfig(complexity=rng.uniform(0.1, 2.0))
-        c, integrality, lower, upper, matrix, lo, hi, n_faces = build_problem(candidates, energy, weights)
-        pairwise = _pairwise_problem(candidates, c, matrix, lo, hi, n_faces)
+        c, integrality, lower, upper, matrix, lo, hi, face_var = build_problem(candidates, energy, weights, merged=False)
+        pairwise = _pairwise_problem(candidates, c, matrix, lo, hi, len(face_var))
         ours, polyfit = [], []
         for rows, row_lo, row_hi in ((matrix, lo, hi), pairwise):
             for kind in (integrality, np.zeros_like(integrality)):
@@ -270,6 +272,64 @@ def test_full_solution_prices_a_selection_as_the_milp_does():
     rows = matrix @ x
     assert np.all(rows >= row_lo - 1e-9) and np.all(rows <= row_hi + 1e-9)
     assert c @ x == pytest.approx(report.objective, abs=1e-9)
+
+
+def test_the_merged_problem_has_the_full_problems_optima_and_prices():
+    """Faces joined by a segment of two live faces share a variable, the others none: on random
+    energies the merged MILP keeps the full one's optimal selection at its objective, prices
+    any closed selection as the full one does, and is smaller."""
+    from o3d_building.reconstruction.select import full_solution, solve_milp
+
+    candidates = _random_candidates()
+    n = len(candidates.faces)
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
+        weights = EnergyConfig(complexity=rng.uniform(0.1, 2.0))
+        full, merged = (build_problem(candidates, energy, weights, merged=m) for m in (False, True))
+        assert len(merged.c) < len(full.c) and merged.n_face_vars < n
+        outcomes = [solve_milp(p, 10.0, 1e-9) for p in (full, merged)]
+        assert all(o.status == "optimal" for o in outcomes)
+        assert outcomes[0].objective == pytest.approx(outcomes[1].objective, abs=1e-9)
+        selected = full.selection(outcomes[0].x)
+        assert np.array_equal(selected, merged.selection(outcomes[1].x))
+        prices = [p.c @ full_solution(p, selected) for p in (full, merged)]
+        assert prices[0] == pytest.approx(prices[1], abs=1e-12)
+    # Faces that share a variable and disagree: no start.
+    pair = np.flatnonzero(np.bincount(merged.face_var[merged.face_var >= 0]) >= 2)[0]
+    split = np.zeros(n, dtype=bool)
+    split[np.flatnonzero(merged.face_var == pair)[0]] = True
+    assert full_solution(merged, split) is None
+
+
+def test_an_integral_relaxation_is_the_milps_optimum_and_a_fractional_one_is_branched():
+    """The linear relaxation first: integral, it is returned (no branch and bound); fractional,
+    HiGHS's MIP decides, to the optimum the MIP alone finds. An empty problem selects nothing."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    from o3d_building.reconstruction.select import solve_milp
+
+    candidates = _random_candidates()
+    n = len(candidates.faces)
+    rng = np.random.default_rng(5)
+    messages = set()
+    for _ in range(12):
+        energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
+        problem = build_problem(candidates, energy, EnergyConfig(complexity=rng.uniform(0.1, 3.0)))
+        outcome = solve_milp(problem, 10.0, 1e-9)
+        reference = milp(problem.c, integrality=problem.integrality, bounds=Bounds(problem.lower, problem.upper),
+                         constraints=[LinearConstraint(problem.matrix, problem.row_lower, problem.row_upper)])
+        assert outcome.status == "optimal" and outcome.objective == pytest.approx(reference.fun, abs=1e-9)
+        x = outcome.x[problem.integrality > 0]
+        assert np.array_equal(x, np.round(x))
+        messages.add(outcome.message == "integral linear relaxation")
+    assert messages == {True, False}
+    empty = build_problem(candidates, FaceEnergy(np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n), n, 50.0), EnergyConfig())
+    no_faces = empty._replace(c=np.zeros(0), integrality=np.zeros(0, dtype=int), lower=np.zeros(0), upper=np.zeros(0),
+                              matrix=empty.matrix[:0, :0], row_lower=np.zeros(0), row_upper=np.zeros(0),
+                              face_var=np.full(n, -1))
+    outcome = solve_milp(no_faces, 10.0, 1e-9)
+    assert outcome.status == "optimal" and not no_faces.selection(outcome.x).any()
 
 
 def test_a_start_is_kept_as_the_incumbent_of_a_solve_cut_short():

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import ReconstructionFailed
 from ..geometry.polygons import _plane_basis, neighbour_components
+from .arrangement import Cells, TooManyCells, arrangement, codes_of, triplets_of
 
 __all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates", "refined_selection"]
 
@@ -128,43 +129,6 @@ class CandidateSet:
         return np.repeat(np.arange(len(self.segment_face_start) - 1), np.diff(self.segment_face_start))
 
 
-class _Vertices:
-    """Plane-triplet vertices, each computed once."""
-
-    def __init__(self, normals: np.ndarray, offsets: np.ndarray):
-        self.normals, self.offsets = normals, offsets
-        # Plain floats for the per-cell arithmetic of `_split` (numpy's per-call overhead
-        # exceeds the work on rings of a few vertices).
-        self.normal_floats = normals.tolist()
-        self.offset_floats = offsets.tolist()
-        self.key_to_id: dict = {}
-        self.coords: list = []
-        self.planes: list = []
-
-    def get(self, a: int, b: int, c: int) -> int:
-        key = tuple(sorted((a, b, c)))
-        found = self.key_to_id.get(key)
-        if found is not None:
-            return found
-        # n_a.x = -d_a for three planes, by Cramer's rule in plain floats (np.linalg.solve
-        # costs 6 us a call here); a singular triplet falls back to it, which raises.
-        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (self.normal_floats[k] for k in key)
-        da, db, dc = (-self.offset_floats[k] for k in key)
-        # The cross products b x c, c x a, a x b.
-        bc = (by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx)
-        ca = (cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax)
-        ab = (ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
-        det = ax * bc[0] + ay * bc[1] + az * bc[2]
-        if abs(det) < 1e-12:
-            point = tuple(np.linalg.solve(self.normals[list(key)], -self.offsets[list(key)]).tolist())
-        else:
-            point = tuple((da * bc[k] + db * ca[k] + dc * ab[k]) / det for k in range(3))
-        self.key_to_id[key] = len(self.coords)
-        self.coords.append(point)
-        self.planes.append(set(key))
-        return self.key_to_id[key]
-
-
 def _box_planes(lo: np.ndarray, hi: np.ndarray):
     normals, offsets = [], []
     for axis in range(3):
@@ -173,135 +137,6 @@ def _box_planes(lo: np.ndarray, hi: np.ndarray):
         normals += [n, n.copy()]
         offsets += [-lo[axis], -hi[axis]]
     return np.array(normals), np.array(offsets)
-
-
-# Pairs of box planes (indices after the supporting planes) that meet in a box edge.
-_BOX_EDGE_PAIRS = np.array([(a, b) for a in range(6) for b in range(a + 1, 6) if a // 2 != b // 2])
-
-
-def _box_edge_crossings(n_planes: int, verts: _Vertices, lo, hi):
-    """Where each plane meets the box's twelve edges (each the meeting of two box planes of
-    different axes): (P, 12, 3) points, nan where the plane runs parallel to the edge, and
-    (P, 12) whether the point lies on the box. All planes at once (one batched solve)."""
-    pairs = _BOX_EDGE_PAIRS + n_planes
-    triplets = np.concatenate([np.repeat(np.arange(n_planes), len(pairs))[:, None], np.tile(pairs, (n_planes, 1))], axis=1)
-    matrices = verts.normals[triplets]
-    solvable = np.abs(np.linalg.det(matrices)) >= 1e-12
-    points = np.full((len(triplets), 3), np.nan)
-    points[solvable] = np.linalg.solve(matrices[solvable], -verts.offsets[triplets[solvable]][..., None])[..., 0]
-    inside = solvable & np.all(points >= lo - 1e-9, axis=1) & np.all(points <= hi + 1e-9, axis=1)
-    return points.reshape(n_planes, len(pairs), 3), inside.reshape(n_planes, len(pairs))
-
-
-def _clip_to_box(i: int, n_planes: int, verts: _Vertices, basis: np.ndarray, crossings):
-    """Plane i inside the box: a convex ring of vertex ids and the plane of each edge;
-    ``crossings`` from `_box_edge_crossings`. The vertices on the box are made (once each) by
-    ``verts``."""
-    pts, ids = [], []
-    pairs = _BOX_EDGE_PAIRS + n_planes
-    points, inside = crossings[0][i], crossings[1][i]
-    for (pa, pb), point in zip(pairs[inside].tolist(), points[inside]):
-        ids.append(verts.get(i, pa, pb))
-        pts.append(point)
-    if len(ids) < 3:
-        return None
-    ids = np.array(ids)
-    uv = (np.array(pts) - np.mean(pts, axis=0)) @ basis.T
-    order = np.argsort(np.arctan2(uv[:, 1], uv[:, 0]))
-    ring = list(dict.fromkeys(ids[order].tolist()))
-    edge_planes = []
-    for k in range(len(ring)):
-        shared = (verts.planes[ring[k]] & verts.planes[ring[(k + 1) % len(ring)]]) - {i}
-        edge_planes.append(min(shared) if shared else -1)
-    return ring, edge_planes
-
-
-def _split(i, j, ring, edge_planes, positions, verts: _Vertices, allowed, line_point, line_dir):
-    """Split a convex cell of plane i by plane j where the chord meets the allowed interval.
-
-    ``positions`` are the ring's vertices as (x, y, z) tuples. Returns the two (ring, edge
-    planes, positions) halves, or None when the line misses the cell's interior or crosses it
-    outside ``allowed`` (a parameter interval along the line, whose point and direction are
-    float triples).
-    """
-    nx, ny, nz = verts.normal_floats[j]
-    offset = verts.offset_floats[j]
-    d = [nx * x + ny * y + nz * z + offset for x, y, z in positions]
-    tol = 1e-9
-    # Most cells lie wholly on one side of most planes: decide that before anything else.
-    if max(d) <= tol or min(d) >= -tol:
-        return None
-    side = [1 if v > tol else (-1 if v < -tol else 0) for v in d]
-    # Each half's vertices with where they came from: k >= 0 the ring's k-th vertex, -k - 1 the
-    # crossing on the ring's k-th edge.
-    pos_ring, neg_ring, chord = [], [], []
-    count = len(ring)
-    for k in range(count):
-        v = ring[k]
-        s, s_next = side[k], side[(k + 1) % count]
-        if s >= 0:
-            pos_ring.append((v, k))
-        if s <= 0:
-            neg_ring.append((v, k))
-        if s == 0:
-            chord.append(v)
-        if s * s_next < 0:
-            cross = verts.get(i, edge_planes[k], j)
-            chord.append(cross)
-            pos_ring.append((cross, -k - 1))
-            neg_ring.append((cross, -k - 1))
-    if len(chord) < 2:
-        return None
-    px, py, pz = line_point
-    dx, dy, dz = line_dir
-    t = [(x - px) * dx + (y - py) * dy + (z - pz) * dz for x, y, z in (verts.coords[c] for c in chord)]
-    if max(t) < allowed[0] or min(t) > allowed[1]:
-        return None
-    if len(pos_ring) < 3 or len(neg_ring) < 3:
-        return None
-    return _half(pos_ring, i, j, edge_planes, count, verts), _half(neg_ring, i, j, edge_planes, count, verts)
-
-
-# A plane's cells are tested against the other planes through their bounding spheres (numpy, all
-# at once) from this many on; below it, `_split`'s own test in plain floats is the cheaper.
-_MANY_CELLS = 24
-
-
-def _sphere(positions) -> tuple:
-    """(x, y, z, r): a sphere holding every vertex of a cell (its centroid, the largest distance
-    to it, grown by more than `_split`'s 1e-9 side tolerance, so that it skips only cells
-    `_split` would leave whole)."""
-    n = len(positions)
-    cx = sum(p[0] for p in positions) / n
-    cy = sum(p[1] for p in positions) / n
-    cz = sum(p[2] for p in positions) / n
-    radius = max(((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2) ** 0.5 for x, y, z in positions)
-    return (cx, cy, cz, radius * (1 + 1e-12) + 1e-8)
-
-
-def _half(entries, i, j, old_planes, old_count, verts: _Vertices):
-    """(ring, edge planes, positions) of one half of a split cell. An edge between the old
-    ring's k-th and next vertex keeps its plane; a new edge takes the plane its two vertices
-    share (j for the chord)."""
-    ring = [v for v, _ in entries]
-    planes = []
-    count = len(entries)
-    for k in range(count):
-        (a, origin_a), (b, origin_b) = entries[k], entries[(k + 1) % count]
-        if origin_a >= 0 and origin_b == (origin_a + 1) % old_count:
-            planes.append(old_planes[origin_a])
-        elif origin_a < 0 and origin_b < 0:
-            planes.append(j)  # two crossings: the chord, on j
-        elif origin_a < 0 or origin_b < 0:
-            # A vertex and a crossing (made of i, the crossed edge's plane e and j): the planes
-            # they share are those of {e, j} the vertex lies on, decided as below.
-            vertex, crossing = (a, origin_b) if origin_b < 0 else (b, origin_a)
-            on, e = verts.planes[vertex], old_planes[-crossing - 1]
-            planes.append(e if e in on and j not in on else j)
-        else:
-            shared = (verts.planes[a] & verts.planes[b]) - {i}
-            planes.append(j if j in shared or not shared else min(shared))
-    return ring, planes, [verts.coords[v] for v in ring]
 
 
 def _intervals(points, directions, centres, bases, rects):
@@ -357,17 +192,15 @@ def generate_candidates(
     box_normals, box_offsets = _box_planes(lo, hi)
     all_normals = np.concatenate([normals, box_normals])
     all_offsets = np.concatenate([offsets, box_offsets])
-    verts = _Vertices(all_normals, all_offsets)
     bases, centres, rects = _support_rectangles(normals, support, config.margin)
     lines = _pair_lines(normals, offsets, bases, centres, rects)
-    faces_raw = []
-    crossings = _box_edge_crossings(n_planes, verts, lo, hi)
-    for i in range(n_planes):
-        clipped = _clip_to_box(i, n_planes, verts, bases[i], crossings)
-        if clipped is not None:
-            cells = _cells_of_plane(i, clipped, lines, verts, all_normals, all_offsets, n_planes, len(faces_raw), config)
-            faces_raw.extend((i, ring, planes) for ring, planes, _ in cells)
-    return _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config)
+    try:
+        cut = arrangement(all_normals, all_offsets, n_planes, bases, lines, (lo, hi), config.max_faces)
+    except TooManyCells:
+        raise ArrangementTooLarge(
+            f"the arrangement of {n_planes} planes has more than {config.max_faces} candidate faces "
+            "(raise CandidateConfig.max_faces, or PlaneConfig.min_support / distance for fewer planes)") from None
+    return _assemble(*cut, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config)
 
 
 def _support_rectangles(normals: np.ndarray, support: list, margin: float):
@@ -471,61 +304,20 @@ def padded_corners(faces: list) -> np.ndarray:
     return ids[np.minimum((end - size)[:, None] + np.arange(size.max()), end[:, None] - 1)]
 
 
-def _cells_of_plane(i: int, clipped, lines: dict, verts, all_normals, all_offsets, n_planes: int, n_before: int, config) -> list:
-    """Plane ``i``'s box-clipped polygon cut by every plane whose line crosses its support: the
-    cells, each ``(ring, edge planes, corner coordinates)``. ``n_before``: cells of the planes
-    before, for `CandidateConfig.max_faces`."""
-    cells = [(*clipped, [verts.coords[v] for v in clipped[0]])]
-    spheres = None  # (len(cells), 4) once the plane has many cells
-    for j in range(n_planes):
-        line = lines.get((min(i, j), max(i, j)))
-        if line is None:
-            continue
-        line_point, direction, allowed = line
-        if spheres is None and len(cells) >= _MANY_CELLS:
-            spheres = np.array([_sphere(cell[2]) for cell in cells])
-        if spheres is None:
-            near = range(len(cells))
-        else:
-            # A cell whose bounding sphere lies wholly on one side of plane j cannot be split
-            # by it (`_split` would say so vertex by vertex): one numpy test for all cells
-            # leaves `_split` only the cells the plane passes through.
-            near = np.flatnonzero(np.abs(spheres[:, :3] @ all_normals[j] + all_offsets[j]) <= spheres[:, 3]).tolist()
-        halves = {}
-        for k in near:
-            split = _split(i, j, *cells[k], verts, allowed, line_point, direction)
-            if split is not None:
-                halves[k] = split
-        if not halves:
-            continue
-        # The cells in the same order as splitting them one after another would leave them.
-        next_cells, next_spheres = [], []
-        for k, cell in enumerate(cells):
-            pieces = halves.get(k, (cell,))
-            next_cells.extend(pieces)
-            if spheres is not None:
-                next_spheres.extend([_sphere(piece[2]) for piece in pieces] if k in halves else [spheres[k]])
-        cells = next_cells
-        if spheres is not None:
-            spheres = np.array(next_spheres)
-        if n_before + len(cells) > config.max_faces:
-            raise ArrangementTooLarge(
-                f"the arrangement of {n_planes} planes has more than {config.max_faces} candidate faces "
-                "(raise CandidateConfig.max_faces, or PlaneConfig.min_support / distance for fewer planes)")
-    return cells
-
-
-def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config):
-    """The `CandidateSet` of the raw cells: vertices welded, cells outside their plane's support
-    pruned, edges cut into atomic segments, each segment with the faces on it."""
-    if not faces_raw:
+def _assemble(cells, vertex_codes, points, n_planes, all_normals, all_offsets, bases, centres, rects, lo, hi, config):
+    """The `CandidateSet` of the raw cells (`_arrangement`): vertices welded, cells outside their
+    plane's support pruned, edges cut into atomic segments, each segment with the faces on it."""
+    if not len(cells.plane):
         return CandidateSet(vertices=np.zeros((0, 3)), faces=[], segments=np.zeros((0, 2), dtype=np.int64),
                             segment_face_start=np.zeros(1, dtype=np.int64), segment_face_ids=np.zeros(0, dtype=np.int64),
                             normals=all_normals[:n_planes], offsets=all_offsets[:n_planes], box=np.stack([lo, hi]))
-    weld, welded, rings = _welded_rings(verts, faces_raw, config)
+    by_code = np.argsort(vertex_codes)
+    ids = by_code[np.searchsorted(vertex_codes[by_code], codes_of(cells.triplet, cells.n_all))]
+    weld, welded, rings = _welded_rings(points, ids, cells, config)
     ring_flat, edge_flat, following, face_plane, lengths, area, n_pruned = _pruned(welded, rings, bases, centres, rects)
     face_of_entry = np.repeat(np.arange(len(face_plane)), lengths)
-    chain, chain_edge, last, edge_order = _edge_chains(verts, weld, welded, ring_flat, edge_flat, following, face_plane,
+    triplets = triplets_of(vertex_codes, cells.n_all)
+    chain, chain_edge, last, edge_order = _edge_chains(triplets, weld, welded, ring_flat, edge_flat, following, face_plane,
                                                        face_of_entry, all_normals)
     segments, pairs, traversals, new_rings = _segments(chain, chain_edge, last, edge_order, face_of_entry, len(welded),
                                                        len(face_plane))
@@ -547,21 +339,18 @@ def _assemble(verts, faces_raw, n_planes, all_normals, all_offsets, bases, centr
     )
 
 
-def _welded_rings(verts, faces_raw, config):
+def _welded_rings(points, ids, raw: Cells, config):
     """Coincident vertices welded (four or more planes through one point): the (V,) weld map,
     the (W, 3) welded vertices, and every ring of every raw cell with at least three corners
     left in one flat array (cell after cell) with the plane of the edge that starts at each
-    entry: ``(ring, edge plane, owner cell, cell plane, cells kept, lengths, starts, following)``."""
-    points = np.array(verts.coords)
+    entry: ``(ring, edge plane, owner cell, cell plane, cells kept, lengths, starts, following)``.
+    ``points`` (V, 3) are the vertices, ``ids`` (M,) the vertex ids of ``raw``'s ring entries."""
     weld = neighbour_components(points, config.weld_tolerance)
     welded = np.zeros((int(weld.max()) + 1, 3))
     welded[weld] = points
-    n_raw = len(faces_raw)
-    lengths = np.array([len(ring) for _, ring, _ in faces_raw], dtype=np.int64)
+    n_raw, lengths, edge_flat, cell_plane = len(raw.plane), raw.length, raw.edge, raw.plane
     owner = np.repeat(np.arange(n_raw), lengths)
-    ring_flat = weld[np.concatenate([ring for _, ring, _ in faces_raw])]
-    edge_flat = np.concatenate([planes for _, _, planes in faces_raw]).astype(np.int64)
-    cell_plane = np.array([plane for plane, _, _ in faces_raw], dtype=np.int64)
+    ring_flat = weld[ids]
     starts = np.cumsum(lengths) - lengths
     index = np.arange(len(ring_flat))
     following = np.where(index + 1 < starts[owner] + lengths[owner], index + 1, starts[owner])
@@ -602,7 +391,7 @@ def _pruned(welded, rings, bases, centres, rects):
             int(outside.sum()))
 
 
-def _edge_chains(verts, weld, welded, ring_flat, edge_flat, following, face_plane, face_of_entry, all_normals):
+def _edge_chains(triplets, weld, welded, ring_flat, edge_flat, following, face_plane, face_of_entry, all_normals):
     """Each edge cut at every vertex on its line (plane pair): the chain of each edge (its start,
     the vertices strictly between its ends in its direction, its end), flat, with the edge of
     each chain entry, whether the entry is its edge's last, and the edges in line order.
@@ -618,7 +407,7 @@ def _edge_chains(verts, weld, welded, ring_flat, edge_flat, following, face_plan
     line_of_entry = rank[line_of_entry.reshape(-1)]
     keys = keys[np.argsort(first_entry, kind="stable")]
     # Vertices on each line: a welded vertex lies on every pair of the planes it was made from.
-    entry_line, entry_vertex = _vertices_on_lines(verts, weld, len(welded), keys, n_all)
+    entry_line, entry_vertex = _vertices_on_lines(triplets, weld, len(welded), keys, n_all)
     line_p, line_q = np.divmod(keys, n_all)
     line_directions = np.cross(all_normals[line_p], all_normals[line_q])
     line_directions /= np.linalg.norm(line_directions, axis=1)[:, None]
@@ -713,11 +502,10 @@ def _unfolded(ring: list) -> list:
     return ring
 
 
-def _vertices_on_lines(verts: _Vertices, weld: np.ndarray, n_welded: int, keys: np.ndarray, n_all: int):
+def _vertices_on_lines(triplets: np.ndarray, weld: np.ndarray, n_welded: int, keys: np.ndarray, n_all: int):
     """(line, welded vertex) of every vertex on every line of ``keys`` (plane pairs ``p * n_all + q``,
     p < q): a vertex lies on each pair of the planes it was made from, and a welded vertex on
     each pair of its originals' planes together."""
-    triplets = np.array(list(verts.key_to_id), dtype=np.int64).reshape(-1, 3)  # sorted, in vertex-id order
     pair_keys = np.concatenate([triplets[:, 0] * n_all + triplets[:, 1], triplets[:, 0] * n_all + triplets[:, 2],
                                 triplets[:, 1] * n_all + triplets[:, 2]])
     pair_vertex = np.tile(weld, 3)
@@ -731,7 +519,7 @@ def _vertices_on_lines(verts: _Vertices, weld: np.ndarray, n_welded: int, keys: 
                  for p in planes for q in planes if p < q]
         pair_vertex = np.concatenate([pair_vertex, np.array([v for v, _ in extra], dtype=np.int64)])
         pair_keys = np.concatenate([pair_keys, np.array([k for _, k in extra], dtype=np.int64)])
-    # A plane id of -1 (an edge whose plane `_clip_to_box` could not name) makes no line.
+    # A plane id of -1 (an edge whose plane `arrangement` could not name) makes no line.
     valid = pair_keys >= 0
     unique = np.unique(pair_vertex[valid] * (n_all * n_all) + pair_keys[valid])
     pair_vertex, pair_keys = np.divmod(unique, n_all * n_all)

@@ -75,29 +75,41 @@ class FaceEnergy:
     box_area: float
 
 
-def _sum_inside(uv: np.ndarray, values, corners: np.ndarray) -> np.ndarray:
-    """Per polygon, the sum of ``values`` over the points inside it (edges included).
+def _sum_inside(planes: list) -> np.ndarray:
+    """Per polygon, the sum of a value over the points of its plane inside it (edges included),
+    for every plane at once.
 
     Parameters
     ----------
-    uv : (M, 2) float64
-        Points in the plane's frame, sorted along u.
-    values : (M,) float64 or None
-        In the same order; None counts the points.
-    corners : (F, K, 2) float64
-        F counter-clockwise convex polygons, each padded to K corners by repeating its last
+    planes : list of (uv, values, corners)
+        Per plane: (M, 2) float64 points in the plane's frame, sorted along u; (M,) float64
+        values in the same order, or None to count the points; (F, K, 2) float64
+        counter-clockwise convex polygons, each padded to K corners by repeating its last
         corner (a padded edge has length 0 and excludes nothing).
 
     Returns
     -------
-    (F,) float64
+    (sum of F,) float64
+        The planes' polygons one plane after another.
     """
+    width = max((corners.shape[1] for _, _, corners in planes), default=1)
+    # One array of every plane's polygons, padded to the widest by their last corner.
+    corners = np.concatenate([np.concatenate([c, np.repeat(c[:, -1:], width - c.shape[1], axis=1)], axis=1)
+                              for _, _, c in planes]) if planes else np.zeros((0, width, 2))
     n_faces = len(corners)
     lo, hi = corners.min(axis=1) - 1e-9, corners.max(axis=1) + 1e-9
-    # Each polygon's bounding box first, as a slice of the points along u (most points of a
-    # plane lie outside any one polygon), all polygons' slices in one flat array.
-    first = np.searchsorted(uv[:, 0], lo[:, 0], "left")
-    counts = np.maximum(np.searchsorted(uv[:, 0], hi[:, 0], "right") - first, 0)
+    # Each polygon's bounding box first, as a slice of its plane's points along u (most points
+    # of a plane lie outside any one polygon), all polygons' slices in one flat array.
+    first, counts, base = [], [], 0
+    face = 0
+    for uv, _, c in planes:
+        u_lo, u_hi = lo[face:face + len(c), 0], hi[face:face + len(c), 0]
+        start = np.searchsorted(uv[:, 0], u_lo, "left")
+        first.append(start + base)
+        counts.append(np.maximum(np.searchsorted(uv[:, 0], u_hi, "right") - start, 0))
+        base, face = base + len(uv), face + len(c)
+    uv = np.concatenate([p[0] for p in planes]) if planes else np.zeros((0, 2))
+    first, counts = (np.concatenate(x) if x else np.zeros(0, dtype=np.int64) for x in (first, counts))
     polygon = np.repeat(np.arange(n_faces), counts)
     ends = np.cumsum(counts)
     point = np.repeat(first - ends + counts, counts) + np.arange(ends[-1] if n_faces else 0)
@@ -107,12 +119,14 @@ def _sum_inside(uv: np.ndarray, values, corners: np.ndarray) -> np.ndarray:
     edges = np.roll(corners, -1, axis=1) - corners
     u, v = uv[point, 0], uv[point, 1]
     # One edge at a time, keeping only the pairs still inside: most pairs leave at an early edge.
-    for k in range(corners.shape[1]):
+    for k in range(width):
         cross = edges[polygon, k, 0] * (v - corners[polygon, k, 1]) - edges[polygon, k, 1] * (u - corners[polygon, k, 0])
         keep = cross >= -1e-9
         point, polygon, u, v = point[keep], polygon[keep], u[keep], v[keep]
-    weights = None if values is None else values[point]
-    return np.bincount(polygon, weights=weights, minlength=n_faces).astype(np.float64)
+    if planes and planes[0][1] is None:
+        return np.bincount(polygon, minlength=n_faces).astype(np.float64)
+    values = np.concatenate([p[1] for p in planes]) if planes else np.zeros(0)
+    return np.bincount(polygon, weights=values[point], minlength=n_faces).astype(np.float64)
 
 
 def _plane_samples(points, inliers, normal, offset, eps, cell, point_weight):
@@ -186,6 +200,7 @@ def compute_energy(
     by_plane: dict = {}
     for index, face in enumerate(candidates.faces):
         by_plane.setdefault(face.plane, []).append(index)
+    points_of, cells_of, face_order = [], [], []
     for plane, face_ids in by_plane.items():
         inliers = plane_inliers[plane] if plane < len(plane_inliers) else np.zeros(0, dtype=np.int64)
         if len(inliers) == 0:
@@ -198,9 +213,12 @@ def compute_energy(
                 cache[plane] = samples
         origin, basis, uv, weight, centres = samples
         corners = (candidates.vertices[padded_corners([candidates.faces[f] for f in face_ids])] - origin) @ basis.T
-        face_ids = np.asarray(face_ids)
-        support[face_ids] = _sum_inside(uv, weight, corners)
-        covered[face_ids] = np.minimum(_sum_inside(centres, None, corners) * cell * cell, area[face_ids])
+        points_of.append((uv, weight, corners))
+        cells_of.append((centres, None, corners))
+        face_order += face_ids
+    face_order = np.asarray(face_order, dtype=np.int64)
+    support[face_order] = _sum_inside(points_of)
+    covered[face_order] = np.minimum(_sum_inside(cells_of) * cell * cell, area[face_order])
 
     lo, hi = candidates.box
     ext = hi - lo

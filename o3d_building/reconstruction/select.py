@@ -15,6 +15,11 @@ half of a sharp edge, where PolyFit's rows see none), which is what lets HiGHS p
 arrangements optimal: on the 8 slowest selections of 60 real five-view crops, 0.06-1.8 s
 against 1.4 s to over 20 s, the same optima where both finished.
 
+HiGHS gets the problem merged (`build_problem`): faces no closed model can keep have no
+variable, and faces joined by a segment that only two live faces meet share one; and it solves the
+linear relaxation first, which is integral for about half of the selections and then the MILP's
+optimum, before any branch and bound (`solve_milp`).
+
 HiGHS's time limit is checked between its own steps and can overrun; the solver therefore runs
 in a worker thread that the caller waits on for the configured wall-clock limit plus a grace
 period. The best incumbent HiGHS reports at its limit is used.
@@ -32,6 +37,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -132,85 +138,157 @@ class SolverReport:
     with_slivers: tuple | None = field(default=None, repr=False, compare=False)
 
 
-def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyConfig):
-    """Objective, integrality, bounds and constraint matrix of the selection MILP.
+class SelectionMilp(NamedTuple):
+    """The selection MILP (`build_problem`), in HiGHS's terms: minimise c.x, integral where
+    ``integrality``, within ``lower``/``upper``, ``row_lower <= matrix @ x <= row_upper``.
 
-    Returns
-    -------
-    c : (n,) float64
-    integrality : (n,) int
-    lower, upper : (n,) float64
-    matrix : scipy.sparse.csr_matrix (m, n)
-    row_lower, row_upper : (m,) float64
-    n_faces : int
+    Variables: one x per face variable (``face_var``), then y per segment row, then s per
+    segment that can be sharp. ``face_var`` (F,) int64 is each candidate face's variable, -1 for
+    a face that no closed model can keep (merged problems leave those out).
+    """
+
+    c: np.ndarray
+    integrality: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    matrix: object  # scipy.sparse.csr_matrix (m, n)
+    row_lower: np.ndarray
+    row_upper: np.ndarray
+    face_var: np.ndarray
+
+    @property
+    def n_face_vars(self) -> int:
+        return int(self.face_var.max(initial=-1)) + 1
+
+    @property
+    def n_segment_rows(self) -> int:
+        return int(np.sum(self.row_upper == 0))  # the segment rows come first, equalities
+
+    def selection(self, x: np.ndarray) -> np.ndarray:
+        """(F,) bool: the faces a solution ``x`` keeps."""
+        kept = np.zeros(len(self.face_var), dtype=bool)
+        valid = self.face_var >= 0
+        kept[valid] = x[self.face_var[valid]] > 0.5
+        return kept
+
+
+def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyConfig, merged: bool = True) -> SelectionMilp:
+    """The selection MILP of the module docstring.
+
+    With ``merged``, the same problem in fewer variables: a face that no closed model can keep
+    (`_closable`) has none, and faces joined by a segment that only two such faces meet (they
+    are kept together: 0 or 2 per segment) share one, which carries the cost of their sharp
+    edge where they lie on two planes; that segment needs no row. Every closed selection has the
+    objective it has in the full problem, and its linear relaxation is tighter (the faces of a
+    two-face segment cannot take different fractions), so that `solve_milp` finds it integral
+    more often. Merged, with the relaxation first, the select stage's median over the real
+    buildings: Building3D 26.2 ms at f4869fe (scipy's HiGHS, the full problem) -> 11.1 ms, City3D
+    20.4 -> 10.0 ms; of `benchmarks/reconstruction.py`'s 586 models one moved, Building3D #1,
+    whose full arrangement stops at its time limit (`benchmarks/results/speed_ab.md`).
+    ``merged=False``: the full problem, as the module docstring writes it.
     """
     from scipy.sparse import coo_matrix
 
     n_faces = len(candidates.faces)
     plane_of = np.array([f.plane for f in candidates.faces], dtype=np.int64)
     sizes = np.diff(candidates.segment_face_start)
+    segment_of = np.repeat(np.arange(len(sizes)), sizes)
     flat = candidates.segment_face_ids
-    seg_start = candidates.segment_face_start[:-1]
-    multi = np.flatnonzero(sizes >= 2)
-    n_multi = len(multi)
-    counts = sizes[multi]
-    entries = np.repeat(seg_start[multi], counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    entry_segment = np.repeat(np.arange(n_multi), counts)
-    entry_face = flat[entries]
-    # The faces of one plane at one segment are plane-mates; a segment whose faces span two or
-    # more planes gets a sharp indicator, and each of its faces one row.
-    n_planes = int(plane_of.max()) + 1 if n_faces else 1
-    groups, group, group_size = np.unique(entry_segment * n_planes + plane_of[entry_face], return_inverse=True,
-                                          return_counts=True)
-    group = group.reshape(-1)
-    planes_at = np.bincount(groups // n_planes, minlength=n_multi)
-    owners = np.flatnonzero(planes_at >= 2)
-    n_sharp = len(owners)
-    sharp_var = np.full(n_multi, -1)
-    sharp_var[owners] = np.arange(n_sharp)
-    sharp_entries = np.flatnonzero(planes_at[entry_segment] >= 2)
+    closable = _closable(flat, segment_of, n_faces) > 0.5
+    n_multi = int(np.sum(sizes >= 2))  # the complexity term's normaliser, merged or not
+    complexity = weights.complexity / max(n_multi, 1)
+    c_face = (-weights.fitting * energy.support / energy.n_points
+              + weights.coverage * (energy.area - energy.covered) / energy.box_area
+              + weights.geometry * energy.area * energy.geometry / energy.box_area)
+    if merged:
+        live = closable[flat]
+        count = np.bincount(segment_of[live], minlength=len(sizes))
+        face_var, fold = _merged_faces(flat, segment_of, live, count, plane_of, closable)
+        in_row = live & (count[segment_of] >= 3)
+        n_vars = int(face_var.max(initial=-1)) + 1
+        c_var = (np.bincount(face_var[closable], weights=c_face[closable], minlength=n_vars)
+                 + complexity * np.bincount(fold, minlength=n_vars))
+        upper_var = np.ones(n_vars)
+    else:
+        face_var, in_row = np.arange(n_faces), sizes[segment_of] >= 2
+        n_vars, c_var, upper_var = n_faces, c_face, closable.astype(np.float64)
+    rows = _segment_rows(segment_of, flat, in_row, plane_of, face_var)
+    n_rows, n_sharp, n_sharp_rows = rows[0], rows[1], rows[2]
+    n_all = n_vars + n_rows + n_sharp
+    c = np.concatenate([c_var, np.zeros(n_rows), np.full(n_sharp, complexity)])
+    matrix = coo_matrix((rows[5], (rows[3], rows[4])), shape=(n_rows + n_sharp_rows, n_all)).tocsr()
+    matrix.eliminate_zeros()
+    integrality = np.zeros(n_all, dtype=int)
+    integrality[: n_vars + n_rows] = 1
+    upper = np.ones(n_all)
+    upper[:n_vars] = upper_var
+    return SelectionMilp(c, integrality, np.zeros(n_all), upper, matrix, np.zeros(n_rows + n_sharp_rows),
+                         np.concatenate([np.zeros(n_rows), np.full(n_sharp_rows, np.inf)]), face_var)
+
+
+def _merged_faces(flat, segment_of, live, count, plane_of, closable):
+    """Each face's variable in the merged problem (-1: not closable), faces that a segment of
+    two live faces joins sharing one; and, per such segment whose two faces lie on two planes,
+    the variable that pays for its sharp edge."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n_faces = len(closable)
+    pairs = flat[live & (count[segment_of] == 2)].reshape(-1, 2)  # entries run segment by segment
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n_faces, n_faces))
+    label = connected_components(graph, directed=False)[1]
+    _, var = np.unique(label[closable], return_inverse=True)
+    face_var = np.full(n_faces, -1, dtype=np.int64)
+    face_var[closable] = var.reshape(-1)
+    return face_var, face_var[pairs[plane_of[pairs[:, 0]] != plane_of[pairs[:, 1]], 0]]
+
+
+def _segment_rows(segment_of, flat, in_row, plane_of, face_var):
+    """The rows of the segments whose entries ``in_row`` marks (its faces, as variables
+    ``face_var``): sum of x - 2 y_e = 0; and, where the segment's faces (all of them) span two
+    or more planes, s_e - x_f + (x of f's plane-mates at e) >= 0 for each face of the row.
+    Returns (rows, sharp variables, sharp rows, row ids, column ids, values), the columns
+    counted after the face variables."""
+    n_vars = int(face_var.max(initial=-1)) + 1
+    n_planes = int(plane_of.max(initial=0)) + 1
+    planes_at = np.bincount(np.unique(segment_of * n_planes + plane_of[flat]) // n_planes, minlength=int(segment_of.max(initial=-1)) + 1)
+    used = np.unique(segment_of[in_row])
+    row_of_segment = np.full(len(planes_at), -1)
+    row_of_segment[used] = np.arange(len(used))
+    entry_row = row_of_segment[segment_of[in_row]]
+    entry_face = flat[in_row]
+    n_rows = len(used)
+    owners = np.flatnonzero(planes_at[used] >= 2)
+    sharp_var = np.full(n_rows, -1)
+    sharp_var[owners] = np.arange(len(owners))
+    sharp_entries = np.flatnonzero(planes_at[used][entry_row] >= 2)
     n_sharp_rows = len(sharp_entries)
     row_of = np.full(len(entry_face), -1)
     row_of[sharp_entries] = np.arange(n_sharp_rows)
-    # Each row's plane-mates, by group size (two faces a plane at most, in practice): the entries
-    # sorted by group, each group's members one run.
-    by_group = np.argsort(group, kind="stable")
-    first = np.cumsum(group_size) - group_size
-    sharp_group = planes_at[groups // n_planes] >= 2
-    mate_row, mate_face = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
-    for m in np.unique(group_size[sharp_group & (group_size >= 2)]).tolist():
-        members = by_group[first[sharp_group & (group_size == m)][:, None] + np.arange(m)]
-        own, mate = np.nonzero(~np.eye(m, dtype=bool))
-        mate_row.append(row_of[members[:, own]].reshape(-1))
-        mate_face.append(entry_face[members[:, mate]].reshape(-1))
-    mate_row, mate_face = np.concatenate(mate_row), np.concatenate(mate_face)
-    n_vars = n_faces + n_multi + n_sharp
-
-    c = np.zeros(n_vars)
-    c[:n_faces] = (
-        -weights.fitting * energy.support / energy.n_points
-        + weights.coverage * (energy.area - energy.covered) / energy.box_area
-        + weights.geometry * energy.area * energy.geometry / energy.box_area
-    )
-    c[n_faces + n_multi:] = weights.complexity / max(n_multi, 1)
-
-    # Rows: sum of a multi segment's faces - 2 y_e = 0, one a segment; then
-    # s_e - x_f + (x of f's plane-mates at e) >= 0, one a face at a segment that can be sharp.
-    sharp_rows = n_multi + np.arange(n_sharp_rows)
-    rows = np.concatenate([entry_segment, np.arange(n_multi), sharp_rows, sharp_rows, n_multi + mate_row])
-    cols = np.concatenate([entry_face, n_faces + np.arange(n_multi), n_faces + n_multi + sharp_var[entry_segment[sharp_entries]],
-                           entry_face[sharp_entries], mate_face])
-    vals = np.concatenate([np.ones(len(entries)), np.full(n_multi, -2.0), np.ones(n_sharp_rows), -np.ones(n_sharp_rows),
+    # Each entry's plane-mates: the other entries of its (row, plane) group.
+    _, group = np.unique(entry_row * n_planes + plane_of[entry_face], return_inverse=True)
+    group = group.reshape(-1)
+    mate_a, mate_b = _same_group_pairs(group)
+    keep = row_of[mate_a] >= 0
+    mate_row, mate_face = row_of[mate_a[keep]], entry_face[mate_b[keep]]
+    sharp_rows = n_rows + np.arange(n_sharp_rows)
+    rows = np.concatenate([entry_row, np.arange(n_rows), sharp_rows, sharp_rows, n_rows + mate_row])
+    cols = np.concatenate([face_var[entry_face], n_vars + np.arange(n_rows), n_vars + n_rows + sharp_var[entry_row[sharp_entries]],
+                           face_var[entry_face[sharp_entries]], face_var[mate_face]])
+    vals = np.concatenate([np.ones(len(entry_face)), np.full(n_rows, -2.0), np.ones(n_sharp_rows), -np.ones(n_sharp_rows),
                            np.ones(len(mate_row))])
-    matrix = coo_matrix((vals, (rows, cols)), shape=(n_multi + n_sharp_rows, n_vars)).tocsr()
-    integrality = np.zeros(n_vars, dtype=int)
-    integrality[: n_faces + n_multi] = 1
-    lower = np.zeros(n_vars)
-    upper = np.ones(n_vars)
-    upper[:n_faces] = _closable(flat, np.repeat(np.arange(len(sizes)), sizes), n_faces)
-    row_lo = np.zeros(n_multi + n_sharp_rows)
-    row_hi = np.concatenate([np.zeros(n_multi), np.full(n_sharp_rows, np.inf)])
-    return c, integrality, lower, upper, matrix, row_lo, row_hi, n_faces
+    return n_rows, len(owners), n_sharp_rows, rows, cols, vals
+
+
+def _same_group_pairs(group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every ordered pair (a, b), a != b, of entries in one group (``group`` (K,) labels)."""
+    order = np.argsort(group, kind="stable")
+    size = np.bincount(group)
+    first = np.cumsum(size) - size
+    per = size[group[order]]  # partners of each entry, itself included
+    a = np.repeat(order, per)
+    b = order[np.repeat(first[group[order]], per) + np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)]
+    return a[a != b], b[a != b]
 
 
 def _closable(flat: np.ndarray, segment_of: np.ndarray, n_faces: int) -> np.ndarray:
@@ -343,62 +421,70 @@ def select_faces(
         When the solver finds no feasible non-empty selection within the limit.
     """
     problem = build_problem(candidates, energy, weights)
-    c, n_faces = problem[0], problem[-1]
     x0 = None if start is None else full_solution(problem, start)
     result, seconds = _solve(problem, config, config.time_limit, start=x0)
     if result.x is None:
         raise ReconstructionFailed(f"the MILP found no feasible selection ({result.status}: {result.message})")
-    report = SolverReport(result.status, result.objective, result.gap, seconds, len(c), problem[4].shape[0])
-    selected = result.x[:n_faces] > 0.5
+    report = SolverReport(result.status, result.objective, result.gap, seconds, len(problem.c), problem.matrix.shape[0])
+    selected = problem.selection(result.x)
     if result.status == "optimal":
         selected, report = _without_slivers(problem, candidates, energy, selected, report, config)
     return selected, report
 
 
-def full_solution(problem: tuple, selected: np.ndarray) -> np.ndarray:
+def full_solution(problem: SelectionMilp, selected: np.ndarray) -> np.ndarray | None:
     """(n,) float64: every variable of `build_problem`'s MILP at the face selection
-    ``selected`` (F,) bool: y_e the half count of a segment's kept faces, s_e the least that
-    its rows allow. Infeasible (a segment with one or three kept faces) where ``selected`` is
-    not closed; HiGHS then ignores it as a start."""
-    c, _, _, upper, matrix, _, row_hi, n_faces = problem
-    x = np.zeros(len(c))
-    x[:n_faces] = selected & (upper[:n_faces] > 0.5)
-    n_multi = int(np.sum(row_hi == 0))  # the segment rows come first, equalities
-    x[n_faces:n_faces + n_multi] = (matrix[:n_multi, :n_faces] @ x[:n_faces]) / 2.0
+    ``selected`` (F,) bool (faces no closed model can keep left out): y_e the half count of a
+    segment's kept faces, s_e the least that its rows allow. Infeasible (a segment with one or
+    three kept faces) where ``selected`` is not closed, and HiGHS then ignores it as a start;
+    None where faces that share a variable disagree (no closed selection does that)."""
+    n_vars, n_rows = problem.n_face_vars, problem.n_segment_rows
+    valid = problem.face_var >= 0
+    valid[valid] = problem.upper[problem.face_var[valid]] > 0.5
+    kept = np.bincount(problem.face_var[valid], weights=selected[valid], minlength=n_vars)
+    if np.any((kept > 0) & (kept < np.bincount(problem.face_var[valid], minlength=n_vars))):
+        return None
+    x = np.zeros(len(problem.c))
+    x[:n_vars] = kept > 0
+    matrix = problem.matrix
+    x[n_vars:n_vars + n_rows] = (matrix[:n_rows, :n_vars] @ x[:n_vars]) / 2.0
     # A sharp row reads s_e - x_f + mates >= 0: s_e is the largest x_f - mates of its rows.
-    sharp_rows = matrix[n_multi:]
-    slack = sharp_rows[:, :n_faces + n_multi] @ x[:n_faces + n_multi]
-    owner = sharp_rows[:, n_faces + n_multi:].tocoo()
-    s = np.zeros(len(c) - n_faces - n_multi)
+    sharp_rows = matrix[n_rows:]
+    slack = sharp_rows[:, :n_vars + n_rows] @ x[:n_vars + n_rows]
+    owner = sharp_rows[:, n_vars + n_rows:].tocoo()
+    s = np.zeros(len(problem.c) - n_vars - n_rows)
     np.maximum.at(s, owner.col, -slack[owner.row])
-    x[n_faces + n_multi:] = s
+    x[n_vars + n_rows:] = s
     return x
 
 
-def solve_milp(problem: tuple, time_limit: float, mip_gap: float, upper: np.ndarray | None = None,
+def solve_milp(problem: SelectionMilp, time_limit: float, mip_gap: float, upper: np.ndarray | None = None,
                start: np.ndarray | None = None) -> MilpOutcome:
-    """HiGHS (through highspy, its own binding) on `build_problem`'s tuple, ``upper`` replacing
-    its upper bounds and ``start`` (all variables, `full_solution`) its first incumbent."""
+    """HiGHS (through highspy, its own binding) on `build_problem`'s MILP, ``upper`` replacing
+    its upper bounds and ``start`` (all variables, `full_solution`) its first incumbent.
+
+    The linear relaxation is solved first: where its optimum is integral it is the MILP's, and
+    HiGHS's branch and bound (presolve, cuts, heuristics: ten times the relaxation's time on
+    these problems) is not needed."""
     try:
         import highspy
     except ImportError as error:  # a runtime requirement (setup.cfg); a lean install may lack it
         raise ImportError("the face selection needs highspy, HiGHS's own binding: pip install highspy") from error
 
-    c, integrality, lower, default_upper, matrix, row_lo, row_hi, _ = problem
-    upper = default_upper if upper is None else upper
-    columns = matrix.tocsc()
-    lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = len(c), matrix.shape[0]
-    lp.col_cost_, lp.col_lower_, lp.col_upper_ = c, lower, upper
-    lp.row_lower_, lp.row_upper_ = row_lo, row_hi
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = columns.indptr, columns.indices, columns.data
-    lp.integrality_ = [highspy.HighsVarType.kInteger if k else highspy.HighsVarType.kContinuous for k in integrality]
-    highs = highspy.Highs()
-    highs.setOptionValue("output_flag", False)
-    highs.setOptionValue("time_limit", float(time_limit))
+    if not len(problem.c):  # no face that a closed model could keep: the empty selection
+        return MilpOutcome("optimal", np.zeros(0), 0.0, 0.0, 0, "no variables")
+    began = time.perf_counter()
+    highs = _relaxation(highspy, problem, problem.upper if upper is None else upper, time_limit)
+    highs.run()
+    integer = np.flatnonzero(problem.integrality)
+    if highs.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+        x = np.asarray(highs.getSolution().col_value, dtype=np.float64)
+        if np.all(np.abs(x[integer] - np.round(x[integer])) <= 1e-9):
+            x[integer] = np.round(x[integer])
+            return MilpOutcome("optimal", x, float(problem.c @ x), 0.0, 0, "integral linear relaxation")
+    highs.changeColsIntegrality(len(integer), integer, np.full(len(integer), highspy.HighsVarType.kInteger))
+    highs.setOptionValue("time_limit", max(float(time_limit) - (time.perf_counter() - began), 1e-3))
     highs.setOptionValue("mip_rel_gap", float(mip_gap))
-    highs.passModel(lp)
     if start is not None:
         solution = highspy.HighsSolution()
         solution.col_value = start.tolist()
@@ -416,7 +502,23 @@ def solve_milp(problem: tuple, time_limit: float, mip_gap: float, upper: np.ndar
                        gap, int(info.mip_node_count), highs.modelStatusToString(model_status))
 
 
-def _solve(problem: tuple, config: SelectConfig, time_limit: float, upper: np.ndarray | None = None,
+def _relaxation(highspy, problem: SelectionMilp, upper: np.ndarray, time_limit: float):
+    """A HiGHS instance holding the linear relaxation of ``problem`` with ``upper`` bounds."""
+    columns = problem.matrix.tocsc()
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = len(problem.c), problem.matrix.shape[0]
+    lp.col_cost_, lp.col_lower_, lp.col_upper_ = problem.c, problem.lower, upper
+    lp.row_lower_, lp.row_upper_ = problem.row_lower, problem.row_upper
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = columns.indptr, columns.indices, columns.data
+    highs = highspy.Highs()
+    highs.setOptionValue("output_flag", False)
+    highs.setOptionValue("time_limit", float(time_limit))
+    highs.passModel(lp)
+    return highs
+
+
+def _solve(problem: SelectionMilp, config: SelectConfig, time_limit: float, upper: np.ndarray | None = None,
            start: np.ndarray | None = None):
     """`solve_milp` in a worker thread waited on for ``time_limit + config.grace`` seconds:
     (its outcome, seconds)."""
@@ -443,7 +545,7 @@ def _solve(problem: tuple, config: SelectConfig, time_limit: float, upper: np.nd
     return outcome["result"], seconds
 
 
-def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnergy, selected: np.ndarray,
+def _without_slivers(problem: SelectionMilp, candidates: CandidateSet, energy: FaceEnergy, selected: np.ndarray,
                      report: SolverReport, config: SelectConfig) -> tuple[np.ndarray, SolverReport]:
     """The optimal ``selected`` (its `report`), or the optimal selection without its slivers
     (`sliver_faces`) where that leaves at most ``config.sliver_support`` of the points
@@ -454,9 +556,8 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
     left = config.time_limit - report.seconds
     if not sliver.any() or left <= 0:
         return selected, report
-    n_faces = problem[-1]
-    upper = problem[3].copy()
-    upper[:n_faces][sliver] = 0.0
+    upper = problem.upper.copy()
+    upper[problem.face_var[sliver & (problem.face_var >= 0)]] = 0.0
     try:
         result, seconds = _solve(problem, config, left, upper)
     except ReconstructionFailed:
@@ -465,7 +566,7 @@ def _without_slivers(problem: tuple, candidates: CandidateSet, energy: FaceEnerg
     report = replace(report, seconds=report.seconds + seconds)
     if result.status != "optimal" or result.x is None:
         return selected, report
-    without = result.x[:n_faces] > 0.5
+    without = problem.selection(result.x)
     if ((energy.support[selected].sum() - energy.support[without].sum()) > config.sliver_support * energy.n_points
             or energy.area[without ^ selected].sum() > config.sliver_change * energy.area[selected].sum()):
         return selected, report

@@ -1,0 +1,352 @@
+"""The plane arrangement of stage 3: each plane clipped to the box and cut into convex cells by the others.
+
+Plane i is cut by plane j only where their intersection line passes through both planes' support
+rectangles (``lines``, from `candidates`), and only the cells that the line crosses there. Every
+vertex is the meeting point of three planes (box faces count as planes), a function of that
+triplet alone, so that cells that meet share vertices exactly.
+
+The cutting is done for all planes at once, in rounds: in round r each plane is cut by its r-th
+cutting plane (ascending), every cell of every plane in a few array operations. The cells and the
+vertices come out numbered as cutting one plane after another, cell after cell, would number
+them, so that the arrangement does not depend on how the work is batched. Before, a Python loop
+per cell and cutting plane did it (in plain floats): the 183 arrangements that the 93 real
+buildings' searches ask for took 3.63 s, now 3.26 s; City3D's large block's six, 1.30 -> 0.68 s;
+every one the same to the bit (`python benchmarks/arrangement_ab.py --base a927fb8 --large`).
+A round costs a fixed few hundred microseconds of array calls, so the small arrangements gain
+least.
+
+All coordinates are in the recentred local frame (metres).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Cells", "TooManyCells", "arrangement", "triplets_of"]
+
+# Metres: a vertex this near a cutting plane lies on it.
+_ON_PLANE = 1e-9
+
+
+class TooManyCells(Exception):
+    """Raised by `arrangement` past its ``max_cells``: (the planes' count, the limit)."""
+
+
+def codes_of(triplets: np.ndarray, n_all: int) -> np.ndarray:
+    """(T,) int64 key of each sorted plane triplet ((T, 3), of ``n_all`` planes; -1, an edge
+    `_clip_to_box` could not name, allowed)."""
+    base = n_all + 1
+    return ((triplets[:, 0] + 1) * base + triplets[:, 1] + 1) * base + triplets[:, 2] + 1
+
+
+def triplets_of(codes: np.ndarray, n_all: int) -> np.ndarray:
+    """(T, 3) int64: the sorted plane triplets of `codes_of`'s keys."""
+    base = n_all + 1
+    return np.stack([codes // (base * base), (codes // base) % base, codes % base], axis=1) - 1
+
+
+def meeting_points(triplets: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(T, 3): where each sorted triplet of planes meets (n.x = -d for the three) by Cramer's
+    rule; a near-singular triplet goes to np.linalg.solve, which raises where it is singular."""
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (normals[triplets[:, k]].T for k in range(3))
+    da, db, dc = (-offsets[triplets[:, k]] for k in range(3))
+    # The cross products b x c, c x a, a x b.
+    bc = (by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx)
+    ca = (cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax)
+    ab = (ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
+    det = ax * bc[0] + ay * bc[1] + az * bc[2]
+    singular = np.abs(det) < 1e-12
+    safe = np.where(singular, 1.0, det)
+    points = np.stack([(da * bc[k] + db * ca[k] + dc * ab[k]) / safe for k in range(3)], axis=1)
+    for t in np.flatnonzero(singular).tolist():
+        points[t] = np.linalg.solve(normals[triplets[t]], -offsets[triplets[t]])
+    return points
+
+
+# Pairs of box planes (indices after the supporting planes) that meet in a box edge.
+_BOX_EDGE_PAIRS = np.array([(a, b) for a in range(6) for b in range(a + 1, 6) if a // 2 != b // 2])
+
+
+def _box_edge_crossings(n_planes: int, normals: np.ndarray, offsets: np.ndarray, lo, hi):
+    """Where each plane meets the box's twelve edges (each the meeting of two box planes of
+    different axes): (P, 12, 3) points, nan where the plane runs parallel to the edge, and
+    (P, 12) whether the point lies on the box. All planes at once (one batched solve)."""
+    pairs = _BOX_EDGE_PAIRS + n_planes
+    triplets = np.concatenate([np.repeat(np.arange(n_planes), len(pairs))[:, None], np.tile(pairs, (n_planes, 1))], axis=1)
+    matrices = normals[triplets]
+    solvable = np.abs(np.linalg.det(matrices)) >= 1e-12
+    points = np.full((len(triplets), 3), np.nan)
+    points[solvable] = np.linalg.solve(matrices[solvable], -offsets[triplets[solvable]][..., None])[..., 0]
+    inside = solvable & np.all(points >= lo - 1e-9, axis=1) & np.all(points <= hi + 1e-9, axis=1)
+    return points.reshape(n_planes, len(pairs), 3), inside.reshape(n_planes, len(pairs))
+
+
+def _clip_to_box(i: int, n_planes: int, basis: np.ndarray, crossings):
+    """Plane i inside the box: the (K, 3) triplets of the box edges it crosses, in box-edge
+    order (the vertices it makes), and its convex ring of them (counter-clockwise about the
+    normal) with the plane of each edge; the ring is None below three crossings."""
+    pairs = _BOX_EDGE_PAIRS[crossings[1][i]] + n_planes
+    made = np.column_stack([np.full(len(pairs), i), pairs])  # i before every box plane: sorted
+    if len(made) < 3:
+        return made, None
+    points = crossings[0][i][crossings[1][i]]
+    uv = (points - np.mean(points, axis=0)) @ basis.T
+    ring = made[np.argsort(np.arctan2(uv[:, 1], uv[:, 0]))]
+    following = np.roll(ring, -1, axis=0)
+    # The planes two consecutive vertices share, but i: the box plane of their edge.
+    shared = (ring[:, :, None] == following[:, None, :]).any(axis=2) & (ring != i)
+    edge = np.where(shared.any(axis=1), np.where(shared, ring, np.iinfo(np.int64).max).min(axis=1), -1)
+    return made, (ring, edge)
+
+
+@dataclass
+class Cells:
+    """Every plane's convex cells, flat: grouped by plane (ascending), each plane's in the order
+    that cutting them one plane after another leaves them; each cell's ring counter-clockwise
+    about its plane's normal.
+
+    Attributes
+    ----------
+    n_all : int
+        Planes, the box's six (last) included.
+    plane : (C,) int64
+        Each cell's plane.
+    length : (C,) int64
+        Ring entries per cell.
+    triplet : (M, 3) int64
+        Each ring entry's vertex: the sorted triplet of planes it is the meeting point of.
+    edge : (M,) int64
+        The plane of the edge from each entry to the next (-1: none found).
+    xyz : (M, 3) float64
+        Each entry's position.
+    """
+
+    n_all: int
+    plane: np.ndarray
+    length: np.ndarray
+    triplet: np.ndarray
+    edge: np.ndarray
+    xyz: np.ndarray
+
+    def starts(self) -> np.ndarray:
+        return np.cumsum(self.length) - self.length
+
+    def entries(self, cells: np.ndarray) -> np.ndarray:
+        """(K,) the flat entries of ``cells`` (ascending cell ids), cell after cell."""
+        count = self.length[cells]
+        return np.repeat(self.starts()[cells] - np.cumsum(count) + count, count) + np.arange(count.sum())
+
+
+def _rounds(n_planes: int, lines: dict):
+    """Each plane's cutting planes in ascending order, as rounds: (R, P) the plane that cuts
+    plane i in round r (-1: none left), the line's (R, P, 3) point and direction and its
+    (R, P, 2) allowed parameter interval."""
+    pairs = sorted((i, j, line) for (a, b), line in lines.items() for i, j in ((a, b), (b, a)))
+    count = np.bincount([i for i, _, _ in pairs], minlength=n_planes)
+    rounds = int(count.max(initial=0))
+    cutter = np.full((rounds, n_planes), -1, dtype=np.int64)
+    point, direction = np.zeros((rounds, n_planes, 3)), np.zeros((rounds, n_planes, 3))
+    allowed = np.zeros((rounds, n_planes, 2))
+    if pairs:
+        plane = np.array([i for i, _, _ in pairs])
+        rank = np.arange(len(pairs)) - (np.cumsum(count) - count)[plane]
+        cutter[rank, plane] = [j for _, j, _ in pairs]
+        point[rank, plane] = [line[0] for _, _, line in pairs]
+        direction[rank, plane] = [line[1] for _, _, line in pairs]
+        allowed[rank, plane] = [line[2] for _, _, line in pairs]
+    return cutter, point, direction, allowed
+
+
+def arrangement(normals: np.ndarray, offsets: np.ndarray, n_planes: int, bases: list, lines: dict, box, max_cells: int):
+    """The cells of ``n_planes`` planes (the first of ``normals``, (P + 6, 3), and ``offsets``,
+    the box's six planes last) clipped to ``box`` ((lo, hi), (3,) each) and cut by each other
+    where ``lines`` allows: ``(i, j) -> (point, direction, (t_lo, t_hi))`` for i < j, the line
+    of the two planes (floats) and the interval of it where j may cut i and i cut j.
+
+    Returns
+    -------
+    cells : Cells
+    vertex_codes : (V,) int64
+        The vertices' keys (`codes_of`), numbered as cutting one plane after another, cell after
+        cell, would first make them (the box's crossings of a plane before its cuts).
+    vertices : (V, 3) float64
+
+    Raises
+    ------
+    TooManyCells
+        Past ``max_cells`` cells on the planes up to one that a cut split (the planes before
+        it counted whole), as cutting plane after plane would have found.
+    """
+    n_all = len(normals)
+    crossings = _box_edge_crossings(n_planes, normals, offsets, *box)
+    made, made_plane, made_round, rings = [], [], [], []
+    for i in range(n_planes):
+        box_made, clipped = _clip_to_box(i, n_planes, bases[i], crossings)
+        made.append(box_made)
+        made_plane.append(np.full(len(box_made), i))
+        made_round.append(np.full(len(box_made), -1))  # before the plane's first cut
+        if clipped is not None:
+            rings.append((i, *clipped))
+    triplet = np.concatenate([r for _, r, _ in rings]) if rings else np.zeros((0, 3), dtype=np.int64)
+    cells = Cells(n_all, np.array([i for i, _, _ in rings], dtype=np.int64), np.array([len(r) for _, r, _ in rings], dtype=np.int64),
+                  triplet, np.concatenate([e for _, _, e in rings]) if rings else np.zeros(0, dtype=np.int64),
+                  meeting_points(triplet, normals, offsets))
+    cutter, point, direction, allowed = _rounds(n_planes, lines)
+    was_cut = np.zeros(n_planes, dtype=bool)
+    for r in range(len(cutter)):
+        cells, crossing, crossing_plane, split_planes = _cut(cells, cutter[r], point[r], direction[r], allowed[r],
+                                                             normals, offsets)
+        made.append(crossing)
+        made_plane.append(crossing_plane)
+        made_round.append(np.full(len(crossing), r))
+        was_cut[split_planes] = True
+        if (was_cut & (np.cumsum(np.bincount(cells.plane, minlength=n_planes)) > max_cells)).any():
+            raise TooManyCells(n_planes, max_cells)
+    codes = codes_of(np.concatenate(made), n_all) if made else np.zeros(0, dtype=np.int64)
+    order = np.lexsort((np.arange(len(codes)), np.concatenate(made_round), np.concatenate(made_plane)))
+    unique, first = np.unique(codes[order], return_index=True)
+    vertex_codes = unique[np.argsort(first)]
+    return cells, vertex_codes, meeting_points(triplets_of(vertex_codes, n_all), normals, offsets)
+
+
+def _cut(cells: Cells, cutter, point, direction, allowed, normals: np.ndarray, offsets: np.ndarray):
+    """One round of `arrangement`: each cell of a plane i that plane j = ``cutter[i]`` passes
+    through is split in two there, if the chord meets the line's ``allowed[i]`` interval
+    (parameters along ``point[i] + t * direction[i]``) and leaves three vertices on each side;
+    the halves (the side j's normal points to first) take the cell's place.
+
+    Returns the cells; the (K, 3) triplets of the crossings made, cell after cell, edge after
+    edge (a cell that j passes through makes them even where it stays whole), and their planes
+    i; the planes of the cells split.
+    """
+    none = np.zeros(0, dtype=np.int64)
+    active = np.flatnonzero(cutter[cells.plane] >= 0)
+    count = cells.length[active]
+    entry = cells.entries(active)
+    j = np.repeat(cutter[cells.plane[active]], count)
+    x, y, z = cells.xyz[entry].T
+    nx, ny, nz = normals[j].T
+    d = nx * x + ny * y + nz * z + offsets[j]
+    start = np.cumsum(count) - count
+    # Most cells lie wholly on one side of most planes: decide that before anything else.
+    straddles = np.zeros(len(active), dtype=bool)
+    if len(entry):
+        straddles = (np.maximum.reduceat(d, start) > _ON_PLANE) & (np.minimum.reduceat(d, start) < -_ON_PLANE)
+    if not straddles.any():
+        return cells, np.zeros((0, 3), dtype=np.int64), none, none
+    keep = np.repeat(straddles, count)
+    cut = _Crossed(cells, active[straddles], entry[keep], d[keep], j[keep], normals, offsets)
+    split = cut.splits(point, direction, allowed)
+    made_plane = cut.plane[cut.cell_of[cut.cross]]
+    if not split.any():
+        return cells, cut.made, made_plane, none
+    return _replaced(cells, cut.cells[split], cut.halves(split)), cut.made, made_plane, cells.plane[cut.cells[split]]
+
+
+class _Crossed:
+    """The cells a cutting plane passes through in one round, entry by entry: the side of it
+    each vertex is on, the edges it crosses and the crossings' vertices."""
+
+    def __init__(self, cells: Cells, crossed: np.ndarray, entry, d, j, normals, offsets):
+        self.source, self.cells, self.entry, self.j = cells, crossed, entry, j
+        self.count = cells.length[crossed]
+        self.start = np.cumsum(self.count) - self.count
+        self.cell_of = np.repeat(np.arange(len(crossed)), self.count)
+        self.local = np.arange(len(entry)) - self.start[self.cell_of]
+        self.plane = cells.plane[crossed]
+        self.side = (d > _ON_PLANE).astype(np.int64) - (d < -_ON_PLANE)
+        following = np.arange(len(entry)) + 1
+        following[self.start + self.count - 1] = self.start
+        self.cross = self.side * self.side[following] < 0
+        self.made = np.sort(np.column_stack([self.plane[self.cell_of], cells.edge[entry], j])[self.cross], axis=1)
+        self.made_xyz = meeting_points(self.made, normals, offsets)
+
+    def splits(self, point, direction, allowed) -> np.ndarray:
+        """(len(cells),) bool: the cells split: their chord (the vertices on the plane and the
+        crossings) has two ends and meets the allowed interval, and each side keeps three
+        vertices."""
+        line = self.plane[self.cell_of]
+        zero = self.side == 0
+        t_hi, t_lo = np.full(len(self.entry), -np.inf), np.full(len(self.entry), np.inf)
+        for where, xyz in ((np.flatnonzero(zero), self.source.xyz[self.entry[zero]]), (np.flatnonzero(self.cross), self.made_xyz)):
+            px, py, pz = point[line[where]].T
+            dx, dy, dz = direction[line[where]].T
+            x, y, z = xyz.T
+            t = (x - px) * dx + (y - py) * dy + (z - pz) * dz
+            t_hi[where], t_lo[where] = np.maximum(t_hi[where], t), np.minimum(t_lo[where], t)
+        chord = np.add.reduceat(zero + self.cross.astype(np.int64), self.start)
+        positive = np.add.reduceat((self.side >= 0) + self.cross.astype(np.int64), self.start)
+        negative = np.add.reduceat((self.side <= 0) + self.cross.astype(np.int64), self.start)
+        lo, hi = allowed[self.plane].T
+        return ((chord >= 2) & ~(np.maximum.reduceat(t_hi, self.start) < lo)
+                & ~(np.minimum.reduceat(t_lo, self.start) > hi) & (positive >= 3) & (negative >= 3))
+
+    def halves(self, split: np.ndarray):
+        """The two halves of each split cell: its ring vertices on either side (those on the plane
+        in both) with the crossings between, in ring order; per entry (triplet, xyz, edge plane,
+        cell, 0 positive / 1 negative), half after half."""
+        mine = split[self.cell_of]
+        n = int(mine.sum())
+        where = np.flatnonzero(mine)
+        cross_at = np.cumsum(self.cross) - 1  # each entry's crossing among `made`, where it has one
+        slot_triplet = np.empty((2 * n, 3), dtype=np.int64)
+        slot_triplet[0::2] = self.source.triplet[self.entry[where]]
+        slot_xyz = np.empty((2 * n, 3))
+        slot_xyz[0::2] = self.source.xyz[self.entry[where]]
+        crossed = self.cross[where]
+        slot_triplet[1::2][crossed] = self.made[cross_at[where][crossed]]
+        slot_xyz[1::2][crossed] = self.made_xyz[cross_at[where][crossed]]
+        origin = np.column_stack([self.local[where], -self.local[where] - 1]).reshape(-1)  # k: vertex k; -k-1: edge k's crossing
+        owner = np.repeat(self.cell_of[where], 2)
+        side = self.side[where]
+        take = np.concatenate([np.flatnonzero(np.column_stack([side >= 0, crossed]).reshape(-1)),
+                               np.flatnonzero(np.column_stack([side <= 0, crossed]).reshape(-1))])
+        half = np.repeat([0, 1], [int((side >= 0).sum() + crossed.sum()), int((side <= 0).sum() + crossed.sum())])
+        edge = self._half_edges(slot_triplet[take], origin[take], owner[take], half)
+        return slot_triplet[take], slot_xyz[take], edge, self.cells[owner[take]], half
+
+    def _half_edges(self, triplet, origin, owner, half) -> np.ndarray:
+        """The plane of each edge of the halves (entries half after half): an edge between the old
+        ring's k-th and next vertex keeps its plane; the chord between two crossings is j's; a
+        vertex and a crossing (made of i, the crossed edge's plane e and j) share e where the
+        vertex lies on e and not on j, else j; two vertices share the plane (not i) they both
+        lie on, j where j is one of them or they share none."""
+        group = owner * 2 + half
+        first = np.flatnonzero(np.diff(group, prepend=-1) != 0)
+        following = np.arange(len(group)) + 1
+        following[np.append(first[1:], len(group)) - 1] = first
+        o_a, o_b = origin, origin[following]
+        j = self.j[self.start[owner]]
+        old = self.entry[self.start[owner]]  # the old ring's first entry
+        edge = j.copy()
+        kept = np.flatnonzero((o_a >= 0) & (o_b == (o_a + 1) % self.count[owner]))
+        edge[kept] = self.source.edge[old[kept] + o_a[kept]]
+        one = np.flatnonzero((o_a < 0) ^ (o_b < 0))
+        vertex = np.where((o_b < 0)[one][:, None], triplet[one], triplet[following[one]])
+        crossed = self.source.edge[old[one] - np.minimum(o_a[one], o_b[one]) - 1]
+        on_e = (vertex == crossed[:, None]).any(axis=1) & ~(vertex == j[one][:, None]).any(axis=1)
+        edge[one] = np.where(on_e, crossed, j[one])
+        two = np.flatnonzero((o_a >= 0) & (o_b >= 0) & ~((o_b == (o_a + 1) % self.count[owner])))
+        if len(two):
+            a, b, i = triplet[two], triplet[following[two]], self.plane[owner[two]]
+            shared = (a[:, :, None] == b[:, None, :]).any(axis=2) & (a != i[:, None])
+            smallest = np.where(shared, a, np.iinfo(np.int64).max).min(axis=1)
+            edge[two] = np.where((shared & (a == j[two][:, None])).any(axis=1) | ~shared.any(axis=1), j[two], smallest)
+        return edge
+
+
+def _replaced(cells: Cells, split: np.ndarray, halves) -> Cells:
+    """``cells`` with each cell of ``split`` replaced by its two ``halves`` (`_Crossed.halves`),
+    in its place."""
+    triplet, xyz, edge, source, half = halves
+    whole = np.ones(len(cells.plane), dtype=bool)
+    whole[split] = False
+    whole = np.flatnonzero(whole)
+    entry = cells.entries(whole)
+    key = np.concatenate([np.repeat(whole * 2, cells.length[whole]), source * 2 + half])
+    order = np.argsort(key, kind="stable")
+    groups, length = np.unique(key[order], return_counts=True)
+    return Cells(cells.n_all, cells.plane[groups // 2], length, np.concatenate([cells.triplet[entry], triplet])[order],
+                 np.concatenate([cells.edge[entry], edge])[order], np.concatenate([cells.xyz[entry], xyz])[order])
