@@ -1,10 +1,13 @@
-"""Candidate generation side by side: a git commit's `generate_candidates` against the working tree's.
+"""Candidate generation and energy side by side: a git commit's `generate_candidates` and
+`compute_energy` against the working tree's.
 
 Every arrangement that the widen-and-retry search of the real buildings asks for (Building3D and
-City3D, 93 buildings, ``reconstruct`` with the defaults; City3D's large block with ``--large``) is
-recorded from the working tree's runs, then built by both versions, alternating which goes first.
-Reports each version's total seconds and how many arrangements are the same to the bit (vertices,
-faces' rings, corners and areas, segments and the faces on them).
+City3D, 93 buildings, ``reconstruct`` with the defaults; City3D's large block with ``--large``), and
+every energy of one, is recorded from the working tree's runs, then computed by both versions,
+alternating which goes first. Reports each version's total seconds and how many results are the
+same to the bit (an arrangement's vertices, faces' rings, corners and areas, segments and the faces
+on them; an energy's four per-face terms and its point count). The energies are computed without
+the search's per-plane cache, so both pay for every plane's samples.
 
     python benchmarks/arrangement_ab.py --base a927fb8
     python benchmarks/arrangement_ab.py --base a927fb8 --large
@@ -33,16 +36,20 @@ from o3d_building.reconstruction import search  # noqa: E402
 from speed_ab import DATA, RESULTS, _git, load_base  # noqa: E402
 
 
-def recorded_arrangements(files: list) -> list:
-    """The arguments of every `generate_candidates` call that reconstructing ``files`` makes."""
-    calls = []
-    generate = search.generate_candidates
+def recorded_calls(files: list) -> dict:
+    """The arguments of every `generate_candidates` and `compute_energy` call that reconstructing
+    ``files`` makes (the energy's cache left out)."""
+    calls = {"generate_candidates": [], "compute_energy": []}
+    originals = {name: getattr(search, name) for name in calls}
 
-    def record(*args, **kwargs):
-        calls.append((args, kwargs))
-        return generate(*args, **kwargs)
+    def recorder(name):
+        def record(*args, **kwargs):
+            calls[name].append((args, {k: v for k, v in kwargs.items() if k != "cache"}))
+            return originals[name](*args, **kwargs)
+        return record
 
-    search.generate_candidates = record
+    for name in calls:
+        setattr(search, name, recorder(name))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -52,7 +59,8 @@ def recorded_arrangements(files: list) -> list:
                 except Exception:  # a failed building still asked for its arrangements
                     pass
     finally:
-        search.generate_candidates = generate
+        for name, function in originals.items():
+            setattr(search, name, function)
     return calls
 
 
@@ -67,29 +75,49 @@ def same(a, b) -> bool:
                for k in ("segments", "segment_face_start", "segment_face_ids", "segment_length"))
 
 
-def compare(base_candidates, calls: list) -> dict:
-    """Both versions on every recorded call: seconds each, and how many results are equal
-    (a failure is a result: both must fail with the same error type)."""
+def same_energy(a, b) -> bool:
+    """Whether two `FaceEnergy`s are equal to the bit."""
+    return a.n_points == b.n_points and all(np.array_equal(getattr(a, k), getattr(b, k))
+                                            for k in ("support", "covered", "area", "geometry"))
+
+
+def compare(call, equal, calls: list) -> dict:
+    """``call(version, args, kwargs)`` for both versions on every recorded call: seconds each,
+    and how many results ``equal`` says are the same (a failure is a result: both must fail
+    with the same error type)."""
     seconds = {"base": 0.0, "tree": 0.0}
-    equal = 0
-    versions = {"base": base_candidates, "tree": importlib.import_module("o3d_building.reconstruction.candidates")}
+    agree = 0
     for k, (args, kwargs) in enumerate(calls):
-        config = kwargs.get("config", args[4] if len(args) > 4 else None)
         got = {}
         for name in (("base", "tree") if k % 2 == 0 else ("tree", "base")):
-            module = versions[name]
-            call_args = list(args[:4]) + ([module.CandidateConfig(**vars(config))] if config is not None else [])
             start = time.perf_counter()
             try:
-                got[name] = module.generate_candidates(*call_args)
+                got[name] = call(name, args, kwargs)
             except Exception as error:
                 got[name] = type(error).__name__
             seconds[name] += time.perf_counter() - start
         if isinstance(got["base"], str) or isinstance(got["tree"], str):
-            equal += got["base"] == got["tree"]
+            agree += got["base"] == got["tree"]
         else:
-            equal += same(got["base"], got["tree"])
-    return {"n": len(calls), "equal": equal, **seconds}
+            agree += equal(got["base"], got["tree"])
+    return {"n": len(calls), "equal": agree, **seconds}
+
+
+def calls_of(base: dict):
+    """The two recorded functions of both versions, ``base`` the base's modules by name."""
+    tree = {name: importlib.import_module(f"o3d_building.reconstruction.{name}") for name in ("candidates", "energy")}
+    versions = {"base": base, "tree": tree}
+
+    def candidates(version, args, kwargs):
+        module = versions[version]["candidates"]
+        config = kwargs.get("config", args[4] if len(args) > 4 else None)
+        extra = [module.CandidateConfig(**vars(config))] if config is not None else []
+        return module.generate_candidates(*args[:4], *extra)
+
+    def energy(version, args, kwargs):
+        return versions[version]["energy"].compute_energy(*args, **kwargs)
+
+    return {"generate_candidates": (candidates, same), "compute_energy": (energy, same_energy)}
 
 
 def main(argv=None) -> None:
@@ -104,18 +132,23 @@ def main(argv=None) -> None:
     if not all(sets.values()):
         raise SystemExit(f"{DATA} lacks the real sets (the shared data sit beside the project)")
     tree = _git("rev-parse", "--short", "HEAD") + ("+uncommitted" if _git("status", "--porcelain", "o3d_building") else "")
+    rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         load_base(args.base, Path(tmp))
-        base_candidates = importlib.import_module("o3d_building_base.reconstruction.candidates")
-        rows = {name: compare(base_candidates, recorded_arrangements(files)) for name, files in sets.items()}
+        base = {name: importlib.import_module(f"o3d_building_base.reconstruction.{name}") for name in ("candidates", "energy")}
+        functions = calls_of(base)
+        for name, files in sets.items():
+            recorded = recorded_calls(files)
+            for function, (call, equal) in functions.items():
+                rows[(name, function)] = compare(call, equal, recorded[function])
     lines = ["# Candidate generation side by side (benchmarks/arrangement_ab.py)\n",
              f"{time.strftime('%Y-%m-%d %H:%M')}: working tree {tree} against {_git('rev-parse', '--short', args.base)}, "
              f"`python benchmarks/arrangement_ab.py --base {args.base}{' --large' if args.large else ''}`: every arrangement the "
-             "search asks for, built by both versions, alternated.\n",
-             "| set | arrangements | base s | working tree s | ratio | the same to the bit |", "|---|---|---|---|---|---|"]
-    for name, r in rows.items():
-        lines.append(f"| {name} | {r['n']} | {r['base']:.2f} | {r['tree']:.2f} | {r['tree'] / max(r['base'], 1e-12):.3f} "
-                     f"| {r['equal']} of {r['n']} |")
+             "search asks for and every energy of one, computed by both versions, alternated.\n",
+             "| set | function | calls | base s | working tree s | ratio | the same to the bit |", "|---|---|---|---|---|---|---|"]
+    for (name, function), r in rows.items():
+        lines.append(f"| {name} | `{function}` | {r['n']} | {r['base']:.2f} | {r['tree']:.2f} | "
+                     f"{r['tree'] / max(r['base'], 1e-12):.3f} | {r['equal']} of {r['n']} |")
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "arrangement_ab.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

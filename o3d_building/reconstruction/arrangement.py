@@ -10,7 +10,7 @@ cutting plane (ascending), every cell of every plane in a few array operations. 
 vertices come out numbered as cutting one plane after another, cell after cell, would number
 them, so that the arrangement does not depend on how the work is batched. Before, a Python loop
 per cell and cutting plane did it (in plain floats): the 183 arrangements that the 93 real
-buildings' searches ask for took 3.63 s, now 3.26 s; City3D's large block's six, 1.30 -> 0.68 s;
+buildings' searches ask for took 3.56 s, now 3.19 s; City3D's large block's six, 0.90 -> 0.46 s;
 every one the same to the bit (`python benchmarks/arrangement_ab.py --base a927fb8 --large`).
 A round costs a fixed few hundred microseconds of array calls, so the small arrangements gain
 least.

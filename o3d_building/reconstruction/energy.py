@@ -91,6 +91,11 @@ def _sum_inside(planes: list) -> np.ndarray:
     -------
     (sum of F,) float64
         The planes' polygons one plane after another.
+
+    Notes
+    -----
+    One call for all planes, not one a plane: the 179 energies of the real sets' searches took
+    2.44 s, now 1.72 s, the same to the bit (`python benchmarks/arrangement_ab.py --base a927fb8`).
     """
     width = max((corners.shape[1] for _, _, corners in planes), default=1)
     # One array of every plane's polygons, padded to the widest by their last corner.
