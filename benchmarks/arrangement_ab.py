@@ -86,21 +86,24 @@ def compare(call, equal, calls: list) -> dict:
     and how many results ``equal`` says are the same (a failure is a result: both must fail
     with the same error type)."""
     seconds = {"base": 0.0, "tree": 0.0}
+    ratios = []
     agree = 0
     for k, (args, kwargs) in enumerate(calls):
-        got = {}
+        got, took = {}, {}
         for name in (("base", "tree") if k % 2 == 0 else ("tree", "base")):
             start = time.perf_counter()
             try:
                 got[name] = call(name, args, kwargs)
             except Exception as error:
                 got[name] = type(error).__name__
-            seconds[name] += time.perf_counter() - start
+            took[name] = time.perf_counter() - start
+            seconds[name] += took[name]
+        ratios.append(took["tree"] / max(took["base"], 1e-12))
         if isinstance(got["base"], str) or isinstance(got["tree"], str):
             agree += got["base"] == got["tree"]
         else:
             agree += equal(got["base"], got["tree"])
-    return {"n": len(calls), "equal": agree, **seconds}
+    return {"n": len(calls), "equal": agree, "median_ratio": float(np.median(ratios)) if ratios else float("nan"), **seconds}
 
 
 def calls_of(base: dict):
@@ -145,10 +148,11 @@ def main(argv=None) -> None:
              f"{time.strftime('%Y-%m-%d %H:%M')}: working tree {tree} against {_git('rev-parse', '--short', args.base)}, "
              f"`python benchmarks/arrangement_ab.py --base {args.base}{' --large' if args.large else ''}`: every arrangement the "
              "search asks for and every energy of one, computed by both versions, alternated.\n",
-             "| set | function | calls | base s | working tree s | ratio | the same to the bit |", "|---|---|---|---|---|---|---|"]
+             "| set | function | calls | base s | working tree s | ratio of the totals | median ratio a call | the same to the bit |",
+             "|---|---|---|---|---|---|---|---|"]
     for (name, function), r in rows.items():
         lines.append(f"| {name} | `{function}` | {r['n']} | {r['base']:.2f} | {r['tree']:.2f} | "
-                     f"{r['tree'] / max(r['base'], 1e-12):.3f} | {r['equal']} of {r['n']} |")
+                     f"{r['tree'] / max(r['base'], 1e-12):.3f} | {r['median_ratio']:.3f} | {r['equal']} of {r['n']} |")
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "arrangement_ab.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -45,7 +45,7 @@ def test_detection_is_seeded():
 
 @pytest.mark.parametrize("source", ["synthetic", "building3d"])
 def test_one_seed_gives_the_same_planes_on_every_run(source):
-    # On Building3D roof 1, Open3D's multithreaded segment_plane (ransac_engine="open3d")
+    # On Building3D roof 1, Open3D's multithreaded segment_plane (an engine here once)
     # gave four different plane sets in four runs.
     if source == "synthetic":
         truth = synthetic.make_building("multi", seed=3)

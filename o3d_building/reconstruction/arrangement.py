@@ -10,10 +10,10 @@ cutting plane (ascending), every cell of every plane in a few array operations. 
 vertices come out numbered as cutting one plane after another, cell after cell, would number
 them, so that the arrangement does not depend on how the work is batched. Before, a Python loop
 per cell and cutting plane did it (in plain floats): the 183 arrangements that the 93 real
-buildings' searches ask for took 3.56 s, now 3.19 s; City3D's large block's six, 0.90 -> 0.46 s;
-every one the same to the bit (`python benchmarks/arrangement_ab.py --base a927fb8 --large`).
-A round costs a fixed few hundred microseconds of array calls, so the small arrangements gain
-least.
+buildings' searches ask for took 3.58 s, now 2.97 s (the median arrangement 0.97 of its time);
+City3D's large block's six, 0.95 -> 0.47 s; every one the same to the bit (`python
+benchmarks/arrangement_ab.py --base a927fb8 --large`). A round costs a fixed few hundred
+microseconds of array calls, so the small arrangements gain least.
 
 All coordinates are in the recentred local frame (metres).
 """
@@ -83,22 +83,35 @@ def _box_edge_crossings(n_planes: int, normals: np.ndarray, offsets: np.ndarray,
     return points.reshape(n_planes, len(pairs), 3), inside.reshape(n_planes, len(pairs))
 
 
-def _clip_to_box(i: int, n_planes: int, basis: np.ndarray, crossings):
-    """Plane i inside the box: the (K, 3) triplets of the box edges it crosses, in box-edge
-    order (the vertices it makes), and its convex ring of them (counter-clockwise about the
-    normal) with the plane of each edge; the ring is None below three crossings."""
-    pairs = _BOX_EDGE_PAIRS[crossings[1][i]] + n_planes
-    made = np.column_stack([np.full(len(pairs), i), pairs])  # i before every box plane: sorted
-    if len(made) < 3:
-        return made, None
-    points = crossings[0][i][crossings[1][i]]
-    uv = (points - np.mean(points, axis=0)) @ basis.T
-    ring = made[np.argsort(np.arctan2(uv[:, 1], uv[:, 0]))]
-    following = np.roll(ring, -1, axis=0)
-    # The planes two consecutive vertices share, but i: the box plane of their edge.
-    shared = (ring[:, :, None] == following[:, None, :]).any(axis=2) & (ring != i)
+def _clipped_to_box(n_planes: int, bases: list, crossings):
+    """Every plane inside the box: the (K, 3) triplets of the box edges each crosses, plane after
+    plane in box-edge order (the vertices they make), and the convex ring of each plane that
+    crosses three or more (counter-clockwise about its normal): (C,) planes, (C,) lengths, the
+    rings' (M, 3) triplets and the plane of each ring edge, ring after ring."""
+    points, inside = crossings  # (P, 12, 3), (P, 12)
+    n_edges = len(_BOX_EDGE_PAIRS)
+    plane = np.repeat(np.arange(n_planes), n_edges)[inside.reshape(-1)]
+    made = np.column_stack([plane, np.tile(_BOX_EDGE_PAIRS, (n_planes, 1))[inside.reshape(-1)] + n_planes])  # sorted
+    count = inside.sum(axis=1)
+    ringed = np.flatnonzero(count >= 3)
+    # Each ring's corners by their angle about the corners' centroid in the plane's frame.
+    kept = inside[ringed]
+    corners = np.where(kept[..., None], points[ringed], 0.0)
+    centre = corners.sum(axis=1) / count[ringed][:, None]
+    uv = np.einsum("pkx,pax->pka", corners - centre[:, None, :], np.asarray(bases).reshape(-1, 2, 3)[ringed])
+    angle = np.where(kept, np.arctan2(uv[..., 1], uv[..., 0]), np.inf)
+    order = np.argsort(angle, axis=1, kind="stable")
+    length = count[ringed]
+    slot = np.arange(n_edges) < length[:, None]
+    box_edge = order[slot]  # ring after ring, each in angle order
+    ring = np.column_stack([np.repeat(ringed, length), _BOX_EDGE_PAIRS[box_edge] + n_planes])
+    start = np.cumsum(length) - length
+    following = np.arange(len(ring)) + 1
+    following[start + length - 1] = start
+    # The planes two consecutive vertices share, but their own: the box plane of their edge.
+    shared = (ring[:, :, None] == ring[following][:, None, :]).any(axis=2) & (ring != ring[:, :1])
     edge = np.where(shared.any(axis=1), np.where(shared, ring, np.iinfo(np.int64).max).min(axis=1), -1)
-    return made, (ring, edge)
+    return made, ringed, length, ring, edge
 
 
 @dataclass
@@ -181,18 +194,9 @@ def arrangement(normals: np.ndarray, offsets: np.ndarray, n_planes: int, bases: 
     """
     n_all = len(normals)
     crossings = _box_edge_crossings(n_planes, normals, offsets, *box)
-    made, made_plane, made_round, rings = [], [], [], []
-    for i in range(n_planes):
-        box_made, clipped = _clip_to_box(i, n_planes, bases[i], crossings)
-        made.append(box_made)
-        made_plane.append(np.full(len(box_made), i))
-        made_round.append(np.full(len(box_made), -1))  # before the plane's first cut
-        if clipped is not None:
-            rings.append((i, *clipped))
-    triplet = np.concatenate([r for _, r, _ in rings]) if rings else np.zeros((0, 3), dtype=np.int64)
-    cells = Cells(n_all, np.array([i for i, _, _ in rings], dtype=np.int64), np.array([len(r) for _, r, _ in rings], dtype=np.int64),
-                  triplet, np.concatenate([e for _, _, e in rings]) if rings else np.zeros(0, dtype=np.int64),
-                  meeting_points(triplet, normals, offsets))
+    box_made, ringed, length, triplet, edge = _clipped_to_box(n_planes, bases, crossings)
+    made, made_plane, made_round = [box_made], [box_made[:, 0]], [np.full(len(box_made), -1)]  # before any cut
+    cells = Cells(n_all, ringed, length, triplet, edge, meeting_points(triplet, normals, offsets))
     cutter, point, direction, allowed = _rounds(n_planes, lines)
     was_cut = np.zeros(n_planes, dtype=bool)
     for r in range(len(cutter)):

@@ -56,13 +56,13 @@ class PlaneConfig:
     snap_angle_deg : float
         Planes within this of vertical / horizontal are snapped to exactly vertical /
         horizontal (below the smallest roof pitch we expect to keep, ~8 degrees).
-    ransac_engine : str
-        ``"numpy"`` (default): hypotheses drawn from the seed and scored in one vectorised
-        step, so a seed gives the same planes on every run. ``"open3d"``: Open3D's
-        multithreaded ``segment_plane``, whose result varies from run to run even with
-        ``o3d.utility.random.seed`` set (its threads draw samples in a varying order; measured
-        here: four runs on one Building3D roof gave four different plane sets, and see
-        isl-org/Open3D#7270).
+
+    The RANSAC is our own (`ransac_plane`): hypotheses drawn from the seed and scored in one
+    vectorised step, so that a seed gives the same planes on every run. Open3D's multithreaded
+    ``segment_plane`` was an engine here too: its result varies from run to run even with
+    ``o3d.utility.random.seed`` set (its threads draw samples in a varying order; four runs on
+    one Building3D roof gave four different plane sets, and see isl-org/Open3D#7270). No
+    benchmark used it, and a choice that cannot take a seed went.
     """
 
     distance: float = 0.08
@@ -76,7 +76,6 @@ class PlaneConfig:
     merge_angle_deg: float = 10.0
     merge_distance: float | None = None
     snap_angle_deg: float = 5.0
-    ransac_engine: str = "numpy"
 
 
 @dataclass
@@ -156,7 +155,7 @@ def detect_planes(
         Median point spacing (metres), for connectivity.
     config : PlaneConfig
     seed : int
-        Seeds Open3D's RANSAC (``o3d.utility.random.seed``) before every round.
+        Seeds the RANSAC's samples and hypotheses (one seed, one result).
 
     Returns
     -------
@@ -168,8 +167,6 @@ def detect_planes(
     NotEnoughPlanesError
         When no plane reaches the minimum support.
     """
-    if config.ransac_engine not in ("numpy", "open3d"):
-        raise ValueError(f"PlaneConfig.ransac_engine must be 'numpy' or 'open3d', not {config.ransac_engine!r}")
     n_points = len(points)
     min_support = max(config.min_support, int(config.min_support_fraction * n_points))
     cos_agree = np.cos(np.radians(config.normal_agreement_deg))
@@ -178,12 +175,12 @@ def detect_planes(
     radius = config.connect_factor * spacing
     rng = np.random.default_rng(seed)
     failures = 0
-    for round_index in range(config.max_planes + _MAX_FAILED_ROUNDS):
+    for _ in range(config.max_planes + _MAX_FAILED_ROUNDS):
         if len(found) >= config.max_planes or failures > _MAX_FAILED_ROUNDS:
             break
         if len(remaining) < min_support:
             break
-        model = _ransac_round(points, remaining, config, rng, seed + round_index)
+        model = _ransac_round(points, remaining, config, rng)
         normal = np.asarray(model[:3], dtype=np.float64)
         scale = np.linalg.norm(normal)
         if not scale > 0:  # degenerate sample (collinear points): no plane here
@@ -216,18 +213,12 @@ def detect_planes(
     return _merged_and_snapped(points, found, config)
 
 
-def _ransac_round(points: np.ndarray, remaining: np.ndarray, config: PlaneConfig, rng: np.random.Generator, seed: int):
+def _ransac_round(points: np.ndarray, remaining: np.ndarray, config: PlaneConfig, rng: np.random.Generator):
     """One RANSAC plane ``(a, b, c, d)`` of the points left (a seeded sample of at most
-    ``ransac_sample`` of them), by our numpy RANSAC or Open3D's (seeded with ``seed``)."""
+    ``ransac_sample`` of them)."""
     sample = remaining
     if len(remaining) > config.ransac_sample:
         sample = np.sort(rng.choice(remaining, config.ransac_sample, replace=False))
-    if config.ransac_engine == "open3d":
-        import open3d as o3d
-
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[sample]))
-        o3d.utility.random.seed(seed)
-        return cloud.segment_plane(config.distance, 3, config.ransac_iterations)[0]
     return ransac_plane(points[sample], config.distance, config.ransac_iterations, rng)
 
 
