@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 DATA = ROOT.parent / "shared" / "data"
 RESULTS = ROOT / "benchmarks" / "results"
 SIZES = (10_000, 17_000, 100_000, 300_000, 1_000_000, 1_700_000, 3_000_000, 10_000_000)
-STAGES = ("thin", "optimize", "planes", "roof", "walls", "candidates", "energy", "select", "mesh")
+STAGES = ("input", "optimize", "planes", "roof", "walls", "candidates", "energy", "select", "mesh")
 ARRANGEMENTS = (("gable", 0), ("L", 0), ("U", 0), ("multi", 0), ("multi", 1), ("courtyard", 0), ("courtyard", 1))
 
 

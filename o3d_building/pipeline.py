@@ -192,13 +192,13 @@ def reconstruct(cloud, config: ReconstructionConfig | None = None, return_result
     try:
         start = time.perf_counter()
         world, footprint, predicted, up = _input(cloud, config, footprint, predicted)
-        thin_seconds = time.perf_counter() - start
+        input_seconds = time.perf_counter() - start
         if config.complete == "auto" and predicted is None:
             result = reconstruct_auto(world, config, footprint)
         else:
             result = _reconstruct_once(world, config, footprint, predicted, require_closed=not return_result)
         result = _on_footprint(result, world, footprint, config)
-        result.timings = {"thin": thin_seconds, **result.timings}
+        result.timings = {"input": input_seconds, **result.timings}
         if up != "z":
             result = _turned_back(result, UP_AXES[up], up)
         return result if return_result else _deliver(result)

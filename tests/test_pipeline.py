@@ -59,7 +59,7 @@ def test_a_dense_scan_is_thinned_once_and_gives_the_sparse_scan_s_model():
     for result in (sparse, dense):
         assert result.watertight and len(result.polygons) == truth.n_polygons
         assert result.volume == pytest.approx(truth.volume, rel=0.01)
-    assert "thin" in dense.timings
+    assert "input" in dense.timings
     # The later stages see a cloud of the sparse scan's order, not 1.5 M points.
     assert dense.n_points < 3 * sparse.n_points
 

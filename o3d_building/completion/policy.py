@@ -451,14 +451,21 @@ def reconstruct_auto(world: np.ndarray, config, footprint=None):
         why not.
     """
     policy = config.completion_policy
+    start = time.perf_counter()
     prepared, plain, plain_error = _first_pass(world, config, footprint)
+    first = time.perf_counter() - start - (sum(prepared.timings.values()) if prepared is not None else 0.0)
     reason, predicted = _completion_reason(world, plain, footprint, config)
     if reason is None:
         return plain
+    start = time.perf_counter()
     completed = _second_pass(world, plain, prepared, reason, predicted, footprint, config)
+    second = time.perf_counter() - start
     if plain is None and completed is None:
         raise plain_error from None
     result = policy.choose(plain, completed, footprint_given=footprint is not None)
+    # The seconds of the pass whose model was not kept (the scan's preparation, shared, is
+    # counted once, in the kept model's stages).
+    result.timings["other_pass"] = second if result is plain else first
     if plain is None and not result.watertight:
         raise plain_error  # the completion did not rescue a scan that failed on its own
     if result is plain and plain is not None:
@@ -490,7 +497,9 @@ def _completion_reason(world: np.ndarray, plain, footprint, config):
     predicted = None
     if reason is None and footprint is None and policy.checks_extent(plain):
         # A footprint the caller gave is where the building ends, whatever a network sees.
+        start = time.perf_counter()
         extending = _flag_if_the_completion_extends(world, plain, config)
+        plain.timings["extent_check"] = time.perf_counter() - start
         if extending is not None and policy.complete_extending:
             reason, predicted = plain.completion, extending
     if reason == _ROOF_FROM_SLOPED_TOPS:

@@ -50,8 +50,9 @@ def triplets_of(codes: np.ndarray, n_all: int) -> np.ndarray:
 def meeting_points(triplets: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(T, 3): where each sorted triplet of planes meets (n.x = -d for the three) by Cramer's
     rule; a near-singular triplet goes to np.linalg.solve, which raises where it is singular."""
-    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (normals[triplets[:, k]].T for k in range(3))
-    da, db, dc = (-offsets[triplets[:, k]] for k in range(3))
+    planes = normals[triplets]  # (T, 3, 3): the triplet's normals, one a row
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (planes[:, k].T for k in range(3))
+    da, db, dc = (-offsets[triplets]).T
     # The cross products b x c, c x a, a x b.
     bc = (by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx)
     ca = (cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax)
@@ -271,18 +272,18 @@ class _Crossed:
         """(len(cells),) bool: the cells split: their chord (the vertices on the plane and the
         crossings) has two ends and meets the allowed interval, and each side keeps three
         vertices."""
-        line = self.plane[self.cell_of]
         zero = self.side == 0
+        # The chord's points: the vertices on the plane and the crossings (never both at once).
+        chord_at = np.concatenate([np.flatnonzero(zero), np.flatnonzero(self.cross)])
+        line = self.plane[self.cell_of[chord_at]]
+        px, py, pz = point[line].T
+        dx, dy, dz = direction[line].T
+        x, y, z = np.concatenate([self.source.xyz[self.entry[zero]], self.made_xyz]).T
         t_hi, t_lo = np.full(len(self.entry), -np.inf), np.full(len(self.entry), np.inf)
-        for where, xyz in ((np.flatnonzero(zero), self.source.xyz[self.entry[zero]]), (np.flatnonzero(self.cross), self.made_xyz)):
-            px, py, pz = point[line[where]].T
-            dx, dy, dz = direction[line[where]].T
-            x, y, z = xyz.T
-            t = (x - px) * dx + (y - py) * dy + (z - pz) * dz
-            t_hi[where], t_lo[where] = np.maximum(t_hi[where], t), np.minimum(t_lo[where], t)
-        chord = np.add.reduceat(zero + self.cross.astype(np.int64), self.start)
-        positive = np.add.reduceat((self.side >= 0) + self.cross.astype(np.int64), self.start)
-        negative = np.add.reduceat((self.side <= 0) + self.cross.astype(np.int64), self.start)
+        t_hi[chord_at] = t_lo[chord_at] = (x - px) * dx + (y - py) * dy + (z - pz) * dz
+        counts = np.add.reduceat(np.column_stack([zero, self.side >= 0, self.side <= 0]).astype(np.int64)
+                                 + self.cross[:, None], self.start, axis=0)
+        chord, positive, negative = counts.T
         lo, hi = allowed[self.plane].T
         return ((chord >= 2) & ~(np.maximum.reduceat(t_hi, self.start) < lo)
                 & ~(np.minimum.reduceat(t_lo, self.start) > hi) & (positive >= 3) & (negative >= 3))

@@ -31,7 +31,12 @@ class ReconstructionResult:
         Supporting planes in the local frame (``offset_frame`` maps it back).
     n_candidates : int
     timings : dict[str, float]
-        Seconds per stage.
+        Seconds per stage: ``input`` (thinning, the up axis, the one-building check),
+        ``optimize``, ``planes``, ``roof``, ``walls``, ``candidates``, ``energy``, ``select``,
+        ``mesh``, ``measure`` (fit and flags); where they ran, ``extent_check`` (the airborne
+        completion model asked where the building ends), ``complete``, ``predicted`` and
+        ``on_footprint``; with ``complete="auto"`` and two passes, ``other_pass``, the seconds
+        of the pass whose model was not kept.
     solver : SolverReport
     watertight : bool
         manifold3d says NoError, the volume is positive, and no two triangles meet away from a

@@ -257,7 +257,9 @@ def reconstruct_prepared(prepared: Prepared, config, footprint=None, given: np.n
     selection = select_model(inferred, prepared, config, timings)
     if require_closed and not selection.closed:
         _refuse_open(selection.model)
+    start = time.perf_counter()
     measures = measure(selection, inferred, joined, prepared, footprint is not None, scanned_walls, config)
+    timings["measure"] = time.perf_counter() - start
     return _result(prepared, joined, inferred, selection, measures, config, timings)
 
 
