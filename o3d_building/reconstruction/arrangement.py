@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Cells", "TooManyCells", "arrangement", "triplets_of"]
+__all__ = ["Cells", "TooManyCells", "arrangement", "codes_of", "triplets_of", "meeting_points"]
 
 # Metres: a vertex this near a cutting plane lies on it.
 _ON_PLANE = 1e-9
@@ -36,7 +36,7 @@ class TooManyCells(Exception):
 
 def codes_of(triplets: np.ndarray, n_all: int) -> np.ndarray:
     """(T,) int64 key of each sorted plane triplet ((T, 3), of ``n_all`` planes; -1, an edge
-    `_clip_to_box` could not name, allowed)."""
+    whose plane `_clipped_to_box` could not name, allowed)."""
     base = n_all + 1
     return ((triplets[:, 0] + 1) * base + triplets[:, 1] + 1) * base + triplets[:, 2] + 1
 

@@ -12,6 +12,9 @@ PolyFit's hypothesis generation with three decisions of ours:
 * Edges are split into atomic segments at every vertex on their line, so adjacency ("which
   faces meet at this piece of edge") is exact even where cuts differ on the two sides.
 
+The clipping and cutting are `arrangement`'s; here the support rectangles and lines that limit
+the cuts, then the welding, pruning and atomic segments of its cells.
+
 All coordinates are in the recentred local frame (metres).
 """
 
