@@ -182,8 +182,8 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     objective it has in the full problem, and its linear relaxation is tighter (the faces of a
     two-face segment cannot take different fractions), so that `solve_milp` finds it integral
     more often. Merged, with the relaxation first, the select stage's median over the real
-    buildings: Building3D 27.5 ms at f4869fe (scipy's HiGHS, the full problem) -> 12.1 ms, City3D
-    22.6 -> 12.6 ms (`benchmarks/results/speed_ab.md`); of `benchmarks/reconstruction.py`'s 586
+    buildings: Building3D 25.5 ms at f4869fe (scipy's HiGHS, the full problem) -> 11.1 ms, City3D
+    20.3 -> 9.6 ms (`benchmarks/results/speed_ab.md`); of `benchmarks/reconstruction.py`'s 586
     models one moved, Building3D #1, whose full arrangement stops at its time limit.
     ``merged=False``: the full problem, as the module docstring writes it.
     """
