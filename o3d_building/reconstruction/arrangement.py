@@ -10,8 +10,8 @@ cutting plane (ascending), every cell of every plane in a few array operations. 
 vertices come out numbered as cutting one plane after another, cell after cell, would number
 them, so that the arrangement does not depend on how the work is batched. Before, a Python loop
 per cell and cutting plane did it (in plain floats): the 183 arrangements that the 93 real
-buildings' searches ask for took 3.58 s, now 2.97 s (the median arrangement 0.97 of its time);
-City3D's large block's six, 0.95 -> 0.47 s; every one the same to the bit (`python
+buildings' searches ask for took 3.15 s, now 2.60 s (the median arrangement 0.97 of its time);
+City3D's large block's six, 0.82 -> 0.41 s; every one the same to the bit (`python
 benchmarks/arrangement_ab.py --base a927fb8 --large`). A round costs a fixed few hundred
 microseconds of array calls, so the small arrangements gain least.
 
