@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Cells", "TooManyCells", "arrangement", "codes_of", "triplets_of", "meeting_points"]
+__all__ = ["Cells", "TooManyCells", "arrangement", "codes_of", "triplets_of", "meeting_points", "ring_next"]
 
 # Metres: a vertex this near a cutting plane lies on it.
 _ON_PLANE = 1e-9
@@ -70,6 +70,22 @@ def meeting_points(triplets: np.ndarray, normals: np.ndarray, offsets: np.ndarra
 _BOX_EDGE_PAIRS = np.array([(a, b) for a in range(6) for b in range(a + 1, 6) if a // 2 != b // 2])
 
 
+def ring_next(start: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """(sum of length,) the index of each flat ring entry's successor, the last of a ring
+    wrapping to its first (rings at ``start``, ``length`` entries each, back to back)."""
+    following = np.arange(int(length.sum())) + 1
+    following[start + length - 1] = start
+    return following
+
+
+def _shared_plane(a: np.ndarray, b: np.ndarray, own: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of two vertices' (K, 3) plane triplets, the planes both lie on but ``own`` (K,): whether
+    each pair has one, and the smallest such plane, (K,) each. Also which entries of ``a``
+    they are, (K, 3) bool."""
+    shared = (a[:, :, None] == b[:, None, :]).any(axis=2) & (a != own[:, None])
+    return shared.any(axis=1), np.where(shared, a, np.iinfo(np.int64).max).min(axis=1), shared
+
+
 def _box_edge_crossings(n_planes: int, normals: np.ndarray, offsets: np.ndarray, lo, hi):
     """Where each plane meets the box's twelve edges (each the meeting of two box planes of
     different axes): (P, 12, 3) points, nan where the plane runs parallel to the edge, and
@@ -106,13 +122,10 @@ def _clipped_to_box(n_planes: int, bases: list, crossings):
     slot = np.arange(n_edges) < length[:, None]
     box_edge = order[slot]  # ring after ring, each in angle order
     ring = np.column_stack([np.repeat(ringed, length), _BOX_EDGE_PAIRS[box_edge] + n_planes])
-    start = np.cumsum(length) - length
-    following = np.arange(len(ring)) + 1
-    following[start + length - 1] = start
-    # The planes two consecutive vertices share, but their own: the box plane of their edge.
-    shared = (ring[:, :, None] == ring[following][:, None, :]).any(axis=2) & (ring != ring[:, :1])
-    edge = np.where(shared.any(axis=1), np.where(shared, ring, np.iinfo(np.int64).max).min(axis=1), -1)
-    return made, ringed, length, ring, edge
+    following = ring_next(np.cumsum(length) - length, length)
+    # The plane two consecutive vertices share, but their own: the box plane of their edge.
+    has, smallest, _ = _shared_plane(ring, ring[following], ring[:, 0])
+    return made, ringed, length, ring, np.where(has, smallest, -1)
 
 
 @dataclass
@@ -262,9 +275,7 @@ class _Crossed:
         self.local = np.arange(len(entry)) - self.start[self.cell_of]
         self.plane = cells.plane[crossed]
         self.side = (d > _ON_PLANE).astype(np.int64) - (d < -_ON_PLANE)
-        following = np.arange(len(entry)) + 1
-        following[self.start + self.count - 1] = self.start
-        self.cross = self.side * self.side[following] < 0
+        self.cross = self.side * self.side[ring_next(self.start, self.count)] < 0
         self.made = np.sort(np.column_stack([self.plane[self.cell_of], cells.edge[entry], j])[self.cross], axis=1)
         self.made_xyz = meeting_points(self.made, normals, offsets)
 
@@ -306,9 +317,10 @@ class _Crossed:
         origin = np.column_stack([self.local[where], -self.local[where] - 1]).reshape(-1)  # k: vertex k; -k-1: edge k's crossing
         owner = np.repeat(self.cell_of[where], 2)
         side = self.side[where]
-        take = np.concatenate([np.flatnonzero(np.column_stack([side >= 0, crossed]).reshape(-1)),
-                               np.flatnonzero(np.column_stack([side <= 0, crossed]).reshape(-1))])
-        half = np.repeat([0, 1], [int((side >= 0).sum() + crossed.sum()), int((side <= 0).sum() + crossed.sum())])
+        positive = np.flatnonzero(np.column_stack([side >= 0, crossed]).reshape(-1))
+        negative = np.flatnonzero(np.column_stack([side <= 0, crossed]).reshape(-1))
+        take = np.concatenate([positive, negative])
+        half = np.repeat([0, 1], [len(positive), len(negative)])
         edge = self._half_edges(slot_triplet[take], origin[take], owner[take], half)
         return slot_triplet[take], slot_xyz[take], edge, self.cells[owner[take]], half
 
@@ -318,27 +330,25 @@ class _Crossed:
         vertex and a crossing (made of i, the crossed edge's plane e and j) share e where the
         vertex lies on e and not on j, else j; two vertices share the plane (not i) they both
         lie on, j where j is one of them or they share none."""
-        group = owner * 2 + half
-        first = np.flatnonzero(np.diff(group, prepend=-1) != 0)
-        following = np.arange(len(group)) + 1
-        following[np.append(first[1:], len(group)) - 1] = first
+        first = np.flatnonzero(np.diff(owner * 2 + half, prepend=-1) != 0)  # each half's first entry
+        following = ring_next(first, np.diff(np.append(first, len(owner))))
         o_a, o_b = origin, origin[following]
         j = self.j[self.start[owner]]
         old = self.entry[self.start[owner]]  # the old ring's first entry
         edge = j.copy()
-        kept = np.flatnonzero((o_a >= 0) & (o_b == (o_a + 1) % self.count[owner]))
+        consecutive = (o_a >= 0) & (o_b == (o_a + 1) % self.count[owner])  # an old edge, or part of one
+        kept = np.flatnonzero(consecutive)
         edge[kept] = self.source.edge[old[kept] + o_a[kept]]
         one = np.flatnonzero((o_a < 0) ^ (o_b < 0))
         vertex = np.where((o_b < 0)[one][:, None], triplet[one], triplet[following[one]])
         crossed = self.source.edge[old[one] - np.minimum(o_a[one], o_b[one]) - 1]
         on_e = (vertex == crossed[:, None]).any(axis=1) & ~(vertex == j[one][:, None]).any(axis=1)
         edge[one] = np.where(on_e, crossed, j[one])
-        two = np.flatnonzero((o_a >= 0) & (o_b >= 0) & ~((o_b == (o_a + 1) % self.count[owner])))
+        two = np.flatnonzero((o_a >= 0) & (o_b >= 0) & ~consecutive)
         if len(two):
-            a, b, i = triplet[two], triplet[following[two]], self.plane[owner[two]]
-            shared = (a[:, :, None] == b[:, None, :]).any(axis=2) & (a != i[:, None])
-            smallest = np.where(shared, a, np.iinfo(np.int64).max).min(axis=1)
-            edge[two] = np.where((shared & (a == j[two][:, None])).any(axis=1) | ~shared.any(axis=1), j[two], smallest)
+            a = triplet[two]
+            has, smallest, shared = _shared_plane(a, triplet[following[two]], self.plane[owner[two]])
+            edge[two] = np.where((shared & (a == j[two][:, None])).any(axis=1) | ~has, j[two], smallest)
         return edge
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import ReconstructionFailed
 from ..geometry.polygons import _plane_basis, neighbour_components
-from .arrangement import Cells, TooManyCells, arrangement, codes_of, triplets_of
+from .arrangement import Cells, TooManyCells, arrangement, codes_of, ring_next, triplets_of
 
 __all__ = ["CandidateConfig", "CandidateSet", "Face", "generate_candidates", "refined_selection"]
 
@@ -354,9 +354,7 @@ def _welded_rings(points, ids, raw: Cells, config):
     n_raw, lengths, edge_flat, cell_plane = len(raw.plane), raw.length, raw.edge, raw.plane
     owner = np.repeat(np.arange(n_raw), lengths)
     ring_flat = weld[ids]
-    starts = np.cumsum(lengths) - lengths
-    index = np.arange(len(ring_flat))
-    following = np.where(index + 1 < starts[owner] + lengths[owner], index + 1, starts[owner])
+    following = ring_next(raw.starts(), lengths)
     # Welding can make an edge's two ends one vertex: that edge goes.
     keep = ring_flat != ring_flat[following]
     lengths = np.bincount(owner[keep], minlength=n_raw)
@@ -365,8 +363,7 @@ def _welded_rings(points, ids, raw: Cells, config):
     cells = np.flatnonzero(lengths >= 3)
     lengths = lengths[cells]
     starts = np.cumsum(lengths) - lengths
-    index = np.arange(len(ring_flat))
-    following = np.where(index + 1 < np.repeat(starts + lengths, lengths), index + 1, np.repeat(starts, lengths))
+    following = ring_next(starts, lengths)
     return weld, welded, (ring_flat, edge_flat, owner, cell_plane, cells, lengths, starts, following)
 
 
