@@ -212,3 +212,39 @@ def test_a_try_writes_every_case_row_beside_its_table(monkeypatch, tmp_path):
     written = list(csv.DictReader(open(tmp_path / "rules_tried.csv")))
     assert [(r["rule"], r["faces"]) for r in written] == [("default", "6"), ("halved", "7")]
     assert (tmp_path / "rules_tried.md").read_text().count("| halved |") >= 1
+
+
+def _wireframe_benchmark():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "flags_wireframe.py"
+    spec = importlib.util.spec_from_file_location("flags_wireframe_benchmark", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_wireframe_plan_fills_its_faces_across_a_drawing_gap(tmp_path):
+    # A 10 x 6 m hip-less gable drawn as people draw wireframes: the ridge and one eave end
+    # 0.2 m short of where they meet; the plan is still the whole rectangle.
+    import shapely
+
+    wireframe = _wireframe_benchmark()
+    path = tmp_path / "gable.obj"
+    path.write_text("v 0 0 3\nv 10 0 3\nv 10 6 3\nv 0 6 3\nv 0 3 5\nv 9.8 3 5\nv 0.2 0 3\n"
+                    "l 7 2\nl 2 3\nl 3 4\nl 4 1\nl 5 6\nl 1 5\nl 4 5\n")
+    plan = wireframe.wireframe_plan(path)
+    assert plan.area == pytest.approx(60.0, rel=0.01)
+    assert wireframe.plan_difference(plan, plan) == pytest.approx(0.0)
+    # A model one metre short along x: 6 of 60 m^2 differ.
+    short = shapely.box(0, 0, 9, 6)
+    assert wireframe.plan_difference(short, shapely.box(0, 0, 10, 6)) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="no edges"):
+        (tmp_path / "empty.obj").write_text("v 0 0 0\n")
+        wireframe.wireframe_plan(tmp_path / "empty.obj")
+
+
+def test_off_judges_a_crop_by_its_volume_too_and_skips_open_models():
+    wireframe = _wireframe_benchmark()
+    assert wireframe.is_off({"closed": True, "plan_difference": 0.05}, 0.12) is False
+    assert wireframe.is_off({"closed": True, "plan_difference": 0.2}, 0.12) is True
+    assert wireframe.is_off({"closed": True, "plan_difference": 0.05, "volume_error": -0.3}, 0.12) is True
+    assert wireframe.is_off({"closed": False}, 0.12) is None
