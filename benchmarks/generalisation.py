@@ -46,7 +46,12 @@ door_general net_general --append`` and the same with ``--no-houses --views 5 --
 (and again for ``general_seed1`` and ``general_1024``); the same two with ``--rows door_mirror door_mirror_across
 --append`` (``door_mirror``: `completion.symmetry.mirror_missing`'s points through ``predicted=``,
 always; ``_across``: with its plane across the length too); ``--rows cut_general cut_general_seed1
---append`` and the same with ``--no-houses --views 5 --first-view 2``; then ``--table-only``.
+--append`` and the same with ``--no-houses --views 5 --first-view 2``; ``--rows net_door net_snapped
+--append`` and the same with ``--no-houses --views 5 --first-view 2`` (``net_door``: the default
+path's network's points as the predicted-points door gives them to the reconstruction,
+`predicted.predicted_support` on the scan's own planes: kept, snapped onto the observed planes they
+continue, densified into patches; ``net_snapped``: only the kept points that snapped, where they
+snapped; structure at inference, issue 41 item 4); then ``--table-only``.
 """
 
 from __future__ import annotations
@@ -90,6 +95,8 @@ CANDIDATES = {"general": "ablations/cpu_general.onnx", "general_seed1": "ablatio
 GENERAL_ROWS = tuple(f"{kind}_{name}" for name in CANDIDATES for kind in ("auto", "cut", "door", "net"))
 # Points from the scan's own mirror symmetry (`completion.symmetry`) through ``predicted=``, always.
 MIRROR_ROWS = ("door_mirror", "door_mirror_across")
+# The default path's network points as the predicted-points door makes them (`door_points`).
+DOOR_NET_ROWS = ("net_door", "net_snapped")
 # PF-Net's viewpoints the policy's footprint rule was chosen on (`CompletionPolicy.max_shrink`).
 TUNING_VIEWS = 2
 
@@ -175,6 +182,22 @@ def prediction_quality(kept, removed, predicted, truth_mesh) -> dict:
     return {"p90_over_r": p90, "missing_ratio": float(after / before)}
 
 
+def door_points(kept: np.ndarray, predicted: np.ndarray) -> dict:
+    """The network's points as `predicted.predicted_support` makes them on the scan's own
+    prepared planes (the default config), in the scan's frame: ``net_door``, the support the
+    reconstruction is given (the kept predictions densified into patches, snapped onto the
+    observed planes they continue); ``net_snapped``, only the kept predictions that snapped."""
+    from o3d_building.reconstruction.predicted import predicted_support
+    from o3d_building.reconstruction.steps import prepare
+
+    config = ob.ReconstructionConfig()
+    prepared = prepare(kept, config)
+    support = predicted_support(prepared.frame.to_local(predicted), prepared.points, prepared.spacing, prepared.planes,
+                                config.predicted, seed=config.seed)
+    return {"net_door": prepared.frame.to_world(support.points),
+            "net_snapped": prepared.frame.to_world(support.centres[support.centre_plane >= 0])}
+
+
 def run_case(case, models: dict, rows=ROWS) -> list[dict]:
     family, half, pattern, kind, seed, kept, removed, truth_mesh, volume, faces = case
     out = []
@@ -183,8 +206,10 @@ def run_case(case, models: dict, rows=ROWS) -> list[dict]:
         out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **result})
     nets = {"net": network_points(kept, family != "houses", models)}
     nets.update({f"net_{name}": predict_missing(kept, models[name], seed=0) for name in CANDIDATES if name in models})
+    if any(name in rows for name in DOOR_NET_ROWS):
+        nets.update(door_points(kept, nets["net"]))
     for name, points in nets.items():
-        if name in rows or name == "net":
+        if (name in rows or name == "net") and len(points):
             quality = prediction_quality(kept, removed, points, truth_mesh)
             out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **quality})
     return out
@@ -215,7 +240,7 @@ def summarise(rows: list[dict]) -> list[dict]:
                           "silently_wrong": sum(bool(r["closed"]) and _error(r) > 0.05 and r.get("flags") == "none" for r in got),
                           "worse_than_plain": sum(_error(r) > plain[(r["kind"], str(r["seed"]))] + 0.01 for r in got
                                                   if (r["kind"], str(r["seed"])) in plain)})
-        for name in ("net", *(r for r in GENERAL_ROWS if r.startswith("net"))):
+        for name in ("net", *DOOR_NET_ROWS, *(r for r in GENERAL_ROWS if r.startswith("net"))):
             net = [r for r in items if r["row"] == name]
             if net:
                 table.append({"family": family, "half": half, "pattern": pattern, "row": name, "n": len(net),
@@ -242,7 +267,9 @@ def write(rows: list[dict], argv) -> None:
         if not s["row"].startswith("net"):
             lines.append(f"| {s['family']} | {s['half']} | {s['pattern']} | {s['row']} | {s['n']} | {s['within_5pct']} | "
                          f"{s['silently_wrong']} | {s['worse_than_plain']} |")
-    lines += ["", "The networks' points (one draw), medians over cases: `net`, the default path's network; `net_<name>`, "
+    lines += ["", "The networks' points (one draw), medians over cases: `net`, the default path's network; `net_door`, "
+              "its points as the predicted-points door gives them to the reconstruction (patches, snapped onto the observed "
+              "planes they continue); `net_snapped`, only its kept points that snapped; `net_<name>`, "
               f"the candidate of `CANDIDATES` ({', '.join(f'{k}: models/{v}' for k, v in CANDIDATES.items())}) where it was run:", "",
               "| family | half | pattern | network | cases | p90 distance to the surface / r | missing-region distance after / before |",
               "|---|---|---|---|---|---|---|"]
@@ -260,7 +287,7 @@ def main(argv=None) -> None:
     parser.add_argument("--first-view", type=int, default=0, help="the first of PF-Net's viewpoints to crop real buildings from")
     parser.add_argument("--patterns", nargs="+", default=list(PATTERNS), help="the houses' patterns")
     parser.add_argument("--houses", action=argparse.BooleanOptionalAction, default=True, help="run the houses")
-    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS + GENERAL_ROWS + MIRROR_ROWS),
+    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS + GENERAL_ROWS + MIRROR_ROWS + DOOR_NET_ROWS),
                         help="the rows to run")
     parser.add_argument("--table-only", action="store_true", help="run nothing: rewrite the table from generalisation.csv")
     parser.add_argument("--append", action="store_true",

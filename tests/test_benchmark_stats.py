@@ -248,3 +248,28 @@ def test_off_judges_a_crop_by_its_volume_too_and_skips_open_models():
     assert wireframe.is_off({"closed": True, "plan_difference": 0.2}, 0.12) is True
     assert wireframe.is_off({"closed": True, "plan_difference": 0.05, "volume_error": -0.3}, 0.12) is True
     assert wireframe.is_off({"closed": False}, 0.12) is None
+
+
+def test_door_points_snap_a_cropped_gables_true_missing_points_onto_its_roof(monkeypatch):
+    # generalisation.py's net_door / net_snapped rows: the door's support made of given points.
+    # Given the true missing points of a gable cropped from the top, those that snap land on
+    # the roof planes the scan still shows, and the door's patches stay near the truth too.
+    from o3d_building import synthetic
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "generalisation.py"
+    monkeypatch.syspath_prepend(str(path.parent))  # it imports incomplete.py and houses.py beside it
+    spec = importlib.util.spec_from_file_location("generalisation_benchmark", path)
+    generalisation = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generalisation)
+    building = synthetic.make_building("gable", seed=1)
+    scan = synthetic.scan_airborne(building, 8000, seed=1, noise=0.01, wall_density=0.02)
+    kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=0)
+    truth = removed.points[np.random.default_rng(0).choice(len(removed.points), 256, replace=False)]
+    points = generalisation.door_points(kept.points, truth)
+    assert set(points) == {"net_door", "net_snapped"}
+    assert len(points["net_snapped"]) > 0 and len(points["net_door"]) >= len(points["net_snapped"])
+    from scipy.spatial import cKDTree
+
+    surface = cKDTree(removed.points)
+    assert np.percentile(surface.query(points["net_snapped"])[0], 90) < 0.3
+    assert np.percentile(surface.query(points["net_door"])[0], 50) < 0.5
