@@ -165,16 +165,17 @@ def test_solver_log_sees_every_selection_of_a_reconstruction(monkeypatch):
     assert all(s["status"] == "optimal" and s["limit"] > 0 and s["variables"] > 0 for s in log.solves)
 
 
-def _rules_benchmark():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "rules.py"
-    spec = importlib.util.spec_from_file_location("rules_benchmark", path)
+def _benchmark(name: str):
+    """benchmarks/<name>.py, loaded as a module (the benchmarks are scripts, not a package)."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"{name}_benchmark", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
 def test_tried_flags_counts_off_flagged_silent_and_flagged_whole_models_per_config():
-    rules = _rules_benchmark()
+    rules = _benchmark("rules")
 
     def row(rule, set_, error, flags, usable=True):
         out = {"rule": rule, "set": set_, "usable": usable, "flags": flags}
@@ -200,7 +201,7 @@ def test_a_try_writes_every_case_row_beside_its_table(monkeypatch, tmp_path):
     import argparse
     import csv
 
-    rules = _rules_benchmark()
+    rules = _benchmark("rules")
     monkeypatch.setattr(rules, "RESULTS", tmp_path)
     rows = [{"set": "real_whole", "half": "first", "case": "city3d-0", "rule": rule, "usable": True, "faces": faces,
              "volume": 100.0, "rms": 0.1, "flags": ""} for rule, faces in (("default", 6), ("halved", 7))]
@@ -214,20 +215,12 @@ def test_a_try_writes_every_case_row_beside_its_table(monkeypatch, tmp_path):
     assert (tmp_path / "rules_tried.md").read_text().count("| halved |") >= 1
 
 
-def _wireframe_benchmark():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "flags_wireframe.py"
-    spec = importlib.util.spec_from_file_location("flags_wireframe_benchmark", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_a_wireframe_plan_fills_its_faces_across_a_drawing_gap(tmp_path):
     # A 10 x 6 m hip-less gable drawn as people draw wireframes: the ridge and one eave end
     # 0.2 m short of where they meet; the plan is still the whole rectangle.
     import shapely
 
-    wireframe = _wireframe_benchmark()
+    wireframe = _benchmark("flags_wireframe")
     path = tmp_path / "gable.obj"
     path.write_text("v 0 0 3\nv 10 0 3\nv 10 6 3\nv 0 6 3\nv 0 3 5\nv 9.8 3 5\nv 0.2 0 3\n"
                     "l 7 2\nl 2 3\nl 3 4\nl 4 1\nl 5 6\nl 1 5\nl 4 5\n")
@@ -243,7 +236,7 @@ def test_a_wireframe_plan_fills_its_faces_across_a_drawing_gap(tmp_path):
 
 
 def test_off_judges_a_crop_by_its_volume_too_and_skips_open_models():
-    wireframe = _wireframe_benchmark()
+    wireframe = _benchmark("flags_wireframe")
     assert wireframe.is_off({"closed": True, "plan_difference": 0.05}, 0.12) is False
     assert wireframe.is_off({"closed": True, "plan_difference": 0.2}, 0.12) is True
     assert wireframe.is_off({"closed": True, "plan_difference": 0.05, "volume_error": -0.3}, 0.12) is True
@@ -256,11 +249,8 @@ def test_door_points_snap_a_cropped_gables_true_missing_points_onto_its_roof(mon
     # the roof planes the scan still shows, and the door's patches stay near the truth too.
     from o3d_building import synthetic
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "generalisation.py"
-    monkeypatch.syspath_prepend(str(path.parent))  # it imports incomplete.py and houses.py beside it
-    spec = importlib.util.spec_from_file_location("generalisation_benchmark", path)
-    generalisation = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(generalisation)
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # for incomplete.py, houses.py
+    generalisation = _benchmark("generalisation")
     building = synthetic.make_building("gable", seed=1)
     scan = synthetic.scan_airborne(building, 8000, seed=1, noise=0.01, wall_density=0.02)
     kept, removed = synthetic.crop_viewpoint(scan, 0.25, seed=0)
