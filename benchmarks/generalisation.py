@@ -209,8 +209,10 @@ def run_case(case, models: dict, rows=ROWS) -> list[dict]:
     if any(name in rows for name in DOOR_NET_ROWS):
         nets.update(door_points(kept, nets["net"]))
     for name, points in nets.items():
-        if (name in rows or name == "net") and len(points):
-            quality = prediction_quality(kept, removed, points, truth_mesh)
+        if name in rows or name == "net":
+            # No point kept (the door can drop them all) adds nothing: the hole stays as far.
+            quality = (prediction_quality(kept, removed, points, truth_mesh) if len(points)
+                       else {"p90_over_r": float("nan"), "missing_ratio": 1.0})
             out.append({"family": family, "half": half, "pattern": pattern, "kind": kind, "seed": seed, "row": name, **quality})
     return out
 
@@ -244,9 +246,15 @@ def summarise(rows: list[dict]) -> list[dict]:
             net = [r for r in items if r["row"] == name]
             if net:
                 table.append({"family": family, "half": half, "pattern": pattern, "row": name, "n": len(net),
-                              "p90_over_r": float(np.median([r["p90_over_r"] for r in net])),
+                              "p90_over_r": _median_of_finite([r["p90_over_r"] for r in net]),
                               "missing_ratio": float(np.median([r["missing_ratio"] for r in net]))})
     return table
+
+
+def _median_of_finite(values) -> float:
+    """The median of the finite values (NaN where none is)."""
+    finite = [float(v) for v in values if v not in (None, "") and np.isfinite(float(v))]
+    return float(np.median(finite)) if finite else float("nan")
 
 
 def write(rows: list[dict], argv) -> None:
