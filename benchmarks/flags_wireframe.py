@@ -1,7 +1,7 @@
 """The quality flags against a real truth: Building3D's roof wireframes.
 
-    python benchmarks/flags_wireframe.py              # about 2 minutes on 2 cores
-    python benchmarks/flags_wireframe.py --workers 1
+    python benchmarks/flags_wireframe.py              # about a minute on 2 cores
+    python benchmarks/flags_wireframe.py --views 5    # crops from PF-Net's five viewpoints, about 3 minutes
 
 `benchmarks/rules.py` judges its flags where a truth exists: the synthetic buildings, and real
 crops against the whole scan's own model. A whole real scan has no truth there, so whether a
@@ -10,7 +10,8 @@ wireframe drawn by people (``../shared/data/building3d/wireframe``): its edges g
 building's plan, a truth that no model of ours made.
 
 For each Building3D scan, whole and cropped by 25% from the top viewpoint (`incomplete.
-real_cases`, as `rules.py`'s ``real_crops``), with the default config:
+real_cases`, as `rules.py`'s ``real_crops``; ``--views N``: from each of PF-Net's first N
+viewpoints instead), with the default config:
 
 - ``plan_difference``: the area of the symmetric difference between the model's plan (its
   ground faces' union, courtyards open: `quality.open_plan`) and the wireframe's plan
@@ -81,26 +82,27 @@ def plan_difference(model_plan, truth_plan) -> float:
     return float((model_plan.area + truth_plan.area - 2.0 * common) / truth_plan.area)
 
 
-def cases() -> list:
-    """(kind, half, stem, points, whole scan's model volume or None) for every Building3D scan
-    whole and cropped, the crops as `incomplete.real_cases` draws them."""
+def cases(views: int = 1) -> list:
+    """(kind, half, stem, view, points, whole scan's model volume or None) for every Building3D
+    scan whole (view -1) and cropped, the crops as `incomplete.real_cases` draws them with
+    ``views``."""
     import incomplete
 
     files = sorted((DATA / "xyz").glob("*.xyz"))
     half = len(files) // 2
-    out = [("whole", "first" if k < half else "second", path.stem,
+    out = [("whole", "first" if k < half else "second", path.stem, -1,
             np.asarray(ob.read_point_cloud(str(path)).points), None) for k, path in enumerate(files)]
-    for label, _, stem, _, kept, _, _, volume, _ in incomplete.real_cases(10**6, views=1):
+    for label, _, stem, view, kept, _, _, volume, _ in incomplete.real_cases(10**6, views=views):
         if label.startswith("building3d"):
-            out.append(("crop", label.rsplit("_", 1)[1], stem, kept, volume))
+            out.append(("crop", label.rsplit("_", 1)[1], stem, view, kept, volume))
     return out
 
 
 def run_case(case) -> dict:
     from o3d_building.reconstruction.quality import open_plan
 
-    kind, half, stem, points, volume = case
-    row = {"kind": kind, "half": half, "building": stem}
+    kind, half, stem, view, points, volume = case
+    row = {"kind": kind, "half": half, "building": stem, "view": view}
     try:
         result = ob.reconstruct(points, return_result=True)
     except ob.BuildingError as error:
@@ -136,28 +138,33 @@ def flag_table(rows: list, threshold: float) -> list[str]:
 
 
 def summary(rows: list, threshold: float) -> str:
-    judged = [r for r in rows if is_off(r, threshold) is not None]
-    flagged = [r for r in judged if r["flags"]]
-    off = sum(is_off(r, threshold) for r in flagged)
-    silent = sum(is_off(r, threshold) for r in judged if not r["flags"])
+    """Flagged models off and unflagged models off, whole scans and crops apart (nearly every
+    crop is off, and flagged: together they would hide how the flags do on whole scans)."""
+    parts = []
+    for kind in ("whole", "crop"):
+        judged = [r for r in rows if r["kind"] == kind and is_off(r, threshold) is not None]
+        flagged = [r for r in judged if r["flags"]]
+        off = sum(is_off(r, threshold) for r in flagged)
+        parts.append(f"{kind}: {off} of {len(flagged)} flagged models off, "
+                     f"{sum(is_off(r, threshold) for r in judged if not r['flags'])} of {len(judged) - len(flagged)} unflagged")
     whole = [r for r in rows if r["kind"] == "whole"]
-    return (f"at {threshold:.2f}: {off} of {len(flagged)} flagged models off ({off / max(len(flagged), 1):.0%}); "
-            f"{silent} of {len(judged) - len(flagged)} unflagged models off; whole scans flagged or not closed "
-            f"{sum(bool(r['flags']) or not r.get('closed') for r in whole)} of {len(whole)}")
+    flagged_whole = sum(bool(r["flags"]) or not r.get("closed") for r in whole)
+    return f"at {threshold:.2f}: " + "; ".join(parts) + f"; whole scans flagged or not closed {flagged_whole} of {len(whole)}"
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--off", type=float, default=0.12, help="plan difference over which a model is off")
+    parser.add_argument("--views", type=int, default=1, help="crops from PF-Net's first N viewpoints (1: the top)")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
     if not DATA.exists():
         sys.exit(f"{DATA} not found: this benchmark needs the shared Building3D data")
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run_case, cases(), chunksize=2))
+        rows = list(pool.map(run_case, cases(args.views), chunksize=2))
     RESULTS.mkdir(parents=True, exist_ok=True)
-    fields = ["kind", "half", "building", "closed", "plan_difference", "volume_error", "flags", "error"]
+    fields = ["kind", "half", "building", "view", "closed", "plan_difference", "volume_error", "flags", "error"]
     with open(RESULTS / "flags_wireframe.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
