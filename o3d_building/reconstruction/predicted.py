@@ -64,9 +64,6 @@ class PredictedConfig:
         Predicted neighbours for a free prediction's local plane and its area.
     max_patch : int
         Most points one prediction may become (bounds the cost of a far too sparse prediction).
-    weight : float
-        Density of the densified patches against the observed density (1: a predicted region
-        weighs as an observed one of the same area).
     max_frame_distance : float
         Predictions farther than this many building diagonals from the observed cloud's box are
         taken to be in another frame: `PredictedPointsError`.
@@ -141,7 +138,6 @@ class PredictedConfig:
     snap_reach: float = 0.6
     neighbours: int = 6
     max_patch: int = 400
-    weight: float = 1.0
     max_frame_distance: float = 1.0
     free_distance: float = 0.25
     min_free_predictions: int = 8
@@ -409,9 +405,10 @@ def _areas_and_normals(kept: np.ndarray, tree, planes: list, plane_of: np.ndarra
 
 def _patches(kept: np.ndarray, normals: np.ndarray, step: np.ndarray, spacing: float, config: PredictedConfig, seed: int):
     """A square patch of side ``step`` around each prediction, on its plane, at the observed
-    spacing (jittered, seeded): the (Q, 3) points, their upward (Q, 3) normals and (Q,) owners."""
-    patch_spacing = spacing / np.sqrt(max(config.weight, 1e-6))
-    side = np.clip(np.round(step / patch_spacing).astype(int), 1, int(np.sqrt(config.max_patch)))
+    spacing (jittered, seeded): the (Q, 3) points, their upward (Q, 3) normals and (Q,) owners.
+    At the observed spacing a predicted region weighs in the energy as an observed one of the
+    same area."""
+    side = np.clip(np.round(step / spacing).astype(int), 1, int(np.sqrt(config.max_patch)))
     counts = side * side
     owner = np.repeat(np.arange(len(kept)), counts)
     local = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
