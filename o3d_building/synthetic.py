@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry.polygons import Polygon, manifold_check, planar_regions, region_polygons, sample_triangles, to_open3d_mesh
+from .geometry.polygons import planar_regions, region_polygons, sample_triangles, to_open3d_mesh
 
 __all__ = [
     "KINDS",

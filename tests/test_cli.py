@@ -57,7 +57,6 @@ def test_reconstruct_command_writes_cityjson(capsys, tmp_path):
 
 
 def test_reconstruct_takes_a_file_of_predicted_points(tmp_path, capsys):
-    import numpy as np
 
     from o3d_building import synthetic
     from o3d_building.cli import main

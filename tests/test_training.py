@@ -264,7 +264,6 @@ def test_whole_samples_put_the_truth_on_the_input_and_leave_other_configs_as_the
     """``whole_share``: a sample left whole (a real roof, or a synthetic airborne scan) has its
     truth on the scanned roof itself, within the input's spacing; a crop's truth lies where
     the input has no points. With the share 0 the samples are those drawn before it existed."""
-    from training import data
 
     from .conftest import shared_folder
 
