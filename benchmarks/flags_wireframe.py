@@ -32,8 +32,6 @@ unmarked models are off. Writes ``benchmarks/results/flags_wireframe.md`` and
 from __future__ import annotations
 
 import argparse
-import csv
-import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -44,6 +42,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import tables  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
 
@@ -115,7 +115,7 @@ def run_case(case) -> dict:
     return row
 
 
-def is_off(row: dict, threshold: float) -> bool:
+def is_off(row: dict, threshold: float) -> bool | None:
     """A closed model's plan (or a crop's volume) off its truth; None for no closed model."""
     if not row.get("closed") or "plan_difference" not in row:
         return None
@@ -163,16 +163,11 @@ def main(argv=None) -> None:
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run_case, cases(args.views), chunksize=2))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    fields = ["kind", "half", "building", "view", "closed", "plan_difference", "volume_error", "flags", "error"]
-    with open(RESULTS / "flags_wireframe.csv", "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    tables.write_csv(RESULTS / "flags_wireframe.csv", rows,
+                     ["kind", "half", "building", "view", "closed", "plan_difference", "volume_error", "flags", "error"])
     command = " ".join(["python benchmarks/flags_wireframe.py", *(argv if argv is not None else sys.argv[1:])])
     lines = ["# The flags against Building3D's wireframes (benchmarks/flags_wireframe.py)", "",
-             f"{time.strftime('%Y-%m-%d')}, {commit}, `{command}`, {time.perf_counter() - start:.0f} s. "
+             f"{time.strftime('%Y-%m-%d')}, {tables.commit()}, `{command}`, {time.perf_counter() - start:.0f} s. "
              "A model is off when its plan differs from the wireframe's by more than the threshold (the symmetric "
              "difference's area over the wireframe plan's; a crop also when its volume is more than 5% off the whole "
              "scan's model). The module docstring says how the plans are made.", "",
