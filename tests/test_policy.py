@@ -354,3 +354,35 @@ def test_a_completion_may_add_to_the_model_but_not_shrink_it():
     assert CompletionPolicy().choose(plain, larger) is larger
     assert CompletionPolicy().choose(plain, _Result(within=0.95, volume=97.0)).volume == 97.0
     assert CompletionPolicy(max_shrink=None).choose(plain, smaller) is smaller
+
+
+def test_holes_completes_a_roof_cropped_from_the_top_but_not_a_part_beyond_it():
+    # complete_extending="holes": the network's points over a hole in the model's plan (a roof
+    # cropped from the top leaves one) send it to completion; points beyond the plan (an L's
+    # notch, a part cut off) only flag it, as with the default.
+    from o3d_building.completion.policy import hole_share, predictions_outside
+    from o3d_building.reconstruction.quality import open_plan
+
+    scan = synthetic.scan_airborne(synthetic.make_building("flat", seed=0), 8000, seed=0, noise=0.01, wall_density=0.0)
+    centre = scan.points[:, :2].mean(axis=0)
+    kept = scan.points[np.linalg.norm(scan.points[:, :2] - centre, axis=1) > 4.0]
+    config = ob.ReconstructionConfig(complete=False)
+    result = ob.reconstruct(kept, config, return_result=True)
+    grid = np.stack(np.meshgrid(np.linspace(-2, 2, 9), np.linspace(-2, 2, 9)), axis=-1).reshape(-1, 2) + centre
+    over_hole = np.c_[grid, np.full(len(grid), scan.points[:, 2].max())]
+    beyond = over_hole + np.array([60.0, 0.0, 0.0])
+    plan = open_plan(result.polygons)
+    assert hole_share(over_hole, kept, result.polygons, config) > 0.9
+    assert hole_share(beyond, kept, result.polygons, config) == 0.0
+    assert predictions_outside(beyond, kept, plan, 3.0, 1.0) == 1.0
+    assert hole_share(np.zeros((0, 3)), kept, result.polygons, config) == 0.0
+    holes = CompletionPolicy(complete_extending="holes")
+    assert holes.completes_extending(over_hole, kept, result.polygons, config)
+    assert not holes.completes_extending(beyond, kept, result.polygons, config)
+    assert CompletionPolicy(complete_extending=True).completes_extending(beyond, kept, result.polygons, config)
+    assert not CompletionPolicy().completes_extending(over_hole, kept, result.polygons, config)
+
+
+def test_complete_extending_takes_only_its_three_values():
+    with pytest.raises(ValueError, match="complete_extending"):
+        CompletionPolicy(complete_extending="hole")

@@ -152,13 +152,16 @@ class CompletionPolicy:
         airborne model and threshold: no other threshold, second seed, ablation row, agreement
         of two of them, or a network trained with whole roofs too separates the Ls from the
         cut-off parts (`benchmarks/results/extent_check.md`).
-    complete_extending : bool
+    complete_extending : bool or "holes"
         Complete a model flagged ``"completion_extends"`` with the airborne model's points (the
         ones the check drew, through ``predicted=``) and keep the completed model when it is
         closed and about as true to the observed points (`choose`); it then carries
         ``"shape_from_completion"`` where the volume changed by more than ``flag_change``.
         Off by default: it fills an L's notch as readily as a cut-off part (the flag cannot tell
         them apart; see ``max_outside``). For a user who knows the scans were cropped.
+        ``"holes"``: only where more than ``max_outside`` of the network's points fall into a
+        hole of the model's plan (`hole_share`): a roof cropped from the top leaves one, an
+        L's notch does not, but a courtyard is one too.
     complete_unseen_roof : bool
         Complete a scan that showed no roof and whose walls' tops are level (`_roof_unseen`)
         for that alone; off, its model keeps the flat cap at the walls' tops, flagged
@@ -252,10 +255,14 @@ class CompletionPolicy:
     max_outside: float = 0.05
     outside_margin: float = 1.0
     max_airborne_walls: float = 0.1
-    complete_extending: bool = False
+    complete_extending: bool | str = False
     complete_unseen_roof: bool = False
     max_shrink: float | None = 0.05
     footprint_hole_only: bool = True
+
+    def __post_init__(self):
+        if self.complete_extending not in (True, False, "holes"):
+            raise ValueError(f"complete_extending must be True, False or 'holes', not {self.complete_extending!r}")
 
     def reason(self, result, max_unobserved: float | None = None) -> str | None:
         """Why a model without completion shows a hole (None: it shows none); ``max_unobserved``
@@ -361,6 +368,15 @@ class CompletionPolicy:
         (`predictions_outside`) says the building reaches beyond the model."""
         return share_outside > self.max_outside
 
+    def completes_extending(self, predicted, cloud, polygons, config) -> bool:
+        """Whether a model (its ``polygons``) flagged ``"completion_extends"`` is completed with
+        the check's points ``predicted`` (`complete_extending`): always, never, or (``"holes"``)
+        where more than `max_outside` of them fall into a hole of its plan (`hole_share`,
+        measured against the policy's sample of the scanned ``cloud``, as the check was)."""
+        if self.complete_extending != "holes":
+            return bool(self.complete_extending)
+        return hole_share(predicted, observed_sample(cloud, config.seed), polygons, config) > self.max_outside
+
     def roof_shown(self, result) -> bool:
         """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
         hole (`reason`'s last case): only a completion that finds the tops a cut's edge
@@ -415,18 +431,39 @@ def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, 
     float
         In [0, 1]; 0 for no predictions.
     """
+    if len(predicted) == 0:
+        return 0.0
+    return float(np.mean(_outside(predicted, observed, footprint, keep_out, margin, seed)))
+
+
+def _outside(predicted: np.ndarray, observed: np.ndarray, footprint, keep_out: float, margin: float, seed: int) -> np.ndarray:
+    """(M,) whether each prediction lies off the scanned surface and outside ``footprint`` grown
+    by ``margin`` (`predictions_outside`)."""
     import shapely
     from scipy.spatial import cKDTree
 
     from ..reconstruction.optimize import point_spacing
 
-    if len(predicted) == 0:
-        return 0.0
     tree = cKDTree(observed)
     spacing = point_spacing(observed, seed=seed, tree=tree)
     distance, _ = tree.query(predicted, k=1)
     outside = ~shapely.contains_xy(footprint.buffer(margin), predicted[:, 0], predicted[:, 1])
-    return float(np.mean(outside & (distance > keep_out * spacing)))
+    return outside & (distance > keep_out * spacing)
+
+
+def hole_share(predicted: np.ndarray, observed: np.ndarray, polygons: list, config) -> float:
+    """The share of a completion's points ((M, 3), the frame of ``observed`` and ``polygons``)
+    outside a model's plan in the sense of `predictions_outside` that fall into one of its
+    holes (a courtyard, or where a roof was cropped from the top); 0 for no predictions."""
+    import shapely
+
+    if len(predicted) == 0:
+        return 0.0
+    plan = open_plan(polygons)
+    filled = shapely.union_all([shapely.Polygon(part.exterior) for part in shapely.get_parts(plan)])
+    outside = _outside(predicted, observed, plan, config.predicted.keep_out, config.completion_policy.outside_margin,
+                       config.seed)
+    return float(np.mean(outside & shapely.contains_xy(filled, predicted[:, 0], predicted[:, 1])))
 
 
 #: How ``completion`` ends on a first model kept over the completed one (`reconstruct_auto`).
@@ -500,8 +537,11 @@ def _completion_reason(world: np.ndarray, plain, footprint, config):
         start = time.perf_counter()
         extending = _flag_if_the_completion_extends(world, plain, config)
         plain.timings["extent_check"] = time.perf_counter() - start
-        if extending is not None and policy.complete_extending:
-            reason, predicted = plain.completion, extending
+        if extending is not None:
+            if policy.completes_extending(extending, world, plain.polygons, config):
+                reason, predicted = plain.completion, extending
+            else:
+                plain.completion += "; not completed"
     if reason == _ROOF_FROM_SLOPED_TOPS:
         # The walls showed the roof: only a cut (the network's points well above it) overturns
         # it, and the predictions alone tell, before any second reconstruction.
@@ -586,7 +626,7 @@ def _flag_if_the_completion_extends(cloud, plain, config):
     if policy.extends(share):
         plain.flags.append("completion_extends")
         plain.completion = (f"the airborne completion model puts {share:.0%} of its points beyond the model's footprint: "
-                            "a part may be missing" + ("" if policy.complete_extending else "; not completed"))
+                            "a part may be missing")
         return predicted
     return None
 
