@@ -19,7 +19,8 @@ airborne scans, ``ours_roof_seed1`` its second training seed, ``ours_roof_no_att
 the plain model shows a hole; ``ours_auto`` is the default path, the library's own choice of
 model: ``cpu_roof.onnx`` for an airborne scan whose outline looks cut, ``cpu_mix.onnx`` for the others),
 ``ours_auto_extending`` (the default path with ``CompletionPolicy(complete_extending=True)``: a model
-flagged ``completion_extends`` is completed with the airborne model's points),
+flagged ``completion_extends`` is completed with the airborne model's points), ``ours_auto_holes``
+(the same with ``complete_extending="holes"``: only where those points fall into a hole of its plan),
 ``ours_true`` (``complete=True``, the library's own choice of model: ``cpu_roof.onnx`` for a scan
 whose planes hold hardly any wall, ``cpu_mix.onnx`` for the others),
 ``ours_auto_cpu_general`` and ``ours_true_cpu_general`` (the same two with
@@ -401,6 +402,7 @@ def main(argv=None) -> None:
                 **{f"{name}_auto": {"auto": model} for name, model in models.items() if not name.startswith("ours_roof")},
                 "ours_auto": {"auto": "default"},
                 "ours_auto_extending": {"auto": "default", "policy": ob.CompletionPolicy(complete_extending=True)},
+                "ours_auto_holes": {"auto": "default", "policy": ob.CompletionPolicy(complete_extending="holes")},
                 "ours_true": {"always": True},
                 # The same two with a general network for airborne scans (tried as the default).
                 **{f"ours_{row}_cpu_general": {**extra, "policy": ob.CompletionPolicy(airborne_model="ablations/cpu_general.onnx")}
