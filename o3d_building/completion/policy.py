@@ -161,7 +161,13 @@ class CompletionPolicy:
         them apart; see ``max_outside``). For a user who knows the scans were cropped.
         ``"holes"``: only where more than ``max_outside`` of the network's points fall into a
         hole of the model's plan (`hole_share`): a roof cropped from the top leaves one, an
-        L's notch does not, but a courtyard is one too.
+        L's notch does not, but a courtyard is one too. On `benchmarks/rules.py`'s cases
+        (`benchmarks/results/rules_tried.md`, f6d5ceb): real crops from the top 11 better and
+        1 worse (within 5%: 12 -> 17 of 46 on the tuning halves, 4 -> 7 of 47 held out), no
+        whole real model moved, 3 of the 4 whole synthetic airborne courtyards filled (19-26%
+        over, flagged); True: 16 better and 2 worse (4 -> 9 held out), but 7 whole synthetic
+        L, T, U and courtyard buildings and 2 whole real ones filled (Building3D 10052, an L,
+        by 23%).
     complete_unseen_roof : bool
         Complete a scan that showed no roof and whose walls' tops are level (`_roof_unseen`)
         for that alone; off, its model keeps the flat cap at the walls' tops, flagged
