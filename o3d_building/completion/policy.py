@@ -167,7 +167,8 @@ class CompletionPolicy:
         whole real model moved, 3 of the 4 whole synthetic airborne courtyards filled (19-26%
         over, flagged); True: 16 better and 2 worse (4 -> 9 held out), but 7 whole synthetic
         L, T, U and courtyard buildings and 2 whole real ones filled (Building3D 10052, an L,
-        by 23%).
+        by 23%). The 465 five-view real crops (`benchmarks/results/incomplete_real_views.md`,
+        b98532c) within 5%: 78 by default, 86 with "holes" (all on the top view), 109 with True.
     complete_unseen_roof : bool
         Complete a scan that showed no roof and whose walls' tops are level (`_roof_unseen`)
         for that alone; off, its model keeps the flat cap at the walls' tops, flagged
