@@ -1,6 +1,7 @@
 """A tile and footprints in, CityJSONSeq out."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -344,7 +345,15 @@ def test_the_amsterdam_tile_pair_gives_every_footprint_it_covers_a_valid_feature
     from .conftest import shared_folder
 
     folder = shared_folder("amsterdam_tiles")
-    buildings = reconstruct_tile(folder / "*.laz", folder / "bag_footprints.geojson", config=TileConfig(time_limit=None))
+    # Selections given the time to finish: at the default limits two of the whole buildings
+    # (14, 21) come back doubtful on a loaded or slower machine (a completion pass or the
+    # restricted arrangement stopped at its limit), and the test would say how fast it ran.
+    config = ob.ReconstructionConfig()
+    unhurried = replace(config, select=replace(config.select, time_limit=60.0),
+                        search=replace(config.search, early_seconds=60.0, improve_seconds=60.0),
+                        completion_policy=replace(config.completion_policy, select_seconds=60.0))
+    buildings = reconstruct_tile(folder / "*.laz", folder / "bag_footprints.geojson", config=TileConfig(time_limit=None, workers=2),
+                                 reconstruction=unhurried)
     assert len(buildings) == 22
     _, feature_schema = _validators()
     for building in buildings:
