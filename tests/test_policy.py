@@ -360,7 +360,7 @@ def test_holes_completes_a_roof_cropped_from_the_top_but_not_a_part_beyond_it():
     # complete_extending="holes": the network's points over a hole in the model's plan (a roof
     # cropped from the top leaves one) send it to completion; points beyond the plan (an L's
     # notch, a part cut off) only flag it, as with the default.
-    from o3d_building.completion.policy import hole_share, predictions_outside
+    from o3d_building.completion.policy import hole_share, outside_mask, predictions_outside
     from o3d_building.reconstruction.quality import open_plan
 
     scan = synthetic.scan_airborne(synthetic.make_building("flat", seed=0), 8000, seed=0, noise=0.01, wall_density=0.0)
@@ -372,15 +372,17 @@ def test_holes_completes_a_roof_cropped_from_the_top_but_not_a_part_beyond_it():
     over_hole = np.c_[grid, np.full(len(grid), scan.points[:, 2].max())]
     beyond = over_hole + np.array([60.0, 0.0, 0.0])
     plan = open_plan(result.polygons)
-    assert hole_share(over_hole, kept, result.polygons, config) > 0.9
-    assert hole_share(beyond, kept, result.polygons, config) == 0.0
+    margin = config.completion_policy.outside_margin
+    out_hole, out_beyond = (outside_mask(p, kept, plan, config.predicted.keep_out, margin) for p in (over_hole, beyond))
+    assert hole_share(over_hole, out_hole, result.polygons) > 0.9
+    assert hole_share(beyond, out_beyond, result.polygons) == 0.0
     assert predictions_outside(beyond, kept, plan, 3.0, 1.0) == 1.0
-    assert hole_share(np.zeros((0, 3)), kept, result.polygons, config) == 0.0
+    assert hole_share(np.zeros((0, 3)), np.zeros(0, dtype=bool), result.polygons) == 0.0
     holes = CompletionPolicy(complete_extending="holes")
-    assert holes.completes_extending(over_hole, kept, result.polygons, config)
-    assert not holes.completes_extending(beyond, kept, result.polygons, config)
-    assert CompletionPolicy(complete_extending=True).completes_extending(beyond, kept, result.polygons, config)
-    assert not CompletionPolicy().completes_extending(over_hole, kept, result.polygons, config)
+    assert holes.completes_extending(over_hole, out_hole, result.polygons)
+    assert not holes.completes_extending(beyond, out_beyond, result.polygons)
+    assert CompletionPolicy(complete_extending=True).completes_extending(beyond, out_beyond, result.polygons)
+    assert not CompletionPolicy().completes_extending(over_hole, out_hole, result.polygons)
 
 
 def test_complete_extending_takes_only_its_three_values():

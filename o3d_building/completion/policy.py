@@ -375,14 +375,14 @@ class CompletionPolicy:
         (`predictions_outside`) says the building reaches beyond the model."""
         return share_outside > self.max_outside
 
-    def completes_extending(self, predicted, cloud, polygons, config) -> bool:
+    def completes_extending(self, predicted, outside, polygons) -> bool:
         """Whether a model (its ``polygons``) flagged ``"completion_extends"`` is completed with
-        the check's points ``predicted`` (`complete_extending`): always, never, or (``"holes"``)
-        where more than `max_outside` of them fall into a hole of its plan (`hole_share`,
-        measured against the policy's sample of the scanned ``cloud``, as the check was)."""
+        the check's points ``predicted`` (`complete_extending`), ``outside`` (M,) those of them
+        the check found outside (`outside_mask`): always, never, or (``"holes"``) where more
+        than `max_outside` of them fall into a hole of its plan (`hole_share`)."""
         if self.complete_extending != "holes":
             return bool(self.complete_extending)
-        return hole_share(predicted, observed_sample(cloud, config.seed), polygons, config) > self.max_outside
+        return hole_share(predicted, outside, polygons) > self.max_outside
 
     def roof_shown(self, result) -> bool:
         """The scan showed no roof, its walls' sloped tops gave it, and nothing else points at a
@@ -440,12 +440,13 @@ def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, 
     """
     if len(predicted) == 0:
         return 0.0
-    return float(np.mean(_outside(predicted, observed, footprint, keep_out, margin, seed)))
+    return float(np.mean(outside_mask(predicted, observed, footprint, keep_out, margin, seed)))
 
 
-def _outside(predicted: np.ndarray, observed: np.ndarray, footprint, keep_out: float, margin: float, seed: int) -> np.ndarray:
-    """(M,) whether each prediction lies off the scanned surface and outside ``footprint`` grown
-    by ``margin`` (`predictions_outside`)."""
+def outside_mask(predicted: np.ndarray, observed: np.ndarray, footprint, keep_out: float, margin: float,
+                 seed: int = 0) -> np.ndarray:
+    """(M,) bool: whether each prediction lies off the scanned surface and outside ``footprint``
+    grown by ``margin``, the points `predictions_outside` counts (the same parameters)."""
     import shapely
     from scipy.spatial import cKDTree
 
@@ -458,18 +459,15 @@ def _outside(predicted: np.ndarray, observed: np.ndarray, footprint, keep_out: f
     return outside & (distance > keep_out * spacing)
 
 
-def hole_share(predicted: np.ndarray, observed: np.ndarray, polygons: list, config) -> float:
-    """The share of a completion's points ((M, 3), the frame of ``observed`` and ``polygons``)
-    outside a model's plan in the sense of `predictions_outside` that fall into one of its
-    holes (a courtyard, or where a roof was cropped from the top); 0 for no predictions."""
+def hole_share(predicted: np.ndarray, outside: np.ndarray, polygons: list) -> float:
+    """The share of a completion's points ((M, 3), the frame of ``polygons``) that lie outside a
+    model's plan (``outside`` (M,), `outside_mask` of its plan with its holes open) and over
+    one of its holes (a courtyard, or where a roof was cropped from the top); 0 for none."""
     import shapely
 
     if len(predicted) == 0:
         return 0.0
-    plan = open_plan(polygons)
-    filled = shapely.union_all([shapely.Polygon(part.exterior) for part in shapely.get_parts(plan)])
-    outside = _outside(predicted, observed, plan, config.predicted.keep_out, config.completion_policy.outside_margin,
-                       config.seed)
+    filled = shapely.union_all([shapely.Polygon(part.exterior) for part in shapely.get_parts(open_plan(polygons))])
     return float(np.mean(outside & shapely.contains_xy(filled, predicted[:, 0], predicted[:, 1])))
 
 
@@ -545,8 +543,8 @@ def _completion_reason(world: np.ndarray, plain, footprint, config):
         extending = _flag_if_the_completion_extends(world, plain, config)
         plain.timings["extent_check"] = time.perf_counter() - start
         if extending is not None:
-            if policy.completes_extending(extending, world, plain.polygons, config):
-                reason, predicted = plain.completion, extending
+            if policy.completes_extending(*extending, plain.polygons):
+                reason, predicted = plain.completion, extending[0]
             else:
                 plain.completion += "; not completed"
     if reason == _ROOF_FROM_SLOPED_TOPS:
@@ -620,21 +618,23 @@ def observed_sample(cloud, seed: int, size: int = 20000) -> np.ndarray:
 def _flag_if_the_completion_extends(cloud, plain, config):
     """Flag ``plain`` ``"completion_extends"`` where the airborne completion model puts its
     points well beyond the model's footprint (`completion.policy.CompletionPolicy.checks_extent`); the
-    model stays as it is. Returns those points ((M, 3), the cloud's frame) when flagged, else
-    None; nothing happens without that model installed."""
+    model stays as it is. Returns those points ((M, 3), the cloud's frame) and which of them lie
+    outside (`outside_mask`, (M,)) when flagged, else None; nothing happens without that model
+    installed."""
     from .network import default_model_path
 
     policy = config.completion_policy
     path = default_model_path(policy.airborne_model)
     if not path.exists():
         return None
-    predicted, share = extent_share(observed_sample(cloud, config.seed), plain.polygons, str(path), config)
+    predicted, outside = _extent(observed_sample(cloud, config.seed), plain.polygons, str(path), config)
+    share = float(np.mean(outside)) if len(outside) else 0.0
     plain.completion_outside = share
     if policy.extends(share):
         plain.flags.append("completion_extends")
         plain.completion = (f"the airborne completion model puts {share:.0%} of its points beyond the model's footprint: "
                             "a part may be missing")
-        return predicted
+        return predicted, outside
     return None
 
 
@@ -643,8 +643,15 @@ def extent_share(observed: np.ndarray, polygons: list, model, config) -> tuple[n
     sample of them, `observed_sample`) and the share of them off the scan and beyond the plan
     footprint of ``polygons`` (a model's, the same frame), courtyards open
     (`predictions_outside`). ``model``: a path or a loaded `network.CompletionModel`."""
+    predicted, outside = _extent(observed, polygons, model, config)
+    return predicted, float(np.mean(outside)) if len(outside) else 0.0
+
+
+def _extent(observed: np.ndarray, polygons: list, model, config) -> tuple[np.ndarray, np.ndarray]:
+    """`extent_share`'s points and, point by point, whether each lies outside (`outside_mask`)."""
     # The spacing, and so the distance to the scanned surface, are those of the same sample.
     predicted = predict_missing(observed, model, seed=config.seed)
-    share = predictions_outside(predicted, observed, open_plan(polygons), config.predicted.keep_out,
-                                config.completion_policy.outside_margin, seed=config.seed)
-    return predicted, share
+    if not len(predicted):
+        return predicted, np.zeros(0, dtype=bool)
+    return predicted, outside_mask(predicted, observed, open_plan(polygons), config.predicted.keep_out,
+                                   config.completion_policy.outside_margin, seed=config.seed)

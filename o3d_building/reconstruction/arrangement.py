@@ -222,7 +222,7 @@ def arrangement(normals: np.ndarray, offsets: np.ndarray, n_planes: int, bases: 
         was_cut[split_planes] = True
         if (was_cut & (np.cumsum(np.bincount(cells.plane, minlength=n_planes)) > max_cells)).any():
             raise TooManyCells(n_planes, max_cells)
-    codes = codes_of(np.concatenate(made), n_all) if made else np.zeros(0, dtype=np.int64)
+    codes = codes_of(np.concatenate(made), n_all)
     order = np.lexsort((np.arange(len(codes)), np.concatenate(made_round), np.concatenate(made_plane)))
     unique, first = np.unique(codes[order], return_index=True)
     vertex_codes = unique[np.argsort(first)]

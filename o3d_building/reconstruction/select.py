@@ -212,11 +212,10 @@ def build_problem(candidates: CandidateSet, energy: FaceEnergy, weights: EnergyC
     else:
         face_var, in_row = np.arange(n_faces), sizes[segment_of] >= 2
         n_vars, c_var, upper_var = n_faces, c_face, closable.astype(np.float64)
-    rows = _segment_rows(segment_of, flat, in_row, plane_of, face_var)
-    n_rows, n_sharp, n_sharp_rows = rows[0], rows[1], rows[2]
+    n_rows, n_sharp, n_sharp_rows, row_ids, col_ids, values = _segment_rows(segment_of, flat, in_row, plane_of, face_var)
     n_all = n_vars + n_rows + n_sharp
     c = np.concatenate([c_var, np.zeros(n_rows), np.full(n_sharp, complexity)])
-    matrix = coo_matrix((rows[5], (rows[3], rows[4])), shape=(n_rows + n_sharp_rows, n_all)).tocsr()
+    matrix = coo_matrix((values, (row_ids, col_ids)), shape=(n_rows + n_sharp_rows, n_all)).tocsr()
     matrix.eliminate_zeros()
     integrality = np.zeros(n_all, dtype=int)
     integrality[: n_vars + n_rows] = 1
