@@ -38,17 +38,18 @@ class OutlineConfig:
         Edges that did not snap and are shorter than this (metres) are dropped: a hull cuts
         building corners with short diagonals. It also drops the short oblique edges of a
         notch or a step, and the neighbours, extended to meet, bridge it: Building3D 10016
-        (the notch between its wings) and 10043 (a step of its outline, 2 m deep) come back
+        (the notch between its wings) and 10043 (a step of its outline about 2 m deep) come back
         closed, unflagged and 14-15% off their wireframe's plan (`benchmarks/results/
         flags_wireframe.csv`). Tried and not kept (session of 2026-12-25, 74893d9): a dropped
         piece restored wherever the regularised outline ran more than 0.6 m outside the
         hull, until it ran nowhere so. The outlines then followed both notches, but the
         restored notch edges are oblique: `QualityGate`'s ``"outline_oblique"`` flagged 6
         more of the 43 whole Building3D models (12 -> 18), 10016 went to completion and came
-        back 34% off (flagged), and only 10043's held-out half moved as much for the better
-        as for the worse (within 12% of the wireframe plan 21 -> 20 of 22; tuning half 15 ->
-        17 of 21; real crops, plan within 12%, 12 -> 15 and 10 -> 14, held out 25 better, 29
-        worse; `python benchmarks/flags_wireframe.py --views 5` with and without it).
+        back 34% off (flagged), and the held-out half (10043's) moved one model closer to its
+        wireframe and one farther (within 12% of the wireframe plan 21 -> 20 of 22; tuning
+        half 15 -> 17 of 21; real crops, plan within 12%, 12 -> 15 and 10 -> 14, held out 25
+        closer, 29 farther; `python benchmarks/flags_wireframe.py --views 5` with and without
+        it).
     max_chamfer : float
         Unsnapped edges shorter than this (metres) between two perpendicular snapped edges
         are taken for the hull cutting a corner, and dropped.
