@@ -458,13 +458,18 @@ def full_solution(problem: SelectionMilp, selected: np.ndarray) -> np.ndarray | 
 
 
 def solve_milp(problem: SelectionMilp, time_limit: float, mip_gap: float, upper: np.ndarray | None = None,
-               start: np.ndarray | None = None) -> MilpOutcome:
+               start: np.ndarray | None = None, options: dict | None = None) -> MilpOutcome:
     """HiGHS (through highspy, its own binding) on `build_problem`'s MILP, ``upper`` replacing
-    its upper bounds and ``start`` (all variables, `full_solution`) its first incumbent.
+    its upper bounds and ``start`` (all variables, `full_solution`) its first incumbent;
+    ``options``: HiGHS options for the branch and bound, over its defaults.
 
     The linear relaxation is solved first: where its optimum is integral it is the MILP's, and
     HiGHS's branch and bound (presolve, cuts, heuristics: ten times the relaxation's time on
-    these problems) is not needed."""
+    these problems) is not needed. The branch and bound keeps HiGHS's defaults: its
+    feasibility-jump heuristic costs about 9 ms even on a MILP of 18 variables, and presolve
+    off halves the median solve, but without the heuristic a solve stopped at its limit keeps
+    a worse incumbent, and without presolve one selection in a hundred changes for another of
+    the same objective (`benchmarks/results/solver_options.md`)."""
     try:
         import highspy
     except ImportError as error:  # a runtime requirement (setup.cfg); a lean install may lack it
@@ -484,6 +489,9 @@ def solve_milp(problem: SelectionMilp, time_limit: float, mip_gap: float, upper:
     highs.changeColsIntegrality(len(integer), integer, np.full(len(integer), highspy.HighsVarType.kInteger))
     highs.setOptionValue("time_limit", max(float(time_limit) - (time.perf_counter() - began), 1e-3))
     highs.setOptionValue("mip_rel_gap", float(mip_gap))
+    for name, value in (options or {}).items():
+        if highs.setOptionValue(name, value) != highspy.HighsStatus.kOk:
+            raise ValueError(f"HiGHS refuses the option {name}={value!r}")
     if start is not None:
         solution = highspy.HighsSolution()
         solution.col_value = start.tolist()
