@@ -101,7 +101,7 @@ def table(rows: list, solves: list, reps: int, seconds: float, argv: list) -> li
              "ended at an integral linear relaxation (no branch and bound); the others, solved again under each "
              f"variant, {reps} times alternated (a solve's time: its median). Same: the defaults' selection; "
              "other: a different selection (the largest objective difference); at the time limit: the "
-             "incumbents' objectives (lower is better), the defaults' first.", "",
+             "incumbents' objectives (lower is better; nan: none within the limit), the recorded run's first.", "",
              "| variant | solves | median ms | median ratio | total s | same | other | at the time limit |",
              "|---|---|---|---|---|---|---|---|"]
     for row in rows:

@@ -263,3 +263,19 @@ def test_door_points_snap_a_cropped_gables_true_missing_points_onto_its_roof(mon
     surface = cKDTree(removed.points)
     assert np.percentile(surface.query(points["net_snapped"])[0], 90) < 0.3
     assert np.percentile(surface.query(points["net_door"])[0], 50) < 0.5
+
+
+def test_solver_options_compares_each_variant_with_the_recorded_selections():
+    """Every recorded branch-and-bound solve is solved again under each variant; the defaults
+    give back the recorded selections, and the table has a row a variant."""
+    bench = _benchmark("solver_options")
+    root = Path(__file__).resolve().parents[1] / "o3d_building" / "samples"
+    solves = bench.record_solves([root / "L.ply", root / "hip.ply", root / "multi.ply"])
+    assert solves and all(s[5].x is not None for s in solves)
+    rows = bench.compare(solves, reps=1)
+    assert [r["variant"] for r in rows] == list(bench.VARIANTS)
+    defaults = rows[0]
+    assert defaults["solves"] >= 1 and not defaults["other"]
+    assert defaults["same"] + len(defaults["limited"]) == defaults["solves"]
+    lines = bench.table(rows, solves, 1, 1.0, [])
+    assert len([line for line in lines if line.startswith("| ")]) == 1 + len(bench.VARIANTS)

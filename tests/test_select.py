@@ -332,6 +332,29 @@ def test_an_integral_relaxation_is_the_milps_optimum_and_a_fractional_one_is_bra
     assert outcome.status == "optimal" and not no_faces.selection(outcome.x).any()
 
 
+def test_options_reach_the_branch_and_bound_and_an_unknown_one_is_refused():
+    """HiGHS options given to `solve_milp` act on the branch and bound (presolve off finds the
+    same optimum of a fractional problem); a name HiGHS does not know is a ValueError."""
+    from o3d_building.reconstruction.select import solve_milp
+
+    candidates = _random_candidates()
+    n = len(candidates.faces)
+    rng = np.random.default_rng(5)
+    branched = 0
+    for _ in range(12):
+        energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
+        problem = build_problem(candidates, energy, EnergyConfig(complexity=rng.uniform(0.1, 3.0)))
+        plain = solve_milp(problem, 10.0, 1e-9)
+        if plain.message == "integral linear relaxation":
+            continue
+        branched += 1
+        off = solve_milp(problem, 10.0, 1e-9, options={"presolve": "off", "mip_heuristic_run_feasibility_jump": False})
+        assert off.status == "optimal" and off.objective == pytest.approx(plain.objective, abs=1e-9)
+        with pytest.raises(ValueError, match="no_such_option"):
+            solve_milp(problem, 10.0, 1e-9, options={"no_such_option": 1})
+    assert branched
+
+
 def test_a_start_is_kept_as_the_incumbent_of_a_solve_cut_short():
     """HiGHS stopped before its first own incumbent still returns the started selection, or a
     better one; without the start, the same solve finds none (a typed failure)."""

@@ -465,11 +465,12 @@ def solve_milp(problem: SelectionMilp, time_limit: float, mip_gap: float, upper:
 
     The linear relaxation is solved first: where its optimum is integral it is the MILP's, and
     HiGHS's branch and bound (presolve, cuts, heuristics: ten times the relaxation's time on
-    these problems) is not needed. The branch and bound keeps HiGHS's defaults: its
-    feasibility-jump heuristic costs about 9 ms even on a MILP of 18 variables, and presolve
-    off halves the median solve, but without the heuristic a solve stopped at its limit keeps
-    a worse incumbent, and without presolve one selection in a hundred changes for another of
-    the same objective (`benchmarks/results/solver_options.md`)."""
+    these problems) is not needed. The branch and bound keeps HiGHS's defaults. On the real
+    buildings' 103 fractional selections, its feasibility-jump heuristic off takes a solve's
+    median time to 0.80 of the defaults', presolve off to 0.77, both to 0.53; but without the
+    heuristic the solves stopped at their limit keep worse incumbents (or none), and without
+    presolve one selection in a hundred changes for another of the same objective
+    (`benchmarks/results/solver_options.md`)."""
     try:
         import highspy
     except ImportError as error:  # a runtime requirement (setup.cfg); a lean install may lack it
