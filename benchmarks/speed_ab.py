@@ -7,9 +7,10 @@ time ratios (working tree / base) beside each version's median time.
 
     python benchmarks/speed_ab.py --base 955106b            # Building3D and City3D, 2 runs each
     python benchmarks/speed_ab.py --base HEAD~3 --reps 3 --set building3d
-    python benchmarks/speed_ab.py --base f4869fe --set building3d city3d city3d_large
+    python benchmarks/speed_ab.py --base f4869fe --set building3d city3d city3d_large roofless
 
-A cold-start row times ``o3d-building reconstruct`` of the first building in a fresh process,
+``roofless`` is synthetic: every kind with its roof cropped away (`roofless_scans`), the roof
+inferred from the walls' tops, as a terrestrial scan's is. A cold-start row times ``o3d-building reconstruct`` of the first building in a fresh process,
 each version (``--cold`` runs each).
 
 The base's ``o3d_building`` is extracted with ``git archive`` into a temporary folder and imported
@@ -42,6 +43,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 SETS = {"building3d": ("building3d/xyz", "*.xyz"), "city3d": ("city3d", "*.ply"),
         # City3D's large block (57 k points) without its footprint: one row of one building.
         "city3d_large": ("city3d_large", "*.ply")}
+# Synthetic scans, made here: every kind whose roof no scan saw (`synthetic.crop_roof`, seeds
+# 0-2, 20 000 points, 2 cm noise, no ground), the roof inferred from the walls' tops.
+SYNTHETIC_SETS = ("roofless",)
 # The sets run by default: the large block is asked for by name (it takes seconds a run).
 DEFAULT_SETS = ("building3d", "city3d")
 
@@ -72,14 +76,27 @@ def _model(result, points: np.ndarray) -> tuple[int, float, bool]:
     return len(result.polygons), float(np.sqrt(np.mean(distances ** 2))), bool(result.watertight)
 
 
-def compare(base, files, reps: int) -> dict:
-    """Per building: the median of ``reps`` timed runs of each version, alternating the order,
-    and whether both gave the same model (polygon count, RMS within 1%)."""
+def roofless_scans() -> list[tuple[str, np.ndarray]]:
+    """The ``roofless`` set: (name, (N, 3) points) per scan."""
+    from o3d_building import synthetic
+
+    scans = []
+    for kind in synthetic.KINDS:
+        for seed in range(3):
+            building = synthetic.make_building(kind, seed=seed)
+            scan = synthetic.sample_surface(building, 20000, seed=seed, noise=0.02, include_ground=False)
+            scans.append((f"{kind}-{seed}", synthetic.crop_roof(scan, building)[0].points))
+    return scans
+
+
+def compare(base, scans, reps: int) -> dict:
+    """Per building (``scans``: (name, (N, 3) points) pairs): the median of ``reps`` timed runs
+    of each version, alternating the order, and whether both gave the same model (polygon
+    count, RMS within 1%)."""
     times = {"base": [], "tree": []}
     stages = {"base": [], "tree": []}  # per building, each stage's median seconds over the runs
     models = []
-    for k, path in enumerate(files):
-        points = np.asarray(ob.read_point_cloud(path).points)
+    for k, (label, points) in enumerate(scans):
         runs = {"base": [], "tree": []}
         stage_runs = {"base": [], "tree": []}
         results = {}
@@ -97,7 +114,7 @@ def compare(base, files, reps: int) -> dict:
             times[name].append(statistics.median(runs[name]))
             named = {stage for run in stage_runs[name] for stage in run}
             stages[name].append({stage: statistics.median(run.get(stage, 0.0) for run in stage_runs[name]) for stage in named})
-        row = {"building": path.name}
+        row = {"building": label}
         for name in ("base", "tree"):
             got = results[name]
             faces, rms, closed = (0, float("nan"), False) if isinstance(got, Exception) else _model(got, points)
@@ -115,7 +132,7 @@ def compare(base, files, reps: int) -> dict:
     attempts = {name: np.array([m[f"{name}_attempts"] for m in models if m[f"{name}_attempts"]]) for name in times}
     return {"attempts": {name: (len(a), int(np.sum(a == 1)), int(np.sum(a == 2)), int(np.sum(a >= 3)), float(a.mean()) if len(a) else 0.0)
                          for name, a in attempts.items()},
-            "n": len(files), "base_median_s": statistics.median(times["base"]), "tree_median_s": statistics.median(times["tree"]),
+            "n": len(scans), "base_median_s": statistics.median(times["base"]), "tree_median_s": statistics.median(times["tree"]),
             "ratio_median": float(np.median(ratios)), "ratio_q25": float(np.quantile(ratios, 0.25)),
             "ratio_q75": float(np.quantile(ratios, 0.75)), "same": len(same), "better": better, "worse": worse,
             "stages": stages}
@@ -163,26 +180,31 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--base", required=True, help="git commit to compare the working tree against")
     parser.add_argument("--reps", type=int, default=2, help="timed runs of each version per building")
-    parser.add_argument("--set", choices=sorted(SETS), nargs="+", default=list(DEFAULT_SETS))
+    parser.add_argument("--set", choices=sorted([*SETS, *SYNTHETIC_SETS]), nargs="+", default=list(DEFAULT_SETS))
     parser.add_argument("--cold", type=int, default=3, help="fresh-process runs of each version for the cold-start row (0: none)")
     args = parser.parse_args(argv)
-    file_sets = {}
+    file_sets, scan_sets = {}, {}
     for name in args.set:
+        if name in SYNTHETIC_SETS:
+            scan_sets[name] = roofless_scans()
+            continue
         folder, pattern = SETS[name]
         files = sorted((DATA / folder).glob(pattern))
         if not files:
             raise SystemExit(f"{DATA / folder} is absent (the shared data sit beside the project)")
         file_sets[name] = files
+        scan_sets[name] = [(path.name, np.asarray(ob.read_point_cloud(path).points)) for path in files]
     base_commit = _git("rev-parse", "--short", args.base)
     tree = _git("rev-parse", "--short", "HEAD") + ("+uncommitted" if _git("status", "--porcelain", "o3d_building") else "")
     with tempfile.TemporaryDirectory() as tmp:
         base = load_base(args.base, Path(tmp))
-        warm = np.asarray(ob.read_point_cloud(next(iter(file_sets.values()))[0]).points)
+        warm = next(iter(scan_sets.values()))[0][1]
         for lib in (base, ob):  # Open3D's first call pays for its own initialisation
             lib.reconstruct(warm, return_result=True)
-        rows = {name: compare(base, files, args.reps) for name, files in file_sets.items()}
-        cold_file = next(iter(file_sets.values()))[0]
-        cold = cold_start(Path(tmp), cold_file, args.cold) if args.cold else None
+        rows = {name: compare(base, scans, args.reps) for name, scans in scan_sets.items()}
+        # The cold start reads a file: the first real set's first building, if any.
+        cold_file = next(iter(file_sets.values()))[0] if file_sets else None
+        cold = cold_start(Path(tmp), cold_file, args.cold) if args.cold and cold_file else None
     lines = ["# Side-by-side reconstruction speed (benchmarks/speed_ab.py)\n",
              f"{time.strftime('%Y-%m-%d %H:%M')}: working tree {tree} against {base_commit}, "
              f"`python benchmarks/speed_ab.py --base {args.base} --reps {args.reps}"

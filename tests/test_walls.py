@@ -297,33 +297,3 @@ def test_the_scan_s_outline_area_leaves_a_completion_s_points_out():
     assert completed.n_predicted > 0
     assert completed.walls.outline_area == pytest.approx(plain.walls.outline_area, rel=1e-9)
 
-
-def test_random_pairs_are_numpys_own_pair_draws_and_leave_the_generator_where_they_do():
-    from o3d_building.reconstruction.walls import random_pairs
-
-    for seed in range(60):
-        for size in (3, 4, 7, 50, 333, 4000):
-            pool = np.arange(size) * 3 + 5
-            drawn, made = np.random.default_rng(seed), np.random.default_rng(seed)
-            expected = np.array([drawn.choice(pool, 2, replace=False) for _ in range(200)])
-            assert np.array_equal(random_pairs(made, pool, 200), expected)
-            assert drawn.integers(1 << 40) == made.integers(1 << 40)
-    # A generator holding half a word, or an odd count: NumPy's own calls, the same draws.
-    for count in (200, 7):
-        drawn, made = np.random.default_rng(3), np.random.default_rng(3)
-        for rng in (drawn, made):
-            state = rng.bit_generator.state
-            rng.bit_generator.state = {**state, "has_uint32": 1, "uinteger": 12345}
-        expected = np.array([drawn.choice(np.arange(40), 2, replace=False) for _ in range(count)])
-        assert np.array_equal(random_pairs(made, np.arange(40), count), expected)
-
-
-def test_lemire_bounded_rejects_the_words_numpy_rejects():
-    from o3d_building.reconstruction.walls import lemire_bounded
-
-    size = np.uint64(2**31 + 1)  # the threshold, (2^32 - size) % size, is 2^31 - 1
-    words = np.array([[0], [1], [2**32 - 1]], dtype=np.uint64)
-    (values,), rejected = lemire_bounded(words, np.array([size]))
-    # Leftovers (the products' low words) 0, 2^31 + 1 and 2^31 - 1: only the first is below it.
-    assert rejected.tolist() == [True, False, False]
-    assert values.tolist() == [0, 0, 2**31]

@@ -25,6 +25,7 @@ from itertools import combinations
 
 import numpy as np
 
+from ..geometry.draws import random_subsets
 from .planes import Plane, fit_plane
 
 __all__ = ["RoofConfig", "RoofReport", "lacks_roof", "infer_roof"]
@@ -203,7 +204,7 @@ def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) ->
     for _ in range(2 * config.max_planes):
         if len(remaining) < 6:
             break
-        triples = np.array([rng.choice(remaining, 3, replace=False) for _ in range(config.hypotheses)])
+        triples = random_subsets(rng, remaining, 3, config.hypotheses)
         a, b, c = tops[triples[:, 0]], tops[triples[:, 1]], tops[triples[:, 2]]
         normal = np.cross(b - a, c - a)
         length = np.linalg.norm(normal, axis=1)
@@ -215,7 +216,7 @@ def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) ->
         normal, a = normal[ok], a[ok]
         offset = -np.einsum("ij,ij->i", normal, a)
         near = np.abs(tops[remaining] @ normal.T + offset[None, :]) <= config.tolerance  # (R, H)
-        walls_held = np.array([len(np.unique(owner[remaining][near[:, h]])) for h in range(near.shape[1])])
+        walls_held = _walls_per_column(owner[remaining], near)
         score = np.where(walls_held >= 2, near.sum(axis=0), 0)
         best = int(np.argmax(score))
         if score[best] < 6:
@@ -226,6 +227,16 @@ def _hypotheses(tops: np.ndarray, owner: np.ndarray, config: RoofConfig, rng) ->
             found.append((n, d))
         remaining = np.setdiff1d(remaining, inliers)
     return found
+
+
+def _walls_per_column(owner: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """(H,) per column of ``near`` ((R, H) bool), how many distinct walls (``owner`` (R,), a
+    wall per row) its marked rows hold."""
+    _, wall = np.unique(owner, return_inverse=True)
+    rows, cols = np.nonzero(near)
+    held = np.zeros((int(wall.max()) + 1 if len(wall) else 0, near.shape[1]), dtype=bool)
+    held[wall[rows], cols] = True
+    return held.sum(axis=0)
 
 
 def _height_tiers(tops: np.ndarray, owner: np.ndarray, config: RoofConfig) -> np.ndarray:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import DegenerateInputError
+from ..geometry.draws import random_subsets
 from .outline import HULL_SAMPLE, OutlineConfig, Segment, filled_area, regularise, roof_outline
 from ..io.footprints import footprint_polygon
 from .planes import Plane
@@ -336,43 +337,6 @@ def _step_jumps(points: np.ndarray, labels: np.ndarray, planes: list[Plane], cel
     return np.concatenate(mids), np.concatenate(lows), np.concatenate(highs)
 
 
-def random_pairs(rng: np.random.Generator, pool: np.ndarray, count: int) -> np.ndarray:
-    """(count, 2): ``count`` draws of ``rng.choice(pool, 2, replace=False)``, the same draws,
-    and ``rng`` left where those calls leave it, computed at once.
-
-    NumPy draws such a pair by Floyd's algorithm and then shuffles it: three bounded integers
-    by Lemire's method, each from one 32-bit word of the generator (PCG64 hands out the two
-    halves of each 64-bit output in turn). Here the words come from one call and the three
-    integers are made from them with array operations. Where a word would be rejected (a
-    chance of the pool's size in 2^32), the generator is not a fresh PCG64, or the words are
-    odd in number, the calls themselves are made. `tests/test_walls.py` holds it to the calls.
-    """
-    bitgen, pop = rng.bit_generator, len(pool)
-    if not isinstance(bitgen, np.random.PCG64) or bitgen.state["has_uint32"] or pop < 3 or (3 * count) % 2:
-        return np.array([rng.choice(pool, 2, replace=False) for _ in range(count)]).reshape(count, 2)
-    state = bitgen.state
-    words = rng.integers(0, 2**32, size=(count, 3), dtype=np.uint64)
-    (first, second, swap), rejected = lemire_bounded(words, np.array([pop - 1, pop, 2], dtype=np.uint64))
-    if rejected.any():
-        bitgen.state = state
-        return np.array([rng.choice(pool, 2, replace=False) for _ in range(count)]).reshape(count, 2)
-    # Floyd: the second draw, where it repeats the first, takes the last index instead.
-    second = np.where(second == first, pop - 1, second)
-    # The shuffle swaps the pair's two entries when its draw is 0.
-    order = np.where((swap == 0)[:, None], np.stack([second, first], axis=1), np.stack([first, second], axis=1))
-    return pool[order.astype(np.int64)]
-
-
-def lemire_bounded(words: np.ndarray, sizes: np.ndarray) -> tuple[list, np.ndarray]:
-    """Lemire's bounded integers as NumPy draws them: per column k of ``words`` ((M, K) uint64,
-    32-bit words), integers in [0, ``sizes[k]``) ((K,) uint64), as a list of K (M,) arrays; and
-    (M,) whether any word of a row would have been rejected (NumPy draws another then)."""
-    products = words * sizes
-    leftover = products & np.uint64(0xFFFFFFFF)
-    threshold = (np.uint64(2**32) - sizes) % sizes
-    return list((products >> np.uint64(32)).T), np.any(leftover < threshold, axis=1)
-
-
 def _step_lines(mids: np.ndarray, lows: np.ndarray, highs: np.ndarray, cell: float, config: WallConfig, seed: int) -> list:
     """Straight runs of jump midpoints (seeded RANSAC of lines), each a plan `Segment` with the
     median low and high z of its jumps."""
@@ -385,7 +349,7 @@ def _step_lines(mids: np.ndarray, lows: np.ndarray, highs: np.ndarray, cell: flo
             break
         # 200 line hypotheses through two random midpoints, scored all at once; the first
         # of the best-supported wins.
-        pairs = random_pairs(rng, remaining, 200)
+        pairs = random_subsets(rng, remaining, 2, 200)
         d = mids[pairs[:, 1]] - mids[pairs[:, 0]]
         length = np.linalg.norm(d, axis=1)
         valid = length >= cell
