@@ -302,6 +302,15 @@ def test_the_merged_problem_has_the_full_problems_optima_and_prices():
     assert full_solution(merged, split) is None
 
 
+def _random_problems(candidates, seed: int, count: int):
+    """``count`` selection MILPs of ``candidates`` under random energies (seeded)."""
+    n = len(candidates.faces)
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
+        yield build_problem(candidates, energy, EnergyConfig(complexity=rng.uniform(0.1, 3.0)))
+
+
 def test_an_integral_relaxation_is_the_milps_optimum_and_a_fractional_one_is_branched():
     """The linear relaxation first: integral, it is returned (no branch and bound); fractional,
     HiGHS's MIP decides, to the optimum the MIP alone finds. An empty problem selects nothing."""
@@ -311,11 +320,8 @@ def test_an_integral_relaxation_is_the_milps_optimum_and_a_fractional_one_is_bra
 
     candidates = _random_candidates()
     n = len(candidates.faces)
-    rng = np.random.default_rng(5)
     messages = set()
-    for _ in range(12):
-        energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
-        problem = build_problem(candidates, energy, EnergyConfig(complexity=rng.uniform(0.1, 3.0)))
+    for problem in _random_problems(candidates, seed=5, count=12):
         outcome = solve_milp(problem, 10.0, 1e-9)
         reference = milp(problem.c, integrality=problem.integrality, bounds=Bounds(problem.lower, problem.upper),
                          constraints=[LinearConstraint(problem.matrix, problem.row_lower, problem.row_upper)])
@@ -337,13 +343,8 @@ def test_options_reach_the_branch_and_bound_and_an_unknown_one_is_refused():
     same optimum of a fractional problem); a name HiGHS does not know is a ValueError."""
     from o3d_building.reconstruction.select import solve_milp
 
-    candidates = _random_candidates()
-    n = len(candidates.faces)
-    rng = np.random.default_rng(5)
     branched = 0
-    for _ in range(12):
-        energy = FaceEnergy(rng.uniform(0, 30, n), rng.uniform(0, 1, n), np.ones(n), rng.uniform(0, 0.3, n), 5 * n, 50.0)
-        problem = build_problem(candidates, energy, EnergyConfig(complexity=rng.uniform(0.1, 3.0)))
+    for problem in _random_problems(_random_candidates(), seed=5, count=12):
         plain = solve_milp(problem, 10.0, 1e-9)
         if plain.message == "integral linear relaxation":
             continue
