@@ -132,3 +132,15 @@ def test_wall_mode_always_on_a_roofless_scan_raises_no_index_error():
     _, points = _roofless("gable", 3_000_001)
     result = ob.reconstruct(points, ob.ReconstructionConfig(walls=ob.WallConfig(mode="always")), return_result=True)
     assert result.watertight
+
+
+def test_walls_per_column_counts_each_hypothesis_s_distinct_walls():
+    from o3d_building.reconstruction.roof import _walls_per_column
+
+    rng = np.random.default_rng(2)
+    owner = rng.choice([3, 7, 8, 20], 60)
+    near = rng.random((60, 40)) < 0.2
+    near[:, 0] = False
+    expected = [len(np.unique(owner[near[:, h]])) for h in range(near.shape[1])]
+    assert _walls_per_column(owner, near).tolist() == expected
+    assert _walls_per_column(np.zeros(0, dtype=int), np.zeros((0, 5), dtype=bool)).tolist() == [0] * 5

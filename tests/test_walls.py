@@ -296,4 +296,3 @@ def test_the_scan_s_outline_area_leaves_a_completion_s_points_out():
     completed = ob.reconstruct(kept.points, config, return_result=True, predicted=scatter)
     assert completed.n_predicted > 0
     assert completed.walls.outline_area == pytest.approx(plain.walls.outline_area, rel=1e-9)
-
