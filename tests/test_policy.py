@@ -356,6 +356,21 @@ def test_a_completion_may_add_to_the_model_but_not_shrink_it():
     assert CompletionPolicy(max_shrink=None).choose(plain, smaller) is smaller
 
 
+def test_a_shrinking_completion_is_kept_where_it_explains_the_points_the_first_model_missed():
+    """A first model flagged misses_points (scanned points it does not explain: a roof-gone
+    courtyard filled) gives way to a smaller completed model that passes that check; not with
+    a footprint given, nor to one that fails it too."""
+    plain, smaller = _Result(within=0.7, volume=100.0), _Result(within=1.0, volume=70.0)
+    plain.flags = ["misses_points"]
+    assert CompletionPolicy().choose(plain, smaller) is smaller
+    assert CompletionPolicy().choose(plain, smaller, footprint_given=True) is plain
+    still_missing = _Result(within=0.75, volume=70.0)
+    still_missing.flags = ["misses_points"]
+    assert CompletionPolicy().choose(plain, still_missing) is plain
+    plain.flags = []
+    assert CompletionPolicy().choose(plain, smaller) is plain
+
+
 def test_holes_completes_a_roof_cropped_from_the_top_but_not_a_part_beyond_it():
     # complete_extending="holes": the network's points over a hole in the model's plan (a roof
     # cropped from the top leaves one) send it to completion; points beyond the plan (an L's

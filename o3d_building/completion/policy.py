@@ -199,6 +199,19 @@ class CompletionPolicy:
         10038 (held out, viewpoint 2) 8.7 -> 6.2% off, better; Building3D 10 (viewpoint 1)
         0.4 -> 4.0% off, plain's own figure. Within 5% 121 -> 121; worse than plain 3 -> 1
         (City3D 62, a completion that grew the model).
+        Without a footprint, a shrinking completion is kept where the first model fails the
+        quality gate's fit check (``"misses_points"``: scanned points it does not explain)
+        and the completed one passes it (`_fit_restored`): the scan's own points, not the
+        network's, then show the first model too large. The failure it fixes: a courtyard
+        building whose roof no scan saw came back a filled block (the roof stage's outline
+        fills every hole), missing the courtyard walls' points (27-34% of them), and its
+        completion, which kept the courtyard, was refused for shrinking it. With it, on
+        `benchmarks/rules.py`'s 499 default cases 2 models moved, both roof-gone courtyards
+        (tuning seed 38.7% -> 9.9% off, held-out seed 21.7% -> 6.0%); on the 465 five-view
+        real crops 1 (City3D 58's view 3, held out: 7.2% over, flagged ``misses_points``, ->
+        8.2% under, flagged ``shape_from_completion``); none of the 156 ``auto`` cases of
+        `benchmarks/results/generalisation.md`; `speed_ab.py`'s three roofless courtyards RMS
+        2.33 / 1.43 / 1.80 m -> 0.02 / 0.12 / 0.29 m.
         Tried and not kept (on e63f48f): a shrinking completion kept where it explains at least
         ``max_fit_loss`` more of the observed points. On `rules.py`'s cases 3 models better
         (Building3D 10053 whole, RMS 0.46 -> 0.19 m; two roofless courtyards 39% -> 10% and
@@ -307,7 +320,8 @@ class CompletionPolicy:
             return plain
         # A scan with a part missing lacks points (and a footprint shows the plan): a
         # completion may add to the model, not take it away.
-        if self.max_shrink is not None and completed.volume < (1.0 - (0.0 if footprint_given else self.max_shrink)) * plain.volume:
+        if (self.max_shrink is not None and completed.volume < (1.0 - (0.0 if footprint_given else self.max_shrink)) * plain.volume
+                and (footprint_given or not _fit_restored(plain, completed))):
             return plain
         if self.outline_cut(plain) or "completion_extends" in plain.flags:
             # An airborne roof with a part cut off explains its points as a smaller building:
@@ -473,6 +487,12 @@ def hole_share(predicted: np.ndarray, outside: np.ndarray, polygons: list) -> fl
 
 #: How ``completion`` ends on a first model kept over the completed one (`reconstruct_auto`).
 NOT_KEPT = "completion tried, not kept"
+
+
+def _fit_restored(plain, completed) -> bool:
+    """The first model fails the quality gate's fit check (``"misses_points"``: scanned points
+    it does not explain) and the completed one passes it."""
+    return "misses_points" in plain.flags and "misses_points" not in completed.flags
 
 
 def reconstruct_auto(world: np.ndarray, config, footprint=None):
