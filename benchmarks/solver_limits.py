@@ -33,19 +33,25 @@ COMPARED = ("polygons", "watertight", "flags", "fit_within")
 
 
 class SolveLog:
-    """`select.solve_milp` with every call recorded (`select._solve` looks it up per call)."""
+    """`select.solve_milp` with every call recorded (`select._solve` looks it up per call): a
+    summary a solve in ``solves``; with ``keep_calls``, each call's arguments and outcome too,
+    ``(problem, time_limit, mip_gap, upper, start, outcome)`` in ``calls``, to solve again."""
 
-    def __init__(self):
+    def __init__(self, keep_calls: bool = False):
         self.solves: list[dict] = []
+        self.calls: list[tuple] = []
+        self._keep_calls = keep_calls
         self._milp = select.solve_milp
 
     def __enter__(self):
-        def logged(problem, time_limit, mip_gap, upper=None, start=None):
+        def logged(problem, time_limit, mip_gap, upper=None, start=None, options=None):
             began = time.perf_counter()
-            result = self._milp(problem, time_limit, mip_gap, upper, start)
+            result = self._milp(problem, time_limit, mip_gap, upper, start, options)
             self.solves.append({"limit": time_limit, "status": result.status, "nodes": result.nodes, "gap": result.gap,
                                 "seconds": time.perf_counter() - began, "variables": len(problem[0]),
                                 "started": start is not None, "resolve": upper is not None})
+            if self._keep_calls:
+                self.calls.append((problem, time_limit, mip_gap, upper, start, result))
             return result
 
         select.solve_milp = logged

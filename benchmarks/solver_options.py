@@ -30,6 +30,8 @@ import tables  # noqa: E402
 import o3d_building as ob  # noqa: E402
 from o3d_building.reconstruction import select  # noqa: E402
 
+from solver_limits import SolveLog  # noqa: E402
+
 RESULTS = ROOT / "benchmarks" / "results"
 DATA = ROOT.parent / "shared" / "data"
 
@@ -45,23 +47,13 @@ VARIANTS = {
 def record_solves(files: list) -> list[tuple]:
     """(problem, time limit, gap, upper, start, outcome) of every `select.solve_milp` call made
     while reconstructing ``files`` with the defaults."""
-    solves, milp = [], select.solve_milp
-
-    def recorded(problem, time_limit, mip_gap, upper=None, start=None, options=None):
-        outcome = milp(problem, time_limit, mip_gap, upper, start, options)
-        solves.append((problem, time_limit, mip_gap, upper, start, outcome))
-        return outcome
-
-    select.solve_milp = recorded
-    try:
+    with SolveLog(keep_calls=True) as log:
         for path in files:
             try:
                 ob.reconstruct(ob.read_point_cloud(str(path)), return_result=True)
             except ob.BuildingError:
                 pass
-    finally:
-        select.solve_milp = milp
-    return solves
+    return log.calls
 
 
 def compare(solves: list, reps: int) -> list[dict]:

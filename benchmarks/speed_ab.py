@@ -10,8 +10,9 @@ time ratios (working tree / base) beside each version's median time.
     python benchmarks/speed_ab.py --base f4869fe --set building3d city3d city3d_large roofless
 
 ``roofless`` is synthetic: every kind with its roof cropped away (`roofless_scans`), the roof
-inferred from the walls' tops, as a terrestrial scan's is. A cold-start row times ``o3d-building reconstruct`` of the first building in a fresh process,
-each version (``--cold`` runs each).
+inferred from the walls' tops, as a terrestrial scan's is. A cold-start row times
+``o3d-building reconstruct`` of the first real set's first building in a fresh process, each
+version (``--cold`` runs each).
 
 The base's ``o3d_building`` is extracted with ``git archive`` into a temporary folder and imported
 as ``o3d_building_base`` (the package uses relative imports only). Writes
@@ -43,9 +44,6 @@ RESULTS = ROOT / "benchmarks" / "results"
 SETS = {"building3d": ("building3d/xyz", "*.xyz"), "city3d": ("city3d", "*.ply"),
         # City3D's large block (57 k points) without its footprint: one row of one building.
         "city3d_large": ("city3d_large", "*.ply")}
-# Synthetic scans, made here: every kind whose roof no scan saw (`synthetic.crop_roof`, seeds
-# 0-2, 20 000 points, 2 cm noise, no ground), the roof inferred from the walls' tops.
-SYNTHETIC_SETS = ("roofless",)
 # The sets run by default: the large block is asked for by name (it takes seconds a run).
 DEFAULT_SETS = ("building3d", "city3d")
 
@@ -77,7 +75,8 @@ def _model(result, points: np.ndarray) -> tuple[int, float, bool]:
 
 
 def roofless_scans() -> list[tuple[str, np.ndarray]]:
-    """The ``roofless`` set: (name, (N, 3) points) per scan."""
+    """The ``roofless`` set: (name, (N, 3) points) per scan, every kind whose roof no scan saw
+    (`synthetic.crop_roof`; seeds 0-2, 20 000 points, 2 cm noise, no ground)."""
     from o3d_building import synthetic
 
     scans = []
@@ -87,6 +86,10 @@ def roofless_scans() -> list[tuple[str, np.ndarray]]:
             scan = synthetic.sample_surface(building, 20000, seed=seed, noise=0.02, include_ground=False)
             scans.append((f"{kind}-{seed}", synthetic.crop_roof(scan, building)[0].points))
     return scans
+
+
+# Synthetic sets, made here: name -> the function that makes its (name, points) scans.
+SYNTHETIC_SETS = {"roofless": roofless_scans}
 
 
 def compare(base, scans, reps: int) -> dict:
@@ -186,7 +189,7 @@ def main(argv=None) -> None:
     file_sets, scan_sets = {}, {}
     for name in args.set:
         if name in SYNTHETIC_SETS:
-            scan_sets[name] = roofless_scans()
+            scan_sets[name] = SYNTHETIC_SETS[name]()
             continue
         folder, pattern = SETS[name]
         files = sorted((DATA / folder).glob(pattern))

@@ -454,7 +454,12 @@ def predictions_outside(predicted: np.ndarray, observed: np.ndarray, footprint, 
     """
     if len(predicted) == 0:
         return 0.0
-    return float(np.mean(outside_mask(predicted, observed, footprint, keep_out, margin, seed)))
+    return _share(outside_mask(predicted, observed, footprint, keep_out, margin, seed))
+
+
+def _share(outside: np.ndarray) -> float:
+    """The share of an (M,) `outside_mask` that is set; 0 for no predictions."""
+    return float(np.mean(outside)) if len(outside) else 0.0
 
 
 def outside_mask(predicted: np.ndarray, observed: np.ndarray, footprint, keep_out: float, margin: float,
@@ -648,7 +653,7 @@ def _flag_if_the_completion_extends(cloud, plain, config):
     if not path.exists():
         return None
     predicted, outside = _extent(observed_sample(cloud, config.seed), plain.polygons, str(path), config)
-    share = float(np.mean(outside)) if len(outside) else 0.0
+    share = _share(outside)
     plain.completion_outside = share
     if policy.extends(share):
         plain.flags.append("completion_extends")
@@ -664,7 +669,7 @@ def extent_share(observed: np.ndarray, polygons: list, model, config) -> tuple[n
     footprint of ``polygons`` (a model's, the same frame), courtyards open
     (`predictions_outside`). ``model``: a path or a loaded `network.CompletionModel`."""
     predicted, outside = _extent(observed, polygons, model, config)
-    return predicted, float(np.mean(outside)) if len(outside) else 0.0
+    return predicted, _share(outside)
 
 
 def _extent(observed: np.ndarray, polygons: list, model, config) -> tuple[np.ndarray, np.ndarray]:

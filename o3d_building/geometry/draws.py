@@ -36,10 +36,10 @@ def random_subsets(rng: np.random.Generator, pool: np.ndarray, size: int, count:
         Draws.
     """
     bitgen, pop = rng.bit_generator, len(pool)
-    if (not isinstance(bitgen, np.random.PCG64) or bitgen.state["has_uint32"] or size < 2 or pop <= size
+    state = bitgen.state
+    if (not isinstance(bitgen, np.random.PCG64) or state["has_uint32"] or size < 2 or pop <= size
             or ((2 * size - 1) * count) % 2):
         return _calls(rng, pool, size, count)
-    state = bitgen.state
     words = rng.integers(0, 2**32, size=(count, 2 * size - 1), dtype=np.uint64)
     # Floyd's draws are bounded by pop - size + 1 ... pop, the shuffle's by size ... 2.
     bounds = np.r_[np.arange(pop - size + 1, pop + 1), np.arange(size, 1, -1)].astype(np.uint64)
