@@ -279,3 +279,42 @@ def test_solver_options_compares_each_variant_with_the_recorded_selections():
     assert defaults["same"] + len(defaults["limited"]) == defaults["solves"]
     lines = bench.table(rows, solves, 1, 1.0, [])
     assert len([line for line in lines if line.startswith("| ")]) == 1 + len(bench.VARIANTS)
+
+
+def _prism(ridge_y: float, ridge_z: float, eave_low_y: float, eave_high_y: float, length: float = 10.0,
+           width: float = 6.0) -> list:
+    """A closed model of a house, 'length' along x: a roof from the eave at y=0 (height
+    ``eave_low_y``) to a ridge at (``ridge_y``, ``ridge_z``) and down to the eave at y=width
+    (``eave_high_y``); a ridge at y=0 or y=width makes a shed. Polygons with outward normals."""
+    from o3d_building.geometry.polygons import Polygon
+
+    section = [(0.0, 0.0), (width, 0.0), (width, eave_high_y)]
+    section += [(ridge_y, ridge_z)] if 0 < ridge_y < width else []
+    section += [(0.0, eave_low_y)]
+    rings = [np.array([[x, y, z] for y, z in section]) for x in (0.0, length)]
+    k = len(section)
+    faces = [rings[0], rings[1][::-1]]
+    faces += [np.array([rings[0][i], rings[0][(i + 1) % k], rings[1][(i + 1) % k], rings[1][i]]) for i in range(k)]
+    centre = np.concatenate(rings).mean(axis=0)
+    out = []
+    for ring in faces:
+        normal = np.cross(ring[1] - ring[0], ring[2] - ring[0])
+        normal /= np.linalg.norm(normal)
+        if (ring.mean(axis=0) - centre) @ normal < 0:
+            normal = -normal
+        out.append(Polygon(ring, normal=normal))
+    return out
+
+
+def test_cut_signals_measure_a_gables_slopes_and_a_sheds_high_side():
+    signals = _benchmark("cut_signals")
+    gable = _prism(3.0, 6.0, 4.0, 4.0)
+    assert signals.asymmetry(gable) == pytest.approx(0.0, abs=1e-9)
+    assert signals.high_walls(gable) == 0.0
+    # The same slopes with the ridge a metre off the middle: runs of 2 and 4 m, one eave higher.
+    lopsided = _prism(2.0, 6.0, 6.0 - 2.0 * 2.0 / 3.0, 6.0 - 4.0 * 2.0 / 3.0)
+    assert signals.asymmetry(lopsided) == pytest.approx(0.5)
+    # A shed: its one face rises away from the wall at y=0, 2 m above the lowest eave.
+    shed = _prism(0.0, 6.0, 6.0, 4.0)
+    assert signals.asymmetry(shed) == 0.0
+    assert signals.high_walls(shed) == pytest.approx(0.5)

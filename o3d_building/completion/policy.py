@@ -151,7 +151,9 @@ class CompletionPolicy:
         (`complete_extending`). `benchmarks/extent_check.py` measures the check for every
         airborne model and threshold: no other threshold, second seed, ablation row, agreement
         of two of them, or a network trained with whole roofs too separates the Ls from the
-        cut-off parts (`benchmarks/results/extent_check.md`).
+        cut-off parts (`benchmarks/results/extent_check.md`), and neither do the network's points
+        beyond the plan's convex hull nor those beyond no scanned wall (the five-view crops it
+        flags rightly: 26 and 52 of 88 kept; `benchmarks/results/cut_signals.md`).
     complete_extending : bool or "holes"
         Complete a model flagged ``"completion_extends"`` with the airborne model's points (the
         ones the check drew, through ``predicted=``) and keep the completed model when it is
