@@ -28,9 +28,10 @@ scans (`rules.py`'s), the whole real scans (City3D, Building3D) and their five-v
   from the wall (a shed's high side, or a roof cut short) more than 1 m above the model's lowest
   eave. Fires above ``--high-walls``.
 
-The table gives, per group of models, how many each signal fires on. A signal worth a rule fires
-on the cut models (flagged ``completion_extends`` and off, or unflagged and off) and not on the
-whole ones. Writes ``benchmarks/results/cut_signals.md`` and ``cut_signals.csv``.
+The table gives, per group of models, how many each signal fires on, on the first half (the one
+the project's rules were tuned on) and on the held-out second half. The thresholds were set by
+looking at both halves; nothing was kept. A signal worth a rule fires on the cut models
+(flagged ``completion_extends`` and off, or unflagged and off) and not on the whole ones. Writes ``benchmarks/results/cut_signals.md`` and ``cut_signals.csv``.
 
 None does (the table of 2026-12-25, 574 models): in place of the flag's test, ``outside_hull``
 still fires on 4 of the 5 whole Building3D Ls (the network's clump spills past the hull) and drops
@@ -64,19 +65,23 @@ SIGNALS = ("outside_hull", "unwalled", "asymmetry", "high_walls")
 
 
 def scans():
-    """(group, case, points, truth volume or None): the whole synthetic airborne scans, the
-    whole real ones, the five-view real crops."""
+    """(group, half, case, points, truth volume or None): the whole synthetic airborne scans
+    (seeds 0-1 the ``first`` half, 2-3 the ``second``, as `rules.py`), the whole real ones
+    (the first and second half of each set in file order) and their five-view crops."""
     for kind in synthetic.KINDS:
         for seed in range(4):
             building = synthetic.make_building(kind, seed=seed)
             cloud = synthetic.scan_airborne(building, 8000, seed=seed, noise=0.03, wall_density=0.02)
-            yield "synthetic_whole", f"{kind}-{seed}", cloud.points, building.volume
+            yield "synthetic_whole", "first" if seed < 2 else "second", f"{kind}-{seed}", cloud.points, building.volume
     data = ROOT.parent / "shared" / "data"
     for label, folder, pattern in (("city3d", "city3d", "*.ply"), ("building3d", "building3d/xyz", "*.xyz")):
-        for path in sorted((data / folder).glob(pattern)):
-            yield f"{label}_whole", path.stem, np.asarray(ob.read_point_cloud(str(path)).points), None
+        files = sorted((data / folder).glob(pattern))
+        for k, path in enumerate(files):
+            yield (f"{label}_whole", "first" if k < len(files) // 2 else "second", path.stem,
+                   np.asarray(ob.read_point_cloud(str(path)).points), None)
     for label, _, stem, view, kept, _, _, volume, _ in incomplete.real_cases(10**6, views=5):
-        yield f"{label.rsplit('_', 1)[0]}_crops", f"{stem}-{view}", kept, volume
+        family, half = label.rsplit("_", 1)
+        yield f"{family}_crops", half, f"{stem}-{view}", kept, volume
 
 
 def extent_points(cloud: np.ndarray, result, config):
@@ -200,7 +205,7 @@ def high_walls(polygons: list, tilt_deg: float = 15.0) -> float:
     return high / perimeter if perimeter > 0 else 0.0
 
 
-def measure(group: str, case: str, points: np.ndarray, volume, args) -> dict | None:
+def measure(group: str, half: str, case: str, points: np.ndarray, volume, args) -> dict | None:
     """One scan's default model, its flags and its four signals."""
     config = ob.ReconstructionConfig()
     try:
@@ -209,7 +214,7 @@ def measure(group: str, case: str, points: np.ndarray, volume, args) -> dict | N
         return None
     if not result.watertight:
         return None
-    row = {"group": group, "case": case, "flags": ";".join(sorted(result.flags)),
+    row = {"group": group, "half": half, "case": case, "flags": ";".join(sorted(result.flags)),
            "off": "" if volume is None else bool(abs(result.volume / volume - 1.0) > 0.05)}
     observed, predicted, outside, plan = extent_points(points, result, config)
     row["outside"] = float(outside.mean()) if len(outside) else 0.0
@@ -238,10 +243,12 @@ def table(rows: list, args) -> list[str]:
     groups = {}
     for row in rows:
         groups.setdefault((row["group"], kind_of(row)), []).append(row)
-    out = ["| models | standing | count | " + " | ".join(SIGNALS) + " |", "|---|---|---|" + "---|" * len(SIGNALS)]
+    out = ["| models | standing | count (first / second half) | " + " | ".join(SIGNALS) + " |",
+           "|---|---|---|" + "---|" * len(SIGNALS)]
     for (group, standing), members in sorted(groups.items()):
-        counts = [sum(fires(r, s, args) for r in members) for s in SIGNALS]
-        out.append(f"| {group} | {standing} | {len(members)} | " + " | ".join(map(str, counts)) + " |")
+        halves = [[r for r in members if r["half"] == half] for half in ("first", "second")]
+        cells = [" / ".join(str(sum(fires(r, s, args) for r in part)) for part in halves) for s in SIGNALS]
+        out.append(f"| {group} | {standing} | {len(halves[0])} / {len(halves[1])} | " + " | ".join(cells) + " |")
     return out
 
 
@@ -258,7 +265,7 @@ def main(argv=None) -> None:
     start = time.perf_counter()
     rows = [row for row in (measure(*scan, args) for scan in scans()) if row is not None]
     seconds = time.perf_counter() - start
-    keys = ["group", "case", "flags", "off", "outside", *SIGNALS]
+    keys = ["group", "half", "case", "flags", "off", "outside", *SIGNALS]
     tables.write_csv(RESULTS / "cut_signals.csv", rows, keys)
     command = "python benchmarks/cut_signals.py" + (" " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip()
     lines = [f"# Signals of a cut building ({time.strftime('%Y-%m-%d')}, {tables.commit()})", "",
