@@ -70,7 +70,10 @@ class ReconstructionConfig:
         Samplings of the network's input whose points together complete the scan
         (`network.predict_missing`'s ``draws``), with ``complete=True`` and in ``"auto"``'s
         completed reconstruction. The checks that ask the network without completing
-        (``"auto"``'s extent check and a cut above the walls' roof) take one.
+        (``"auto"``'s extent check and a cut above the walls' roof) take one. One by default:
+        at 2 or 4, `benchmarks/rules.py`'s real top crops come back 10 better, 12 worse and 9
+        better, 13 worse, and 7 and 5 whole real models worse in RMS (`benchmarks/results/
+        rules_tried.md`).
     predicted : PredictedConfig
         How predicted points (``reconstruct(..., predicted=)`` or ``complete=True``) become
         support: dropped where the scan saw the surface, snapped onto observed planes, densified
