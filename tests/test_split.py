@@ -1,5 +1,7 @@
 """Several buildings in one cloud: split_buildings, and reconstruct's refusal."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -32,8 +34,15 @@ def test_two_houses_are_split_and_each_reconstructs_to_its_truth():
 
 def test_reconstruct_refuses_a_cloud_of_several_buildings_by_name():
     points, _ = _street([(0.0, 0.0, 0.0), (45.0, 0.0, 0.0)], n=4000)
-    with pytest.raises(ob.SeveralBuildingsError, match="split_buildings"):
+    with pytest.raises(ob.SeveralBuildingsError, match="split_buildings") as refused:
         ob.reconstruct(points)
+    # The message gives the gap between the two largest parts, and the remedy for one building
+    # whose scan left a band unseen: its footprint.
+    gap = float(re.search(r"the two largest ([0-9.]+) m", str(refused.value)).group(1))
+    first, second = points[:4000, :2], points[4000:, :2]  # _street's houses, in order
+    nearest = np.min(np.linalg.norm(first[::7, None] - second[None, ::7], axis=2))
+    assert gap <= nearest + 0.05 and gap > 0.8 * nearest
+    assert "pass its footprint" in str(refused.value)
 
 
 def test_one_house_with_a_tree_and_strays_is_reconstructed_not_refused():

@@ -164,8 +164,14 @@ def check_one_building(points: np.ndarray, config: SplitConfig = SplitConfig()) 
     except BuildingError:
         return  # too wide for a grid in memory: no part test, the quality gate still judges the model
     if len(parts) >= 2 and len(parts[1]) >= config.several_share * len(points):
+        from scipy.spatial import cKDTree
+
         sizes = ", ".join(str(len(p)) for p in parts[:5])
+        # The gap tells a neighbour from one building that a scan left a band of unseen across
+        # (a tree over the roof, a strip of dark roofing): its ends are two parts a few metres apart.
+        gap = float(cKDTree(points[parts[1], :2]).query(points[parts[0], :2], k=1)[0].min())
         raise SeveralBuildingsError(
             f"the cloud holds {len(parts)} separate buildings in plan (points: {sizes}{', ...' if len(parts) > 5 else ''}), "
-            f"more than {config.gap} m apart: reconstruct each of ob.split_buildings(cloud), or pass a footprint"
+            f"more than {config.gap} m apart (the two largest {gap:.1f} m): reconstruct each of ob.split_buildings(cloud); "
+            "if they are one building whose scan has a gap across it, pass its footprint"
         )
