@@ -283,7 +283,7 @@ def test_solver_options_compares_each_variant_with_the_recorded_selections():
 
 def _prism(ridge_y: float, ridge_z: float, eave_low_y: float, eave_high_y: float, length: float = 10.0,
            width: float = 6.0) -> list:
-    """A closed model of a house, 'length' along x: a roof from the eave at y=0 (height
+    """A closed model of a house ``length`` metres along x: a roof from the eave at y=0 (height
     ``eave_low_y``) to a ridge at (``ridge_y``, ``ridge_z``) and down to the eave at y=width
     (``eave_high_y``); a ridge at y=0 or y=width makes a shed. Polygons with outward normals."""
     from o3d_building.geometry.polygons import Polygon

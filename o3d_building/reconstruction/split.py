@@ -167,8 +167,8 @@ def check_one_building(points: np.ndarray, config: SplitConfig = SplitConfig()) 
         from scipy.spatial import cKDTree
 
         sizes = ", ".join(str(len(p)) for p in parts[:5])
-        # The gap tells a neighbour from one building that a scan left a band of unseen across
-        # (a tree over the roof, a strip of dark roofing): its ends are two parts a few metres apart.
+        # The gap helps a user tell a neighbour from one building whose scan missed a band across
+        # it (a tree over the roof, a strip of dark roofing): its two ends, a few metres apart.
         gap = float(cKDTree(points[parts[1], :2]).query(points[parts[0], :2], k=1)[0].min())
         raise SeveralBuildingsError(
             f"the cloud holds {len(parts)} separate buildings in plan (points: {sizes}{', ...' if len(parts) > 5 else ''}), "
