@@ -55,48 +55,39 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import incomplete  # noqa: E402
+import rules  # noqa: E402
 import tables  # noqa: E402
 
 import o3d_building as ob  # noqa: E402
-from o3d_building import synthetic  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 SIGNALS = ("outside_hull", "unwalled", "asymmetry", "high_walls")
 
 
 def scans():
-    """(group, half, case, points, truth volume or None): the whole synthetic airborne scans
-    (seeds 0-1 the ``first`` half, 2-3 the ``second``, as `rules.py`), the whole real ones
-    (the first and second half of each set in file order) and their five-view crops."""
-    for kind in synthetic.KINDS:
-        for seed in range(4):
-            building = synthetic.make_building(kind, seed=seed)
-            cloud = synthetic.scan_airborne(building, 8000, seed=seed, noise=0.03, wall_density=0.02)
-            yield "synthetic_whole", "first" if seed < 2 else "second", f"{kind}-{seed}", cloud.points, building.volume
-    data = ROOT.parent / "shared" / "data"
+    """(group, half, case, points, truth volume or None): `rules.py`'s whole synthetic airborne
+    scans and whole real ones (its halves), and the five-view real crops."""
+    for half, name, points, volume in rules.synthetic_whole_scans(scans=("airborne",)):
+        yield "synthetic_whole", half, name.removeprefix("airborne-"), points, volume
     for label, folder, pattern in (("city3d", "city3d", "*.ply"), ("building3d", "building3d/xyz", "*.xyz")):
-        files = sorted((data / folder).glob(pattern))
-        for k, path in enumerate(files):
-            yield (f"{label}_whole", "first" if k < len(files) // 2 else "second", path.stem,
-                   np.asarray(ob.read_point_cloud(str(path)).points), None)
+        for half, path in rules._halves(sorted((rules.DATA / folder).glob(pattern))):
+            yield f"{label}_whole", half, path.stem, np.asarray(ob.read_point_cloud(str(path)).points), None
     for label, _, stem, view, kept, _, _, volume, _ in incomplete.real_cases(10**6, views=5):
         family, half = label.rsplit("_", 1)
         yield f"{family}_crops", half, f"{stem}-{view}", kept, volume
 
 
 def extent_points(cloud: np.ndarray, result, config):
-    """The extent check's network points and which lie outside the plan (its own test)."""
-    from o3d_building.completion.network import default_model_path, predict_missing
-    from o3d_building.completion.policy import observed_sample, outside_mask
+    """The extent check's network points for a model and which lie outside its plan
+    (`policy.extent_points`, on the check's own sample of the points and its model)."""
+    from o3d_building.completion.network import default_model_path
+    from o3d_building.completion.policy import extent_points, observed_sample
     from o3d_building.reconstruction.quality import open_plan
 
     observed = observed_sample(cloud, config.seed)
-    predicted = predict_missing(observed, str(default_model_path(config.completion_policy.airborne_model)),
-                                seed=config.seed)
-    plan = open_plan(result.polygons)
-    outside = outside_mask(predicted, observed, plan, config.predicted.keep_out,
-                           config.completion_policy.outside_margin, seed=config.seed)
-    return observed, predicted, outside, plan
+    model = str(default_model_path(config.completion_policy.airborne_model))
+    predicted, outside = extent_points(observed, result.polygons, model, config)
+    return observed, predicted, outside, open_plan(result.polygons)
 
 
 def walls_of(polygons: list) -> list[tuple]:

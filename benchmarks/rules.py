@@ -126,16 +126,22 @@ def whole_plan(points: np.ndarray):
     return plan_footprint([p.outer[:, :2] for p in footprint_faces(result.polygons)])
 
 
-def cases() -> list:
-    """Every case: (set, half, name, points, truth volume or None, footprint or None)."""
-    out = []
+def synthetic_whole_scans(scans=("complete", "airborne")):
+    """The ``synthetic_whole`` scans: (half, name, points, true volume) for every kind, seeds
+    0-1 (first) and 2-3 (second), each scanned as ``scans`` says (complete, airborne)."""
     for kind in synthetic.KINDS:
         for seed in range(4):
             building = synthetic.make_building(kind, seed=seed)
             half = "first" if seed < 2 else "second"
-            for scan, cloud in (("complete", synthetic.sample_surface(building, 20000, seed=seed, noise=0.02)),
-                                ("airborne", synthetic.scan_airborne(building, 8000, seed=seed, noise=0.03, wall_density=0.02))):
-                out.append(("synthetic_whole", half, f"{scan}-{kind}-{seed}", cloud.points, building.volume, None))
+            for scan in scans:
+                cloud = (synthetic.sample_surface(building, 20000, seed=seed, noise=0.02) if scan == "complete"
+                         else synthetic.scan_airborne(building, 8000, seed=seed, noise=0.03, wall_density=0.02))
+                yield half, f"{scan}-{kind}-{seed}", cloud.points, building.volume
+
+
+def cases() -> list:
+    """Every case: (set, half, name, points, truth volume or None, footprint or None)."""
+    out = [("synthetic_whole", half, name, points, volume, None) for half, name, points, volume in synthetic_whole_scans()]
     for label, folder, pattern in (("city3d", "city3d", "*.ply"), ("building3d", "building3d/xyz", "*.xyz")):
         for half, path in _halves(sorted((DATA / folder).glob(pattern))):
             points = np.asarray(ob.read_point_cloud(str(path)).points)

@@ -55,7 +55,7 @@ from ..reconstruction.quality import open_plan
 from ..reconstruction.steps import prepare, reconstruct_prepared
 from .network import predict_missing
 
-__all__ = ["CompletionPolicy", "predictions_outside", "reconstruct_auto", "complete_scan", "observed_sample", "extent_share"]
+__all__ = ["CompletionPolicy", "predictions_outside", "reconstruct_auto", "complete_scan", "observed_sample", "extent_share", "extent_points"]
 
 # `CompletionPolicy.reason`'s last case, which `CompletionPolicy.roof_shown` names.
 _ROOF_FROM_SLOPED_TOPS = "the roof was inferred from the walls' sloped tops"
@@ -654,7 +654,7 @@ def _flag_if_the_completion_extends(cloud, plain, config):
     path = default_model_path(policy.airborne_model)
     if not path.exists():
         return None
-    predicted, outside = _extent(observed_sample(cloud, config.seed), plain.polygons, str(path), config)
+    predicted, outside = extent_points(observed_sample(cloud, config.seed), plain.polygons, str(path), config)
     share = _share(outside)
     plain.completion_outside = share
     if policy.extends(share):
@@ -670,12 +670,13 @@ def extent_share(observed: np.ndarray, polygons: list, model, config) -> tuple[n
     sample of them, `observed_sample`) and the share of them off the scan and beyond the plan
     footprint of ``polygons`` (a model's, the same frame), courtyards open
     (`predictions_outside`). ``model``: a path or a loaded `network.CompletionModel`."""
-    predicted, outside = _extent(observed, polygons, model, config)
+    predicted, outside = extent_points(observed, polygons, model, config)
     return predicted, _share(outside)
 
 
-def _extent(observed: np.ndarray, polygons: list, model, config) -> tuple[np.ndarray, np.ndarray]:
-    """`extent_share`'s points and, point by point, whether each lies outside (`outside_mask`)."""
+def extent_points(observed: np.ndarray, polygons: list, model, config) -> tuple[np.ndarray, np.ndarray]:
+    """`extent_share`'s points ((M, 3), the frame of ``observed``) and, point by point, whether
+    each lies outside ((M,) bool, `outside_mask`): the extent check's own test."""
     # The spacing, and so the distance to the scanned surface, are those of the same sample.
     predicted = predict_missing(observed, model, seed=config.seed)
     if not len(predicted):
